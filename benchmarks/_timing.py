@@ -1,0 +1,29 @@
+"""Timing helpers shared by the benchmarks: median wall time per call over repeated runs."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+
+def best_time(fn: Callable[[], object], *, number: int = 2000, repeat: int = 9) -> float:
+    """Best over ``repeat`` runs of the mean time of one call (seconds) of ``fn`` (the
+    minimum is the least noisy estimate of a call's cost on a shared machine)."""
+    fn()  # warm up
+    runs = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        for _ in range(number):
+            fn()
+        runs.append((time.perf_counter() - start) / number)
+    return min(runs)
+
+
+def report(rows: list[tuple[str, float, float]], ours: str = "cbopt", peer: str = "peer") -> None:
+    """Print ``(case, our seconds, peer seconds)`` rows with the ratio ours/peer."""
+    width = max(len(r[0]) for r in rows)
+    print(f"{'case':<{width}}  {ours:>10}  {peer:>10}  ratio {ours}/{peer}")
+    for case, t_ours, t_peer in rows:
+        print(
+            f"{case:<{width}}  {t_ours * 1e6:8.2f}µs  {t_peer * 1e6:8.2f}µs  {t_ours / t_peer:6.2f}×"
+        )

@@ -1,0 +1,374 @@
+"""RobotModel: a Pinocchio model with named resources, and the one place that calls Pinocchio.
+
+Notation (SI units, world frame z up):
+
+- ``q`` configuration, shape ``(nq,)``; ``v`` velocity and ``a`` acceleration, ``(nv,)``.
+  ``nq > nv`` when the robot has continuous joints (cos/sin pairs) or a floating base.
+- ``τ`` joint torques, ``(nv,)``.
+- Rigid-body dynamics (Featherstone):  ``M(q) a + C(q, v) v + g(q) = τ``.
+  :meth:`RobotModel.inverse_dynamics` evaluates the left side (RNEA),
+  :meth:`RobotModel.forward_dynamics` solves it for ``a`` (ABA).
+- Control Basis resources: *groups* (name → joints) are the output resources τ a controller
+  may drive, *frames* are the input resources σ it may read.
+
+A ``RobotModel`` owns one ``pinocchio.Data``: it is not safe to share between threads.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import ArrayLike
+
+from cbopt.checks import FloatArray, as_array, is_ready
+from cbopt.errors import ModelError, ShapeError, UnknownNameError
+
+_WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+class RobotModel:
+    """A robot: kinematics, dynamics, limits, named joint groups and frames.
+
+    Parameters
+    ----------
+    model, collision_model, visual_model
+        Pinocchio kinematic tree and its geometry (collision and visual may be ``None``).
+    name
+        Robot name, used in messages and scenes.
+    groups
+        Joint groups (the actuator resources τ): name → joint names. A group ``"all"`` with
+        every joint that has a velocity DOF is always added.
+    frames
+        Named frames (the sensor resources σ). Defaults to every body and operational frame.
+    q0
+        Home posture, shape ``(nq,)``; defaults to :meth:`neutral`.
+    """
+
+    def __init__(
+        self,
+        model: pin.Model,
+        collision_model: pin.GeometryModel | None = None,
+        visual_model: pin.GeometryModel | None = None,
+        *,
+        name: str | None = None,
+        groups: Mapping[str, Sequence[str]] | None = None,
+        frames: Sequence[str] | None = None,
+        q0: ArrayLike | None = None,
+    ) -> None:
+        self.model = model
+        self.data = model.createData()
+        self.collision_model = collision_model
+        self.visual_model = visual_model
+        self.name = name or model.name
+        self._q_shape, self._v_shape = (model.nq,), (model.nv,)
+        self._joint_ids = {
+            model.names[j]: j for j in range(1, model.njoints) if model.joints[j].nv > 0
+        }
+        self.joint_names: tuple[str, ...] = tuple(self._joint_ids)
+        self._frame_ids = {f.name: i for i, f in enumerate(model.frames) if f.name != "universe"}
+        if frames is None:
+            kinds = (pin.FrameType.BODY, pin.FrameType.OP_FRAME)
+            frames = [f.name for f in model.frames if f.type in kinds]
+        for frame in frames:
+            self._frame_id(frame)
+        self.frames: tuple[str, ...] = tuple(frames)
+        all_groups = {"all": self.joint_names}
+        for group, joints in (groups or {}).items():
+            for joint in joints:
+                self._joint_id(joint)
+            all_groups[group] = tuple(joints)
+        self.groups: Mapping[str, tuple[str, ...]] = all_groups
+        self._q0 = self.neutral() if q0 is None else self.check_q(q0, "q0").copy()
+        self._check_limits()
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_urdf(
+        cls,
+        path: str | Path,
+        *,
+        package_dirs: Iterable[str | Path] = (),
+        **kwargs: object,
+    ) -> RobotModel:
+        """Load a URDF with its collision and visual geometry (fixed base)."""
+        path = Path(path)
+        if not path.is_file():
+            raise ModelError(f"URDF file {path} does not exist")
+        dirs = [str(d) for d in package_dirs] or [str(path.parent)]
+        try:
+            model, collision, visual = pin.buildModelsFromUrdf(str(path), dirs)
+        except (RuntimeError, ValueError) as exc:
+            raise ModelError(f"cannot load URDF {path}: {exc}") from exc
+        return cls(model, collision, visual, **kwargs)  # type: ignore[arg-type]
+
+    def _check_limits(self) -> None:
+        m = self.model
+        bounded = np.isfinite(m.lowerPositionLimit) & np.isfinite(m.upperPositionLimit)
+        if (m.lowerPositionLimit[bounded] > m.upperPositionLimit[bounded]).any():
+            raise ModelError(f"{self.name}: a lower position limit exceeds its upper limit")
+        if (m.velocityLimit < 0).any() or (m.effortLimit < 0).any():
+            raise ModelError(f"{self.name}: negative velocity or effort limit")
+
+    # ------------------------------------------------------------------ sizes and limits
+    @property
+    def nq(self) -> int:
+        """Size of the configuration vector ``q``."""
+        return int(self.model.nq)
+
+    @property
+    def nv(self) -> int:
+        """Number of velocity DOF (size of ``v``, ``a`` and ``τ``)."""
+        return int(self.model.nv)
+
+    @property
+    def lower(self) -> FloatArray:
+        """Lower position limits, shape ``(nq,)`` (very large for unbounded coordinates)."""
+        return self.model.lowerPositionLimit.copy()
+
+    @property
+    def upper(self) -> FloatArray:
+        """Upper position limits, shape ``(nq,)``."""
+        return self.model.upperPositionLimit.copy()
+
+    @property
+    def velocity_limit(self) -> FloatArray:
+        """Maximum joint speed ``|v|``, shape ``(nv,)`` (rad/s or m/s)."""
+        return self.model.velocityLimit.copy()
+
+    @property
+    def effort_limit(self) -> FloatArray:
+        """Maximum joint effort ``|τ|``, shape ``(nv,)`` (N·m or N)."""
+        return self.model.effortLimit.copy()
+
+    @property
+    def total_mass(self) -> float:
+        """Sum of all link masses in kg."""
+        return float(sum(inertia.mass for inertia in self.model.inertias))
+
+    def neutral(self) -> FloatArray:
+        """The neutral configuration (all joint angles zero)."""
+        return pin.neutral(self.model)
+
+    def random_configuration(
+        self, rng: np.random.Generator, *, margin: float = 0.0, resource: str | None = None
+    ) -> FloatArray:
+        """A configuration drawn uniformly inside the position limits shrunk by ``margin``
+        (rad or m) on each side; unbounded joints (continuous, floating base) get tangent
+        coordinates uniform in [−π, π). With ``resource`` only those joints move from
+        :attr:`q0`. Built in the tangent space and integrated, so cos/sin pairs stay unit.
+        """
+        dq = np.zeros(self.nv)
+        q_start = self.q0 if resource is not None else self.neutral()
+        joints = self.joints_of(resource) if resource is not None else self.joint_names
+        for joint in joints:
+            iq, iv = self.q_indices(joint), self.v_indices(joint)
+            if iq.size == iv.size and np.all(self.model.upperPositionLimit[iq] < 1e10):
+                lo = self.model.lowerPositionLimit[iq] + margin
+                hi = self.model.upperPositionLimit[iq] - margin
+                dq[iv] = rng.uniform(lo, hi) - q_start[iq]
+            else:
+                dq[iv] = rng.uniform(-np.pi, np.pi, iv.size)
+        return pin.integrate(self.model, q_start, dq)
+
+    @property
+    def q0(self) -> FloatArray:
+        """The home posture, shape ``(nq,)`` (a copy)."""
+        return self._q0.copy()
+
+    # ------------------------------------------------------------------ names → indices
+    def _joint_id(self, joint: str) -> int:
+        try:
+            return self._joint_ids[joint]
+        except KeyError:
+            raise UnknownNameError("joint", joint, self.joint_names) from None
+
+    def _frame_id(self, frame: str) -> int:
+        try:
+            return self._frame_ids[frame]
+        except KeyError:
+            raise UnknownNameError(f"frame of {self.name}", frame, list(self._frame_ids)) from None
+
+    def has_frame(self, frame: str) -> bool:
+        """Whether the model has a frame of that name."""
+        return frame in self._frame_ids
+
+    def joints_of(self, resource: str | Sequence[str]) -> tuple[str, ...]:
+        """The joint names of a group name, of a single joint name, or of a list of them."""
+        if isinstance(resource, str):
+            if resource in self.groups:
+                return self.groups[resource]
+            if resource in self._joint_ids:
+                return (resource,)
+            raise UnknownNameError(
+                f"group or joint of {self.name}", resource, [*self.groups, *self.joint_names]
+            )
+        joints: list[str] = []
+        for item in resource:
+            joints.extend(j for j in self.joints_of(item) if j not in joints)
+        return tuple(joints)
+
+    def v_indices(self, resource: str | Sequence[str]) -> np.ndarray:
+        """Indices into ``v`` (and ``τ``) of the joints of a group / joint / list of them."""
+        idx: list[int] = []
+        for joint in self.joints_of(resource):
+            j = self._joint_ids[joint]
+            start = self.model.idx_vs[j]
+            idx.extend(range(start, start + self.model.nvs[j]))
+        return np.asarray(idx, dtype=int)
+
+    def q_indices(self, resource: str | Sequence[str]) -> np.ndarray:
+        """Indices into ``q`` of the joints of a group / joint / list of them."""
+        idx: list[int] = []
+        for joint in self.joints_of(resource):
+            j = self._joint_ids[joint]
+            start = self.model.idx_qs[j]
+            idx.extend(range(start, start + self.model.nqs[j]))
+        return np.asarray(idx, dtype=int)
+
+    def frame_id(self, frame: str) -> int:
+        """Pinocchio's index of a named frame (for callers that loop over one frame)."""
+        return self._frame_id(frame)
+
+    # ------------------------------------------------------------------ input checks
+    def check_q(self, q: ArrayLike, name: str = "q") -> FloatArray:
+        """``q`` as a finite float64 vector of shape ``(nq,)``, else a clear error."""
+        if is_ready(q, self._q_shape):
+            return q  # type: ignore[return-value]
+        return as_array(q, name, self._q_shape)
+
+    def check_v(self, v: ArrayLike, name: str = "v") -> FloatArray:
+        """``v`` (or ``a``, ``τ``) as a finite float64 vector of shape ``(nv,)``."""
+        if is_ready(v, self._v_shape):
+            return v  # type: ignore[return-value]
+        return as_array(v, name, self._v_shape)
+
+    # ------------------------------------------------------------------ kinematics
+    def frame_placement(self, q: ArrayLike, frame: str) -> pin.SE3:
+        """World placement ``oMf(q)`` of a frame (a copy)."""
+        fid = self._frame_id(frame)
+        pin.framesForwardKinematics(self.model, self.data, self.check_q(q))
+        return pin.SE3(self.data.oMf[fid])
+
+    def frame_position(self, q: ArrayLike, frame: str) -> FloatArray:
+        """World position of a frame's origin, shape ``(3,)``."""
+        fid = self._frame_id(frame)
+        pin.framesForwardKinematics(self.model, self.data, self.check_q(q))
+        return self.data.oMf[fid].translation.copy()
+
+    def frame_jacobian(self, q: ArrayLike, frame: str) -> FloatArray:
+        """Frame Jacobian ``J(q)``, shape ``(6, nv)``, rows (linear; angular), expressed in
+        the world-aligned frame at the frame origin: ``[ṗ; ω] = J(q) v``."""
+        fid = self._frame_id(frame)
+        return pin.computeFrameJacobian(self.model, self.data, self.check_q(q), fid, _WORLD_ALIGNED)
+
+    def frame_velocity(self, q: ArrayLike, v: ArrayLike, frame: str) -> FloatArray:
+        """World-aligned spatial velocity ``[ṗ; ω] = J(q) v`` of a frame, shape ``(6,)``."""
+        fid = self._frame_id(frame)
+        pin.forwardKinematics(self.model, self.data, self.check_q(q), self.check_v(v))
+        vel = pin.getFrameVelocity(self.model, self.data, fid, _WORLD_ALIGNED)
+        return vel.vector.copy()
+
+    def frame_acceleration_drift(self, q: ArrayLike, v: ArrayLike, frame: str) -> FloatArray:
+        """``J̇(q, v) v``: the frame's classical acceleration at zero joint acceleration,
+        shape ``(6,)`` (so that ``[p̈; ω̇] = J a + J̇ v``)."""
+        fid = self._frame_id(frame)
+        q, v = self.check_q(q), self.check_v(v)
+        pin.forwardKinematics(self.model, self.data, q, v, np.zeros(self.model.nv))
+        acc = pin.getFrameClassicalAcceleration(self.model, self.data, fid, _WORLD_ALIGNED)
+        return acc.vector.copy()
+
+    def com(self, q: ArrayLike) -> FloatArray:
+        """Centre of mass of the whole robot in the world frame, shape ``(3,)``."""
+        return pin.centerOfMass(self.model, self.data, self.check_q(q))
+
+    def com_jacobian(self, q: ArrayLike) -> FloatArray:
+        """Jacobian of the centre of mass, shape ``(3, nv)``: ``ċ = J_c(q) v``."""
+        return pin.jacobianCenterOfMass(self.model, self.data, self.check_q(q)).copy()
+
+    def integrate(self, q: ArrayLike, dq: ArrayLike) -> FloatArray:
+        """``q ⊕ dq``: the configuration reached from ``q`` by the tangent step ``dq``."""
+        return pin.integrate(self.model, self.check_q(q), self.check_v(dq, "dq"))
+
+    def difference(self, q_from: ArrayLike, q_to: ArrayLike) -> FloatArray:
+        """``q_to ⊖ q_from``: the tangent vector taking ``q_from`` to ``q_to``, ``(nv,)``."""
+        return pin.difference(
+            self.model, self.check_q(q_from, "q_from"), self.check_q(q_to, "q_to")
+        )
+
+    def geometry_bounds(self, q: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """Axis-aligned world box ``(lower, upper)`` around the robot's collision geometry
+        (visual geometry if there is none) at ``q``, from coal's local bounding boxes."""
+        geom = self.collision_model if self.collision_model is not None else self.visual_model
+        if geom is None or not geom.geometryObjects:
+            pin.framesForwardKinematics(self.model, self.data, self.check_q(q))
+            points = np.array([self.data.oMf[i].translation for i in self._frame_ids.values()])
+            return points.min(axis=0), points.max(axis=0)
+        geom_data = geom.createData()
+        pin.updateGeometryPlacements(self.model, self.data, geom, geom_data, self.check_q(q))
+        corners = []
+        for obj, placement in zip(geom.geometryObjects, geom_data.oMg, strict=True):
+            obj.geometry.computeLocalAABB()
+            box = obj.geometry.aabb_local
+            local = np.array([[x, y, z] for x in (box.min_[0], box.max_[0])
+                              for y in (box.min_[1], box.max_[1])
+                              for z in (box.min_[2], box.max_[2])])  # fmt: skip
+            local = local * np.asarray(obj.meshScale)
+            corners.append(local @ placement.rotation.T + placement.translation)
+        points = np.concatenate(corners)
+        return points.min(axis=0), points.max(axis=0)
+
+    # ------------------------------------------------------------------ dynamics
+    def mass_matrix(self, q: ArrayLike) -> FloatArray:
+        """Joint-space inertia matrix ``M(q)``, shape ``(nv, nv)``, symmetric (CRBA)."""
+        M = pin.crba(self.model, self.data, self.check_q(q))
+        return np.triu(M) + np.triu(M, 1).T
+
+    def gravity(self, q: ArrayLike) -> FloatArray:
+        """Generalised gravity torques ``g(q)``, shape ``(nv,)``."""
+        return pin.computeGeneralizedGravity(self.model, self.data, self.check_q(q))
+
+    def nonlinear_effects(self, q: ArrayLike, v: ArrayLike) -> FloatArray:
+        """``C(q, v) v + g(q)``, shape ``(nv,)``."""
+        q, v = self.check_q(q), self.check_v(v)
+        return pin.nonLinearEffects(self.model, self.data, q, v)
+
+    def inverse_dynamics(self, q: ArrayLike, v: ArrayLike, a: ArrayLike) -> FloatArray:
+        """``τ = M(q) a + C(q, v) v + g(q)`` (RNEA).
+
+        Takes one state (``q`` shape ``(nq,)``, ``v`` and ``a`` shape ``(nv,)``) and returns
+        ``(nv,)``, or a whole trajectory (``(n_steps, nq)``, ``(n_steps, nv)`` twice) and
+        returns ``(n_steps, nv)``.
+        """
+        m = self.model
+        if is_ready(q, self._q_shape) and is_ready(v, self._v_shape) and is_ready(a, self._v_shape):
+            return pin.rnea(m, self.data, q, v, a)
+        if np.ndim(q) == 2:
+            q = as_array(q, "q", (None, m.nq))
+            n = q.shape[0]
+            v = as_array(v, "v", (n, m.nv))
+            a = as_array(a, "a", (n, m.nv))
+            tau = np.empty((n, m.nv))
+            for i in range(n):
+                tau[i] = pin.rnea(m, self.data, q[i], v[i], a[i])
+            return tau
+        if np.ndim(q) != 1:
+            raise ShapeError(f"q must have shape (nq,) or (n_steps, nq), got {np.shape(q)}")
+        q, v, a = self.check_q(q), self.check_v(v), self.check_v(a, "a")
+        return pin.rnea(m, self.data, q, v, a)
+
+    def forward_dynamics(self, q: ArrayLike, v: ArrayLike, tau: ArrayLike) -> FloatArray:
+        """``a = M(q)⁻¹ (τ − C(q, v) v − g(q))`` (ABA), shape ``(nv,)``."""
+        m = self.model
+        if not (is_ready(q, self._q_shape) and is_ready(v, self._v_shape)
+                and is_ready(tau, self._v_shape)):  # fmt: skip
+            q, v, tau = self.check_q(q), self.check_v(v), self.check_v(tau, "tau")
+        return pin.aba(m, self.data, q, v, tau)
+
+    def __repr__(self) -> str:
+        return (
+            f"RobotModel({self.name!r}, nq={self.nq}, nv={self.nv}, "
+            f"groups={list(self.groups)}, frames={len(self.frames)})"
+        )

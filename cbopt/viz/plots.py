@@ -1,0 +1,122 @@
+"""matplotlib figures of cbopt: robot drawings, and (in later modules) motion plots.
+
+Figures are returned as ``matplotlib.figure.Figure`` objects built without pyplot's global
+state, so they work in scripts, notebooks and headless CI alike; :func:`save_figure` writes
+them to PNG.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import coal
+import numpy as np
+import pinocchio as pin
+from matplotlib.figure import Figure
+from matplotlib.patches import Polygon
+from scipy.spatial import ConvexHull, QhullError
+
+from cbopt.model import RobotModel
+
+#: Orthographic views: name → (horizontal world axis, vertical world axis, depth axis, sign).
+#: The depth sign says which way the viewer looks (points with larger sign·depth are nearer).
+VIEWS = {
+    "front": (1, 2, 0, 1.0),  # facing the robot (looking along −x): its left (+y) on the right
+    "side": (0, 2, 1, -1.0),  # looking along +y from the robot's right
+    "top": (0, 1, 2, 1.0),  # looking down −z
+}
+
+
+def save_figure(fig: Figure, path: str | Path, dpi: int = 120) -> Path:
+    """Write ``fig`` as PNG (parent folders created) and return the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=dpi, bbox_inches="tight")
+    return path
+
+
+def _surface_points(geometry: coal.CollisionGeometry, n: int = 16) -> np.ndarray:
+    """Points on the surface of a primitive (or the vertices of a mesh), shape ``(k, 3)``."""
+    u = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    if isinstance(geometry, coal.Box):
+        hx, hy, hz = geometry.halfSide
+        return np.array([[sx * hx, sy * hy, sz * hz] for sx in (-1, 1) for sy in (-1, 1)
+                         for sz in (-1, 1)])  # fmt: skip
+    if isinstance(geometry, coal.Sphere):
+        w = np.linspace(-np.pi / 2, np.pi / 2, n // 2)
+        uu, ww = np.meshgrid(u, w)
+        r = geometry.radius
+        return r * np.stack(
+            [np.cos(ww) * np.cos(uu), np.cos(ww) * np.sin(uu), np.sin(ww)], -1
+        ).reshape(-1, 3)  # noqa: E501
+    if isinstance(geometry, coal.Cylinder | coal.Capsule):
+        r, h = geometry.radius, geometry.halfLength
+        ring = np.stack([r * np.cos(u), r * np.sin(u), np.zeros(n)], -1)
+        pts = [ring + [0, 0, -h], ring + [0, 0, h]]
+        if isinstance(geometry, coal.Capsule):
+            pts += [_surface_points(coal.Sphere(r), n) + [0, 0, s * h] for s in (-1, 1)]
+        return np.concatenate(pts)
+    if hasattr(geometry, "vertices"):
+        return np.asarray(geometry.vertices())
+    return np.zeros((1, 3))
+
+
+def draw_geometry(
+    ax,
+    geometry_model: pin.GeometryModel,
+    placements: list[pin.SE3],
+    view: str,
+    *,
+    alpha: float = 1.0,
+) -> None:
+    """Fill the projected convex outline of each geometry object on ``ax``, far to near."""
+    h, v, d, sign = VIEWS[view]
+    shapes = []
+    for obj, placement in zip(geometry_model.geometryObjects, placements, strict=True):
+        local = _surface_points(obj.geometry) * np.asarray(obj.meshScale)
+        world = local @ placement.rotation.T + placement.translation
+        shapes.append((sign * world[:, d].mean(), world, np.clip(obj.meshColor, 0, 1)))
+    for _, world, color in sorted(shapes, key=lambda s: s[0]):
+        pts2 = world[:, [h, v]]
+        try:
+            hull = pts2[ConvexHull(pts2).vertices]
+        except QhullError:  # degenerate (flat) outline: draw it as a line
+            hull = pts2
+        ax.add_patch(Polygon(hull, closed=True, facecolor=color[:3], alpha=alpha * color[3],
+                             edgecolor="0.15", linewidth=0.4))  # fmt: skip
+
+
+def plot_robot(
+    robot: RobotModel,
+    q: np.ndarray | None = None,
+    *,
+    views: tuple[str, ...] = ("front", "side", "top"),
+    title: str | None = None,
+) -> Figure:
+    """Orthographic drawings of the robot's visual geometry at ``q`` (home posture by
+    default), one panel per view, axes in metres, with the named frames marked."""
+    q = robot.q0 if q is None else robot.check_q(q)
+    geom = robot.visual_model if robot.visual_model is not None else robot.collision_model
+    geom_data = geom.createData()
+    pin.forwardKinematics(robot.model, robot.data, q)
+    pin.updateFramePlacements(robot.model, robot.data)
+    pin.updateGeometryPlacements(robot.model, robot.data, geom, geom_data)
+    placements = list(geom_data.oMg)
+    frames = np.array([robot.data.oMf[robot.frame_id(f)].translation for f in robot.frames])
+    fig = Figure(figsize=(4.2 * len(views), 4.4))
+    axes = fig.subplots(1, len(views))
+    axes = np.atleast_1d(axes)
+    labels = {0: "x [m]", 1: "y [m]", 2: "z [m]"}
+    for ax, view in zip(axes, views, strict=True):
+        h, v, _, _ = VIEWS[view]
+        draw_geometry(ax, geom, placements, view)
+        ax.plot(frames[:, h], frames[:, v], "k.", markersize=3, label="frames σ")
+        ax.set_aspect("equal")
+        ax.autoscale_view()
+        ax.grid(True, linewidth=0.3, alpha=0.5)
+        ax.set_title(view)
+        ax.set_xlabel(labels[h])
+        ax.set_ylabel(labels[v])
+    axes[0].legend(loc="lower left", fontsize=7)
+    fig.suptitle(title or f"{robot.name}: {robot.nv} DOF, {robot.total_mass:.1f} kg")
+    return fig

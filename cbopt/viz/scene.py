@@ -1,0 +1,273 @@
+"""meshcat 3-D scenes of a robot: show a posture, animate a trajectory, export offline HTML.
+
+The robot is drawn by Pinocchio's ``MeshcatVisualizer``. Every meshcat command is recorded
+in-process (the same scene tree the meshcat server keeps), so :meth:`Scene.save_html` writes
+one self-contained HTML file (viewer script inlined, commands replayed in order) without a
+server or a browser. With ``server=True`` the commands are also forwarded to a live meshcat
+server whose URL is :attr:`Scene.url`; :meth:`Scene.close` (or leaving the ``with`` block)
+ends that server process — meshcat 0.3.2's own ``close()`` does not.
+"""
+
+from __future__ import annotations
+
+import base64
+import contextlib
+import html
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import meshcat
+import numpy as np
+import umsgpack
+from meshcat.animation import Animation
+from meshcat.servers.tree import SceneTree, find_node, walk
+from pinocchio.visualize import MeshcatVisualizer
+
+from cbopt.checks import as_array, positive
+from cbopt.errors import VisualizationError
+from cbopt.model import RobotModel
+from cbopt.trajectory import Trajectory
+
+#: A callback drawing extra objects at one animation frame: ``(visualizer, t) -> None``.
+FrameDrawer = Callable[[Any, float], None]
+
+
+class _RecordingWindow:
+    """A meshcat window that keeps the scene tree itself (optionally forwarding to a server)."""
+
+    def __init__(self, live: bool) -> None:
+        self.tree = SceneTree()
+        self.server: meshcat.visualizer.ViewerWindow | None = None
+        if live:
+            try:
+                self.server = meshcat.visualizer.ViewerWindow(
+                    zmq_url=None, start_server=True, server_args=[]
+                )
+            except Exception as exc:  # meshcat raises RuntimeError, zmq errors …
+                raise VisualizationError(f"cannot start a meshcat server: {exc}") from exc
+
+    @property
+    def web_url(self) -> str | None:
+        return None if self.server is None else self.server.web_url
+
+    def send(self, command: Any) -> None:
+        data = command.lower()
+        packed = umsgpack.packb(data)
+        path = [p for p in data.get("path", "").split("/") if p]
+        kind = data["type"]
+        if kind == "set_object":
+            node = find_node(self.tree, path)
+            node.object, node.properties = packed, []
+        elif kind == "set_transform":
+            find_node(self.tree, path).transform = packed
+        elif kind == "set_property":
+            find_node(self.tree, path).properties.append(packed)
+        elif kind == "set_animation":
+            find_node(self.tree, path).animation = packed
+        elif kind == "delete":
+            if path:
+                find_node(self.tree, path[:-1]).pop(path[-1], None)
+            else:
+                self.tree = SceneTree()
+        if self.server is not None:
+            self.server.send(command)
+
+    def commands(self) -> list[bytes]:
+        """Packed commands that rebuild the scene: objects, properties, transforms, then
+        animations (an animation refers to objects that must already exist)."""
+        nodes = list(walk(self.tree))
+        out = [n.object for n in nodes if n.object is not None]
+        out += [p for n in nodes for p in n.properties]
+        out += [n.transform for n in nodes if n.transform is not None]
+        out += [n.animation for n in nodes if n.animation is not None]
+        return out
+
+    def close(self) -> None:
+        if self.server is not None and self.server.server_proc is not None:
+            proc = self.server.server_proc
+            with contextlib.suppress(ProcessLookupError):
+                proc.kill()
+            proc.wait(timeout=10)
+            self.server = None
+
+
+class Scene:
+    """A meshcat scene of one robot.
+
+    >>> import robots
+    >>> with Scene(robots.load("ubot")) as scene:
+    ...     scene.show(scene.robot.q0)
+    ...     scene.save_html("out/ubot.html")  # doctest: +SKIP
+    """
+
+    def __init__(
+        self,
+        robot: RobotModel,
+        *,
+        server: bool = False,
+        show_collisions: bool = False,
+        background: tuple[str, str] = ("#f4f5f7", "#c9ccd3"),
+    ) -> None:
+        self.robot = robot
+        self._window = _RecordingWindow(live=server)
+        self._camera_target = [0.0, 0.0, 0.0]
+        try:
+            self.viewer = meshcat.Visualizer(window=self._window)
+            self._viz = MeshcatVisualizer(
+                robot.model, robot.collision_model, robot.visual_model, copy_models=False
+            )
+            self._viz.initViewer(viewer=self.viewer)
+            self._viz.loadViewerModel(rootNodeName=robot.name)
+            if show_collisions:
+                self._viz.displayCollisions(True)
+            self.viewer["/Background"].set_property("top_color", _rgb(background[0]))
+            self.viewer["/Background"].set_property("bottom_color", _rgb(background[1]))
+            self.viewer["/Grid"].set_property("visible", True)
+            self._frame_drawers: list[FrameDrawer] = []
+            self.show(robot.q0)
+            self.look_at_robot()
+        except BaseException:
+            self.close()
+            raise
+
+    # ------------------------------------------------------------------ life cycle
+    @property
+    def url(self) -> str | None:
+        """URL of the live meshcat server (``None`` without ``server=True``)."""
+        return self._window.web_url
+
+    def close(self) -> None:
+        """End the live meshcat server process, if any. Safe to call twice."""
+        self._window.close()
+
+    def __enter__(self) -> Scene:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __del__(self) -> None:
+        with contextlib.suppress(Exception):
+            self.close()
+
+    # ------------------------------------------------------------------ camera
+    def set_camera(self, target: np.ndarray, position: np.ndarray) -> None:
+        """Point the default camera from ``position`` at ``target`` (world coordinates, m).
+
+        meshcat 0.3.2 has no camera setters: the camera object (whose frame is y-up, hence
+        ``[x, z, −y]``) gets its position property; the orbit target is applied by the
+        exported HTML (a live server keeps meshcat's default target, the origin).
+        """
+        target = as_array(target, "target", (3,))
+        position = as_array(position, "position", (3,))
+        self._camera_target = [float(target[0]), float(target[2]), float(-target[1])]
+        camera = self.viewer["/Cameras/default/rotated/<object>"]
+        camera.set_property("position", [position[0], position[2], -position[1]])
+
+    def look_at_robot(self, q: np.ndarray | None = None) -> None:
+        """Frame the robot at ``q`` (home posture by default) from the front-left, above."""
+        q = self.robot.q0 if q is None else self.robot.check_q(q)
+        lo, hi = self.robot.geometry_bounds(q)
+        centre, size = (lo + hi) / 2, max(0.3, float(np.max(hi - lo)))
+        direction = np.array([1.0, 0.75, 0.45])
+        self.set_camera(centre, centre + direction / np.linalg.norm(direction) * 1.6 * size)
+
+    # ------------------------------------------------------------------ drawing
+    def show(self, q: np.ndarray) -> None:
+        """Place the robot at configuration ``q`` (shape ``(nq,)``)."""
+        self._viz.display(self.robot.check_q(q))
+
+    def add_frame_drawer(self, drawer: FrameDrawer) -> None:
+        """Register a callback that draws extra objects at each animation frame."""
+        self._frame_drawers.append(drawer)
+
+    def animate(
+        self,
+        trajectory: Trajectory,
+        *,
+        fps: float = 30.0,
+        speed: float = 1.0,
+        repetitions: int = 1,
+    ) -> int:
+        """Record the trajectory as a meshcat animation, sampled at ``fps`` frames per second
+        of playback (``speed`` > 1 plays faster than real time). Returns the frame count.
+
+        The sample nearest each frame time is shown (no interpolation between samples, so
+        continuous joints and contacts stay exactly as simulated).
+        """
+        fps, speed = positive(fps, "fps"), positive(speed, "speed")
+        q = as_array(trajectory.q, "trajectory.q", (trajectory.n_steps, self.robot.nq))
+        t = trajectory.t
+        n_frames = int(np.floor((t[-1] - t[0]) / speed * fps)) + 1
+        frame_times = t[0] + np.arange(n_frames) * speed / fps
+        index = np.clip(np.searchsorted(t, frame_times), 0, t.size - 1)
+        earlier = np.clip(index - 1, 0, t.size - 1)
+        index = np.where(np.abs(t[earlier] - frame_times) < np.abs(t[index] - frame_times),
+                         earlier, index)  # fmt: skip
+        animation = Animation(default_framerate=fps)
+        live_viewer = self._viz.viewer
+        try:
+            for frame, (i, time) in enumerate(zip(index, frame_times, strict=True)):
+                frame_viewer = animation.at_frame(self.viewer, frame)
+                self._viz.viewer = frame_viewer
+                self._viz.display(q[i])
+                for drawer in self._frame_drawers:
+                    drawer(frame_viewer, float(time))
+        finally:
+            self._viz.viewer = live_viewer
+        self.show(q[index[-1]])
+        self.viewer.set_animation(animation, play=True, repetitions=repetitions)
+        return n_frames
+
+    # ------------------------------------------------------------------ export
+    def html(self, title: str | None = None) -> str:
+        """The scene as one self-contained HTML document (works offline)."""
+        script = (Path(meshcat.__file__).parent / "viewer" / "dist" / "main.min.js").read_text()
+        replay = "\n".join(
+            f'viewer.handle_command_bytearray(unpack("{base64.b64encode(c).decode()}"));'
+            for c in self._window.commands()
+        )
+        return _HTML.format(
+            title=html.escape(title or f"cbopt — {self.robot.name}"),
+            script=script.replace("</script>", "<\\/script>"),
+            replay=replay,
+            target=", ".join(f"{x:.6g}" for x in self._camera_target),
+        )
+
+    def save_html(self, path: str | Path, title: str | None = None) -> Path:
+        """Write :meth:`html` to ``path`` (parent folders created) and return the path."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(self.html(title), encoding="utf-8")
+        return path
+
+
+def _rgb(hex_color: str) -> list[float]:
+    h = hex_color.lstrip("#")
+    return [int(h[i : i + 2], 16) / 255 for i in (0, 2, 4)]
+
+
+_HTML = """<!DOCTYPE html>
+<html>
+<head><meta charset="utf-8"><title>{title}</title>
+<style>body {{ margin: 0; }} #meshcat-pane {{ width: 100vw; height: 100vh; overflow: hidden; }}
+</style></head>
+<body>
+<div id="meshcat-pane"></div>
+<script>{script}</script>
+<script>
+var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
+function unpack(b64) {{
+  var s = atob(b64), bytes = new Uint8Array(s.length);
+  for (var i = 0; i < s.length; i++) bytes[i] = s.charCodeAt(i);
+  return bytes;
+}}
+{replay}
+viewer.controls.target.set({target});
+viewer.controls.update();
+viewer.set_dirty();
+</script>
+</body>
+</html>
+"""

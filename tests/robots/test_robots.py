@@ -1,0 +1,153 @@
+"""Robot descriptions: every project URDF loads with the documented DOF, groups and frames,
+physically valid inertias, and the stated dimensions; stock robots load by name."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import robots
+from cbopt.errors import UnknownNameError
+from robots import generate
+
+
+@pytest.mark.parametrize("name", robots.PROJECT_ROBOTS)
+def test_committed_files_are_what_the_generator_writes(name):
+    urdf, meta = generate.render(name)
+    assert (robots.HERE / f"{name}.urdf").read_text() == urdf
+    assert (robots.HERE / f"{name}.json").read_text() == meta
+    json.loads(meta)
+
+
+@pytest.mark.parametrize("name", robots.PROJECT_ROBOTS)
+def test_inertias_are_physical(name):
+    robot = robots.load(name)
+    for j, inertia in enumerate(robot.model.inertias):
+        if j == 0 and inertia.mass == 0:
+            continue
+        assert inertia.mass > 0
+        I = inertia.inertia
+        eig = np.linalg.eigvalsh(I)
+        assert np.all(eig > 0), robot.model.names[j]
+        a, b, c = eig
+        # principal moments satisfy the triangle inequality
+        assert a + b >= c - 1e-12 and a + c >= b - 1e-12 and b + c >= a - 1e-12
+
+
+def test_ubot_structure(ubot):
+    assert ubot.nv == 13 and ubot.nq == 15  # two continuous wheels are cos/sin pairs
+    assert set(ubot.groups) >= {"left_arm", "right_arm", "torso", "head", "wheels"}
+    for side in ("left", "right"):
+        assert ubot.groups[f"{side}_arm"] == tuple(
+            f"{side}_{j}" for j in ("shoulder_pitch", "shoulder_roll", "upper_arm_yaw", "elbow")
+        )
+        assert f"{side}_hand" in ubot.frames
+    assert ubot.groups["wheels"] == ("left_wheel_joint", "right_wheel_joint")
+    assert ubot.groups["head"] == ("head_pan", "head_tilt")
+    assert ubot.groups["torso"] == ("torso_yaw",)
+    kinds = {ubot.model.joints[ubot.model.getJointId(j)].shortname() for j in ubot.groups["wheels"]}
+    assert kinds == {"JointModelRUBY"}
+
+
+def test_ubot_dimensions_match_the_estimates(ubot):
+    est = robots.metadata("ubot")["estimates"]
+    assert ubot.total_mass == pytest.approx(est["total_mass"], rel=0.10)
+    lo, hi = ubot.geometry_bounds(ubot.neutral())
+    assert lo[2] == pytest.approx(0.0, abs=1e-9)  # wheels touch the ground
+    assert hi[2] - lo[2] == pytest.approx(est["height"], rel=0.10)
+    q = ubot.neutral()
+    shoulders = [ubot.frame_position(q, f"{s}_shoulder") for s in ("left", "right")]
+    assert np.linalg.norm(shoulders[0] - shoulders[1]) == pytest.approx(est["shoulder_width"])
+    elbow = ubot.model.jointPlacements[ubot.model.getJointId("left_elbow")].translation
+    assert np.linalg.norm(elbow) == pytest.approx(est["upper_arm"])
+    hand = ubot.frame_position(q, "left_hand")
+    assert shoulders[0][2] - hand[2] == pytest.approx(est["upper_arm"] + est["forearm_and_hand"])
+    limits = dict(zip(ubot.joint_names, ubot.effort_limit, strict=True))
+    assert limits["left_shoulder_pitch"] == pytest.approx(est["shoulder_torque"])
+    speeds = dict(zip(ubot.joint_names, ubot.velocity_limit, strict=True))
+    assert speeds["right_elbow"] == pytest.approx(est["joint_speed"])
+
+
+def test_ubot_arms_are_mirror_symmetric(ubot, rng):
+    for _ in range(5):
+        q = ubot.q0
+        angles = rng.uniform(-0.4, 0.4, 4) + np.array([0.5, 0.3, 0.0, 0.8])
+        q[ubot.q_indices("left_arm")] = angles
+        q[ubot.q_indices("right_arm")] = angles
+        left, right = ubot.frame_position(q, "left_hand"), ubot.frame_position(q, "right_hand")
+        assert np.allclose(left * [1, -1, 1], right)
+
+
+def test_ubot_joint_conventions(ubot):
+    q = ubot.neutral()
+
+    def moved(joint: str, frame: str, angle: float = 0.3) -> np.ndarray:
+        qq = q.copy()
+        qq[ubot.q_indices(joint)] = angle
+        return ubot.frame_position(qq, frame) - ubot.frame_position(q, frame)
+
+    assert moved("left_shoulder_pitch", "left_hand")[0] > 0.05  # raises the arm forward
+    assert moved("left_shoulder_roll", "left_hand")[1] > 0.05  # abducts outwards (+y)
+    assert moved("right_shoulder_roll", "right_hand")[1] < -0.05  # abducts outwards (−y)
+    q[ubot.q_indices("left_shoulder_pitch")] = np.pi / 2  # arm horizontal, forward
+    assert moved("left_elbow", "left_hand")[2] > 0.05  # bends the forearm up
+
+
+def test_two_link_arm_forward_kinematics_closed_form(arm, rng):
+    l1, l2 = robots.metadata("two_link_arm")["link_lengths"]
+    h = robots.metadata("two_link_arm")["shoulder_height"]
+    assert arm.nq == arm.nv == 2
+    assert arm.groups["arm"] == ("shoulder", "elbow")
+    assert arm.total_mass - 4.0 == pytest.approx(3.5)  # 2.0 + 1.5 kg links on a 4 kg pedestal
+    for _ in range(20):
+        q = arm.random_configuration(rng)
+        x = l1 * np.cos(q[0]) + l2 * np.cos(q[0] + q[1])
+        z = h + l1 * np.sin(q[0]) + l2 * np.sin(q[0] + q[1])
+        assert np.allclose(arm.frame_position(q, "tip"), [x, 0.0, z])
+    assert np.all(arm.effort_limit > 0) and np.all(arm.velocity_limit > 0)
+    assert np.all(arm.lower < arm.upper)
+
+
+def test_two_link_arm_feels_gravity(arm):
+    q = np.zeros(2)  # arm horizontal
+    m1, m2 = 2.0, 1.5
+    l1, l2 = 0.6, 0.5
+    g = 9.81
+    shoulder = g * (m1 * l1 / 2 + m2 * (l1 + l2 / 2))
+    elbow = g * m2 * l2 / 2
+    assert np.allclose(arm.gravity(q), [shoulder, elbow], rtol=1e-3)
+
+
+@pytest.mark.parametrize("name", ["panda", "ur5"])
+def test_stock_robots_load(name):
+    robot = robots.load(name)
+    assert robot.nv > 0 and robot.frames
+    assert robot.q0.shape == (robot.nq,)
+    chains = [g for g in robot.groups if g.startswith("chain_")]
+    assert chains
+    q = robot.q0
+    for frame in robot.frames[:3]:
+        assert robot.frame_jacobian(q, frame).shape == (6, robot.nv)
+
+
+def test_panda_arm_chain(panda):
+    assert panda.groups["chain_panda_joint7"] == tuple(f"panda_joint{i}" for i in range(1, 8))
+
+
+def test_available_and_unknown():
+    names = robots.available()
+    assert names[:2] == ["two_link_arm", "ubot"]
+    assert "panda" in names and "talos" in names
+    with pytest.raises(UnknownNameError, match="ubot"):
+        robots.load("ubot6")
+    with pytest.raises(UnknownNameError):
+        robots.metadata("panda")
+
+
+def test_urdf_parses_with_pinocchio_directly():
+    for name in robots.PROJECT_ROBOTS:
+        model = pin.buildModelFromUrdf(str(robots.HERE / f"{name}.urdf"))
+        assert model.nv == robots.load(name).nv

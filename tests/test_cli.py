@@ -1,0 +1,44 @@
+"""The ``cbopt`` command and the main job's promised files."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import problems
+from cbopt import cli
+
+
+def test_list(capsys):
+    assert cli.main(["list"]) == 0
+    assert "robot_gallery" in capsys.readouterr().out.split()
+
+
+def test_unknown_problem_is_a_clear_error(capsys, tmp_path):
+    assert cli.main(["run", "no_such_problem", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "unknown problem 'no_such_problem'" in err and "robot_gallery" in err
+    assert not (tmp_path / "no_such_problem").exists()
+
+
+def test_demo_writes_what_it_promises(tmp_path):
+    # the installed console script, as `make demo` runs it
+    result = subprocess.run(
+        [sys.executable, "-m", "cbopt.cli", "demo", "--out", str(tmp_path), "--quick"],
+        capture_output=True, text=True, timeout=600, check=False,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    report = tmp_path / cli.DEMO_PROBLEM
+    assert str(report) in result.stdout
+    metrics = json.loads((report / "metrics.json").read_text())
+    for name in ("two_link_arm", "ubot"):
+        for file in metrics[name]["files"]:
+            assert (report / file).stat().st_size > 10_000
+    assert metrics["ubot"]["nv"] == 13
+
+
+def test_every_problem_has_run_and_main():
+    for name in problems.available():
+        module = problems.load(name)
+        assert callable(module.run) and callable(module.main)

@@ -1,0 +1,132 @@
+"""meshcat scenes: offline HTML export, animations, the live server's life cycle, and a
+headless-Chromium rendering of the saved uBot page."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+import umsgpack
+from PIL import Image
+
+from cbopt.errors import ShapeError
+from cbopt.trajectory import Trajectory
+from cbopt.viz.scene import Scene
+
+
+def _commands(scene):
+    return [umsgpack.unpackb(c) for c in scene._window.commands()]
+
+
+def test_html_is_self_contained(ubot, tmp_path):
+    with Scene(ubot) as scene:
+        path = scene.save_html(tmp_path / "sub" / "ubot.html")
+    text = path.read_text()
+    assert text.startswith("<!DOCTYPE html>")
+    assert "MeshCat.Viewer" in text and "handle_command_bytearray" in text
+    assert 'src="http' not in text  # nothing loaded from outside
+    kinds = [c["type"] for c in _commands(scene)]
+    objects = [c["path"] for c in _commands(scene) if c["type"] == "set_object"]
+    assert kinds.count("set_object") == len(ubot.visual_model.geometryObjects) + len(
+        ubot.collision_model.geometryObjects
+    )
+    assert any(p.endswith("visuals/left_hand_0") for p in objects)
+
+
+def test_show_moves_the_robot(ubot):
+    scene = Scene(ubot)
+
+    def hand_transform():
+        (cmd,) = [
+            c for c in _commands(scene)
+            if c["type"] == "set_transform" and c["path"].endswith("visuals/left_hand_0")
+        ]  # fmt: skip
+        return np.array(cmd["matrix"]).reshape(4, 4).T
+
+    q = ubot.q0
+    scene.show(q)
+    assert np.allclose(hand_transform()[:3, 3], ubot.frame_position(q, "left_hand"))
+    q[ubot.q_indices("left_shoulder_pitch")] = 1.2
+    scene.show(q)
+    assert np.allclose(hand_transform()[:3, 3], ubot.frame_position(q, "left_hand"))
+    with pytest.raises(ShapeError):
+        scene.show(np.zeros(3))
+
+
+def test_animation_records_every_frame(arm):
+    t = np.linspace(0.0, 2.0, 2001)
+    q = np.stack([np.sin(t), 0.5 * t], axis=1)
+    trajectory = Trajectory.from_positions(t, q)
+    scene = Scene(arm)
+    n = scene.animate(trajectory, fps=25)
+    assert n == 51
+    (anim,) = [c for c in _commands(scene) if c["type"] == "set_animation"]
+    clips = {a["path"]: a["clip"] for a in anim["animations"]}
+    tip = next(clip for path, clip in clips.items() if path.endswith("visuals/tip_0"))
+    position = next(track for track in tip["tracks"] if track["name"] == ".position")
+    assert len(position["keys"]) == n
+    # frame k shows the sample at time k / fps
+    k = 30
+    i = int(np.argmin(np.abs(t - k / 25)))
+    assert np.allclose(position["keys"][k]["value"], arm.frame_position(q[i], "tip"))
+
+
+def test_live_server_is_ended(ubot):
+    scene = Scene(ubot, server=True)
+    proc = scene._window.server.server_proc
+    assert scene.url and scene.url.startswith("http://")
+    assert proc.poll() is None
+    scene.close()
+    assert proc.poll() is not None
+    scene.close()  # twice is fine
+
+
+def test_live_server_is_ended_on_error(ubot):
+    with pytest.raises(RuntimeError), Scene(ubot, server=True) as scene:
+        proc = scene._window.server.server_proc
+        raise RuntimeError("user code failed")
+    assert proc.poll() is not None
+
+
+def _chromium() -> str | None:
+    path = shutil.which("chromium") or shutil.which("chromium-browser")
+    if path is None and os.environ.get("CBOPT_REQUIRE_BROWSER"):
+        pytest.fail("CBOPT_REQUIRE_BROWSER is set but no chromium is installed")
+    return path
+
+
+def render_in_chromium(html_path, png_path):
+    """Screenshot a local page with headless Chromium (software WebGL)."""
+    chromium = _chromium()
+    if chromium is None:
+        pytest.skip("chromium is not installed (.ci/run installs it)")
+    subprocess.run(
+        [
+            chromium, "--headless", "--no-sandbox", "--disable-gpu",
+            "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
+            "--disable-background-networking", "--disable-component-update",
+            "--disable-sync", "--no-first-run", f"--user-data-dir={png_path.parent / 'profile'}",
+            f"--screenshot={png_path}", "--window-size=800,600",
+            "--virtual-time-budget=5000", f"file://{html_path}",
+        ],
+        check=True, capture_output=True, timeout=120,
+    )  # fmt: skip
+    return np.asarray(Image.open(png_path).convert("RGB")).astype(int)
+
+
+@pytest.mark.browser
+def test_chromium_renders_the_ubot(ubot, tmp_path):
+    with Scene(ubot) as scene:
+        html = scene.save_html(tmp_path / "ubot.html")
+    img = render_in_chromium(html, tmp_path / "ubot.png")
+    assert img.shape == (600, 800, 3)
+    assert img.reshape(-1, 3).std(axis=0).max() > 10  # not one flat colour
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    red_hands = (r > 120) & (g < 70) & (b < 70)
+    orange_arms = (r > 170) & (g > 70) & (g < 170) & (b < 70)
+    blue_head = (b > 110) & (r < 70) & (g < 140)
+    for name, mask in [("red", red_hands), ("orange", orange_arms), ("blue", blue_head)]:
+        assert mask.sum() > 100, f"too few {name} pixels: {mask.sum()}"
