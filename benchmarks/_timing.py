@@ -24,6 +24,5 @@ def report(rows: list[tuple[str, float, float]], ours: str = "cbopt", peer: str 
     width = max(len(r[0]) for r in rows)
     print(f"{'case':<{width}}  {ours:>10}  {peer:>10}  ratio {ours}/{peer}")
     for case, t_ours, t_peer in rows:
-        print(
-            f"{case:<{width}}  {t_ours * 1e6:8.2f}µs  {t_peer * 1e6:8.2f}µs  {t_ours / t_peer:6.2f}×"
-        )
+        ratio = t_ours / t_peer
+        print(f"{case:<{width}}  {t_ours * 1e6:8.2f}µs  {t_peer * 1e6:8.2f}µs  {ratio:6.2f}×")

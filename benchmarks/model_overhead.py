@@ -6,15 +6,11 @@ Panda. Run: ``python benchmarks/model_overhead.py``.
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pinocchio as pin
+from _timing import best_time, report  # benchmarks/ is on sys.path when run as a script
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import robots  # noqa: E402
-from _timing import best_time, report  # noqa: E402
+import robots
 
 CASES = {"ubot": "right_hand", "panda": "panda_hand"}
 

@@ -48,7 +48,7 @@ def _surface_points(geometry: coal.CollisionGeometry, n: int = 16) -> np.ndarray
         r = geometry.radius
         return r * np.stack(
             [np.cos(ww) * np.cos(uu), np.cos(ww) * np.sin(uu), np.sin(ww)], -1
-        ).reshape(-1, 3)  # noqa: E501
+        ).reshape(-1, 3)
     if isinstance(geometry, coal.Cylinder | coal.Capsule):
         r, h = geometry.radius, geometry.halfLength
         ring = np.stack([r * np.cos(u), r * np.sin(u), np.zeros(n)], -1)

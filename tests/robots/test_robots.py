@@ -29,8 +29,7 @@ def test_inertias_are_physical(name):
         if j == 0 and inertia.mass == 0:
             continue
         assert inertia.mass > 0
-        I = inertia.inertia
-        eig = np.linalg.eigvalsh(I)
+        eig = np.linalg.eigvalsh(inertia.inertia)
         assert np.all(eig > 0), robot.model.names[j]
         a, b, c = eig
         # principal moments satisfy the triangle inequality
