@@ -23,7 +23,8 @@ test: $(STAMP)
 	$(PY) -m pytest tests $(if $(NOTEBOOKS),--nbmake $(NOTEBOOKS))
 
 bench: $(STAMP)
-	for b in benchmarks/*.py; do echo "== $$b"; $(PY) $$b || exit 1; done
+	$(PY) -m pip install --quiet -e '.[dev,bench]'
+	for b in benchmarks/[!_]*.py; do echo "== $$b"; $(PY) $$b || exit 1; done
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
