@@ -17,6 +17,7 @@ from matplotlib.patches import Polygon
 from scipy.spatial import ConvexHull, QhullError
 
 from cbopt.model import RobotModel
+from cbopt.trajectory import Event, Trajectory
 
 #: Orthographic views: name → (horizontal world axis, vertical world axis, depth axis, sign).
 #: The depth sign says which way the viewer looks (points with larger sign·depth are nearer).
@@ -119,4 +120,65 @@ def plot_robot(
         ax.set_ylabel(labels[v])
     axes[0].legend(loc="lower left", fontsize=7)
     fig.suptitle(title or f"{robot.name}: {robot.nv} DOF, {robot.total_mass:.1f} kg")
+    return fig
+
+
+# ---------------------------------------------------------------------- motion plots
+DEMO_COLOR = "#d62728"  # the report's figures: demonstration red …
+DMP_COLOR = "#1f5fbf"  # … and the DMP blue
+
+
+def plot_joint_trajectories(
+    curves: list[tuple[str, Trajectory, str]],
+    columns: list[tuple[int, str]],
+    *,
+    title: str | None = None,
+    events: list[Event] | None = None,
+    normalise_time: bool = False,
+) -> Figure:
+    """Joint angle against time, one panel per joint column, one line per trajectory.
+
+    ``curves`` are ``(label, trajectory, colour)``; ``columns`` are ``(index into q,
+    joint label)``. With ``normalise_time`` the abscissa is t / duration (so movements run
+    at different speeds can be compared by shape). ``events`` are drawn as thin vertical
+    lines labelled with their source (e.g. controller convergence).
+    """
+    fig = Figure(figsize=(6.4, 2.6 * len(columns)), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(len(columns), 1, sharex=True))
+    for ax, (col, joint) in zip(axes, columns, strict=True):
+        for label, traj, color in curves:
+            t = traj.t - traj.t[0]
+            if normalise_time:
+                t = t / max(traj.duration, 1e-12)
+            ax.plot(t, traj.q[:, col], color=color, label=label, linewidth=1.6)
+        for event in events or []:
+            ax.axvline(event.t, color="0.6", linewidth=0.6, linestyle=":")
+        ax.set_ylabel(f"{joint} [rad]")
+        ax.grid(True, linewidth=0.3, alpha=0.6)
+    axes[0].legend(loc="best", fontsize=8)
+    axes[-1].set_xlabel("normalised time t / T" if normalise_time else "time [s]")
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+def plot_learning_curve(returns: np.ndarray, successes: np.ndarray, window: int = 20) -> Figure:
+    """Episode return and moving-average success rate of a learning run."""
+    returns, successes = np.asarray(returns, float), np.asarray(successes, float)
+    episodes = np.arange(1, returns.size + 1)
+    csum = np.concatenate([[0.0], np.cumsum(successes)])
+    start = np.maximum(0, episodes - window)
+    trailing = (csum[episodes] - csum[start]) / (episodes - start)  # mean of the last window
+    fig = Figure(figsize=(6.4, 3.6), layout="constrained")
+    ax = fig.subplots()
+    ax.plot(episodes, returns, color="0.6", linewidth=0.8, label="return per episode")
+    ax.set_xlabel("episode")
+    ax.set_ylabel("return")
+    ax.grid(True, linewidth=0.3, alpha=0.6)
+    rate = ax.twinx()
+    rate.plot(episodes, trailing, color=DMP_COLOR, label=f"success rate (last {window} episodes)")
+    rate.set_ylim(-0.05, 1.05)
+    rate.set_ylabel("success rate")
+    lines = ax.get_lines() + rate.get_lines()
+    ax.legend(lines, [line.get_label() for line in lines], loc="lower right", fontsize=8)
     return fig

@@ -30,3 +30,36 @@ def test_plot_follows_the_configuration(arm):
     (ax,) = fig.axes
     tip_x = max(p.get_xy()[:, 0].max() for p in ax.patches)
     assert tip_x > 1.05  # 0.6 + 0.5 m plus the tip ball
+
+
+def test_joint_trajectory_plot_draws_each_curve_per_joint():
+    from cbopt.trajectory import Event, Trajectory
+    from cbopt.viz.plots import DEMO_COLOR, DMP_COLOR, plot_joint_trajectories
+
+    t = np.linspace(0.0, 2.0, 101)
+    demo = Trajectory.from_positions(t, np.stack([np.sin(t), t], axis=1))
+    fast = Trajectory.from_positions(t / 2, np.stack([np.sin(t), t], axis=1))
+    fig = plot_joint_trajectories(
+        [("demonstration", demo, DEMO_COLOR), ("DMP", fast, DMP_COLOR)],
+        [(0, "shoulder"), (1, "elbow")],
+        events=[Event(1.0, "converged", "reach")],
+        normalise_time=True,
+    )
+    top, bottom = fig.axes
+    assert top.get_ylabel() == "shoulder [rad]" and bottom.get_xlabel().startswith("normalised")
+    lines = [line for line in top.get_lines() if line.get_label() in ("demonstration", "DMP")]
+    assert [line.get_color() for line in lines] == [DEMO_COLOR, DMP_COLOR]
+    # time normalisation maps both movements onto [0, 1]
+    assert all(np.isclose(line.get_xdata()[-1], 1.0) for line in lines)
+    assert np.allclose(lines[0].get_ydata(), demo.q[:, 0])
+
+
+def test_learning_curve_plot_shows_the_trailing_success_rate():
+    from cbopt.viz.plots import plot_learning_curve
+
+    successes = np.r_[np.zeros(30), np.ones(30)]
+    fig = plot_learning_curve(np.where(successes, 10.0, -5.0), successes, window=10)
+    rate_axis = fig.axes[1]
+    (rate,) = rate_axis.get_lines()
+    y = rate.get_ydata()
+    assert y[29] == 0.0 and y[-1] == 1.0 and 0 < y[34] < 1
