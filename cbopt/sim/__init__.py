@@ -1,0 +1,35 @@
+"""Simulation of a robot in a world of table, free box and obstacles, on Pinocchio.
+
+- :class:`Simulator`: forward dynamics (ABA) of the robot and the free-floating box in one
+  Pinocchio model, with frictional contacts detected by coal and resolved by Pinocchio's
+  ``ADMMConstraintSolver`` (true Coulomb friction); obstacles appear and disappear on a
+  schedule or by a call; :meth:`Simulator.run` records a :class:`SimTrajectory`.
+- :class:`Sensors`: what a controller ``(t, sensors) -> τ`` reads.
+- :class:`JointTracker`: computed-torque joint tracking, saturated at the effort limits.
+- :class:`ContactSettings`: the contact model's and the solver's settings.
+
+Modelling notes: every contact (robot–table, robot–box, robot–obstacle, robot–floor,
+box–table, box–obstacle, box–floor) goes through Pinocchio's frictional contact
+machinery; no case needs a fallback model. Robot self-collision is not modelled. See
+:mod:`cbopt.sim.contacts` for the contact step and :mod:`cbopt.sim.simulator` for the
+integrator.
+"""
+
+from cbopt.sim.actuators import EffortSaturation
+from cbopt.sim.contacts import ContactPoint, ContactSettings
+from cbopt.sim.recording import SimTrajectory
+from cbopt.sim.simulator import Controller, SensorNoise, Sensors, Simulator
+from cbopt.sim.tracker import JointTracker, TrackerInfo
+
+__all__ = [
+    "ContactPoint",
+    "ContactSettings",
+    "Controller",
+    "EffortSaturation",
+    "JointTracker",
+    "SensorNoise",
+    "Sensors",
+    "SimTrajectory",
+    "Simulator",
+    "TrackerInfo",
+]

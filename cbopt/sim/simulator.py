@@ -1,0 +1,421 @@
+"""The simulator: Pinocchio forward dynamics of the robot and the free box, with contacts.
+
+One step of length ``h = dt`` is Moreau's midpoint time-stepping scheme (Moreau 1988;
+Jean 1999) with the Coriolis terms evaluated at a predicted mid-step velocity:
+
+    q_m    = q ⊕ (h/2) v                        half a step at the old velocity
+    a₁     = ABA(q_m, v, τ)                      Featherstone: M a + C(q, v) v + g = τ
+    v_free = v + h · ABA(q_m, v + (h/2) a₁, τ)
+    v⁺     = v_free + M(q_m)⁻¹ J(q_m)ᵀ λ         contact impulses at q_m (:mod:`.contacts`)
+    q⁺     = q_m ⊕ (h/2) v⁺                      pinocchio.integrate (Lie group for the box)
+
+Without contacts this is second order and, like Störmer–Verlet (which it is when M is
+constant), keeps the energy error of a free swing bounded; with contacts it is the
+standard velocity-level (impulse) scheme: contacts are found at ``q_m``, and a gap must
+not close by more than ``(h/2) v_n⁺`` by the end of the step.
+
+The state is ``t, q, v`` of the robot (shapes ``(nq,)``, ``(nv,)``), plus the box pose and
+velocity. Torques beyond a joint's effort limit are saturated by the actuator model and
+reported (``SimTrajectory.saturated`` and ``"saturation"`` events), never silently.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import ArrayLike
+from tqdm.auto import tqdm
+
+from cbopt.checks import FloatArray, as_array, positive
+from cbopt.errors import InputError, SimulationError, UnknownNameError
+from cbopt.model import RobotModel
+from cbopt.sim.actuators import EffortSaturation
+from cbopt.sim.contacts import ContactDynamics, ContactPoint, ContactSettings
+from cbopt.sim.recording import Recorder, SimTrajectory
+from cbopt.trajectory import Event
+from cbopt.world import Obstacle, World, as_pose
+
+
+@dataclass(frozen=True)
+class SensorNoise:
+    """Zero-mean Gaussian noise on the joint sensors: standard deviations of ``q`` (rad or
+    m, added in the tangent space so unit-norm coordinates stay unit) and of ``v``."""
+
+    q_std: float = 0.0
+    v_std: float = 0.0
+
+    def __post_init__(self) -> None:
+        positive(self.q_std, "q_std", allow_zero=True)
+        positive(self.v_std, "v_std", allow_zero=True)
+
+
+class Sensors(NamedTuple):
+    """What a controller reads at time ``t`` (a frozen record; arrays are copies).
+
+    Attributes
+    ----------
+    t
+        Simulated time, s.
+    q, v
+        Joint positions ``(nq,)`` and velocities ``(nv,)`` (with the sensor noise).
+    contact_forces
+        Robot link name → world-frame force ``(3,)`` N that the environment exerted on
+        that link during the last step (zeros when free). Every link with collision
+        geometry is listed (for the uBot: ``left_hand``, ``right_hand``, the arm links …).
+    box_pose
+        Pose of the box centre (``pinocchio.SE3``), ``None`` without a box.
+    box_velocity
+        Box ``[linear; angular]`` velocity in the world frame ``(6,)``, or ``None``.
+    """
+
+    t: float
+    q: FloatArray
+    v: FloatArray
+    contact_forces: Mapping[str, FloatArray]
+    box_pose: pin.SE3 | None
+    box_velocity: FloatArray | None
+
+
+#: A controller: ``(t, sensors) -> τ`` with τ of shape ``(nv,)``. It may also have a
+#: ``pop_events() -> list[Event]`` method; :meth:`Simulator.run` then logs its events.
+Controller = Callable[[float, Sensors], ArrayLike]
+
+
+class Simulator:
+    """Rigid-body simulation of a robot in a :class:`~cbopt.world.World`.
+
+    Parameters
+    ----------
+    model
+        The robot (its collision geometry touches the world).
+    world
+        Table, box, obstacles, floor; defaults to an empty world with a floor.
+    dt
+        Time step, s (> 0).
+    seed
+        Seed of the sensor-noise generator (``numpy.random.default_rng``).
+    q0, v0
+        Initial robot state; defaults to ``model.q0`` and rest.
+    contact
+        :class:`~cbopt.sim.contacts.ContactSettings`.
+    noise
+        :class:`SensorNoise` (none by default).
+    effort_limits
+        Saturate torques at the model's effort limits (joints whose limit is 0 or
+        infinite are not limited).
+
+    Raises :class:`~cbopt.errors.InputError` if an object starts inside another (robot
+    link, box, table, obstacle present at t = 0, floor).
+    """
+
+    def __init__(
+        self,
+        model: RobotModel,
+        world: World | None = None,
+        dt: float = 1e-3,
+        *,
+        seed: int | None = None,
+        q0: ArrayLike | None = None,
+        v0: ArrayLike | None = None,
+        contact: ContactSettings | None = None,
+        noise: SensorNoise | None = None,
+        effort_limits: bool = True,
+    ) -> None:
+        if not isinstance(model, RobotModel):
+            raise InputError(f"model must be a RobotModel, got {type(model).__name__}")
+        self.robot = model
+        self.world = World() if world is None else world
+        if not isinstance(self.world, World):
+            raise InputError(f"world must be a World, got {type(self.world).__name__}")
+        self.dt = positive(dt, "dt")
+        self.contact_settings = ContactSettings() if contact is None else contact
+        self.noise = SensorNoise() if noise is None else noise
+        self._seed = seed
+        self._saturation = EffortSaturation(model, "actuators", enabled=effort_limits)
+        self._build(self.world)
+        self.reset(q0, v0)
+
+    def _build(self, world: World) -> None:
+        self.world = world
+        self._dyn = ContactDynamics(self.robot, world, self.contact_settings)
+        self._model = self._dyn.model
+        self._data = self._model.createData()
+        self._nq, self._nv = self.robot.nq, self.robot.nv
+        self._obstacle_names = tuple(o.name for o in world.obstacles)
+
+    # ------------------------------------------------------------------ state
+    def reset(self, q0: ArrayLike | None = None, v0: ArrayLike | None = None) -> None:
+        """Back to t = 0: robot at ``q0``/``v0`` (default home posture, rest), the box at
+        its initial pose, obstacles as scheduled, the noise generator reseeded, the event
+        log emptied."""
+        self._k = 0
+        self.events: list[Event] = []
+        self._rng = np.random.default_rng(self._seed)
+        self._pending = sorted(
+            [(o.appear_at, o.name, True) for o in self.world.obstacles if o.appear_at is not None]
+            + [
+                (o.remove_at, o.name, False)
+                for o in self.world.obstacles
+                if o.remove_at is not None
+            ],
+            key=lambda e: (e[0], e[1]),
+        )
+        for obstacle in self.world.obstacles:
+            self._dyn.set_present(obstacle.name, obstacle.present_at(0.0))
+        q = self.robot.q0 if q0 is None else self.robot.check_q(q0, "q0")
+        v = np.zeros(self._nv) if v0 is None else self.robot.check_v(v0, "v0")
+        box = self.world.box
+        self._q = np.concatenate([q, pin.SE3ToXYZQUAT(box.pose)]) if box else q.copy()
+        self._v = np.concatenate([v, np.zeros(6)]) if box else v.copy()
+        self._a = np.zeros(self._model.nv)
+        self._tau = np.zeros(self._nv)
+        self._saturation.reset()
+        self._dyn.clear()
+        self._check_overlaps(InputError, "starts")
+        self._apply_schedule()
+
+    def set_state(
+        self,
+        q: ArrayLike,
+        v: ArrayLike | None = None,
+        *,
+        box_pose: pin.SE3 | ArrayLike | None = None,
+        box_velocity: ArrayLike | None = None,
+    ) -> None:
+        """Place the robot (and the box) in a new state at the current time."""
+        q = self.robot.check_q(q)
+        v = np.zeros(self._nv) if v is None else self.robot.check_v(v)
+        qf, vf = self._q.copy(), self._v.copy()
+        qf[: self._nq], vf[: self._nv] = q, v
+        if box_pose is not None or box_velocity is not None:
+            if self.world.box is None:
+                raise InputError("this world has no box")
+            if box_pose is not None:
+                qf[self._nq :] = pin.SE3ToXYZQUAT(as_pose(box_pose, "box_pose"))
+            if box_velocity is not None:
+                vel = as_array(box_velocity, "box_velocity", (6,))
+                R = pin.XYZQUATToSE3(qf[self._nq :]).rotation
+                vf[self._nv :] = np.concatenate([R.T @ vel[:3], R.T @ vel[3:]])
+        old = self._q, self._v
+        self._q, self._v = qf, vf
+        try:
+            self._check_overlaps(InputError, "is placed")
+        except InputError:
+            self._q, self._v = old
+            raise
+        self._dyn.clear()
+
+    @property
+    def t(self) -> float:
+        """Simulated time, s."""
+        return self._k * self.dt
+
+    @property
+    def q(self) -> FloatArray:
+        """Robot joint positions ``(nq,)`` (a copy)."""
+        return self._q[: self._nq].copy()
+
+    @property
+    def v(self) -> FloatArray:
+        """Robot joint velocities ``(nv,)`` (a copy)."""
+        return self._v[: self._nv].copy()
+
+    @property
+    def a(self) -> FloatArray:
+        """Mean robot joint acceleration over the last step ``(nv,)``."""
+        return self._a[: self._nv].copy()
+
+    @property
+    def box_pose(self) -> pin.SE3 | None:
+        """Pose of the box centre, or ``None`` without a box."""
+        if self.world.box is None:
+            return None
+        return pin.XYZQUATToSE3(self._q[self._nq :])
+
+    @property
+    def box_velocity(self) -> FloatArray | None:
+        """Box ``[linear; angular]`` velocity in the world frame ``(6,)``, or ``None``."""
+        if self.world.box is None:
+            return None
+        R = pin.XYZQUATToSE3(self._q[self._nq :]).rotation
+        local = self._v[self._nv :]
+        return np.concatenate([R @ local[:3], R @ local[3:]])
+
+    @property
+    def link_names(self) -> tuple[str, ...]:
+        """Robot links reported in :attr:`Sensors.contact_forces`."""
+        return self._dyn.links
+
+    @property
+    def obstacles_present(self) -> tuple[str, ...]:
+        """Names of the obstacles present now."""
+        return tuple(n for n in self._obstacle_names if self._dyn.is_present(n))
+
+    def contacts(self) -> tuple[ContactPoint, ...]:
+        """Every contact point of the last step, with its force (world frame)."""
+        return self._dyn.contact_points()
+
+    def solver_stats(self) -> dict[str, Any]:
+        """ADMM statistics of the last step: ``iterations`` and ``converged``."""
+        return {"iterations": self._dyn.iterations, "converged": self._dyn.converged}
+
+    # ------------------------------------------------------------------ obstacles
+    def _check_overlaps(self, error: type[Exception], verb: str, only: str | None = None) -> None:
+        deep = self._dyn.penetrations(self._q, only)
+        if deep:
+            a, b, depth = max(deep, key=lambda x: x[2])
+            raise error(
+                f"{b} {verb} inside {a} at t = {self.t:.4g} s (interpenetration "
+                f"{depth * 1e3:.2f} mm > {self.contact_settings.overlap_tolerance * 1e3:.2f} mm)"
+                + (f"; {len(deep) - 1} more overlapping pair(s)" if len(deep) > 1 else "")
+            )
+
+    def _set_present(self, name: str, present: bool, by: str) -> None:
+        if self._dyn.is_present(name) == present:
+            return
+        self._dyn.set_present(name, present)
+        if present:
+            try:
+                self._check_overlaps(SimulationError, "is inside an obstacle: appears", name)
+            except SimulationError:
+                self._dyn.set_present(name, False)
+                raise
+        kind = "obstacle_appeared" if present else "obstacle_removed"
+        self.events.append(Event(self.t, kind, name, {"by": by}))
+
+    def _apply_schedule(self) -> None:
+        t = self.t + 1e-9 * self.dt
+        while self._pending and self._pending[0][0] <= t:
+            _, name, present = self._pending.pop(0)
+            self._set_present(name, present, "schedule")
+
+    def remove_obstacle(self, name: str) -> None:
+        """Remove an obstacle now (its pending scheduled changes are cancelled)."""
+        self.world.obstacle(name)  # a clear error for unknown names
+        self._pending = [p for p in self._pending if p[1] != name]
+        self._set_present(name, False, "call")
+
+    def add_obstacle(self, obstacle: Obstacle | str) -> None:
+        """Make an obstacle of the world present now (by name; its pending scheduled
+        changes are cancelled), or add a new :class:`~cbopt.world.Obstacle` (present now,
+        or as its own ``appear_at`` / ``remove_at`` say). Raises
+        :class:`~cbopt.errors.SimulationError` if it would appear inside something."""
+        if isinstance(obstacle, str):
+            self.world.obstacle(obstacle)
+            self._pending = [p for p in self._pending if p[1] != obstacle]
+            self._set_present(obstacle, True, "call")
+            return
+        if not isinstance(obstacle, Obstacle):
+            raise InputError(f"expected an Obstacle or an obstacle name, got {obstacle!r}")
+        if obstacle.name in [o.name for o in self.world.objects()]:
+            raise InputError(f"the world already has an object named {obstacle.name!r}")
+        present = dict.fromkeys(self.obstacles_present, True)
+        self._build(self.world.with_obstacles([obstacle]))
+        for name in self._obstacle_names:
+            self._dyn.set_present(name, present.get(name, False))
+        if obstacle.remove_at is not None and obstacle.remove_at > self.t:
+            self._pending.append((obstacle.remove_at, obstacle.name, False))
+        if obstacle.appear_at is not None and obstacle.appear_at > self.t:
+            self._pending.append((obstacle.appear_at, obstacle.name, True))
+        else:
+            self._set_present(obstacle.name, True, "call")
+        self._pending.sort(key=lambda e: (e[0], e[1]))
+
+    # ------------------------------------------------------------------ stepping
+    def sensors(self) -> Sensors:
+        """The sensor record at the current time (noise drawn from the seeded generator)."""
+        q, v = self._q[: self._nq].copy(), self._v[: self._nv].copy()
+        noise = self.noise
+        if noise.q_std > 0:
+            q = pin.integrate(
+                self.robot.model, q, noise.q_std * self._rng.standard_normal(self._nv)
+            )
+        if noise.v_std > 0:
+            v += noise.v_std * self._rng.standard_normal(self._nv)
+        forces = self._dyn.link_forces.copy()
+        return Sensors(
+            self.t,
+            q,
+            v,
+            dict(zip(self._dyn.links, forces, strict=True)),
+            self.box_pose,
+            self.box_velocity,
+        )
+
+    def step(self, tau: ArrayLike) -> None:
+        """Advance by ``dt`` with joint torques ``tau`` (shape ``(nv,)``, N·m or N)."""
+        tau = self.robot.check_v(tau, "tau")
+        self._apply_schedule()
+        applied = self._saturation(self.t, tau)
+        self.events.extend(self._saturation.pop_events())
+        dt, m, d = self.dt, self._model, self._data
+        q, v = self._q, self._v
+        tau_full = np.zeros(m.nv)
+        tau_full[: self._nv] = applied
+        half = 0.5 * dt
+        q_mid = pin.integrate(m, q, half * v)
+        a_predicted = pin.aba(m, d, q_mid, v, tau_full)
+        v_free = v + dt * pin.aba(m, d, q_mid, v + half * a_predicted, tau_full)
+        v_next = self._dyn.solve(q_mid, v_free, dt)
+        q_next = pin.integrate(m, q_mid, half * v_next)
+        if not (np.isfinite(q_next).all() and np.isfinite(v_next).all()):
+            raise SimulationError(
+                f"the state became non-finite at t = {self.t:.4g} s (step {self._k}); "
+                "the torques or the contact problem are ill-posed"
+            )
+        self._a = (v_next - v) / dt
+        self._q, self._v, self._tau = q_next, v_next, applied
+        self._k += 1
+
+    # ------------------------------------------------------------------ runs
+    def run(
+        self, controller: Controller, duration: float, *, progress: bool = False
+    ) -> SimTrajectory:
+        """Run ``controller`` for ``duration`` seconds (rounded to whole steps) and return
+        the :class:`~cbopt.sim.recording.SimTrajectory` of the run (its events: obstacles
+        appearing / removed, saturation, and the controller's own)."""
+        if not callable(controller):
+            raise InputError(f"controller must be callable (t, sensors) -> tau, got {controller!r}")
+        n = round(positive(duration, "duration") / self.dt)
+        if n < 1:
+            raise InputError(f"duration {duration} s is shorter than one step dt = {self.dt} s")
+        pop = getattr(controller, "pop_events", None)
+        first_event = len(self.events)
+        rec = Recorder(
+            n, self._nq, self._nv, self._dyn.links, self.world.box is not None, self._obstacle_names
+        )
+        nq, nv = self._nq, self._nv
+        for k in tqdm(range(n), disable=not progress, desc="simulating", unit="step"):
+            self._apply_schedule()
+            sensors = self.sensors()
+            tau = controller(sensors.t, sensors)
+            if pop is not None:
+                self.events.extend(pop())
+            rec.t[k] = self.t
+            rec.q[k] = self._q[:nq]
+            rec.v[k] = self._v[:nv]
+            if rec.box_pose is not None:
+                rec.box_pose[k] = self._q[nq:]
+                rec.box_velocity[k] = self.box_velocity
+            rec.present[k] = [self._dyn.is_present(o) for o in self._obstacle_names]
+            self.step(tau)
+            rec.a[k] = self._a[:nv]
+            rec.tau[k] = self._tau
+            rec.saturated[k] = self._saturation.saturated
+            rec.forces[k] = self._dyn.link_forces
+            rec.k = k + 1
+        box = self.world.box
+        return rec.finish(self.events[first_event:], None if box is None else box.name)
+
+    def link_force(self, link: str) -> FloatArray:
+        """World-frame contact force on one robot link over the last step ``(3,)``."""
+        try:
+            return self._dyn.link_forces[self._dyn.links.index(link)].copy()
+        except ValueError:
+            raise UnknownNameError(
+                "robot link with collision geometry", link, self._dyn.links
+            ) from None

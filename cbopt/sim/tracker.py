@@ -1,0 +1,172 @@
+"""Computed-torque joint tracking, saturated at the effort limits.
+
+For a reference ``(q_r, v_r, a_r)`` the commanded acceleration and torque are
+
+    a* = a_r + K_p (q_r ⊖ q) + K_d (v_r − v)
+    τ  = M(q) a* + C(q, v) v + g(q)            (one RNEA call)
+
+then each τ_i is clipped to ±effort_limit_i. Clipped joints are reported in
+:attr:`JointTracker.last` and as ``"saturation"`` / ``"saturation_end"`` events (see
+:meth:`JointTracker.pop_events`). With ``joints`` only those joints follow the reference;
+every other joint is held at its ``hold`` posture with the same law (``v_r = a_r = 0``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import NamedTuple
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import ArrayLike
+
+from cbopt.checks import FloatArray, as_vector, positive
+from cbopt.errors import InputError
+from cbopt.model import RobotModel
+from cbopt.sim.actuators import EffortSaturation
+from cbopt.trajectory import Event
+
+#: A time-varying reference: ``t -> (q_r, v_r, a_r)`` over the tracked joints.
+ReferenceFunction = Callable[[float], tuple[ArrayLike, ArrayLike, ArrayLike]]
+
+
+class TrackerInfo(NamedTuple):
+    """The last command: ``tau_command`` before the limits, ``tau`` after, the ``saturated``
+    mask ``(nv,)``, and the tracking error ``q_r ⊖ q`` over all joints ``(nv,)``."""
+
+    t: float
+    tau_command: FloatArray
+    tau: FloatArray
+    saturated: np.ndarray
+    error: FloatArray
+
+
+class JointTracker:
+    """A controller ``(t, sensors) -> τ`` tracking a joint reference by computed torque.
+
+    Parameters
+    ----------
+    robot
+        The robot model (its own ``Data`` is used; gravity is the model's).
+    kp, kd
+        Gains (1/s², 1/s): scalars, or one per tracked DOF. Defaults give a critically
+        damped error with natural frequency √kp = 30 rad/s.
+    joints
+        A group name, a joint name or a list of them; ``None`` tracks every joint.
+    hold
+        Posture ``(nq,)`` at which the other joints are held (default ``robot.q0``); it
+        also fills the untracked coordinates of the reference.
+    hold_kp, hold_kd
+        Gains of the held joints (default: the largest ``kp`` and ``2√hold_kp``).
+    reference
+        A constant posture (over the tracked joints' ``q`` coordinates), a function
+        ``t -> (q_r, v_r, a_r)``, or ``None`` to hold the current ``hold`` posture.
+    saturate
+        Clip at the effort limits (joints with limit 0 or ∞ are unlimited).
+    """
+
+    def __init__(
+        self,
+        robot: RobotModel,
+        *,
+        kp: float | ArrayLike = 900.0,
+        kd: float | ArrayLike | None = None,
+        joints: str | Sequence[str] | None = None,
+        hold: ArrayLike | None = None,
+        hold_kp: float | None = None,
+        hold_kd: float | None = None,
+        reference: ArrayLike | ReferenceFunction | None = None,
+        saturate: bool = True,
+    ) -> None:
+        self.robot = robot
+        self._model, self._data = robot.model, robot.model.createData()
+        resource = robot.joint_names if joints is None else joints
+        self.joints = robot.joints_of(resource)
+        self._iq, self._iv = robot.q_indices(self.joints), robot.v_indices(self.joints)
+        self._tracked = np.zeros(robot.nv, dtype=bool)
+        self._tracked[self._iv] = True
+        self.hold = robot.q0 if hold is None else robot.check_q(hold, "hold").copy()
+        n = self._iv.size
+        self.kp = self._gain(kp, "kp", n)
+        self.kd = 2.0 * np.sqrt(self.kp) if kd is None else self._gain(kd, "kd", n)
+        self._rest = ~self._tracked
+        self.hold_kp = float(self.kp.max()) if hold_kp is None else positive(hold_kp, "hold_kp")
+        self.hold_kd = (
+            2.0 * np.sqrt(self.hold_kp)
+            if hold_kd is None
+            else (positive(hold_kd, "hold_kd", allow_zero=True))
+        )
+        self.saturation = EffortSaturation(robot, "JointTracker", enabled=saturate)
+        self.last: TrackerInfo | None = None
+        self._function: ReferenceFunction | None = None
+        self.set_reference(self.hold[self._iq] if reference is None else reference)
+
+    @staticmethod
+    def _gain(value: float | ArrayLike, name: str, n: int) -> FloatArray:
+        gain = (
+            np.broadcast_to(np.asarray(value, dtype=float), (n,)).copy()
+            if np.ndim(value) == 0
+            else as_vector(value, name, n)
+        )
+        if (gain < 0).any() or not np.isfinite(gain).all():
+            raise InputError(f"{name} must be finite and ≥ 0, got {gain}")
+        return gain
+
+    @property
+    def n_dof(self) -> int:
+        """Number of tracked velocity DOF."""
+        return int(self._iv.size)
+
+    def set_reference(
+        self,
+        q_ref: ArrayLike | ReferenceFunction,
+        v_ref: ArrayLike | None = None,
+        a_ref: ArrayLike | None = None,
+    ) -> None:
+        """Track a constant reference (``q_ref`` over the tracked joints' ``q`` coordinates,
+        ``v_ref``/``a_ref`` over their DOF, default 0) or a function ``t -> (q, v, a)``."""
+        if callable(q_ref):
+            if v_ref is not None or a_ref is not None:
+                raise InputError("give v_ref and a_ref through the reference function")
+            self._function = q_ref
+            return
+        self._function = None
+        self._q_ref, self._v_ref, self._a_ref = self._check_reference(q_ref, v_ref, a_ref)
+
+    def _check_reference(
+        self, q_ref: ArrayLike, v_ref: ArrayLike | None, a_ref: ArrayLike | None
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        q_full = self.hold.copy()
+        q_full[self._iq] = as_vector(q_ref, "q_ref", self._iq.size)
+        v_full, a_full = np.zeros(self.robot.nv), np.zeros(self.robot.nv)
+        if v_ref is not None:
+            v_full[self._iv] = as_vector(v_ref, "v_ref", self._iv.size)
+        if a_ref is not None:
+            a_full[self._iv] = as_vector(a_ref, "a_ref", self._iv.size)
+        return q_full, v_full, a_full
+
+    def reference(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """The full reference ``(q_r (nq,), v_r (nv,), a_r (nv,))`` at time ``t``."""
+        if self._function is None:
+            return self._q_ref, self._v_ref, self._a_ref
+        return self._check_reference(*self._function(t))
+
+    def __call__(self, t: float, sensors: object) -> FloatArray:
+        """τ for the state in ``sensors`` (anything with ``q`` and ``v``)."""
+        q = self.robot.check_q(sensors.q, "sensors.q")  # type: ignore[attr-defined]
+        v = self.robot.check_v(sensors.v, "sensors.v")  # type: ignore[attr-defined]
+        q_r, v_r, a_r = self.reference(t)
+        error = pin.difference(self._model, q, q_r)
+        a_star = a_r.copy()
+        iv = self._iv
+        a_star[iv] += self.kp * error[iv] + self.kd * (v_r[iv] - v[iv])
+        rest = self._rest
+        a_star[rest] = self.hold_kp * error[rest] - self.hold_kd * v[rest]
+        command = pin.rnea(self._model, self._data, q, v, a_star)
+        tau = self.saturation(t, command)
+        self.last = TrackerInfo(float(t), command, tau, self.saturation.saturated, error)
+        return tau
+
+    def pop_events(self) -> list[Event]:
+        """The saturation events since the last call (the simulator's ``run`` logs them)."""
+        return self.saturation.pop_events()

@@ -1,0 +1,164 @@
+"""Frictional contacts: a box resting on the table, an arm driven into an obstacle, obstacles
+that appear and are removed, and the contact-force sensors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cbopt.errors import InputError, SimulationError, UnknownNameError
+from cbopt.sim import ContactSettings, JointTracker, Simulator
+from cbopt.world import Box, Obstacle, Table, World
+
+#: Goal of the two-link arm in the obstacle tests: swinging up from its home posture to
+#: horizontal sweeps the lower link through the sphere of ``World.two_link_arm_obstacle``.
+ARM_GOAL = np.array([0.0, 0.0])
+
+
+def _point_jacobian(arm, q, frame, point):
+    """World-aligned translational Jacobian (3, nv) of a point fixed on a frame."""
+    J = arm.frame_jacobian(q, frame)
+    r = point - arm.frame_position(q, frame)
+    return J[:3] - np.cross(r, J[3:].T).T
+
+
+def test_box_rests_on_the_table(ubot):
+    world = World.ubot_box_task()
+    sim = Simulator(ubot, world)
+    z0 = world.box.pose.translation[2]
+    traj = sim.run(lambda t, s: ubot.gravity(s.q), 1.0)
+    assert np.abs(traj.box_pose[:, 2] - z0).max() < 1e-5  # no measurable sinking
+    assert np.abs(traj.box_pose[:, :2] - world.box.pose.translation[:2]).max() < 1e-6
+    points = sim.contacts()
+    assert len(points) == 4 and {(p.first, p.second) for p in points} == {("table", "box")}
+    weight = world.box.mass * 9.81
+    assert sum(p.force[2] for p in points) == pytest.approx(weight, rel=1e-3)
+    assert all(abs(p.gap) < 1e-5 for p in points)
+    assert sim.solver_stats()["converged"]
+
+
+def test_box_dropped_on_the_table_comes_to_rest(ubot):
+    table = Table()
+    box = Box(pose=[0.36, 0.0, table.height + 0.08 + 0.03], mass=1.5)
+    sim = Simulator(ubot, World(table=table, box=box))
+    traj = sim.run(lambda t, s: ubot.gravity(s.q), 0.6)
+    z_rest = table.height + 0.08
+    assert traj.box_pose[:, 2].min() > z_rest - 1e-3  # it does not go through
+    assert traj.box_pose[-1, 2] == pytest.approx(z_rest, abs=1e-5)
+    assert np.abs(traj.box_velocity[-1]).max() < 1e-4
+
+
+def _blocked_arm(arm, world, duration, kp=60.0):
+    sim = Simulator(arm, world)
+    tracker = JointTracker(arm, kp=kp, reference=ARM_GOAL)
+    return sim, sim.run(tracker, duration)
+
+
+def test_arm_stops_at_the_obstacle_and_the_force_balances_the_torques(arm):
+    world = World.two_link_arm_obstacle()
+    sim, traj = _blocked_arm(arm, world, 2.0)
+    sphere = world.obstacles[0]
+    centre, radius = sphere.pose.translation, sphere.dims[0]
+    assert np.abs(traj.q[-1] - ARM_GOAL).max() > 0.3  # blocked well short of the goal
+    assert np.abs(traj.v[-1]).max() < 1e-3  # and at rest
+    (point,) = sim.contacts()
+    assert (point.first, point.second) == ("sphere", "lower_link")
+    assert point.gap > -5e-3  # penetration < 5 mm
+    assert np.linalg.norm(point.position - centre) == pytest.approx(radius, abs=5e-3)
+    force = point.force  # what the sphere (first) exerts on the lower link (second)
+    assert np.allclose(sim.link_force("lower_link"), force)
+    assert force @ point.normal > 0  # it pushes the link away from the sphere
+    assert np.linalg.norm(force) > 5.0
+    # statics: M a + g(q) = τ + Jᵀ f with a = 0, so τ − g(q) = −Jᵀ f within 5 %
+    q = traj.q[-1]
+    J = _point_jacobian(arm, q, "lower_link", point.position)
+    net = traj.tau[-1] - arm.gravity(q)
+    assert np.linalg.norm(net + J.T @ force) <= 0.05 * np.linalg.norm(net)
+    # the recorded sensor matches, and nothing touches the upper link
+    assert np.allclose(traj.contact_forces["lower_link"][-1], force)
+    assert np.array_equal(traj.contact_forces["upper_link"][-1], np.zeros(3))
+    # penetration stayed below 5 mm during the whole run
+    tip_distance = [_distance_to_link(arm, q, centre) for q in traj.q]
+    assert min(tip_distance) > radius - 5e-3
+
+
+def _distance_to_link(arm, q, point):
+    """Distance from ``point`` to the lower link's axis segment (its rod is 6 cm thick)."""
+    a = arm.frame_position(q, "lower_link")
+    b = arm.frame_position(q, "tip")
+    s = np.clip((point - a) @ (b - a) / ((b - a) @ (b - a)), 0.0, 1.0)
+    return np.linalg.norm(point - (a + s * (b - a))) - 0.03
+
+
+def test_removing_the_obstacle_mid_run_lets_the_motion_finish(arm):
+    world = World.two_link_arm_obstacle(remove_at=1.0)
+    sim, traj = _blocked_arm(arm, world, 3.0)
+    k = round(0.99 / sim.dt)
+    assert np.abs(traj.q[k] - ARM_GOAL).max() > 0.3  # blocked until the removal
+    assert np.abs(traj.q[-1] - ARM_GOAL).max() < 1e-3  # then it gets there
+    (removed,) = traj.events_of("obstacle_removed")
+    assert removed.t == pytest.approx(1.0) and removed.source == "sphere"
+    assert removed.data == {"by": "schedule"}
+    present = traj.obstacles_present["sphere"]
+    assert present[:k].all() and not present[k + 20 :].any()
+    assert np.array_equal(traj.contact_forces["lower_link"][-1], np.zeros(3))
+
+
+def test_removing_and_adding_obstacles_by_call(arm):
+    world = World.two_link_arm_obstacle(appear_at=5.0)
+    sim = Simulator(arm, world)
+    sim.add_obstacle("sphere")  # now, instead of at t = 5 s
+    tracker = JointTracker(arm, kp=60.0, reference=ARM_GOAL)
+    sim.run(tracker, 1.0)
+    assert np.linalg.norm(sim.link_force("lower_link")) > 1.0
+    sim.remove_obstacle("sphere")
+    assert sim.obstacles_present == ()
+    assert [(e.t, e.kind, e.data["by"]) for e in sim.events if e.source == "sphere"] == [
+        (0.0, "obstacle_appeared", "call"), (pytest.approx(1.0), "obstacle_removed", "call"),
+    ]  # fmt: skip
+    traj = sim.run(tracker, 2.0)
+    assert np.abs(sim.q - ARM_GOAL).max() < 1e-3
+    assert not traj.obstacles_present["sphere"].any()  # the t = 5 s appearance was cancelled
+    # a new obstacle, and the old one back by name (both clear of the raised arm)
+    sim.add_obstacle(Obstacle.sphere("far", 0.05, [0.0, 1.0, 0.2]))
+    sim.add_obstacle("sphere")
+    assert set(sim.obstacles_present) == {"far", "sphere"}
+    sim.set_state(arm.q0)  # from home again, the arm meets the sphere again
+    sim.run(tracker, 1.0)
+    assert np.linalg.norm(sim.link_force("lower_link")) > 1.0
+    with pytest.raises(UnknownNameError):
+        sim.remove_obstacle("nothing")
+    with pytest.raises(InputError, match="already"):
+        sim.add_obstacle(Obstacle.sphere("far", 0.05, [0.0, 1.0, 0.2]))
+
+
+def test_an_obstacle_appearing_inside_the_robot_is_an_error(arm):
+    # the sphere appears at t = 0.5 s where the lower link then is
+    sim = Simulator(arm, World(floor=None))
+    sim.run(lambda t, s: arm.gravity(s.q), 0.5)
+    tip = arm.frame_position(sim.q, "tip")
+    with pytest.raises(SimulationError, match="inside"):
+        sim.add_obstacle(Obstacle.sphere("ball", 0.05, tip))
+    assert "ball" not in sim.obstacles_present
+    scheduled = World(obstacles=(Obstacle.sphere("ball", 0.05, tip, appear_at=0.3),), floor=None)
+    sim = Simulator(arm, scheduled)
+    with pytest.raises(SimulationError, match=r"t = 0\.3"):
+        sim.run(lambda t, s: arm.gravity(s.q), 1.0)
+
+
+def test_an_obstacle_appearing_on_schedule_blocks_the_arm(arm):
+    world = World.two_link_arm_obstacle(appear_at=0.02)  # appears before the arm gets there
+    _, traj = _blocked_arm(arm, world, 1.5)
+    (appeared,) = traj.events_of("obstacle_appeared")
+    assert appeared.t == pytest.approx(0.02)
+    assert not traj.obstacles_present["sphere"][0] and traj.obstacles_present["sphere"][-1]
+    assert np.abs(traj.q[-1] - ARM_GOAL).max() > 0.3
+
+
+def test_contact_settings_are_validated():
+    with pytest.raises(InputError, match="baumgarte"):
+        ContactSettings(baumgarte=0.0)
+    with pytest.raises(InputError, match="max_patch_points"):
+        ContactSettings(max_patch_points=0)
+    with pytest.raises(InputError, match="margin"):
+        ContactSettings(margin=-1.0)
