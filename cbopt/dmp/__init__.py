@@ -1,0 +1,78 @@
+r"""Dynamic Movement Primitives in the form of Pastor et al. (2009).
+
+A DMP learns one demonstrated movement and reproduces it at a new start, a new goal and a new
+time scale, offline (:meth:`DMP.rollout`) or online, one control tick at a time, with a phase
+that can be read, set, slowed and run backwards (:meth:`DMP.step`).
+
+Notation (used by every module of this package)
+-----------------------------------------------
+=========  ==================================================================================
+``t``      time (s); a rollout starts at ``t = 0``
+``x``      position, shape ``(n_dof,)`` per sample (rad for joints); what records call ``q``
+``ẋ, ẍ``   velocity and acceleration (rad/s, rad/s²): what records call ``v`` and ``a``
+``v``      in the equations only: the report's *scaled* velocity ``v = τ ẋ``. Every array
+           the package accepts or returns holds ``ẋ`` and ``ẍ`` in SI units instead
+``x0``     start of the movement; ``g`` (``goal``) its end (the attractor)
+``τ``      temporal scaling (``tau``, s): the demonstration's duration when learned; ``2τ``
+           runs the same movement twice as slowly
+``s``      phase, ``1`` at the start, decaying towards ``0``: the DMP's clock
+``α``      decay rate of the phase (``alpha``); ``s(τ) = e^{-α}``
+``K, D``   stiffness and damping of the transformation system (dimensionless: ``τ`` carries
+           the time units); ``D = 2√K`` is critically damped
+``f``      forcing term: a normalised sum of Gaussians ``ψ_i`` in ``s`` with weights ``w``
+``c, h``   centres ``c_i`` and widths ``h_i`` of the Gaussians ``ψ_i``
+``w``      weights, shape ``(n_dof, n_basis)``
+=========  ==================================================================================
+
+Equations (the study report's, after Pastor et al. 2009)::
+
+    τ v̇ = K (g − x) − D v − K (g − x0) s + K f(s)         transformation system
+    τ ẋ = v                                                 (v = τ ẋ)
+    τ ṡ = −α s                                              canonical system
+    f(s) = Σ_i w_i ψ_i(s) s / Σ_i ψ_i(s),    ψ_i(s) = exp(−h_i (s − c_i)²)
+
+Written for ``x`` alone, the transformation system is a critically damped spring pulling
+``x`` towards a moving attractor ``u(s)``::
+
+    τ² ẍ = K (u(s) − x) − D τ ẋ,     u(s) = g + (x0 − g) s + f(s)
+
+Everything that depends on the weights enters through ``u`` and the integrator is linear,
+so a rollout on a fixed grid is exactly affine in ``w`` (:meth:`DMP.affine_rollout`).
+
+Learning from a demonstration ``x(t)`` minimises ``J = Σ_t (f_target(s(t)) − f(s(t)))²``
+with ``f_target = (τ v̇ + D v)/K − (g − x) + (g − x0) s = (τ² ẍ + D τ ẋ)/K − (g − x) +
+(g − x0) s`` (:mod:`cbopt.dmp.fitting`).
+
+Modules: :mod:`~cbopt.dmp.basis` (canonical system, Gaussian basis),
+:mod:`~cbopt.dmp.integrate` (exact discretisation of the spring–damper),
+:mod:`~cbopt.dmp.fitting` (targets, least squares, gradient descent),
+:mod:`~cbopt.dmp.history` (the online state record and its bounded history),
+:mod:`~cbopt.dmp.trim` (cutting the quiescent segments out of a demonstration),
+:mod:`~cbopt.dmp.dmp` (the :class:`DMP` itself).
+
+References
+----------
+P. Pastor, H. Hoffmann, T. Asfour, S. Schaal (2009). Learning and generalization of motor
+skills by learning from demonstration. ICRA 2009, 763–768.
+
+A. J. Ijspeert, J. Nakanishi, H. Hoffmann, P. Pastor, S. Schaal (2013). Dynamical movement
+primitives: learning attractor models for motor behaviors. Neural Computation 25(2),
+328–373.
+"""
+
+from cbopt.dmp.dmp import DMP, AffineRollout, DMPTrajectory, FitInfo, StepResult
+from cbopt.dmp.fitting import GDSettings
+from cbopt.dmp.history import DMPState
+from cbopt.dmp.trim import TrimResult, trim_quiescent
+
+__all__ = [
+    "DMP",
+    "AffineRollout",
+    "DMPState",
+    "DMPTrajectory",
+    "FitInfo",
+    "GDSettings",
+    "StepResult",
+    "TrimResult",
+    "trim_quiescent",
+]

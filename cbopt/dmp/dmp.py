@@ -1,0 +1,568 @@
+"""The multi-DOF Dynamic Movement Primitive (notation and equations: :mod:`cbopt.dmp`)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from cbopt.checks import FloatArray, as_array, as_vector, positive, strictly_increasing
+from cbopt.dmp.basis import DEFAULT_ALPHA, DEFAULT_OVERLAP, Basis, phase
+from cbopt.dmp.fitting import (
+    FiniteDifference,
+    GDSettings,
+    forcing_target,
+    solve_gd,
+    solve_lstsq,
+)
+from cbopt.dmp.history import DEFAULT_HISTORY_LENGTH, DMPState
+from cbopt.dmp.integrate import discretise, integrate
+from cbopt.dmp.online import OnlineRun, StepResult
+from cbopt.errors import InputError, UnknownNameError
+from cbopt.trajectory import Trajectory
+
+#: Default stiffness: ``K = α_z β_z = 25 · 25/4`` with the gains ``α_z = 25``,
+#: ``β_z = α_z/4`` of Ijspeert et al. (2013), which Pastor et al.'s (2009) form recovers
+#: with ``K = α_z β_z`` and ``D = α_z``.
+DEFAULT_K = 156.25
+
+#: Default fraction of ``τ`` of virtual rest at the goal appended to a demonstration for the
+#: fit (see :meth:`DMP.fit`).
+DEFAULT_REST_TAIL = 0.1
+
+#: Largest number of samples a rollout may produce.
+MAX_ROLLOUT_SAMPLES = 10_000_000
+
+FIT_METHODS = ("lstsq", "gd")
+_FORMAT = "cbopt.dmp.DMP/1"
+
+
+@dataclass(frozen=True, eq=False, kw_only=True)
+class DMPTrajectory(Trajectory):
+    """A DMP rollout: a :class:`~cbopt.trajectory.Trajectory` (``t``, ``q ≡ x``,
+    ``v ≡ ẋ``, ``a ≡ ẍ``) with the phase ``s`` at every sample, shape ``(n_steps,)``."""
+
+    s: FloatArray
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        object.__setattr__(self, "s", as_array(self.s, "s", (self.t.size,)))
+
+
+@dataclass(frozen=True, eq=False)
+class AffineRollout:
+    """A rollout on a fixed grid as an affine function of the weights ``w``
+    (shape ``(n_dof, n_basis)``)::
+
+        x[:, j] = Sx @ w[j] + ox[:, j]    (likewise ẋ with Sv, ov and ẍ with Sa, oa)
+
+    ``Sx``, ``Sv``, ``Sa`` have shape ``(n_steps, n_basis)`` and are shared by all DOF (they
+    depend only on ``K, D, α, τ``, the basis and the grid); ``ox``, ``ov``, ``oa`` (shape
+    ``(n_steps, n_dof)``) are the motion with ``w = 0``, which carries ``x0``, ``g`` and the
+    initial velocity.
+    """
+
+    t: FloatArray
+    s: FloatArray
+    Sx: FloatArray
+    Sv: FloatArray
+    Sa: FloatArray
+    ox: FloatArray
+    ov: FloatArray
+    oa: FloatArray
+
+    def evaluate(self, weights: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """``(x, ẋ, ẍ)`` of the rollout with ``weights``, each ``(n_steps, n_dof)``."""
+        w = as_array(weights, "weights", (self.ox.shape[1], self.Sx.shape[1]))
+        return self.Sx @ w.T + self.ox, self.Sv @ w.T + self.ov, self.Sa @ w.T + self.oa
+
+
+@dataclass(frozen=True)
+class FitInfo:
+    """How a fit went: ``method``, the minimised cost ``J`` (ridge term included), the RMS
+    residual of the forcing term over the demonstration's samples, the numbers of
+    demonstration and virtual rest samples, and the gradient-descent iterations (0 for
+    least squares)."""
+
+    method: str
+    cost: float
+    rms_residual: float
+    n_samples: int
+    n_rest: int
+    iterations: int = 0
+    ridge: float = 0.0
+
+
+class _Run(NamedTuple):
+    """A validated rollout request."""
+
+    x0: FloatArray
+    goal: FloatArray
+    tau: float
+    v0: FloatArray
+
+
+class DMP:
+    """A Dynamic Movement Primitive for ``n_dof`` DOF (Pastor et al. 2009).
+
+    Parameters (defaults and their sources):
+
+    - ``n_basis = 50`` Gaussians per DOF, centres evenly in time over the movement and
+      widths from ``overlap`` (:meth:`Basis.evenly_in_time`, Ijspeert et al. 2013);
+    - ``K = 156.25`` (:data:`DEFAULT_K`) and ``D = 2√K`` (critically damped, as Pastor
+      et al. 2009 prescribe, when ``None``);
+    - ``alpha = ln 100`` (the phase falls to 1 % at ``t = τ``, :data:`DEFAULT_ALPHA`);
+    - ``overlap = e⁻²`` (:data:`DEFAULT_OVERLAP`).
+
+    Learn with :meth:`fit`, generate with :meth:`rollout` (whole motion) or
+    :meth:`reset` + :meth:`step` (online), save with :meth:`to_dict`.
+    """
+
+    def __init__(
+        self,
+        n_dof: int,
+        n_basis: int = 50,
+        K: float = DEFAULT_K,
+        D: float | None = None,
+        alpha: float = DEFAULT_ALPHA,
+        overlap: float = DEFAULT_OVERLAP,
+    ) -> None:
+        if not isinstance(n_dof, int | np.integer) or n_dof < 1:
+            raise InputError(f"n_dof must be an integer ≥ 1, got {n_dof!r}")
+        self._n_dof = int(n_dof)
+        self._K = positive(K, "K")
+        self._D = 2.0 * math.sqrt(self._K) if D is None else positive(D, "D")
+        self._alpha = positive(alpha, "alpha")
+        self._overlap = float(overlap)
+        self._basis = Basis.evenly_in_time(n_basis, self._alpha, self._overlap)
+        self._weights = np.zeros((self._n_dof, self._basis.n_basis))
+        self._x0: FloatArray | None = None
+        self._goal: FloatArray | None = None
+        self._tau: float | None = None
+        self._v0: FloatArray | None = None
+        self._dt: float | None = None
+        self.fit_info: FitInfo | None = None
+        self._run: OnlineRun | None = None
+
+    # ----------------------------------------------------------------- parameters
+    @property
+    def n_dof(self) -> int:
+        """Number of DOF."""
+        return self._n_dof
+
+    @property
+    def n_basis(self) -> int:
+        """Number of Gaussians per DOF."""
+        return self._basis.n_basis
+
+    @property
+    def K(self) -> float:
+        """Stiffness of the transformation system."""
+        return self._K
+
+    @property
+    def D(self) -> float:
+        """Damping of the transformation system."""
+        return self._D
+
+    @property
+    def alpha(self) -> float:
+        """Decay rate of the phase."""
+        return self._alpha
+
+    @property
+    def overlap(self) -> float:
+        """Value of a Gaussian at its neighbour's centre."""
+        return self._overlap
+
+    @property
+    def basis(self) -> Basis:
+        """Centres and widths of the Gaussians."""
+        return self._basis
+
+    @property
+    def weights(self) -> FloatArray:
+        """Weights ``w``, shape ``(n_dof, n_basis)`` (a copy; assign to change them)."""
+        return self._weights.copy()
+
+    @weights.setter
+    def weights(self, value: ArrayLike) -> None:
+        self._weights = as_array(value, "weights", (self._n_dof, self.n_basis)).copy()
+
+    @property
+    def x0(self) -> FloatArray | None:
+        """Start of the learned demonstration (``None`` before :meth:`fit`)."""
+        return None if self._x0 is None else self._x0.copy()
+
+    @property
+    def goal(self) -> FloatArray | None:
+        """Goal of the learned demonstration."""
+        return None if self._goal is None else self._goal.copy()
+
+    @property
+    def tau(self) -> float | None:
+        """Duration of the learned demonstration (its ``τ``)."""
+        return self._tau
+
+    @property
+    def v0(self) -> FloatArray | None:
+        """Initial velocity ``ẋ(0)`` of the learned demonstration (rad/s)."""
+        return None if self._v0 is None else self._v0.copy()
+
+    @property
+    def dt(self) -> float | None:
+        """Median sampling step of the learned demonstration (s)."""
+        return self._dt
+
+    @property
+    def is_fitted(self) -> bool:
+        """Whether start, goal and ``τ`` are known (from :meth:`fit` or :meth:`from_dict`)."""
+        return self._tau is not None
+
+    # ----------------------------------------------------------------- learning
+    def fit(
+        self,
+        t: ArrayLike | Trajectory,
+        x: ArrayLike | None = None,
+        *,
+        xd: ArrayLike | None = None,
+        xdd: ArrayLike | None = None,
+        method: str = "lstsq",
+        ridge: float = 0.0,
+        rest_tail: float = DEFAULT_REST_TAIL,
+        gd: GDSettings | None = None,
+    ) -> DMP:
+        """Learn the demonstration ``x(t)`` and return ``self``.
+
+        ``t`` has shape ``(n,)``, finite and strictly increasing but not necessarily
+        uniform; ``x`` has shape ``(n, n_dof)`` (or ``(n,)`` for one DOF), with
+        ``n ≥ n_basis``. A :class:`~cbopt.trajectory.Trajectory` may be passed as ``t``
+        alone; its ``q``, ``v``, ``a`` are then used. Velocities ``xd`` and accelerations
+        ``xdd`` (same shape as ``x``) default to finite differences
+        (:class:`~cbopt.dmp.fitting.FiniteDifference`; ``ẍ`` from ``ẋ``).
+
+        Sets ``x0 = x[0]``, ``goal = x[-1]``, ``tau = t[-1] − t[0]``, the initial velocity
+        and the sampling step, then minimises (:mod:`cbopt.dmp.fitting`)::
+
+            J(w) = Σ_k (f_target(s_k) − f(s_k))² + ridge · ‖w‖²
+
+        over the demonstration's samples plus ``rest_tail · τ`` seconds of virtual samples
+        at rest at the goal after ``τ`` (``f_target = (g − x0) s``): a DMP ends at rest,
+        and these samples make the forcing term keep it at the goal after the
+        demonstration instead of extrapolating the last Gaussians (``rest_tail = 0`` fits
+        the demonstration alone). ``method="lstsq"`` solves exactly, ``"gd"`` by gradient
+        descent (:class:`GDSettings`) to the same minimiser.
+        """
+        if isinstance(t, Trajectory):
+            if x is not None:
+                raise InputError("give either a Trajectory or the arrays (t, x), not both")
+            t, x, xd, xdd = t.t, t.q, t.v if xd is None else xd, t.a if xdd is None else xdd
+        if x is None:
+            raise InputError("fit needs the positions x (shape (n, n_dof))")
+        if method not in FIT_METHODS:
+            raise UnknownNameError("fit method", str(method), FIT_METHODS)
+        ridge = positive(ridge, "ridge", allow_zero=True)
+        rest_tail = positive(rest_tail, "rest_tail", allow_zero=True)
+        t = strictly_increasing(t, "t")
+        n = t.size
+        if n < max(self.n_basis, 3):
+            raise InputError(
+                f"the demonstration has {n} samples, fewer than the {self.n_basis} basis "
+                f"functions (at least max(n_basis, 3) = {max(self.n_basis, 3)} are needed)"
+            )
+        x = self._samples(x, "x", n)
+        if xd is None or xdd is None:
+            derivative = FiniteDifference(t)
+        xd = derivative(x) if xd is None else self._samples(xd, "xd", n)
+        xdd = derivative(xd) if xdd is None else self._samples(xdd, "xdd", n)
+
+        tau = float(t[-1] - t[0])
+        x0, goal = x[0].copy(), x[-1].copy()
+        dt = float(np.median(np.diff(t)))
+        s = phase(t - t[0], tau, self._alpha)
+        targets = forcing_target(x, xd, xdd, s, x0=x0, goal=goal, tau=tau, K=self._K, D=self._D)
+        n_rest = round(rest_tail * tau / dt)
+        if n_rest:
+            s_rest = phase(tau + dt * np.arange(1, n_rest + 1), tau, self._alpha)
+            s = np.concatenate([s, s_rest])
+            targets = np.vstack([targets, np.multiply.outer(s_rest, goal - x0)])
+        phi = self._basis.design(s)
+        iterations = 0
+        if method == "lstsq":
+            w = solve_lstsq(phi, targets, ridge)
+        else:
+            w, iterations = solve_gd(phi, targets, ridge, gd)
+        residual = phi @ w - targets
+        self._weights = np.ascontiguousarray(w.T)
+        self._x0, self._goal, self._tau, self._v0, self._dt = x0, goal, tau, xd[0].copy(), dt
+        self.fit_info = FitInfo(
+            method=method,
+            cost=float((residual**2).sum() + ridge * (w**2).sum()),
+            rms_residual=float(np.sqrt((residual[:n] ** 2).mean())),
+            n_samples=n,
+            n_rest=n_rest,
+            iterations=iterations,
+            ridge=ridge,
+        )
+        return self
+
+    def _samples(self, value: ArrayLike, name: str, n: int) -> FloatArray:
+        """``value`` as finite samples of shape ``(n, n_dof)`` (``(n,)`` for one DOF)."""
+        if self._n_dof == 1 and np.ndim(value) == 1:
+            value = np.reshape(value, (-1, 1))
+        return as_array(value, name, (n, self._n_dof))
+
+    # ----------------------------------------------------------------- generating
+    def _request(
+        self,
+        x0: ArrayLike | None,
+        goal: ArrayLike | None,
+        tau: float | None,
+        v0: ArrayLike | None,
+    ) -> _Run:
+        """Fill in and validate start, goal, ``τ`` and initial velocity. The default initial
+        velocity is the demonstration's, scaled to the new ``τ`` (zero before a fit)."""
+        missing = [n for n, v in (("x0", x0), ("goal", goal), ("tau", tau)) if v is None]
+        if missing and not self.is_fitted:
+            raise InputError(f"this DMP has not learned a demonstration: give {', '.join(missing)}")
+        x0 = self._x0 if x0 is None else as_vector(x0, "x0", self._n_dof)
+        goal = self._goal if goal is None else as_vector(goal, "goal", self._n_dof)
+        tau = self._tau if tau is None else positive(tau, "tau")
+        if v0 is not None:
+            v0 = as_vector(v0, "v0", self._n_dof)
+        elif self._v0 is not None and self._tau is not None:
+            v0 = self._v0 * (self._tau / tau)
+        else:
+            v0 = np.zeros(self._n_dof)
+        return _Run(x0, goal, tau, v0)  # type: ignore[arg-type]
+
+    def _grid(
+        self, tau: float, dt: float | None, duration: float | None
+    ) -> tuple[FloatArray, float]:
+        """Uniform times ``0, dt, …`` up to the first sample at or after ``duration``
+        (default ``τ``), and ``dt``, which defaults to the demonstration's step scaled by
+        ``τ``."""
+        if dt is None:
+            if self._dt is None or self._tau is None:
+                raise InputError("this DMP has not learned a demonstration: give dt")
+            dt = self._dt * (tau / self._tau)
+        dt = positive(dt, "dt")
+        duration = tau if duration is None else positive(duration, "duration")
+        n_steps = max(1, math.ceil(duration / dt - 1e-9))
+        if n_steps + 1 > MAX_ROLLOUT_SAMPLES:
+            raise InputError(
+                f"duration/dt = {duration}/{dt} asks for {n_steps + 1} samples, more than "
+                f"the {MAX_ROLLOUT_SAMPLES} a rollout may produce"
+            )
+        return dt * np.arange(n_steps + 1, dtype=np.float64), dt
+
+    def _accelerations(self, u: FloatArray, x: FloatArray, v: FloatArray, tau: float) -> FloatArray:
+        """``ẍ = (K (u − x) − D τ ẋ) / τ²`` of the transformation system."""
+        a = u - x
+        a *= self._K / tau**2
+        a -= (self._D / tau) * v
+        return a
+
+    def rollout(
+        self,
+        x0: ArrayLike | None = None,
+        goal: ArrayLike | None = None,
+        tau: float | None = None,
+        dt: float | None = None,
+        duration: float | None = None,
+        *,
+        v0: ArrayLike | None = None,
+    ) -> DMPTrajectory:
+        """The whole movement from ``x0`` to ``goal`` with time scale ``tau`` on the uniform
+        grid ``t = 0, dt, …`` up to ``duration`` (default ``τ``; longer shows the DMP
+        settling at the goal). Defaults come from the demonstration; ``dt`` defaults to
+        the demonstration's step scaled to ``tau``. Integrated exactly
+        (:mod:`cbopt.dmp.integrate`)."""
+        run = self._request(x0, goal, tau, v0)
+        t, dt = self._grid(run.tau, dt, duration)
+        s = phase(t, run.tau, self._alpha)
+        u = self._basis.design(s) @ self._weights.T
+        u += np.multiply.outer(s, run.x0 - run.goal)
+        u += run.goal
+        disc = discretise(self._K, self._D, run.tau, dt)
+        x, v = integrate(disc, run.x0, run.v0, u)
+        return DMPTrajectory(t, x, v, self._accelerations(u, x, v, run.tau), s=s)
+
+    def affine_rollout(
+        self,
+        x0: ArrayLike | None = None,
+        goal: ArrayLike | None = None,
+        tau: float | None = None,
+        dt: float | None = None,
+        duration: float | None = None,
+        *,
+        v0: ArrayLike | None = None,
+    ) -> AffineRollout:
+        """The rollout of :meth:`rollout` (same arguments) as the affine map of the weights
+        it is: ``x = Sx w + ox`` (:class:`AffineRollout`); ``evaluate(self.weights)``
+        equals :meth:`rollout` to rounding."""
+        run = self._request(x0, goal, tau, v0)
+        t, dt = self._grid(run.tau, dt, duration)
+        s = phase(t, run.tau, self._alpha)
+        disc = discretise(self._K, self._D, run.tau, dt)
+        phi = self._basis.design(s)
+        zero = np.zeros(phi.shape[1])
+        sx, sv = integrate(disc, zero, zero, phi)
+        u0 = np.multiply.outer(s, run.x0 - run.goal) + run.goal
+        ox, ov = integrate(disc, run.x0, run.v0, u0)
+        sa = self._accelerations(phi, sx, sv, run.tau)
+        oa = self._accelerations(u0, ox, ov, run.tau)
+        return AffineRollout(t, s, sx, sv, sa, ox, ov, oa)
+
+    # ----------------------------------------------------------------- online
+    def reset(
+        self,
+        x0: ArrayLike | None = None,
+        goal: ArrayLike | None = None,
+        tau: float | None = None,
+        *,
+        v0: ArrayLike | None = None,
+        history_length: int = DEFAULT_HISTORY_LENGTH,
+    ) -> DMPState:
+        """Start an online run at ``x0`` towards ``goal`` with time scale ``tau`` (defaults
+        as in :meth:`rollout`), phase ``s = 1`` and clock ``t = 0``; returns that state.
+
+        The run copies the current weights. It keeps the last ``history_length`` states
+        (default 1000, :data:`~cbopt.dmp.history.DEFAULT_HISTORY_LENGTH`), the current one
+        included, for :meth:`state_at` and :meth:`restore`.
+        """
+        run = self._request(x0, goal, tau, v0)
+        self._run = OnlineRun(
+            self._basis,
+            self._weights,
+            K=self._K,
+            D=self._D,
+            alpha=self._alpha,
+            x0=run.x0,
+            goal=run.goal,
+            tau=run.tau,
+            v0=run.v0,
+            history_length=history_length,
+        )
+        return self._run.history.state(0)
+
+    def _online(self) -> OnlineRun:
+        if self._run is None:
+            raise InputError("this DMP has no online run: call reset(...) first")
+        return self._run
+
+    def step(self, dt: float, rate: float = 1.0) -> StepResult:
+        """Advance the online run by ``dt`` seconds at phase rate ``rate`` and return
+        ``(x, v, a)`` (:class:`StepResult`; derivatives with respect to wall time).
+
+        ``rate = 1`` plays the movement, ``0 ≤ rate < 1`` slows or holds it and
+        ``rate < 0`` runs it backwards: the phase grows and ``x`` retraces its path, so
+        ``k`` steps at ``−1`` followed by ``k`` at ``+1`` return to the same state (up to
+        rounding; :meth:`restore` returns exactly). Exact integration over ``rate · dt``
+        (:mod:`cbopt.dmp.online`); each new step length costs one matrix exponential, a
+        fixed one is cached.
+        """
+        return self._online().step(dt, rate)
+
+    @property
+    def s(self) -> float:
+        """Phase of the online run. Setting it moves the run to that phase (``x`` and
+        ``ẋ`` stay, the forcing term continues from the new phase) and records the new
+        state in the history; any finite ``s > 0`` (``s > 1`` lies before the start)."""
+        return self._online().s
+
+    @s.setter
+    def s(self, value: float) -> None:
+        self._online().s = value
+
+    @property
+    def state(self) -> DMPState:
+        """The current state ``(t, s, x, ẋ)`` of the online run."""
+        return self._online().history.state(0)
+
+    @property
+    def history(self) -> tuple[DMPState, ...]:
+        """The kept states of the online run, oldest first; the last is :attr:`state`."""
+        return self._online().history.states()
+
+    @property
+    def history_length(self) -> int:
+        """The most states the online run keeps."""
+        return self._online().history.capacity
+
+    def state_at(self, k: int) -> DMPState:
+        """The state ``k`` steps (phase changes and restores count as steps) before the
+        current one; ``0 ≤ k < len(history)``."""
+        return self._online().history.state(k)
+
+    def restore(self, k: int) -> DMPState:
+        """Return the online run exactly (bit for bit) to its state ``k`` steps ago and
+        forget the ``k`` newer states; returns the restored state. Stepping on from it
+        repeats the original steps exactly."""
+        run = self._online()
+        run.restore(k)
+        return run.history.state(0)
+
+    # ----------------------------------------------------------------- persistence
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-safe description (plain lists and floats) from which :meth:`from_dict`
+        rebuilds a DMP whose rollouts are identical bit for bit."""
+
+        def arr(a: FloatArray | None) -> list | None:
+            return None if a is None else a.tolist()
+
+        return {
+            "format": _FORMAT,
+            "n_dof": self._n_dof,
+            "n_basis": self.n_basis,
+            "K": self._K,
+            "D": self._D,
+            "alpha": self._alpha,
+            "overlap": self._overlap,
+            "centres": arr(self._basis.centres),
+            "widths": arr(self._basis.widths),
+            "weights": arr(self._weights),
+            "x0": arr(self._x0),
+            "goal": arr(self._goal),
+            "tau": self._tau,
+            "v0": arr(self._v0),
+            "dt": self._dt,
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> DMP:
+        """Rebuild a DMP from :meth:`to_dict`'s output."""
+        if not isinstance(data, Mapping) or data.get("format") != _FORMAT:
+            got = data.get("format") if isinstance(data, Mapping) else type(data).__name__
+            raise InputError(f"expected a mapping with format {_FORMAT!r}, got {got!r}")
+        try:
+            dmp = cls(
+                data["n_dof"],
+                data["n_basis"],
+                K=data["K"],
+                D=data["D"],
+                alpha=data["alpha"],
+                overlap=data["overlap"],
+            )
+            dmp._basis = Basis(data["centres"], data["widths"])
+            dmp.weights = data["weights"]
+            if data["tau"] is not None:
+                dmp._x0 = as_vector(data["x0"], "x0", dmp.n_dof)
+                dmp._goal = as_vector(data["goal"], "goal", dmp.n_dof)
+                dmp._tau = positive(data["tau"], "tau")
+                dmp._v0 = as_vector(data["v0"], "v0", dmp.n_dof)
+                dmp._dt = positive(data["dt"], "dt")
+        except KeyError as exc:
+            raise InputError(f"DMP description lacks the entry {exc.args[0]!r}") from exc
+        return dmp
+
+    def __repr__(self) -> str:
+        fitted = f", tau={self._tau:g}" if self._tau is not None else ", not fitted"
+        return (
+            f"DMP(n_dof={self._n_dof}, n_basis={self.n_basis}, K={self._K:g}, "
+            f"D={self._D:g}, alpha={self._alpha:g}{fitted})"
+        )
