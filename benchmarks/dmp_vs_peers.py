@@ -1,0 +1,242 @@
+"""cbopt.dmp against movement_primitives and pydmps on identical work.
+
+A smooth demonstration (1 s, 1000 samples, starting and ending at rest) with 1 and 7 DOF,
+50 Gaussians per DOF, 1000-step rollouts at the demonstration's rate. Measured for every
+library: fit time, open-loop rollout time, online step time (over whole movements),
+reproduction RMSE, the final error after a goal change of +0.1 rad (run to 3τ), and the
+RMSE against the demonstration stretched to τ = 2. Aims on 7 DOF: fit ≤ 1 ms, rollout
+≤ 1 ms, step ≤ 10 µs, RMSE ≤ 1e-4.
+
+Peers run in their documented DMP form closest to ours: movement_primitives'
+``DMP(smooth_scaling=True)`` is Pastor et al.'s (2009) goal term, integrated with its
+default step function (RK4, Cython when built); pydmps 0.2's ``DMPs_discrete`` is Schaal's
+form with the ``(g − y0)`` scaling. Run: ``python benchmarks/dmp_vs_peers.py``.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from _timing import best_time  # benchmarks/ is on sys.path when run as a script
+
+from cbopt.dmp import DMP
+
+N_SAMPLES, N_BASIS, DURATION = 1000, 50, 1.0
+GOAL_SHIFT, TAU_SCALE = 0.1, 2.0
+
+
+def demonstration(n_dof: int, t: np.ndarray, duration: float = DURATION) -> np.ndarray:
+    """A minimum-jerk reach with a smooth detour per joint, at rest at both ends."""
+    r = t / duration
+    rng = np.random.default_rng(n_dof)
+    x0, goal = rng.uniform(-1, 1, n_dof), rng.uniform(-1, 1, n_dof)
+    amp, k = rng.uniform(-0.3, 0.3, n_dof), rng.uniform(1, 3, n_dof)
+    reach = np.outer(10 * r**3 - 15 * r**4 + 6 * r**5, goal - x0)
+    bump = (16 * r**2 * (1 - r) ** 2)[:, None] ** 3
+    return x0 + reach + amp * bump * np.sin(np.pi * np.outer(r, k))
+
+
+def per_step(reset: Callable[[], object], step: Callable[[], object], repeat: int = 9) -> float:
+    """Seconds per online step, timed over whole movements (reset, then one step per
+    demonstration sample) so that every library is measured over the same phases."""
+
+    def movement() -> None:
+        reset()
+        for _ in range(N_SAMPLES - 1):
+            step()
+
+    return best_time(movement, number=1, repeat=repeat) / (N_SAMPLES - 1)
+
+
+def rmse(a: np.ndarray, b: np.ndarray) -> float:
+    n = min(len(a), len(b))
+    return float(np.sqrt(np.mean((a[:n] - b[:n]) ** 2)))
+
+
+@dataclass
+class Result:
+    """One library's numbers on one case (seconds and radians); None where not measured."""
+
+    fit: float
+    rollout: float
+    step: float
+    rmse: float
+    goal_error: float
+    tau_rmse: float
+
+
+class Case:
+    """The demonstration, its stretched version and the shifted goal for ``n_dof``."""
+
+    def __init__(self, n_dof: int) -> None:
+        self.n_dof = n_dof
+        self.t = np.linspace(0.0, DURATION, N_SAMPLES)
+        self.dt = float(self.t[1])
+        self.x = demonstration(n_dof, self.t)
+        self.goal = self.x[-1] + GOAL_SHIFT
+
+    def stretched(self, t: np.ndarray) -> np.ndarray:
+        """The demonstration played at ``TAU_SCALE`` times its duration, at times ``t``."""
+        return demonstration(self.n_dof, t / TAU_SCALE)
+
+
+def run_cbopt(case: Case) -> Result:
+    t, x = case.t, case.x
+    dmp = DMP(case.n_dof, N_BASIS).fit(t, x)
+    goal_roll = dmp.rollout(goal=case.goal, duration=3 * dmp.tau)
+    slow = dmp.rollout(tau=TAU_SCALE * dmp.tau)
+    return Result(
+        fit=best_time(lambda: DMP(case.n_dof, N_BASIS).fit(t, x), number=20),
+        rollout=best_time(dmp.rollout, number=20),
+        step=per_step(dmp.reset, lambda: dmp.step(case.dt)),
+        rmse=rmse(dmp.rollout().x, x),
+        goal_error=float(np.abs(goal_roll.x[-1] - case.goal).max()),
+        tau_rmse=rmse(slow.x, case.stretched(slow.t)),
+    )
+
+
+def run_movement_primitives(case: Case) -> Result:
+    from movement_primitives.dmp import DMP as MPDMP
+
+    t, x = case.t, case.x
+
+    def make():
+        dmp = MPDMP(
+            n_dims=case.n_dof,
+            execution_time=DURATION,
+            dt=case.dt,
+            n_weights_per_dim=N_BASIS,
+            smooth_scaling=True,
+        )
+        dmp.imitate(t, x)
+        return dmp
+
+    dmp = make()
+    fit = best_time(make, number=5)
+    rollout = best_time(dmp.open_loop, number=5, repeat=5)
+    _, y = dmp.open_loop()
+    start, zero = x[0].copy(), np.zeros(case.n_dof)
+    step = per_step(dmp.reset, lambda: dmp.step(start, zero), repeat=3)
+    dmp.configure(goal_y=case.goal)
+    _, y_goal = dmp.open_loop(run_t=3 * DURATION)
+    dmp.configure(goal_y=x[-1])
+    dmp.execution_time_ = TAU_SCALE * DURATION
+    t_slow, y_slow = dmp.open_loop()
+    return Result(
+        fit=fit,
+        rollout=rollout,
+        step=step,
+        rmse=rmse(y, x),
+        goal_error=float(np.abs(y_goal[-1] - case.goal).max()),
+        tau_rmse=rmse(y_slow, case.stretched(t_slow)),
+    )
+
+
+def run_pydmps(case: Case) -> Result:
+    from pydmps.dmp_discrete import DMPs_discrete
+
+    x = case.x
+
+    def make():
+        dmp = DMPs_discrete(n_dmps=case.n_dof, n_bfs=N_BASIS, dt=case.dt)
+        dmp.imitate_path(y_des=x.T.copy())
+        return dmp
+
+    dmp = make()
+    fit = best_time(make, number=3, repeat=5)
+    rollout = best_time(dmp.rollout, number=3, repeat=5)
+    y, _, _ = dmp.rollout()  # y[k] is the state after step k + 1, i.e. at t = (k + 1) dt
+    step = per_step(dmp.reset_state, dmp.step, repeat=3)
+    y_ref = demonstration(case.n_dof, case.dt * np.arange(1, len(y) + 1))
+    dmp.goal = case.goal.copy()
+    y_goal, _, _ = dmp.rollout(timesteps=3 * dmp.timesteps)
+    dmp.goal = x[-1].copy()
+    slow_steps = int(TAU_SCALE * dmp.timesteps)
+    y_slow, _, _ = dmp.rollout(timesteps=slow_steps, tau=1.0 / TAU_SCALE)  # τ < 1: slower
+    return Result(
+        fit=fit,
+        rollout=rollout,
+        step=step,
+        rmse=rmse(y, y_ref),
+        goal_error=float(np.abs(y_goal[-1] - case.goal).max()),
+        tau_rmse=rmse(y_slow, case.stretched(case.dt * np.arange(1, slow_steps + 1))),
+    )
+
+
+PEERS: dict[str, Callable[[Case], Result]] = {
+    "movement_primitives": run_movement_primitives,
+    "pydmps": run_pydmps,
+}
+
+ROWS = (  # (label, attribute, unit scale, unit); lower is better in every row
+    ("fit", "fit", 1e3, "ms"),
+    ("rollout (1000 steps)", "rollout", 1e3, "ms"),
+    ("online step", "step", 1e6, "µs"),
+    ("reproduction RMSE", "rmse", 1.0, "rad"),
+    ("goal +0.1 final error", "goal_error", 1.0, "rad"),
+    ("τ = 2 RMSE", "tau_rmse", 1.0, "rad"),
+)
+
+
+def fmt(value: float, scale: float, unit: str) -> str:
+    if unit == "rad":
+        return f"{value:9.2e}"
+    return f"{value * scale:7.2f}{unit}"
+
+
+def table(n_dof: int, ours: Result, peers: dict[str, Result | str]) -> None:
+    print(f"\n== {n_dof}-DOF: {N_SAMPLES} samples over {DURATION:g} s, {N_BASIS} basis, "
+          f"1000-step rollout")  # fmt: skip
+    header = f"{'':24}{'cbopt':>11}"
+    for name in peers:
+        header += f"  {name:>20} {'peer/cbopt':>10}"
+    print(header)
+    for label, attr, scale, unit in ROWS:
+        mine = getattr(ours, attr)
+        line = f"{label:24}{fmt(mine, scale, unit):>11}"
+        for res in peers.values():
+            if isinstance(res, str):
+                line += f"  {'—':>20} {'':>10}"
+                continue
+            theirs = getattr(res, attr)
+            ratio = theirs / mine if mine else math.inf
+            line += f"  {fmt(theirs, scale, unit):>20} {ratio:9.3g}×"
+        print(line)
+    for name, res in peers.items():
+        if isinstance(res, str):
+            print(f"  {name} could not run: {res}")
+
+
+def main() -> None:
+    print("peer/cbopt > 1: cbopt is that many times faster (times) or more accurate (errors)")
+    aims = None
+    for n_dof in (1, 7):
+        case = Case(n_dof)
+        ours = run_cbopt(case)
+        peers: dict[str, Result | str] = {}
+        for name, run in PEERS.items():
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    peers[name] = run(case)
+            except Exception as exc:  # a peer that cannot run is reported, not fatal
+                peers[name] = f"{type(exc).__name__}: {exc}"
+        table(n_dof, ours, peers)
+        aims = ours
+    print("\naims on 7 DOF:")
+    for label, value, limit, unit, scale in (
+        ("fit ≤ 1 ms", aims.fit, 1e-3, "ms", 1e3),
+        ("rollout ≤ 1 ms", aims.rollout, 1e-3, "ms", 1e3),
+        ("online step ≤ 10 µs", aims.step, 10e-6, "µs", 1e6),
+        ("RMSE ≤ 1e-4 rad", aims.rmse, 1e-4, "rad", 1.0),
+    ):
+        shown = f"{value:.2e} rad" if unit == "rad" else f"{value * scale:.3g} {unit}"
+        print(f"  {label:22} {'met' if value <= limit else 'MISSED':7} ({shown})")
+
+
+if __name__ == "__main__":
+    main()
