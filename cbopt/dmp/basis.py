@@ -17,8 +17,9 @@ from cbopt.checks import FloatArray, as_array
 from cbopt.errors import InputError
 
 #: Default decay rate of the phase: ``s(τ) = e^{−α} = 0.01``, i.e. the phase has fallen to
-#: 1 % at the end of the demonstrated movement (the convention of Ijspeert et al. 2013's
-#: discrete DMP and of movement_primitives' ``goal_z = 0.01``).
+#: 1 % at the end of the demonstrated movement (the common convention, e.g.
+#: movement_primitives' ``goal_z = 0.01``), so that the ``(g − x0) s`` and ``f(s)`` terms
+#: have all but vanished when the movement should be over.
 DEFAULT_ALPHA = math.log(100.0)
 
 #: Default value of a Gaussian at its neighbour's centre, ``ψ_i(c_{i+1})``: ``e^{−2}``, i.e.

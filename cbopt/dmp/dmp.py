@@ -111,8 +111,9 @@ class DMP:
 
     Parameters (defaults and their sources):
 
-    - ``n_basis = 50`` Gaussians per DOF, centres evenly in time over the movement and
-      widths from ``overlap`` (:meth:`Basis.evenly_in_time`, Ijspeert et al. 2013);
+    - ``n_basis = 50`` Gaussians per DOF (a smooth 1 s movement is then reproduced to
+      ~1e-5 rad), centres evenly in time over the movement and widths from ``overlap``
+      (:meth:`~cbopt.dmp.basis.Basis.evenly_in_time`, after Ijspeert et al. 2013);
     - ``K = 156.25`` (:data:`DEFAULT_K`) and ``D = 2√K`` (critically damped, as Pastor
       et al. 2009 prescribe, when ``None``);
     - ``alpha = ln 100`` (the phase falls to 1 % at ``t = τ``, :data:`DEFAULT_ALPHA`);
@@ -137,7 +138,7 @@ class DMP:
         self._K = positive(K, "K")
         self._D = 2.0 * math.sqrt(self._K) if D is None else positive(D, "D")
         self._alpha = positive(alpha, "alpha")
-        self._overlap = float(overlap)
+        self._overlap = positive(overlap, "overlap")
         self._basis = Basis.evenly_in_time(n_basis, self._alpha, self._overlap)
         self._weights = np.zeros((self._n_dof, self._basis.n_basis))
         self._x0: FloatArray | None = None
@@ -495,7 +496,7 @@ class DMP:
         return self._online().history.capacity
 
     def state_at(self, k: int) -> DMPState:
-        """The state ``k`` steps (phase changes and restores count as steps) before the
+        """The state ``k`` steps (a phase change counts as one) before the
         current one; ``0 ≤ k < len(history)``."""
         return self._online().history.state(k)
 

@@ -77,6 +77,8 @@ class OnlineRun:
         self._n_basis = n_basis
         # rows: x_k, ẋ_k and the attractor samples u_k, u_{k+1} in rows 2 + parity, 3 − parity
         self._buf = np.empty((4, n_dof))
+        self._rows = tuple(self._buf)  # row views, so the hot path indexes no arrays
+        self._state = self._buf[:2]
         self._discs: dict[float, Discretisation] = {}
         self.history = History(history_length)
         self._load(0.0, 1.0, x0, v0, 0)
@@ -86,7 +88,7 @@ class OnlineRun:
         """``u(s) = g + (x0 − g) s + f(s)`` into row ``row`` of the buffer."""
         self._basis.features_into(s, self._phi)
         self._features[self._n_basis] = s
-        np.dot(self._w_aug, self._features, out=self._buf[row])
+        np.dot(self._w_aug, self._features, out=self._rows[row])
 
     def _load(self, t: float, s: float, x: FloatArray, v: FloatArray, parity: int) -> None:
         """Make ``(t, s, x, ẋ)`` the current state (without recording it)."""
@@ -138,9 +140,8 @@ class OnlineRun:
         s = self._s * math.exp(-self._decay * h)
         parity = self._parity
         self._attractor_into(s, 3 - parity)
-        buf = self._buf
-        xva = np.dot(disc.step_matrix_swapped if parity else disc.step_matrix, buf)
-        buf[:2] = xva[:2]
+        xva = np.dot(disc.step_matrix_swapped if parity else disc.step_matrix, self._buf)
+        self._state[...] = xva[:2]
         xva.flags.writeable = False
         self._s, self._parity = s, 1 - parity
         self._t += dt
