@@ -12,8 +12,9 @@ exact::
     β0 + β1 = ∫_0^h e^{A ρ} dρ B,              β1 = (1/h) ∫_0^h e^{A ρ} (h − ρ) dρ B
 
 (all three from one 4×4 matrix exponential, after Van Loan 1978). The only approximation
-is the linear interpolation of ``u`` within a step, an O(h²) error that is ~1e-7 of the
-motion at 1 kHz; the reproduction error of a DMP is that of its basis. A negative ``h``
+is the linear interpolation of ``u`` within a step, an O(h²) error: ~1e-6 rad RMS at 1 kHz
+on a 1 s, 1 rad reach, a tenth of what its 50-Gaussian basis leaves (tested in
+``tests/dmp``), so the reproduction error of a DMP is that of its basis. A negative ``h``
 runs the same system exactly backwards in time: ``Φ(−h) = Φ(h)⁻¹``, and a step back undoes
 a step forward up to rounding.
 

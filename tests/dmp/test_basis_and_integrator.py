@@ -102,3 +102,30 @@ def test_vectorised_integration_equals_the_step_by_step_recursion(rng):
         xs, vs = integrate(disc, x0, v0, u[:n])
         np.testing.assert_allclose(xs, x[:n], atol=1e-15)
         np.testing.assert_allclose(vs, v[:n], atol=1e-15)
+
+
+def test_rollout_error_is_the_basis_not_the_integrator(demo, fitted):
+    """Against a tight adaptive integration of the continuous DMP (forcing term evaluated
+    at the exact phase) the rollout's only error is the linear interpolation of the
+    attractor within a step: second order in dt, and at 1 kHz a tenth of the reproduction
+    error, which is the basis's."""
+    t, x, _, _ = demo
+    dmp = fitted
+    w, x0, g, tau, K, D = dmp.weights, dmp.x0, dmp.goal, dmp.tau, dmp.K, dmp.D
+
+    def rhs(time, z):
+        s = math.exp(-dmp.alpha * time / tau)
+        u = g + (x0 - g) * s + dmp.basis.design(np.array([s]))[0] @ w.T
+        pos, vel = z[:7], z[7:]
+        return np.concatenate([vel, (K * (u - pos) - D * tau * vel) / tau**2])
+
+    def integrator_error(dt):
+        roll = dmp.rollout(dt=dt, duration=0.5)
+        z0 = np.concatenate([x0, dmp.v0])
+        exact = solve_ivp(rhs, (0, roll.t[-1]), z0, t_eval=roll.t, rtol=1e-11, atol=1e-12)
+        return float(np.sqrt(np.mean((roll.x - exact.y[:7].T) ** 2)))
+
+    coarse, fine = integrator_error(2e-3), integrator_error(1e-3)
+    assert 3.5 < coarse / fine < 4.5  # O(dt²)
+    basis_error = np.sqrt(np.mean((dmp.rollout().x - x) ** 2))
+    assert fine < basis_error / 5
