@@ -109,7 +109,7 @@ def test_rollout_error_is_the_basis_not_the_integrator(demo, fitted):
     at the exact phase) the rollout's only error is the linear interpolation of the
     attractor within a step: second order in dt, and at 1 kHz a tenth of the reproduction
     error, which is the basis's."""
-    t, x, _, _ = demo
+    x = demo[1]
     dmp = fitted
     w, x0, g, tau, K, D = dmp.weights, dmp.x0, dmp.goal, dmp.tau, dmp.K, dmp.D
 
