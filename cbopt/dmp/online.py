@@ -31,7 +31,8 @@ _MAX_STEP_LENGTHS = 64
 class StepResult(NamedTuple):
     """The DMP's output after one online step, each of shape ``(n_dof,)``: position ``x``,
     velocity ``v`` and acceleration ``a`` with respect to wall time (as in a
-    :class:`~cbopt.trajectory.Trajectory`)."""
+    :class:`~cbopt.trajectory.Trajectory`). ``x`` (and at rate 1 also ``v`` and ``a``) are
+    read-only views of the arrays the history keeps: copy them to modify them."""
 
     x: FloatArray
     v: FloatArray
@@ -44,11 +45,12 @@ class OnlineRun:
     It copies the weights, start, goal and time scale it was started with; the last
     ``history_length`` states are kept in :attr:`history`.
 
-    Per step the work is two small products and four vector operations: the features
-    ``φ(s)`` (:meth:`Basis.features_into`), ``u = [w | x0 − g | g] @ [φ, s, 1]`` written
-    into the state buffer, and ``[x, ẋ, ẍ]_{k+1} = step_matrix @ [x_k, ẋ_k, u_k, u_{k+1}]``.
-    The two attractor rows alternate (``parity``), so no row is copied, and the fresh
-    output is stored in the history as is.
+    Per step the work is three small products and four vector operations: the features
+    ``φ(s)`` (:meth:`Basis.features_into`: a product, ``exp``, a sum and a scaling),
+    ``u = [w | x0 − g | g] @ [φ, s, 1]`` written into the state buffer, and
+    ``[x, ẋ, ẍ]_{k+1} = step_matrix @ [x_k, ẋ_k, u_k, u_{k+1}]``, whose first two rows are
+    copied back. The two attractor rows alternate (``parity``) so ``u`` is never copied,
+    and the fresh output is stored in the history as is.
     """
 
     def __init__(
