@@ -95,8 +95,10 @@ class Recorder:
         links: tuple[str, ...],
         has_box: bool,
         obstacles: tuple[str, ...],
+        dt: float,
     ) -> None:
         self.k = 0
+        self.dt = dt
         self.t = np.empty(n)
         self.q = np.empty((n, nq))
         self.v = np.empty((n, nv))
@@ -110,8 +112,13 @@ class Recorder:
         self.obstacles = obstacles
         self.present = np.zeros((n, len(obstacles)), dtype=bool)
 
-    def finish(self, events: list[Event], box_name: str | None) -> SimTrajectory:
+    def finish(self, events: list[Event], v_end: FloatArray, box_name: str | None) -> SimTrajectory:
+        """The trajectory of the ``k`` steps recorded; ``v_end`` is the velocity after the
+        last one (for its mean acceleration)."""
         k = self.k
+        if k:
+            following = np.concatenate([self.v[1:k], v_end[None]])
+            self.a[:k] = (following - self.v[:k]) / self.dt
         box_pose = None if self.box_pose is None else self.box_pose[:k]
         box_velocity = None if self.box_velocity is None else self.box_velocity[:k]
         return SimTrajectory(

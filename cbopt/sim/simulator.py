@@ -21,7 +21,9 @@ reported (``SimTrajectory.saturated`` and ``"saturation"`` events), never silent
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+import contextlib
+import math
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
@@ -39,6 +41,9 @@ from cbopt.sim.recording import Recorder, SimTrajectory
 from cbopt.trajectory import Event
 from cbopt.world import Obstacle, World, as_pose
 
+_WORLD = pin.Convention.WORLD
+_isfinite = math.isfinite
+
 
 @dataclass(frozen=True)
 class SensorNoise:
@@ -51,6 +56,32 @@ class SensorNoise:
     def __post_init__(self) -> None:
         positive(self.q_std, "q_std", allow_zero=True)
         positive(self.v_std, "v_std", allow_zero=True)
+
+
+class LinkForces(Mapping[str, FloatArray]):
+    """A read-only map link name → world-frame contact force ``(3,)`` N (a view of one
+    step's forces; the simulator never changes them afterwards)."""
+
+    __slots__ = ("_forces", "_index")
+
+    def __init__(self, index: Mapping[str, int], forces: FloatArray) -> None:
+        self._index, self._forces = index, forces
+
+    def __getitem__(self, link: str) -> FloatArray:
+        try:
+            return self._forces[self._index[link]]
+        except KeyError:
+            raise UnknownNameError("robot link with collision geometry", link,
+                                   list(self._index)) from None  # fmt: skip
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._index)
+
+    def __len__(self) -> int:
+        return len(self._index)
+
+    def __repr__(self) -> str:
+        return f"LinkForces({ {k: self[k].round(3).tolist() for k in self} })"
 
 
 class Sensors(NamedTuple):
@@ -146,6 +177,9 @@ class Simulator:
         self._data = self._model.createData()
         self._nq, self._nv = self.robot.nq, self.robot.nv
         self._obstacle_names = tuple(o.name for o in world.obstacles)
+        self._has_box = world.box is not None
+        self._tau_full = np.zeros(self._model.nv)
+        self._link_index = {name: i for i, name in enumerate(self._dyn.links)}
 
     # ------------------------------------------------------------------ state
     def reset(self, q0: ArrayLike | None = None, v0: ArrayLike | None = None) -> None:
@@ -171,7 +205,8 @@ class Simulator:
         box = self.world.box
         self._q = np.concatenate([q, pin.SE3ToXYZQUAT(box.pose)]) if box else q.copy()
         self._v = np.concatenate([v, np.zeros(6)]) if box else v.copy()
-        self._a = np.zeros(self._model.nv)
+        self._v_before = self._v
+        self._box_cache = None
         self._tau = np.zeros(self._nv)
         self._saturation.reset()
         self._dyn.clear()
@@ -201,11 +236,12 @@ class Simulator:
                 R = pin.XYZQUATToSE3(qf[self._nq :]).rotation
                 vf[self._nv :] = np.concatenate([R.T @ vel[:3], R.T @ vel[3:]])
         old = self._q, self._v
-        self._q, self._v = qf, vf
+        self._q, self._v, self._box_cache = qf, vf, None
         try:
             self._check_overlaps(InputError, "is placed")
         except InputError:
             self._q, self._v = old
+            self._box_cache = None
             raise
         self._dyn.clear()
 
@@ -227,23 +263,27 @@ class Simulator:
     @property
     def a(self) -> FloatArray:
         """Mean robot joint acceleration over the last step ``(nv,)``."""
-        return self._a[: self._nv].copy()
+        return (self._v[: self._nv] - self._v_before[: self._nv]) / self.dt
+
+    def _box_state(self) -> tuple[pin.SE3, FloatArray]:
+        """The box pose and world-frame velocity of the current state (computed once)."""
+        if self._box_cache is None:
+            pose = pin.XYZQUATToSE3(self._q[self._nq :])
+            local = self._v[self._nv :].reshape(2, 3)
+            velocity = (local @ pose.rotation.T).reshape(6)  # [R v_lin; R ω]
+            velocity.flags.writeable = False
+            self._box_cache = (pose, velocity)
+        return self._box_cache
 
     @property
     def box_pose(self) -> pin.SE3 | None:
         """Pose of the box centre, or ``None`` without a box."""
-        if self.world.box is None:
-            return None
-        return pin.XYZQUATToSE3(self._q[self._nq :])
+        return None if self.world.box is None else pin.SE3(self._box_state()[0])
 
     @property
     def box_velocity(self) -> FloatArray | None:
         """Box ``[linear; angular]`` velocity in the world frame ``(6,)``, or ``None``."""
-        if self.world.box is None:
-            return None
-        R = pin.XYZQUATToSE3(self._q[self._nq :]).rotation
-        local = self._v[self._nv :]
-        return np.concatenate([R @ local[:3], R @ local[3:]])
+        return None if self.world.box is None else self._box_state()[1].copy()
 
     @property
     def link_names(self) -> tuple[str, ...]:
@@ -260,8 +300,14 @@ class Simulator:
         return self._dyn.contact_points()
 
     def solver_stats(self) -> dict[str, Any]:
-        """ADMM statistics of the last step: ``iterations`` and ``converged``."""
-        return {"iterations": self._dyn.iterations, "converged": self._dyn.converged}
+        """Contact-solver statistics of the last step: ADMM ``iterations`` and
+        ``converged``, the number of ``contacts`` solved, and whether the box is asleep."""
+        return {
+            "iterations": int(self._dyn.iterations),
+            "converged": bool(self._dyn.converged),
+            "contacts": len(self._dyn._pairs),
+            "box_asleep": self._dyn.box_asleep,
+        }
 
     # ------------------------------------------------------------------ obstacles
     def _check_overlaps(self, error: type[Exception], verb: str, only: str | None = None) -> None:
@@ -286,6 +332,9 @@ class Simulator:
                 raise
         kind = "obstacle_appeared" if present else "obstacle_removed"
         self.events.append(Event(self.t, kind, name, {"by": by}))
+
+    def _present_flags(self) -> np.ndarray:
+        return np.array([self._dyn.is_present(o) for o in self._obstacle_names], dtype=bool)
 
     def _apply_schedule(self) -> None:
         t = self.t + 1e-9 * self.dt
@@ -327,7 +376,10 @@ class Simulator:
 
     # ------------------------------------------------------------------ stepping
     def sensors(self) -> Sensors:
-        """The sensor record at the current time (noise drawn from the seeded generator)."""
+        """The sensor record at the current time (noise drawn from the seeded generator).
+
+        ``contact_forces`` is a read-only :class:`LinkForces` map, ``box_pose`` a new SE3
+        and ``box_velocity`` a read-only array."""
         q, v = self._q[: self._nq].copy(), self._v[: self._nv].copy()
         noise = self.noise
         if noise.q_std > 0:
@@ -336,39 +388,40 @@ class Simulator:
             )
         if noise.v_std > 0:
             v += noise.v_std * self._rng.standard_normal(self._nv)
-        forces = self._dyn.link_forces.copy()
-        return Sensors(
-            self.t,
-            q,
-            v,
-            dict(zip(self._dyn.links, forces, strict=True)),
-            self.box_pose,
-            self.box_velocity,
-        )
+        forces = LinkForces(self._link_index, self._dyn.link_forces)
+        if self._has_box:
+            pose, velocity = self._box_state()
+            return Sensors(self._k * self.dt, q, v, forces, pin.SE3(pose), velocity)
+        return Sensors(self._k * self.dt, q, v, forces, None, None)
 
     def step(self, tau: ArrayLike) -> None:
         """Advance by ``dt`` with joint torques ``tau`` (shape ``(nv,)``, N·m or N)."""
         tau = self.robot.check_v(tau, "tau")
-        self._apply_schedule()
-        applied = self._saturation(self.t, tau)
-        self.events.extend(self._saturation.pop_events())
+        if self._pending:
+            self._apply_schedule()
+        t = self._k * self.dt
+        saturation = self._saturation
+        applied = saturation(t, tau)
+        if saturation.has_events:
+            self.events.extend(saturation.pop_events())
         dt, m, d = self.dt, self._model, self._data
         q, v = self._q, self._v
-        tau_full = np.zeros(m.nv)
+        tau_full = self._tau_full
         tau_full[: self._nv] = applied
         half = 0.5 * dt
         q_mid = pin.integrate(m, q, half * v)
-        a_predicted = pin.aba(m, d, q_mid, v, tau_full)
-        v_free = v + dt * pin.aba(m, d, q_mid, v + half * a_predicted, tau_full)
-        v_next = self._dyn.solve(q_mid, v_free, dt)
+        a_predicted = pin.aba(m, d, q_mid, v, tau_full, _WORLD)
+        v_free = v + dt * pin.aba(m, d, q_mid, v + half * a_predicted, tau_full, _WORLD)
+        v_next = self._dyn.solve(q_mid, v, v_free, dt, d)
         q_next = pin.integrate(m, q_mid, half * v_next)
-        if not (np.isfinite(q_next).all() and np.isfinite(v_next).all()):
+        if not _isfinite(float(q_next @ q_next) + float(v_next @ v_next)):
             raise SimulationError(
-                f"the state became non-finite at t = {self.t:.4g} s (step {self._k}); "
+                f"the state became non-finite at t = {t:.4g} s (step {self._k}); "
                 "the torques or the contact problem are ill-posed"
             )
-        self._a = (v_next - v) / dt
+        self._v_before = v
         self._q, self._v, self._tau = q_next, v_next, applied
+        self._box_cache = None
         self._k += 1
 
     # ------------------------------------------------------------------ runs
@@ -377,7 +430,9 @@ class Simulator:
     ) -> SimTrajectory:
         """Run ``controller`` for ``duration`` seconds (rounded to whole steps) and return
         the :class:`~cbopt.sim.recording.SimTrajectory` of the run (its events: obstacles
-        appearing / removed, saturation, and the controller's own)."""
+        appearing / removed, saturation, and the controller's own). It is also kept as
+        :attr:`last_run`; if the run fails, :attr:`last_run` holds the steps before the
+        error."""
         if not callable(controller):
             raise InputError(f"controller must be callable (t, sensors) -> tau, got {controller!r}")
         n = round(positive(duration, "duration") / self.dt)
@@ -385,31 +440,39 @@ class Simulator:
             raise InputError(f"duration {duration} s is shorter than one step dt = {self.dt} s")
         pop = getattr(controller, "pop_events", None)
         first_event = len(self.events)
-        rec = Recorder(
-            n, self._nq, self._nv, self._dyn.links, self.world.box is not None, self._obstacle_names
-        )
-        nq, nv = self._nq, self._nv
-        for k in tqdm(range(n), disable=not progress, desc="simulating", unit="step"):
-            self._apply_schedule()
-            sensors = self.sensors()
-            tau = controller(sensors.t, sensors)
-            if pop is not None:
-                self.events.extend(pop())
-            rec.t[k] = self.t
-            rec.q[k] = self._q[:nq]
-            rec.v[k] = self._v[:nv]
-            if rec.box_pose is not None:
-                rec.box_pose[k] = self._q[nq:]
-                rec.box_velocity[k] = self.box_velocity
-            rec.present[k] = [self._dyn.is_present(o) for o in self._obstacle_names]
-            self.step(tau)
-            rec.a[k] = self._a[:nv]
-            rec.tau[k] = self._tau
-            rec.saturated[k] = self._saturation.saturated
-            rec.forces[k] = self._dyn.link_forces
-            rec.k = k + 1
-        box = self.world.box
-        return rec.finish(self.events[first_event:], None if box is None else box.name)
+        rec = Recorder(n, self._nq, self._nv, self._dyn.links, self._has_box,
+                       self._obstacle_names, self.dt)  # fmt: skip
+        nq, nv, has_box, obstacles = self._nq, self._nv, self._has_box, bool(self._obstacle_names)
+        box_name = None if self.world.box is None else self.world.box.name
+        try:
+            for k in tqdm(range(n), disable=not progress, desc="simulating", unit="step"):
+                if self._pending:
+                    self._apply_schedule()
+                sensors = self.sensors()
+                tau = controller(sensors.t, sensors)
+                if pop is not None:
+                    self.events.extend(pop())
+                rec.t[k] = sensors.t
+                rec.q[k] = self._q[:nq]
+                rec.v[k] = self._v[:nv]
+                if has_box:
+                    rec.box_pose[k] = self._q[nq:]
+                    rec.box_velocity[k] = self._box_state()[1]
+                if obstacles:
+                    rec.present[k] = self._present_flags()
+                self.step(tau)
+                rec.tau[k] = self._tau
+                rec.saturated[k] = self._saturation.saturated
+                rec.forces[k] = self._dyn.link_forces
+                rec.k = k + 1
+        except BaseException:
+            self.last_run = None
+            if rec.k:  # keep what was simulated before the error, for a post-mortem
+                with contextlib.suppress(Exception):
+                    self.last_run = rec.finish(self.events[first_event:], self._v[:nv], box_name)
+            raise
+        self.last_run = rec.finish(self.events[first_event:], self._v[:nv], box_name)
+        return self.last_run
 
     def link_force(self, link: str) -> FloatArray:
         """World-frame contact force on one robot link over the last step ``(3,)``."""

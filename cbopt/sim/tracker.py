@@ -83,19 +83,22 @@ class JointTracker:
         resource = robot.joint_names if joints is None else joints
         self.joints = robot.joints_of(resource)
         self._iq, self._iv = robot.q_indices(self.joints), robot.v_indices(self.joints)
-        self._tracked = np.zeros(robot.nv, dtype=bool)
-        self._tracked[self._iv] = True
         self.hold = robot.q0 if hold is None else robot.check_q(hold, "hold").copy()
         n = self._iv.size
         self.kp = self._gain(kp, "kp", n)
         self.kd = 2.0 * np.sqrt(self.kp) if kd is None else self._gain(kd, "kd", n)
-        self._rest = ~self._tracked
         self.hold_kp = float(self.kp.max()) if hold_kp is None else positive(hold_kp, "hold_kp")
         self.hold_kd = (
             2.0 * np.sqrt(self.hold_kp)
             if hold_kd is None
             else (positive(hold_kd, "hold_kd", allow_zero=True))
         )
+        # full-length gains: the tracked DOF's, and the hold gains elsewhere (v_r = a_r = 0
+        # there, so one law a* = a_r + K_p e + K_d (v_r − v) covers both)
+        self._kp_full = np.full(robot.nv, self.hold_kp)
+        self._kd_full = np.full(robot.nv, self.hold_kd)
+        self._kp_full[self._iv], self._kd_full[self._iv] = self.kp, self.kd
+        self._all = self._iv.size == robot.nv and self._iq.size == robot.nq
         self.saturation = EffortSaturation(robot, "JointTracker", enabled=saturate)
         self.last: TrackerInfo | None = None
         self._function: ReferenceFunction | None = None
@@ -136,13 +139,16 @@ class JointTracker:
     def _check_reference(
         self, q_ref: ArrayLike, v_ref: ArrayLike | None, a_ref: ArrayLike | None
     ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        nq, nv = self._iq.size, self._iv.size
+        q_sub = as_vector(q_ref, "q_ref", nq)
+        v_sub = np.zeros(nv) if v_ref is None else as_vector(v_ref, "v_ref", nv)
+        a_sub = np.zeros(nv) if a_ref is None else as_vector(a_ref, "a_ref", nv)
+        if self._all:
+            return q_sub, v_sub, a_sub
         q_full = self.hold.copy()
-        q_full[self._iq] = as_vector(q_ref, "q_ref", self._iq.size)
+        q_full[self._iq] = q_sub
         v_full, a_full = np.zeros(self.robot.nv), np.zeros(self.robot.nv)
-        if v_ref is not None:
-            v_full[self._iv] = as_vector(v_ref, "v_ref", self._iv.size)
-        if a_ref is not None:
-            a_full[self._iv] = as_vector(a_ref, "a_ref", self._iv.size)
+        v_full[self._iv], a_full[self._iv] = v_sub, a_sub
         return q_full, v_full, a_full
 
     def reference(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -157,11 +163,7 @@ class JointTracker:
         v = self.robot.check_v(sensors.v, "sensors.v")  # type: ignore[attr-defined]
         q_r, v_r, a_r = self.reference(t)
         error = pin.difference(self._model, q, q_r)
-        a_star = a_r.copy()
-        iv = self._iv
-        a_star[iv] += self.kp * error[iv] + self.kd * (v_r[iv] - v[iv])
-        rest = self._rest
-        a_star[rest] = self.hold_kp * error[rest] - self.hold_kd * v[rest]
+        a_star = a_r + self._kp_full * error + self._kd_full * (v_r - v)
         command = pin.rnea(self._model, self._data, q, v, a_star)
         tau = self.saturation(t, command)
         self.last = TrackerInfo(float(t), command, tau, self.saturation.saturated, error)

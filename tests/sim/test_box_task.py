@@ -46,8 +46,15 @@ def world():
 def _run(ubot, world, squeeze_force):
     script = box_task_script(ubot, world, squeeze_force=squeeze_force)
     sim = Simulator(ubot, world)
-    traj = sim.run(script.tracker(ubot), script.reference.duration + 0.3)
-    return script, sim, traj
+    tracker = script.tracker(ubot)
+    asleep = []
+
+    def controller(t, sensors):
+        asleep.append(sim.solver_stats()["box_asleep"])
+        return tracker(t, sensors)
+
+    traj = sim.run(controller, script.reference.duration + 0.3)
+    return script, sim, traj, np.array(asleep)
 
 
 def test_the_layout_is_reachable_and_clear(ubot, world):
@@ -71,9 +78,12 @@ def test_the_layout_is_reachable_and_clear(ubot, world):
 
 
 def test_squeeze_lift_put_back_release(ubot, world):
-    script, sim, traj = _run(ubot, world, 25.0)
+    script, sim, traj, asleep = _run(ubot, world, 25.0)
     phases, dt = script.phases, sim.dt
     k_squeeze, k_lift, k_place = (round(phases[p] / dt) for p in ("squeeze", "lift", "place"))
+    # the box slept on the table until the hands came near, and sleeps again at the end
+    assert asleep[: round(0.3 / dt)].any() and not asleep[k_squeeze:k_place].any()
+    assert asleep[-1]
     z0 = world.box.pose.translation[2]
     # squeezing: both hands press ≈ 25 N on the box's faces
     for hand, side in HANDS:
@@ -101,7 +111,7 @@ def test_squeeze_lift_put_back_release(ubot, world):
 
 def test_too_little_squeeze_and_the_box_slips_and_stays_down(ubot, world):
     # the hold needs 2 μ f ≥ m g: f ≥ 1.5 · 9.81 / 1.6 ≈ 9.2 N per hand
-    script, sim, traj = _run(ubot, world, 3.0)
+    script, sim, traj, _ = _run(ubot, world, 3.0)
     phases, dt = script.phases, sim.dt
     k_squeeze, k_lift = (round(phases[p] / dt) for p in ("squeeze", "lift"))
     z0 = world.box.pose.translation[2]

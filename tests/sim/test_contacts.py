@@ -4,6 +4,7 @@ that appear and are removed, and the contact-force sensors."""
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from cbopt.errors import InputError, SimulationError, UnknownNameError
@@ -162,3 +163,44 @@ def test_contact_settings_are_validated():
         ContactSettings(max_patch_points=0)
     with pytest.raises(InputError, match="margin"):
         ContactSettings(margin=-1.0)
+
+
+@pytest.mark.parametrize(("mu", "slides"), [(0.4, False), (0.2, True)])
+def test_box_on_a_ramp_sticks_or_slides_as_coulomb_says(arm, mu, slides):
+    """On a ramp of angle θ a box sticks when μ > tan θ, else slides down with
+    a = g (sin θ − μ cos θ)."""
+    theta = 0.3  # tan θ = 0.309
+    R = pin.utils.rotate("y", -theta)
+    ramp_pose = pin.SE3(R, np.array([-1.0, 1.0, 0.5]))
+    ramp = Obstacle.box("ramp", (1.0, 0.5, 0.1), ramp_pose, friction=mu)
+    box_pose = pin.SE3(R, ramp_pose.translation + R[:, 2] * 0.1)  # resting on the ramp
+    box = Box(size=(0.1, 0.1, 0.1), mass=1.0, pose=box_pose, friction=mu)
+    sim = Simulator(arm, World(box=box, obstacles=(ramp,), floor=None))
+    traj = sim.run(lambda t, s: arm.gravity(s.q), 1.0)
+    speed = np.linalg.norm(traj.box_velocity[:, :3], axis=1)
+    if slides:
+        acceleration = (speed[-1] - speed[499]) / (traj.t[-1] - traj.t[499])
+        expected = 9.81 * (np.sin(theta) - mu * np.cos(theta))
+        assert acceleration == pytest.approx(expected, rel=0.03)
+        down = traj.box_pose[-1, :3] - traj.box_pose[0, :3]
+        assert down[2] < -0.1 and down @ R[:, 2] == pytest.approx(0.0, abs=1e-3)  # on the ramp
+        assert not sim.solver_stats()["box_asleep"]
+    else:
+        assert np.abs(traj.box_pose[-1, :3] - traj.box_pose[0, :3]).max() < 1e-4
+        assert sim.solver_stats()["box_asleep"]  # at rest: put to sleep
+        weight = sum(p.force for p in sim.contacts())  # still reported while asleep
+        assert np.allclose(weight, [0.0, 0.0, 9.81], atol=1e-3)
+
+
+def test_a_sleeping_box_wakes_when_disturbed(ubot):
+    world = World.ubot_box_task()
+    sim = Simulator(ubot, world)
+    sim.run(lambda t, s: ubot.gravity(s.q), 0.3)
+    assert sim.solver_stats()["box_asleep"]
+    sim.set_state(sim.q, box_velocity=[0.0, 0.0, 0.0, 0.0, 0.0, 0.5])  # a spin wakes it
+    assert not sim.solver_stats()["box_asleep"]
+    sim.run(lambda t, s: ubot.gravity(s.q), 0.5)  # friction stops it, it sleeps again
+    assert sim.solver_stats()["box_asleep"]
+    never = Simulator(ubot, world, contact=ContactSettings(sleep=False))
+    never.run(lambda t, s: ubot.gravity(s.q), 0.3)
+    assert not never.solver_stats()["box_asleep"]

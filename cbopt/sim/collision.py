@@ -1,0 +1,379 @@
+"""Collision geometry of a simulation: the robot + box Pinocchio model, the world's coal
+shapes, the collision pairs, and contact detection with a Verlet skin list.
+
+The box is a free-flyer joint appended to the robot's model (``pinocchio.appendModel``),
+so ``q = [q_robot, q_box]``; the fixed objects hang from the universe joint. The pairs are
+robot–(table, obstacles, floor, box) and box–(table, obstacles, floor); robot
+self-collision is not modelled, nor are pairs of two fixed objects, nor the floor against
+robot geometry that rests on it at the home posture of a fixed-base robot (the uBot's
+wheels: with the base welded to the world that contact could only lock the wheels).
+
+Skin list (Verlet 1967): coal runs on every pair only when the list is refreshed, with the
+security distance ``skin``; between refreshes only the pairs found closer than ``skin``
+are checked, with the speculative ``margin``. A pair outside the list cannot come closer
+than ``margin`` before the accumulated displacement bound ``Σ_j |Δq_j| R_j`` exceeds
+``skin − margin``, where ``R_j`` bounds the distance of any moving geometry in joint
+``j``'s subtree from that joint (a rotation by ``δθ`` moves such a point by at most
+``R_j δθ``; a translation moves it by ``δx``); the list is refreshed before that.
+
+Sleeping (as in Bullet, PhysX or MuJoCo): a box at rest with only fixed objects within
+its skin is put to sleep by :class:`~cbopt.sim.contacts.ContactDynamics`; its pairs are
+then not checked, until a refresh of the list finds something else near it (or the
+world or the state changes), which wakes it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import coal
+import numpy as np
+import pinocchio as pin
+
+from cbopt.checks import FloatArray
+from cbopt.model import RobotModel
+from cbopt.world import Floor, World
+
+_LINEAR_DOFS = {
+    "JointModelPX": (True,),
+    "JointModelPY": (True,),
+    "JointModelPZ": (True,),
+    "JointModelPrismaticUnaligned": (True,),
+    "JointModelTranslation": (True, True, True),
+    "JointModelFreeFlyer": (True, True, True, False, False, False),
+    "JointModelPlanar": (True, True, False),
+}
+
+
+@dataclass(frozen=True)
+class Pair:
+    """A collision pair and what the contact step needs of it."""
+
+    index: int  # in geom_model.collisionPairs
+    first: int  # geometry indices (coal's normal points from first to second)
+    second: int
+    joint1: int
+    joint2: int
+    friction: float  # μ = √(μ₁ μ₂)
+    link: int  # index of the robot link in the pair, −1 when none
+    sign: float  # +1: the robot link is the second geometry, −1: the first
+    obstacle: str | None  # the obstacle in the pair (switched on and off), if any
+    names: tuple[str, str]
+
+
+class CollisionScene:
+    """The combined model, its geometry and pairs, and per-step contact detection.
+
+    Parameters
+    ----------
+    robot, world
+        What to simulate.
+    margin, skin
+        Speculative contact distance and skin-list distance (m), ``skin > margin``.
+    max_patch_points, patch_tolerance, curved_samples
+        Contact-patch settings (see :class:`~cbopt.sim.contacts.ContactSettings`).
+    robot_friction
+        μ of the robot's surfaces.
+    """
+
+    def __init__(
+        self,
+        robot: RobotModel,
+        world: World,
+        *,
+        margin: float,
+        skin: float,
+        max_patch_points: int,
+        patch_tolerance: float,
+        curved_samples: int,
+        robot_friction: float,
+    ) -> None:
+        self.world = world
+        self.margin, self.skin, self.cap = margin, skin, max_patch_points
+        self._robot_friction = robot_friction
+        self.model, self.geom_model = self._build_models(robot, world)
+        self.data = self.model.createData()
+        self.n_robot_geoms = (
+            len(robot.collision_model.geometryObjects) if (robot.collision_model) else 0
+        )
+        self._geom_id = {o.name: i for i, o in enumerate(self.geom_model.geometryObjects)}
+        self.links = self._robot_links(robot)
+        self.pairs = self._build_pairs(robot, world)
+        gm = self.geom_model
+        self.geom_data = gm.createData()  # after the collision pairs exist
+        self._broad_data = gm.createData()
+        for request in self.geom_data.collisionRequests:
+            request.enable_contact = True
+            request.num_max_contacts = max_patch_points
+            request.security_margin = margin
+        for request in self.geom_data.contactPatchRequests:
+            request.setPatchTolerance(patch_tolerance)
+            request.setNumSamplesCurvedShapes(curved_samples)
+            request.max_num_patch = 1
+        for request in self._broad_data.collisionRequests:
+            request.enable_contact = False
+            request.security_margin = skin
+        crs, prs = self.geom_data.collisionResults, self.geom_data.contactPatchResults
+        self._narrow = [(p, crs[p.index], prs[p.index]) for p in self.pairs]
+        self._broad = [(p, self._broad_data.collisionResults[p.index]) for p in self.pairs]
+        self._present = {o.name: True for o in world.obstacles}
+        self._reach = self._reach_bounds()
+        self._near: list = []  # the pairs within the skin: (pair, result, patch result)
+        self._checked: list = []  # those detect() checks (the near list but a sleeping box's)
+        self._box = None if world.box is None else self._geom_id[world.box.name]
+        self.box_asleep = False
+        self._box_key: tuple[int, ...] = ()  # the box's near pairs when it fell asleep
+        self._travel = math.inf  # refresh the skin list at the next detection
+
+    # ------------------------------------------------------------------ construction
+    @staticmethod
+    def _build_models(robot: RobotModel, world: World) -> tuple[pin.Model, pin.GeometryModel]:
+        robot_geom = robot.collision_model or pin.GeometryModel()
+        model, geom = pin.Model(robot.model), robot_geom.copy()
+        if world.box is not None:
+            box = world.box
+            box_model = pin.Model()
+            joint = box_model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), box.name)
+            box_model.appendBodyToJoint(joint, box.inertia(), pin.SE3.Identity())
+            frame = box_model.addBodyFrame(box.name, joint, pin.SE3.Identity(), 0)
+            box_geom = pin.GeometryModel()
+            box_geom.addGeometryObject(
+                pin.GeometryObject(box.name, joint, frame, pin.SE3.Identity(), box.geometry())
+            )
+            model, geom = pin.appendModel(model, box_model, geom, box_geom, 0, pin.SE3.Identity())
+        model.gravity.linear = np.asarray(world.gravity, dtype=float)
+        for obj in world.fixed_objects():
+            geom.addGeometryObject(pin.GeometryObject(obj.name, 0, 0, obj.pose, obj.geometry()))
+        return model, geom
+
+    @staticmethod
+    def _robot_links(robot: RobotModel) -> tuple[str, ...]:
+        names: list[str] = []
+        for obj in robot.collision_model.geometryObjects if robot.collision_model else []:
+            name = robot.model.frames[obj.parentFrame].name
+            if name not in names:
+                names.append(name)
+        return tuple(names)
+
+    def _name(self, geom_index: int, robot: RobotModel) -> str:
+        obj = self.geom_model.geometryObjects[geom_index]
+        if geom_index < self.n_robot_geoms:
+            return robot.model.frames[obj.parentFrame].name
+        return obj.name
+
+    def _friction(self, geom_index: int) -> float:
+        if geom_index < self.n_robot_geoms:
+            return self._robot_friction
+        name = self.geom_model.geometryObjects[geom_index].name
+        return next(o.friction for o in self.world.objects() if o.name == name)
+
+    def _build_pairs(self, robot: RobotModel, world: World) -> list[Pair]:
+        gm, n_robot = self.geom_model, self.n_robot_geoms
+        fixed_base = robot.model.njoints < 2 or (
+            robot.model.joints[1].shortname() != "JointModelFreeFlyer"
+        )
+        statics = [o.name for o in world.fixed_objects()]
+        floor = world.floor
+        resting = self._resting_on(floor, robot) if floor and fixed_base else set()
+        box = None if world.box is None else self._geom_id[world.box.name]
+        for i in range(n_robot):
+            if gm.geometryObjects[i].parentJoint != 0:  # fixed robot parts meet only the box
+                for name in statics:
+                    if not (floor is not None and name == floor.name and i in resting):
+                        gm.addCollisionPair(pin.CollisionPair(self._geom_id[name], i))
+            if box is not None:
+                gm.addCollisionPair(pin.CollisionPair(box, i))
+        if box is not None:
+            for name in statics:
+                gm.addCollisionPair(pin.CollisionPair(self._geom_id[name], box))
+        obstacles = {o.name for o in world.obstacles}
+        pairs = []
+        for index, cp in enumerate(gm.collisionPairs):
+            link, sign = -1, 0.0
+            for geom_index, s in ((cp.second, 1.0), (cp.first, -1.0)):
+                if geom_index < n_robot:
+                    link, sign = self.links.index(self._name(geom_index, robot)), s
+            names = (self._name(cp.first, robot), self._name(cp.second, robot))
+            pairs.append(Pair(
+                index, cp.first, cp.second,
+                gm.geometryObjects[cp.first].parentJoint, gm.geometryObjects[cp.second].parentJoint,
+                math.sqrt(self._friction(cp.first) * self._friction(cp.second)),
+                link, sign, next((n for n in names if n in obstacles), None), names,
+            ))  # fmt: skip
+        return pairs
+
+    def _resting_on(self, floor: Floor, robot: RobotModel) -> set[int]:
+        """Robot geometries within the margin of the floor at the home posture."""
+        data = robot.model.createData()
+        geom_data = robot.collision_model.createData()
+        pin.updateGeometryPlacements(robot.model, data, robot.collision_model, geom_data, robot.q0)
+        ground, identity = floor.geometry(), coal.Transform3s()
+        resting = set()
+        for i in range(self.n_robot_geoms):
+            obj, placement = robot.collision_model.geometryObjects[i], geom_data.oMg[i]
+            request, result = coal.DistanceRequest(), coal.DistanceResult()
+            tf = coal.Transform3s(placement.rotation, placement.translation)
+            if coal.distance(obj.geometry, tf, ground, identity, request, result) < self.margin:
+                resting.add(i)
+        return resting
+
+    def _reach_bounds(self) -> FloatArray:
+        """``R`` per velocity DOF (m per rad, or 1 for a translation): a bound on how far
+        a unit motion of that DOF moves any moving geometry (q-independent: sums of the
+        link offsets along the chain plus the shape's bounding radius)."""
+        m, gm = self.model, self.geom_model
+        reach = np.zeros(m.njoints)
+        for obj in gm.geometryObjects:
+            if obj.parentJoint == 0:
+                continue
+            obj.geometry.computeLocalAABB()
+            centre = np.asarray(obj.geometry.aabb_center, dtype=float)
+            scale = float(np.max(np.abs(obj.meshScale)))
+            extent = float(np.linalg.norm(obj.placement.act(centre * scale)))
+            extent += obj.geometry.aabb_radius * scale
+            joint = obj.parentJoint
+            while joint > 0:
+                reach[joint] = max(reach[joint], extent)
+                extent += float(np.linalg.norm(m.jointPlacements[joint].translation))
+                joint = m.parents[joint]
+        per_dof = np.zeros(m.nv)
+        for j in range(1, m.njoints):
+            linear = _LINEAR_DOFS.get(m.joints[j].shortname(), (False,) * m.nvs[j])
+            for k, is_linear in enumerate(linear):
+                per_dof[m.idx_vs[j] + k] = 1.0 if is_linear else reach[j]
+        return per_dof
+
+    # ------------------------------------------------------------------ obstacles
+    def set_present(self, obstacle: str, present: bool) -> None:
+        """Switch the collision pairs of an obstacle on or off (wakes the box)."""
+        self._present[obstacle] = present
+        self.invalidate()
+
+    def is_present(self, obstacle: str) -> bool:
+        return self._present[obstacle]
+
+    def _active(self, pair: Pair) -> bool:
+        return pair.obstacle is None or self._present[pair.obstacle]
+
+    # ------------------------------------------------------------------ detection
+    def moved(self, speed_bound: float) -> None:
+        """Add to the displacement since the skin list was refreshed (m)."""
+        self._travel += speed_bound
+
+    def speed_bound(self, v: FloatArray) -> float:
+        """``Σ_j |v_j| R_j``: a bound on the speed of any moving geometry point (m/s)."""
+        return float(np.abs(v) @ self._reach)
+
+    def invalidate(self) -> None:
+        """Wake the box and refresh the skin list at the next detection (after a jump of
+        the state or a change of the world)."""
+        self._travel = math.inf
+        self.box_asleep = False
+
+    def _box_pairs(self) -> tuple[int, ...]:
+        box = self._box
+        return tuple(p.index for p, _, _ in self._near if box in (p.first, p.second))
+
+    def box_can_sleep(self) -> bool:
+        """Whether only fixed objects are within the skin of the box."""
+        box = self._box
+        return box is not None and not any(
+            p.link >= 0 for p, _, _ in self._near if box in (p.first, p.second)
+        )
+
+    def set_box_asleep(self, asleep: bool) -> None:
+        """Put the box to sleep (its pairs are not checked) or wake it."""
+        self.box_asleep = asleep
+        self._box_key = self._box_pairs() if asleep else ()
+        self._select()
+
+    def _select(self) -> None:
+        """Switch coal on for the pairs :meth:`detect` checks, off for the others."""
+        gm = self.geom_model
+        box = self._box if self.box_asleep else None
+        self._checked = [e for e in self._near if box not in (e[0].first, e[0].second)]
+        active = np.zeros((gm.ngeoms, gm.ngeoms), dtype=bool)
+        for p, _, _ in self._checked:
+            active[p.first, p.second] = active[p.second, p.first] = True
+        self.geom_data.setActiveCollisionPairs(gm, active, True)
+
+    def _refresh(self) -> None:
+        gm, bd = self.geom_model, self._broad_data
+        pin.updateGeometryPlacements(self.model, self.data, gm, bd)  # reuses the kinematics
+        pin.computeCollisions(gm, bd, False)
+        near = {p.index for p, cr in self._broad if cr.isCollision() and self._active(p)}
+        self._near = [entry for entry in self._narrow if entry[0].index in near]
+        if self.box_asleep and (self._box_pairs() != self._box_key or not self.box_can_sleep()):
+            self.box_asleep = False  # something came near: wake up
+        self._select()
+        self._travel = 0.0
+
+    def detect(self, q: FloatArray) -> tuple[list[Pair], list, list, list[float]]:
+        """The contact points at ``q`` (full model): for each point its pair, position
+        (world), contact frame (columns t₁, t₂, n) and gap (m). Also leaves the joint
+        placements of ``q`` in :attr:`data`."""
+        m, d, gm, gd = self.model, self.data, self.geom_model, self.geom_data
+        pin.updateGeometryPlacements(m, d, gm, gd, q)
+        if self._travel > self.skin - self.margin:
+            self._refresh()
+        if not self._checked or not pin.computeCollisions(gm, gd, False):
+            return [], [], [], []
+        pin.computeContactPatches(gm, gd)
+        pairs: list[Pair] = []
+        points: list = []
+        frames: list = []
+        gaps: list[float] = []
+        cap = self.cap
+        for pair, cr, pr in self._checked:
+            if not cr.isCollision():
+                continue
+            if pr.numContactPatches():
+                patch = pr.getContactPatch(0)
+                size = patch.size()
+                new = [patch.getPoint(i) for i in (range(size) if size <= cap else
+                                                   _spread(size, cap))]  # fmt: skip
+                frames += [tangent_frame(patch.getNormal())] * len(new)
+                gaps += [patch.penetration_depth] * len(new)
+            else:  # no patch for this shape pair (e.g. a mesh): coal's contact points
+                contacts = cr.getContacts()[:cap]
+                new = [c.pos for c in contacts]
+                frames += [tangent_frame(c.normal) for c in contacts]
+                gaps += [c.penetration_depth for c in contacts]
+            points += new
+            pairs += [pair] * len(new)
+        return pairs, points, frames, gaps
+
+    def penetrations(self, q: FloatArray, only: str | None = None) -> list[tuple[str, str, float]]:
+        """``(first, second, depth)`` for every active pair closer than the margin at ``q``
+        (``only``: the pairs of one object); depth > 0 (m) means they interpenetrate."""
+        m, d, gm, gd = self.model, self.data, self.geom_model, self.geom_data
+        self.invalidate()
+        pin.updateGeometryPlacements(m, d, gm, gd, q)
+        everything = np.zeros((gm.ngeoms, gm.ngeoms), dtype=bool)
+        for p in self.pairs:
+            if self._active(p) and (only is None or only in p.names):
+                everything[p.first, p.second] = everything[p.second, p.first] = True
+        gd.setActiveCollisionPairs(gm, everything, True)
+        pin.computeCollisions(gm, gd, False)
+        out = []
+        for pair, cr, _ in self._narrow:
+            if everything[pair.first, pair.second] and cr.isCollision():
+                depth = -min(c.penetration_depth for c in cr.getContacts())
+                out.append((pair.names[0], pair.names[1], depth))
+        return out
+
+
+def tangent_frame(n: np.ndarray) -> np.ndarray:
+    """A rotation whose third column is the unit normal ``n`` (columns t₁, t₂, n)."""
+    nx, ny, nz = n.tolist()
+    t1 = (0.0, -nz, ny) if abs(nx) < 0.9 else (nz, 0.0, -nx)  # e_x × n, or e_y × n
+    s = 1.0 / math.sqrt(t1[0] * t1[0] + t1[1] * t1[1] + t1[2] * t1[2])
+    ax, ay, az = t1[0] * s, t1[1] * s, t1[2] * s
+    bx, by, bz = ny * az - nz * ay, nz * ax - nx * az, nx * ay - ny * ax
+    return np.array([[ax, bx, nx], [ay, by, ny], [az, bz, nz]])
+
+
+def _spread(size: int, count: int) -> list[int]:
+    """``count`` indices spread evenly around a polygon of ``size`` vertices."""
+    return sorted({round(i * size / count) % size for i in range(count)})
