@@ -1,0 +1,124 @@
+"""The levels of a lexicographic (strict-priority) least-squares problem.
+
+Notation: ``x ∈ ℝⁿ`` is the decision variable. An :class:`Equality` level asks for
+``A x = b`` and, when that cannot hold, minimises ``‖A x − b‖²``; an :class:`Inequality`
+level asks for ``lower ≤ C x ≤ upper`` and, when that cannot hold, minimises the squared
+violation ``‖max(0, C x − upper, lower − C x)‖²`` (a slack that is as small as possible).
+Each level is optimised only over the optimal set of all levels above it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from cbopt.checks import FloatArray, as_array
+from cbopt.errors import InputError, ShapeError
+
+
+@dataclass(frozen=True, eq=False)
+class Equality:
+    """Level ``minimise ‖A x − b‖²``; ``A`` has shape ``(m, n)``, ``b`` shape ``(m,)``."""
+
+    A: FloatArray
+    b: FloatArray
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        label = self.name or "equality level"
+        A = as_array(self.A, f"{label}: A", (None, None))
+        b = as_array(self.b, f"{label}: b", (A.shape[0],))
+        object.__setattr__(self, "A", A)
+        object.__setattr__(self, "b", b)
+
+    @property
+    def n(self) -> int:
+        """Number of variables (columns of ``A``)."""
+        return int(self.A.shape[1])
+
+    def residual(self, x: FloatArray) -> float:
+        """``‖A x − b‖``."""
+        return float(np.linalg.norm(self.A @ x - self.b))
+
+
+@dataclass(frozen=True, eq=False)
+class Inequality:
+    """Level ``lower ≤ C x ≤ upper`` (either side may be ``None`` or ``±inf`` entries)."""
+
+    C: FloatArray
+    upper: FloatArray | None = None
+    lower: FloatArray | None = None
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        label = self.name or "inequality level"
+        C = as_array(self.C, f"{label}: C", (None, None))
+        p = C.shape[0]
+        upper = np.full(p, np.inf) if self.upper is None else _bound(self.upper, label, "upper", p)
+        lower = np.full(p, -np.inf) if self.lower is None else _bound(self.lower, label, "lower", p)
+        if (lower > upper).any():
+            i = int(np.argmax(lower > upper))
+            raise InputError(f"{label}: lower[{i}] = {lower[i]} exceeds upper[{i}] = {upper[i]}")
+        for field, value in (("C", C), ("upper", upper), ("lower", lower)):
+            object.__setattr__(self, field, value)
+
+    @property
+    def n(self) -> int:
+        """Number of variables (columns of ``C``)."""
+        return int(self.C.shape[1])
+
+    def violation(self, x: FloatArray) -> FloatArray:
+        """Per-row violation ``max(0, C x − upper, lower − C x)``, shape ``(p,)``."""
+        cx = self.C @ x
+        return np.maximum(np.maximum(cx - self.upper, self.lower - cx), 0.0)
+
+    def residual(self, x: FloatArray) -> float:
+        """``‖max(0, C x − upper, lower − C x)‖``."""
+        return float(np.linalg.norm(self.violation(x)))
+
+
+Level = Equality | Inequality
+
+
+def _bound(value: ArrayLike, label: str, side: str, p: int) -> FloatArray:
+    arr = as_array(value, f"{label}: {side}", (p,), finite=False)
+    if np.isnan(arr).any():
+        raise InputError(f"{label}: {side} must not hold NaN (use ±inf for no bound)")
+    return arr
+
+
+def as_level(item: object, index: int) -> Level:
+    """``item`` as a level: an :class:`Equality`/:class:`Inequality`, or a pair ``(A, b)``
+    read as an equality level."""
+    if isinstance(item, Equality | Inequality):
+        return item
+    if isinstance(item, tuple | list) and len(item) == 2:
+        return Equality(item[0], item[1], name=f"level {index}")
+    raise InputError(
+        f"level {index} must be an Equality, an Inequality or a pair (A, b), "
+        f"got {type(item).__name__}"
+    )
+
+
+def as_bounds(
+    lower: ArrayLike | None, upper: ArrayLike | None, n: int
+) -> tuple[FloatArray, FloatArray]:
+    """The box ``lower ≤ x ≤ upper`` as two ``(n,)`` arrays (``None`` → ``∓inf``)."""
+    lo = np.full(n, -np.inf) if lower is None else as_array(lower, "lower", (n,), finite=False)
+    hi = np.full(n, np.inf) if upper is None else as_array(upper, "upper", (n,), finite=False)
+    if np.isnan(lo).any() or np.isnan(hi).any():
+        raise InputError("bounds must not hold NaN (use ±inf for no bound)")
+    if (lo > hi).any():
+        i = int(np.argmax(lo > hi))
+        raise InputError(f"lower[{i}] = {lo[i]} exceeds upper[{i}] = {hi[i]}: empty box")
+    return lo, hi
+
+
+def check_widths(levels: list[Level], n: int) -> None:
+    """Every level must act on the same ``n`` variables."""
+    for k, level in enumerate(levels):
+        if level.n != n:
+            name = level.name or f"level {k}"
+            raise ShapeError(f"{name} has {level.n} columns, expected n = {n}")

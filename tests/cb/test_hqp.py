@@ -1,0 +1,202 @@
+"""The strict lexicographic solver on plain matrices, once per installed back-end."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cbopt.cb.hqp import (
+    Equality,
+    Inequality,
+    LevelStatus,
+    LexicographicSettings,
+    backends,
+    solve_lexicographic,
+)
+from cbopt.errors import InputError, NonFiniteError, ShapeError, UnknownNameError
+
+QP_BACKENDS = [b for b in backends.available() if backends.make(b).handles_constraints]
+# How many of the 200 random stacks each back-end gets (the slow ones fewer, for time).
+SAMPLE = {"daqp": 200, "osqp": 30, "proxsuite": 30}
+# Measured distance to the reference of the iterative back-ends (ADMM / ALM stop at a
+# tolerance; with the settings' defaults): osqp 2e-8, proxsuite 3e-7.
+ACCURACY = {"osqp": 1e-6, "proxsuite": 1e-5}
+
+
+def test_all_four_backends_are_registered():
+    assert set(backends.available()) >= {"daqp", "proxsuite", "osqp", "numpy"}
+
+
+@pytest.mark.parametrize("backend", QP_BACKENDS)
+def test_lower_levels_never_change_a_higher_residual(backend, stacks, record_property):
+    """Strictness: on random rank-deficient stacks with binding boxes, solving with the
+    levels below k added changes no residual of a level ≤ k by more than 1e-9. (A fresh
+    back-end per solve: a warm start would make repeated solves differ by the solver's
+    tolerance, which is not a leak.)"""
+    leak = 0.0
+    for levels, lo, hi in stacks[: SAMPLE.get(backend, 30)]:
+        full = solve_lexicographic(levels, lo, hi, backend=backend)
+        for k in range(1, len(levels)):
+            part = solve_lexicographic(levels[:k], lo, hi, backend=backend)
+            leak = max(
+                leak, *(abs(a - b) for a, b in zip(part.residuals, full.residuals[:k], strict=True))
+            )
+    record_property("leak", leak)
+    print(f"{backend}: largest leak into a higher level {leak:.1e}")
+    assert leak <= 1e-9
+
+
+def test_daqp_has_no_failure_and_matches_an_independent_reference(stacks, lexicographic_reference):
+    """The default back-end on all 200 stacks: never fails, never leaves the box, and
+    equals SLSQP's level-by-level full-space solve within 1e-6."""
+    worst = 0.0
+    for levels, lo, hi in stacks:
+        sol = solve_lexicographic(levels, lo, hi)
+        assert sol.ok, sol.level_status
+        assert sol.bound_violation <= 1e-9
+        worst = max(worst, float(np.abs(sol.x - lexicographic_reference(levels, lo, hi)).max()))
+    print(f"daqp vs SLSQP reference: largest |Δx| {worst:.1e}")
+    assert worst <= 1e-6
+
+
+@pytest.mark.parametrize("backend", [b for b in QP_BACKENDS if b != "daqp"])
+def test_other_backends_match_the_reference_where_they_solve(
+    backend, stacks, lexicographic_reference, record_property
+):
+    failures, worst = 0, 0.0
+    for levels, lo, hi in stacks[: SAMPLE.get(backend, 30)]:
+        sol = solve_lexicographic(levels, lo, hi, backend=backend)
+        if not sol.ok:
+            failures += 1
+            continue
+        worst = max(worst, float(np.abs(sol.x - lexicographic_reference(levels, lo, hi)).max()))
+    record_property("failures", failures)
+    print(f"{backend}: {failures} failed stacks, largest |Δx| to the reference {worst:.1e}")
+    assert worst <= ACCURACY.get(backend, 1e-5)
+    assert failures <= SAMPLE.get(backend, 30) // 5
+
+
+def _projector_reference(levels, n):
+    """Textbook recursive projection with projector matrices and ``numpy.linalg.pinv``."""
+    x, P = np.zeros(n), np.eye(n)
+    for A, b in levels:
+        AP = A @ P
+        top = np.linalg.norm(AP, 2)
+        if top <= 1e-10:  # nothing left for this level (same rank rule as the cascade)
+            continue
+        pinv = np.linalg.pinv(AP, rcond=1e-10 * max(1.0, top) / top)
+        x = x + pinv @ (b - A @ x)
+        P = P - pinv @ AP
+    return x
+
+
+@pytest.mark.parametrize("backend", backends.available())
+def test_unbounded_stacks_equal_recursive_projection(backend, stacks):
+    for levels, lo, _ in stacks[:50]:
+        sol = solve_lexicographic(levels, backend=backend)
+        assert np.allclose(sol.x, _projector_reference(levels, lo.size), atol=1e-9)
+
+
+def test_ranks_and_nullity_describe_the_stack():
+    A1 = np.array([[1.0, 0, 0, 0], [2.0, 0, 0, 0]])  # rank 1
+    A2 = np.array([[1.0, 1, 0, 0], [0, 0, 1, 0]])  # adds rank 2 below A1
+    sol = solve_lexicographic([(A1, [1.0, 2.0]), (A2, [0.0, 1.0])])
+    assert sol.ranks == (1, 2) and sol.nullity == 1
+    assert np.allclose(sol.x, [1.0, -1.0, 1.0, 0.0])  # minimum norm in the last direction
+
+
+def test_a_conflicting_lower_level_takes_what_is_left():
+    """x0 + x1 = 1 first; then x = (2, 0, 3) at best, inside x ≤ 1.5."""
+    A1, A2 = np.array([[1.0, 1.0, 0.0]]), np.eye(3)
+    sol = solve_lexicographic([(A1, [1.0]), (A2, [2.0, 0.0, 3.0])], upper=np.full(3, 1.5))
+    assert np.allclose(sol.x, [1.5, -0.5, 1.5])
+    assert sol.residuals[0] <= 1e-12 and str(sol.status) == "optimal"
+
+
+# ---------------------------------------------------------------------- inequality levels
+@pytest.mark.parametrize("backend", QP_BACKENDS)
+def test_infeasible_inequality_level_gets_its_least_violation(backend):
+    """x0 ≤ −1 and x0 ≥ 1 cannot both hold: least violation is x0 = 0 (1 on each row),
+    and a lower level asking for x0 = 5 cannot move it."""
+    ineq = Inequality(np.array([[1.0, 0.0], [-1.0, 0.0]]), upper=[-1.0, -1.0])
+    sol = solve_lexicographic([ineq, (np.eye(2), [5.0, 2.0])], backend=backend)
+    assert sol.level_status[0] is LevelStatus.RELAXED
+    assert str(sol.status) == "relaxed" and sol.ok
+    assert np.allclose(sol.x, [0.0, 2.0], atol=1e-6)
+    assert sol.residuals[0] == pytest.approx(np.sqrt(2.0), abs=1e-6)
+
+
+@pytest.mark.parametrize("backend", QP_BACKENDS)
+def test_inequality_against_the_box_takes_the_box_first(backend):
+    sol = solve_lexicographic(
+        [(np.eye(2), [0.0, 0.3])],
+        lower=[-1.0, -1.0],
+        upper=[1.0, 1.0],
+        inequalities=Inequality(np.array([[1.0, 0.0]]), lower=[2.0]),
+        backend=backend,
+    )
+    assert np.allclose(sol.x, [1.0, 0.3], atol=1e-6)
+    assert sol.residuals[0] == pytest.approx(1.0, abs=1e-6)
+    assert sol.level_status[0] is LevelStatus.RELAXED
+
+
+@pytest.mark.parametrize("backend", QP_BACKENDS)
+def test_feasible_inequality_binds_the_levels_below(backend):
+    ineq = Inequality(np.array([[1.0, 1.0]]), upper=[1.0], lower=[-1.0])
+    sol = solve_lexicographic([ineq, (np.eye(2), [2.0, 1.0])], backend=backend)
+    assert np.allclose(sol.x, [1.0, 0.0], atol=1e-6)
+    assert sol.residuals[0] <= 1e-8 and str(sol.status) == "optimal"
+
+
+def test_random_inequality_levels_match_the_reference(stacks, lexicographic_reference):
+    """A feasible inequality level above random stacks equals SLSQP with the inequality as
+    a hard constraint of every level."""
+    rng = np.random.default_rng(7)
+    for levels, lo, hi in stacks[:40]:
+        C = rng.normal(size=(2, lo.size))
+        d = np.abs(rng.normal(size=2)) * 0.1  # x = 0 is feasible, so the level is too
+        sol = solve_lexicographic(levels, lo, hi, inequalities=Inequality(C, upper=d))
+        assert sol.residuals[0] <= 1e-9
+        assert (C @ sol.x <= d + 1e-9).all()
+        reference = lexicographic_reference(levels, lo, hi, hard_inequality=(C, d))
+        assert np.allclose(sol.x, reference, atol=1e-5)
+
+
+# ---------------------------------------------------------------------- settings and input
+def test_minimum_norm_can_be_turned_off():
+    A = np.array([[1.0, 1.0]])
+    on = solve_lexicographic([(A, [2.0])])
+    off = solve_lexicographic([(A, [2.0])], settings=LexicographicSettings(minimum_norm=False))
+    assert np.allclose(on.x, [1.0, 1.0])
+    assert np.allclose(off.x, [1.0, 1.0])  # the least-squares step is already minimum norm
+    shifted = solve_lexicographic([(A, [2.0]), (np.array([[1.0, 0.0]]), [3.0])])
+    assert np.allclose(shifted.x, [3.0, -1.0])
+
+
+def test_level_records_are_accepted_like_pairs():
+    A, b = np.eye(2), np.array([1.0, 2.0])
+    assert np.allclose(solve_lexicographic([Equality(A, b, name="goal")]).x, b)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "error", "words"),
+    [
+        ({"levels": [(np.eye(2), [1.0])]}, ShapeError, "shape (2,)"),
+        ({"levels": [(np.eye(2), [1.0, np.nan])]}, NonFiniteError, "finite"),
+        ({"levels": [(np.eye(2), [0, 0]), (np.eye(3), [0, 0, 0])]}, ShapeError, "columns"),
+        ({"levels": [(np.eye(2), [0, 0])], "lower": [1, 1], "upper": [0, 2]}, InputError, "empty"),
+        ({"levels": [np.eye(2)]}, InputError, "pair (A, b)"),
+        ({"levels": []}, InputError, "size of x"),
+        ({"levels": [(np.eye(2), [0, 0])], "backend": "cplex"}, UnknownNameError, "daqp"),
+        ({"levels": [(np.eye(2), [0, 0])], "upper": [1, 1], "backend": "numpy"}, InputError,
+         "without bounds"),
+    ],
+)  # fmt: skip
+def test_bad_input_is_named(kwargs, error, words):
+    with pytest.raises(error, match=words.replace("(", r"\(").replace(")", r"\)")):
+        solve_lexicographic(**kwargs)
+
+
+def test_inequality_with_crossed_bounds_is_refused():
+    with pytest.raises(InputError, match="exceeds"):
+        Inequality(np.eye(1), upper=[0.0], lower=[1.0])
