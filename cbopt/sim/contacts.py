@@ -24,9 +24,11 @@ One velocity-level (impulse) step, on the robot + box model of
 3. ``v⁺ = v_free + M⁻¹ Jᵀ λ``; the contact force over the step is ``f = λ / dt``.
 
 Impulses are warm-started from the previous step while the set of contacts persists
-(about 7× fewer ADMM iterations). Every contact — robot–table, robot–box, robot–obstacle,
-robot–floor, box–table, box–obstacle, box–floor — goes through this machinery; none needs a
-fallback model.
+(about 7× fewer ADMM iterations). A point contact transmits no torque: a ball touching a
+face (the uBot's hands on the box) has neither torsional nor rolling friction, so a box
+pinched between two balls can pivot about the line through the contacts. Every contact —
+robot–table, robot–box, robot–obstacle, robot–floor, box–table, box–obstacle, box–floor —
+goes through this machinery; none needs a fallback model.
 """
 
 from __future__ import annotations

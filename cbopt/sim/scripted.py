@@ -151,6 +151,7 @@ def box_task_script(
     *,
     squeeze_force: float = 25.0,
     lift: float = 0.15,
+    grasp_height: float = 0.03,
     kp: float = 900.0,
     clearance: float = 0.03,
     move_time: float = 0.8,
@@ -160,8 +161,11 @@ def box_task_script(
     """Waypoints of the uBot box task in a :meth:`~cbopt.world.World.ubot_box_task` world.
 
     From the home posture the ball hands go to ``clearance`` (m) outside the box's ±y
-    faces at its centre height, squeeze, lift the box by ``lift`` (m), put it back, open
-    and return home. The squeeze is made by the tracking error: a computed-torque tracker
+    faces, ``grasp_height`` (m) above its centre, squeeze, lift the box by ``lift`` (m),
+    put it back, open and return home. Two point contacts cannot resist a rotation about
+    the line through them, so the box pivots on it: gripped above its centre of mass it
+    hangs as a stable pendulum (it swings a little while carried), gripped below it would
+    topple. The squeeze is made by the tracking error: a computed-torque tracker
     with gain ``kp`` is, at rest, a joint-space spring ``τ = kp M(q) (q_r − q)``, so the
     reference ``q_r = q_c + (kp M)⁻¹ Σ_h J_hᵀ f_h`` (``q_c``: hands just touching the
     faces, ``J_h``: hand position Jacobians) makes each hand press on the box with
@@ -190,8 +194,8 @@ def box_task_script(
     def hands(offset_y: float, dz: float) -> dict[str, FloatArray]:
         y = half_width + radius + offset_y
         return {
-            "left_hand": centre + np.array([0.0, y, dz]),
-            "right_hand": centre + np.array([0.0, -y, dz]),
+            "left_hand": centre + np.array([0.0, y, grasp_height + dz]),
+            "right_hand": centre + np.array([0.0, -y, grasp_height + dz]),
         }
 
     def pressing(q_contact: FloatArray, carry: float) -> FloatArray:

@@ -6,6 +6,11 @@ one self-contained HTML file (viewer script inlined, commands replayed in order)
 server or a browser. With ``server=True`` the commands are also forwarded to a live meshcat
 server whose URL is :attr:`Scene.url`; :meth:`Scene.close` (or leaving the ``with`` block)
 ends that server process — meshcat 0.3.2's own ``close()`` does not.
+
+With a :class:`~cbopt.world.World` the scene also draws the table (top and legs), the box
+and the obstacles under ``world/``; :meth:`Scene.animate` then moves the box along a
+simulated trajectory's ``box_pose`` and shows or hides each obstacle as its
+``obstacles_present`` flags say (meshcat ``visible`` tracks).
 """
 
 from __future__ import annotations
@@ -18,9 +23,11 @@ from pathlib import Path
 from typing import Any
 
 import meshcat
+import meshcat.geometry as mg
 import numpy as np
+import pinocchio as pin
 import umsgpack
-from meshcat.animation import Animation
+from meshcat.animation import Animation, AnimationFrameVisualizer
 from meshcat.servers.tree import SceneTree, find_node, walk
 from pinocchio.visualize import MeshcatVisualizer
 
@@ -28,6 +35,7 @@ from cbopt.checks import as_array, positive
 from cbopt.errors import VisualizationError
 from cbopt.model import RobotModel
 from cbopt.trajectory import Trajectory
+from cbopt.world import Floor, Obstacle, Table, World
 
 #: A callback drawing extra objects at one animation frame: ``(visualizer, t) -> None``.
 FrameDrawer = Callable[[Any, float], None]
@@ -105,11 +113,13 @@ class Scene:
         self,
         robot: RobotModel,
         *,
+        world: World | None = None,
         server: bool = False,
         show_collisions: bool = False,
         background: tuple[str, str] = ("#f4f5f7", "#c9ccd3"),
     ) -> None:
         self.robot = robot
+        self.world = world
         self._window = _RecordingWindow(live=server)
         self._camera_target = [0.0, 0.0, 0.0]
         try:
@@ -126,6 +136,8 @@ class Scene:
             self.viewer["/Grid"].set_property("visible", True)
             self._frame_drawers: list[FrameDrawer] = []
             self.show(robot.q0)
+            if world is not None:
+                self._draw_world(world)
             self.look_at_robot()
         except BaseException:
             self.close()
@@ -166,9 +178,17 @@ class Scene:
         camera.set_property("position", [position[0], position[2], -position[1]])
 
     def look_at_robot(self, q: np.ndarray | None = None) -> None:
-        """Frame the robot at ``q`` (home posture by default) from the front-left, above."""
+        """Frame the robot at ``q`` (home posture by default), and the world's objects,
+        from the front-left, above."""
         q = self.robot.q0 if q is None else self.robot.check_q(q)
         lo, hi = self.robot.geometry_bounds(q)
+        for obj in (
+            ()
+            if self.world is None
+            else self.world.fixed_objects() + (() if self.world.box is None else (self.world.box,))
+        ):
+            if not isinstance(obj, Floor):
+                lo, hi = np.minimum(lo, obj.pose.translation), np.maximum(hi, obj.pose.translation)
         centre, size = (lo + hi) / 2, max(0.3, float(np.max(hi - lo)))
         direction = np.array([1.0, 0.75, 0.45])
         self.set_camera(centre, centre + direction / np.linalg.norm(direction) * 1.6 * size)
@@ -212,13 +232,64 @@ class Scene:
                 frame_viewer = animation.at_frame(self.viewer, frame)
                 self._viz.viewer = frame_viewer
                 self._viz.display(q[i])
+                self._place_world(frame_viewer, trajectory, int(i))
                 for drawer in self._frame_drawers:
                     drawer(frame_viewer, float(time))
         finally:
             self._viz.viewer = live_viewer
         self.show(q[index[-1]])
+        self._place_world(self.viewer, trajectory, int(index[-1]))
         self.viewer.set_animation(animation, play=True, repetitions=repetitions)
         return n_frames
+
+    # ------------------------------------------------------------------ the world
+    def _draw_world(self, world: World) -> None:
+        """Draw the table (top and legs), the box and the obstacles under ``world/``;
+        obstacles absent at t = 0 start hidden. The floor is meshcat's grid."""
+        root = self.viewer["world"]
+        for obj in world.objects():
+            if isinstance(obj, Floor):
+                continue
+            node = root[obj.name]
+            if isinstance(obj, Table):
+                _draw_shape(node["top"], "box", obj.dims, obj.pose, obj.color)
+                for k, (dims, pose) in enumerate(obj.legs()):
+                    _draw_shape(node[f"leg_{k}"], "box", dims, pose, _darker(obj.color))
+                continue
+            _draw_shape(node, obj.shape, obj.dims, pin.SE3.Identity(), obj.color)
+            node.set_transform(obj.pose.homogeneous)
+            if isinstance(obj, Obstacle):
+                _set_visible(node, obj.present_at(0.0))
+
+    def show_world(
+        self,
+        box_pose: pin.SE3 | None = None,
+        present: dict[str, bool] | None = None,
+    ) -> None:
+        """Place the box (``box_pose``) and show or hide obstacles (name → present)."""
+        if self.world is None:
+            raise VisualizationError("this scene has no world (Scene(robot, world=...))")
+        if box_pose is not None:
+            if self.world.box is None:
+                raise VisualizationError("the scene's world has no box")
+            self.viewer["world"][self.world.box.name].set_transform(box_pose.homogeneous)
+        for name, flag in (present or {}).items():
+            self.world.obstacle(name)  # a clear error for unknown names
+            _set_visible(self.viewer["world"][name], bool(flag))
+
+    def _place_world(self, viewer: Any, trajectory: Trajectory, i: int) -> None:
+        """Box pose and obstacle visibility of sample ``i`` of a simulated trajectory
+        (plain trajectories, without ``box_pose`` / ``obstacles_present``, leave them)."""
+        if self.world is None:
+            return
+        box_pose = getattr(trajectory, "box_pose", None)
+        if box_pose is not None and self.world.box is not None:
+            pose = pin.XYZQUATToSE3(np.asarray(box_pose[i], dtype=float))
+            viewer["world"][self.world.box.name].set_transform(pose.homogeneous)
+        known = {o.name for o in self.world.obstacles}
+        for name, flags in getattr(trajectory, "obstacles_present", {}).items():
+            if name in known:
+                _set_visible(viewer["world"][name], bool(flags[i]))
 
     # ------------------------------------------------------------------ export
     def html(self, title: str | None = None) -> str:
@@ -241,6 +312,47 @@ class Scene:
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(self.html(title), encoding="utf-8")
         return path
+
+
+def _set_visible(node: Any, visible: bool) -> None:
+    """Show or hide a node, live or in an animation frame (a ``visible`` boolean track)."""
+    if isinstance(node, AnimationFrameVisualizer):
+        node.set_property("visible", "boolean", visible)
+    else:
+        node.set_property("visible", visible)
+
+
+def _material(color: tuple[float, float, float, float]) -> mg.MeshLambertMaterial:
+    r, g, b = (round(255 * c) for c in color[:3])
+    return mg.MeshLambertMaterial(color=(r << 16) | (g << 8) | b, opacity=color[3],
+                                  transparent=color[3] < 1.0)  # fmt: skip
+
+
+def _darker(color: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
+    return (0.7 * color[0], 0.7 * color[1], 0.7 * color[2], color[3])
+
+
+def _draw_shape(node: Any, shape: str, dims: tuple[float, ...], pose: pin.SE3, color) -> None:
+    """A primitive of :mod:`cbopt.world` at ``pose`` relative to ``node``. meshcat has no
+    capsule and its cylinders run along y: a capsule is a z cylinder and two spheres."""
+    material = _material(color)
+    if shape == "box":
+        node.set_object(mg.Box(list(dims)), material)
+        node.set_transform(pose.homogeneous)
+    elif shape == "sphere":
+        node.set_object(mg.Sphere(dims[0]), material)
+        node.set_transform(pose.homogeneous)
+    elif shape == "capsule":
+        radius, length = dims
+        along_z = pin.SE3(pin.utils.rotate("x", np.pi / 2), np.zeros(3))
+        node["body"].set_object(mg.Cylinder(length, radius), material)
+        node["body"].set_transform((pose * along_z).homogeneous)
+        for side, sign in (("top", 1.0), ("bottom", -1.0)):
+            node[side].set_object(mg.Sphere(radius), material)
+            end = pin.SE3(np.eye(3), np.array([0.0, 0.0, sign * length / 2]))
+            node[side].set_transform((pose * end).homogeneous)
+    else:
+        raise VisualizationError(f"cannot draw a {shape!r}")
 
 
 def _rgb(hex_color: str) -> list[float]:
