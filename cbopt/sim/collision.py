@@ -60,6 +60,7 @@ class Pair:
     sign: float  # +1: the robot link is the second geometry, −1: the first
     obstacle: str | None  # the obstacle in the pair (switched on and off), if any
     names: tuple[str, str]
+    mesh: bool  # a geometry is a mesh (BVH): orient the patch normal by the contact's
 
 
 class CollisionScene:
@@ -200,6 +201,7 @@ class CollisionScene:
                 gm.geometryObjects[cp.first].parentJoint, gm.geometryObjects[cp.second].parentJoint,
                 math.sqrt(self._friction(cp.first) * self._friction(cp.second)),
                 link, sign, next((n for n in names if n in obstacles), None), names,
+                any(_is_mesh(gm.geometryObjects[g].geometry) for g in (cp.first, cp.second)),
             ))  # fmt: skip
         return pairs
 
@@ -333,7 +335,10 @@ class CollisionScene:
                 size = patch.size()
                 new = [patch.getPoint(i) for i in (range(size) if size <= cap else
                                                    _spread(size, cap))]  # fmt: skip
-                frames += [tangent_frame(patch.getNormal())] * len(new)
+                normal = patch.getNormal()
+                if pair.mesh and normal @ cr.getContact(0).normal < 0.0:
+                    normal = -normal  # coal 3.0 flips the patch of a (shape, mesh) pair
+                frames += [tangent_frame(normal)] * len(new)
                 gaps += [patch.penetration_depth] * len(new)
             else:  # no patch for this shape pair (e.g. a mesh): coal's contact points
                 contacts = cr.getContacts()[:cap]
@@ -362,6 +367,10 @@ class CollisionScene:
                 depth = -min(c.penetration_depth for c in cr.getContacts())
                 out.append((pair.names[0], pair.names[1], depth))
         return out
+
+
+def _is_mesh(geometry: coal.CollisionGeometry) -> bool:
+    return geometry.getObjectType() == coal.OBJECT_TYPE.OT_BVH
 
 
 def tangent_frame(n: np.ndarray) -> np.ndarray:

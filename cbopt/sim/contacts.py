@@ -77,7 +77,8 @@ class ContactSettings:
         Regularisation added to the Delassus diagonal (m/s per N·s).
     max_iterations, tolerance
         ADMM iteration cap and absolute feasibility / complementarity tolerance (the
-        relative tolerance is the same value).
+        relative tolerance is the same value). Looser values (1e-6) let a resting box
+        jitter by mm/s.
     warm_start
         Start ADMM from the previous impulses while the contact set persists.
     overlap_tolerance
@@ -210,6 +211,7 @@ class ContactDynamics:
         """Forget the contact set (no warm start next step), wake the box and re-check
         every pair (after a jump of the state)."""
         self._no_contacts()
+        self._bound, self._bound_of = 0.0, None
         self._still = 0
         self._sleeping: tuple[ContactPoint, ...] = ()
         self.scene.invalidate()
@@ -234,7 +236,10 @@ class ContactDynamics:
         ``aba_data`` holds the last ABA at ``q`` (for ``M⁻¹``). Updates the contact set,
         :attr:`link_forces` (world-frame force on each robot link, N) and solver stats."""
         scene = self.scene
-        scene.moved(0.5 * dt * scene.speed_bound(v))
+        # the first half step moved the bodies at v: the bound of the last step's v⁺
+        # unless the state jumped since (which refreshes the skin list anyway)
+        bound = self._bound if v is self._bound_of else scene.speed_bound(v)
+        scene.moved(0.5 * dt * bound)
         pairs, points, frames, gaps = scene.detect(q)
         if pairs:
             v_next = self._impulse_step(q, v_free, dt, aba_data, pairs, points, frames, gaps)
@@ -250,7 +255,8 @@ class ContactDynamics:
                 self._sleeping = ()
                 if self.settings.sleep:
                     self._maybe_sleep(v_next, dt)
-        scene.moved(0.5 * dt * scene.speed_bound(v_next))
+        self._bound, self._bound_of = scene.speed_bound(v_next), v_next
+        scene.moved(0.5 * dt * self._bound)
         return v_next
 
     def _maybe_sleep(self, v_next: FloatArray, dt: float) -> None:

@@ -85,53 +85,49 @@ class SimTrajectory(Trajectory):
 
 
 class Recorder:
-    """Preallocated arrays filled step by step during :meth:`Simulator.run`."""
+    """What :meth:`Simulator.run` records, step by step.
 
-    def __init__(
-        self,
-        n: int,
-        nq: int,
-        nv: int,
-        links: tuple[str, ...],
-        has_box: bool,
-        obstacles: tuple[str, ...],
-        dt: float,
-    ) -> None:
+    The simulator never changes an array in place once a step has produced it (each step
+    makes new state, force and saturation arrays), so the recorder keeps references and
+    stacks them once at the end; only the torques, which belong to the controller, are
+    copied.
+    """
+
+    def __init__(self, n: int, nq: int, nv: int, links: tuple[str, ...], has_box: bool,
+                 obstacles: tuple[str, ...], dt: float) -> None:  # fmt: skip
         self.k = 0
-        self.dt = dt
+        self.dt, self.nq, self.nv = dt, nq, nv
         self.t = np.empty(n)
-        self.q = np.empty((n, nq))
-        self.v = np.empty((n, nv))
-        self.a = np.empty((n, nv))
         self.tau = np.empty((n, nv))
-        self.saturated = np.zeros((n, nv), dtype=bool)
-        self.links = links
-        self.forces = np.zeros((n, len(links), 3))
-        self.box_pose = np.empty((n, 7)) if has_box else None
-        self.box_velocity = np.empty((n, 6)) if has_box else None
-        self.obstacles = obstacles
-        self.present = np.zeros((n, len(obstacles)), dtype=bool)
+        self.q_full: list[FloatArray] = []  # robot and box coordinates
+        self.v_full: list[FloatArray] = []
+        self.saturated: list[np.ndarray] = []
+        self.forces: list[FloatArray] = []
+        self.box_velocity: list[FloatArray] | None = [] if has_box else None
+        self.present: list[np.ndarray] = []
+        self.links, self.obstacles = links, obstacles
 
     def finish(self, events: list[Event], v_end: FloatArray, box_name: str | None) -> SimTrajectory:
-        """The trajectory of the ``k`` steps recorded; ``v_end`` is the velocity after the
-        last one (for its mean acceleration)."""
-        k = self.k
-        if k:
-            following = np.concatenate([self.v[1:k], v_end[None]])
-            self.a[:k] = (following - self.v[:k]) / self.dt
-        box_pose = None if self.box_pose is None else self.box_pose[:k]
-        box_velocity = None if self.box_velocity is None else self.box_velocity[:k]
+        """The trajectory of the ``k`` steps recorded; ``v_end`` is the robot velocity after
+        the last one (for its mean acceleration)."""
+        k, nq, nv = self.k, self.nq, self.nv
+        q_full, v_full = np.array(self.q_full[:k]), np.array(self.v_full[:k])
+        v = v_full[:, :nv]
+        a = (np.concatenate([v[1:], v_end[None]]) - v) / self.dt
+        forces = np.array(self.forces[:k]).reshape(k, len(self.links), 3)
+        present = np.array(self.present[:k], dtype=bool).reshape(k, len(self.obstacles))
+        has_box = self.box_velocity is not None
         return SimTrajectory(
             t=self.t[:k],
-            q=self.q[:k],
-            v=self.v[:k],
-            a=self.a[:k],
+            q=q_full[:, :nq],
+            v=v,
+            a=a,
             events=tuple(events),
             tau=self.tau[:k],
-            saturated=self.saturated[:k],
-            contact_forces={name: self.forces[:k, i] for i, name in enumerate(self.links)},
-            box_pose=box_pose,
-            box_velocity=box_velocity,
-            obstacles_present={o: self.present[:k, i] for i, o in enumerate(self.obstacles)},
+            saturated=np.array(self.saturated[:k], dtype=bool).reshape(k, nv),
+            contact_forces={name: forces[:, i] for i, name in enumerate(self.links)},
+            box_pose=q_full[:, nq:] if has_box else None,
+            box_velocity=np.array(self.box_velocity[:k]).reshape(k, 6) if has_box else None,
+            obstacles_present={o: present[:, i] for i, o in enumerate(self.obstacles)},
             box_name=box_name,
         )

@@ -22,7 +22,6 @@ reported (``SimTrajectory.saturated`` and ``"saturation"`` events), never silent
 from __future__ import annotations
 
 import contextlib
-import math
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from typing import Any, NamedTuple
@@ -42,7 +41,8 @@ from cbopt.trajectory import Event
 from cbopt.world import Obstacle, World, as_pose
 
 _WORLD = pin.Convention.WORLD
-_isfinite = math.isfinite
+#: |q|² + |v|² beyond this (|v| ≈ 10⁶ rad/s or m/s) is a diverged simulation, not motion.
+_DIVERGED = 1e12
 
 
 @dataclass(frozen=True)
@@ -207,6 +207,7 @@ class Simulator:
         self._v = np.concatenate([v, np.zeros(6)]) if box else v.copy()
         self._v_before = self._v
         self._box_cache = None
+        self._converged = True
         self._tau = np.zeros(self._nv)
         self._saturation.reset()
         self._dyn.clear()
@@ -414,11 +415,17 @@ class Simulator:
         v_free = v + dt * pin.aba(m, d, q_mid, v + half * a_predicted, tau_full, _WORLD)
         v_next = self._dyn.solve(q_mid, v, v_free, dt, d)
         q_next = pin.integrate(m, q_mid, half * v_next)
-        if not _isfinite(float(q_next @ q_next) + float(v_next @ v_next)):
+        with np.errstate(over="ignore", invalid="ignore"):  # an overflow is the error below
+            size = float(q_next @ q_next) + float(v_next @ v_next)
+        if not size < _DIVERGED:  # also catches NaN
             raise SimulationError(
-                f"the state became non-finite at t = {t:.4g} s (step {self._k}); "
-                "the torques or the contact problem are ill-posed"
+                f"the state diverged at t = {t:.4g} s (step {self._k}): |q|² + |v|² = "
+                f"{size:.3g}; the torques or the contact problem are ill-posed"
             )
+        if not self._dyn.converged and self._converged:
+            self.events.append(Event(t, "contact_solver_not_converged", "contacts",
+                                     {"iterations": int(self._dyn.iterations)}))  # fmt: skip
+        self._converged = bool(self._dyn.converged)
         self._v_before = v
         self._q, self._v, self._tau = q_next, v_next, applied
         self._box_cache = None
@@ -442,7 +449,7 @@ class Simulator:
         first_event = len(self.events)
         rec = Recorder(n, self._nq, self._nv, self._dyn.links, self._has_box,
                        self._obstacle_names, self.dt)  # fmt: skip
-        nq, nv, has_box, obstacles = self._nq, self._nv, self._has_box, bool(self._obstacle_names)
+        nv, has_box, obstacles = self._nv, self._has_box, bool(self._obstacle_names)
         box_name = None if self.world.box is None else self.world.box.name
         try:
             for k in tqdm(range(n), disable=not progress, desc="simulating", unit="step"):
@@ -453,17 +460,16 @@ class Simulator:
                 if pop is not None:
                     self.events.extend(pop())
                 rec.t[k] = sensors.t
-                rec.q[k] = self._q[:nq]
-                rec.v[k] = self._v[:nv]
+                rec.q_full.append(self._q)
+                rec.v_full.append(self._v)
                 if has_box:
-                    rec.box_pose[k] = self._q[nq:]
-                    rec.box_velocity[k] = self._box_state()[1]
+                    rec.box_velocity.append(self._box_state()[1])
                 if obstacles:
-                    rec.present[k] = self._present_flags()
+                    rec.present.append(self._present_flags())
                 self.step(tau)
                 rec.tau[k] = self._tau
-                rec.saturated[k] = self._saturation.saturated
-                rec.forces[k] = self._dyn.link_forces
+                rec.saturated.append(self._saturation.saturated)
+                rec.forces.append(self._dyn.link_forces)
                 rec.k = k + 1
         except BaseException:
             self.last_run = None

@@ -124,3 +124,19 @@ def test_too_little_squeeze_and_the_box_slips_and_stays_down(ubot, world):
     hands_rise = ubot.frame_position(traj.q[k_lift], "left_hand")[2] - z0
     assert hands_rise > 0.12  # while the hands went up
     assert min(_slip(ubot, traj, k_squeeze, k_lift).values()) > 0.1
+
+
+def test_the_post_blocks_the_left_arm_only(ubot):
+    world = World.ubot_box_task(obstacle=True)
+    script = box_task_script(ubot, world)
+    sim = Simulator(ubot, world)
+    traj = sim.run(script.tracker(ubot), script.phases["pregrasp"] + 0.2)
+    wanted = script.postures["pregrasp"]
+    left = ubot.frame_position(traj.q[-1], "left_hand")
+    right = ubot.frame_position(traj.q[-1], "right_hand")
+    assert np.linalg.norm(right - ubot.frame_position(wanted, "right_hand")) < 2e-3
+    assert np.linalg.norm(left - ubot.frame_position(wanted, "left_hand")) > 0.02  # held off
+    push = traj.contact_forces["left_hand"][-1]
+    assert push[1] > 5.0  # the post pushes the hand back out (+y)
+    assert {(p.first, p.second) for p in sim.contacts()} >= {("left_post", "left_hand")}
+    assert np.allclose(sim.box_pose.translation, world.box.pose.translation, atol=1e-6)

@@ -9,6 +9,7 @@ import pytest
 
 from cbopt.errors import InputError, SimulationError, UnknownNameError
 from cbopt.sim import ContactSettings, JointTracker, Simulator
+from cbopt.sim.scripted import WaypointReference
 from cbopt.world import Box, Obstacle, Table, World
 
 #: Goal of the two-link arm in the obstacle tests: swinging up from its home posture to
@@ -204,3 +205,27 @@ def test_a_sleeping_box_wakes_when_disturbed(ubot):
     never = Simulator(ubot, world, contact=ContactSettings(sleep=False))
     never.run(lambda t, s: ubot.gravity(s.q), 0.3)
     assert not never.solver_stats()["box_asleep"]
+
+
+def test_a_mesh_robot_pressing_on_a_sphere(panda):
+    """The Panda's links are meshes (coal BVH): its hand comes to rest on a ball, pressing
+    on it, and the contact forces balance the torques (τ − g(q) = −Σ Jᵀ f)."""
+    target = panda.q0.copy()
+    target[1] += 0.9  # lean forward and down, onto the ball
+    target[3] += 0.3
+    world = World(obstacles=(Obstacle.sphere("ball", 0.08, [0.52, 0.0, 0.26]),))
+    sim = Simulator(panda, world)
+    reference = WaypointReference(panda, [0.0, 1.0], [panda.q0, target])
+    traj = sim.run(JointTracker(panda, kp=400.0, reference=reference), 1.5)
+    assert np.abs(traj.v[-1]).max() < 1e-3 and np.abs(traj.q[-1] - target).max() > 0.05
+    points = sim.contacts()
+    pressing = [p for p in points if np.linalg.norm(p.force) > 0.1]
+    assert pressing and all(p.first == "ball" for p in pressing)
+    assert min(p.gap for p in points) > -2e-3
+    for p in pressing:  # the ball pushes each link away from itself
+        assert p.force @ p.normal > 0
+        assert p.force @ (p.position - world.obstacles[0].pose.translation) > 0
+    q = traj.q[-1]
+    generalised = sum(_point_jacobian(panda, q, p.second, p.position).T @ p.force for p in pressing)
+    net = traj.tau[-1] - panda.gravity(q)
+    assert np.linalg.norm(net + generalised) <= 0.05 * np.linalg.norm(net)

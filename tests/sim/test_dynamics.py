@@ -117,7 +117,7 @@ def test_bad_torques_are_rejected(arm):
 
 def test_a_state_that_blows_up_is_an_error_not_nan(arm):
     sim = Simulator(arm, World(floor=None), effort_limits=False)
-    with pytest.raises(SimulationError, match="non-finite"):
+    with pytest.raises(SimulationError, match="diverged"):
         sim.step(np.array([1e308, 1e308]))
     assert np.isfinite(sim.q).all() and np.isfinite(sim.v).all() and sim.t == 0.0
 
