@@ -16,7 +16,9 @@ not close by more than ``(h/2) v_n⁺`` by the end of the step.
 
 The state is ``t, q, v`` of the robot (shapes ``(nq,)``, ``(nv,)``), plus the box pose and
 velocity. Torques beyond a joint's effort limit are saturated by the actuator model and
-reported (``SimTrajectory.saturated`` and ``"saturation"`` events), never silently.
+reported (``SimTrajectory.saturated`` and ``"saturation"`` events), never silently. Joint
+position limits are not enforced (no joint stops are simulated); a joint that passes one
+is reported by a ``"joint_limit"`` event (and ``"joint_limit_end"`` when it is back).
 """
 
 from __future__ import annotations
@@ -167,6 +169,8 @@ class Simulator:
         self.noise = SensorNoise() if noise is None else noise
         self._seed = seed
         self._saturation = EffortSaturation(model, "actuators", enabled=effort_limits)
+        self._lower, self._upper = model.lower, model.upper
+        self._joint_of_q = [j for j in model.joint_names for _ in model.q_indices(j)]
         self._build(self.world)
         self.reset(q0, v0)
 
@@ -208,6 +212,8 @@ class Simulator:
         self._v_before = self._v
         self._box_cache = None
         self._converged = True
+        self._outside = np.zeros(self._nq, dtype=bool)
+        self._outside_any = False
         self._tau = np.zeros(self._nv)
         self._saturation.reset()
         self._dyn.clear()
@@ -426,10 +432,24 @@ class Simulator:
             self.events.append(Event(t, "contact_solver_not_converged", "contacts",
                                      {"iterations": int(self._dyn.iterations)}))  # fmt: skip
         self._converged = bool(self._dyn.converged)
+        self._watch_limits(t + dt, q_next[: self._nq])
         self._v_before = v
         self._q, self._v, self._tau = q_next, v_next, applied
         self._box_cache = None
         self._k += 1
+
+    def _watch_limits(self, t: float, q: FloatArray) -> None:
+        """Log ``"joint_limit"`` / ``"joint_limit_end"`` when joints pass their position
+        limits and come back (the limits are reported, not enforced)."""
+        outside = (q < self._lower) | (q > self._upper)
+        if not (self._outside_any or outside.any()):
+            return
+        for kind, mask in (("joint_limit", outside & ~self._outside),
+                           ("joint_limit_end", self._outside & ~outside)):  # fmt: skip
+            if mask.any():
+                joints = sorted({self._joint_of_q[i] for i in np.flatnonzero(mask)})
+                self.events.append(Event(t, kind, "joints", {"joints": joints}))
+        self._outside, self._outside_any = outside, bool(outside.any())
 
     # ------------------------------------------------------------------ runs
     def run(

@@ -148,3 +148,13 @@ def test_robot_starting_inside_the_table_is_an_error(ubot):
     table = Table(height=0.30, position=(0.36, 0.0))  # the home posture's hands are at 0.29 m
     with pytest.raises(InputError, match="inside table"):
         Simulator(ubot, World(table=table))
+
+
+def test_passing_a_joint_limit_is_reported(arm):
+    sim = Simulator(arm, World(floor=None), q0=[0.0, 2.55], v0=[0.0, 1.0], effort_limits=False)
+    traj = sim.run(lambda t, s: arm.gravity(s.q), 0.3)  # the elbow swings past 2.6 rad
+    kinds = [(e.kind, e.data["joints"]) for e in traj.events]
+    assert kinds[0] == ("joint_limit", ["elbow"])
+    first = traj.events[0].t
+    k = round(first / sim.dt)
+    assert traj.q[k - 1, 1] <= 2.6 < traj.q[k, 1]  # logged at the first step beyond it
