@@ -24,7 +24,7 @@ import pinocchio as pin
 from numpy.typing import ArrayLike
 
 from cbopt.checks import FloatArray, as_array, is_ready
-from cbopt.errors import ModelError, ShapeError, UnknownNameError
+from cbopt.errors import InputError, ModelError, ShapeError, UnknownNameError
 
 _WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -60,6 +60,8 @@ class RobotModel:
     ) -> None:
         self.model = model
         self.data = model.createData()
+        self._kinematics_data: pin.Data | None = None  # shared by Kinematics snapshots
+        self._kinematics_stamp = 0
         self.collision_model = collision_model
         self.visual_model = visual_model
         self.name = name or model.name
@@ -298,6 +300,36 @@ class RobotModel:
             self.model, self.check_q(q_from, "q_from"), self.check_q(q_to, "q_to")
         )
 
+    def difference_jacobian(self, q_from: ArrayLike, q_to: ArrayLike) -> FloatArray:
+        """``∂(q_to ⊖ q_from)/∂q_to``, shape ``(nv, nv)``: the identity for revolute,
+        prismatic and continuous joints, the SE(3) log Jacobian for a floating base."""
+        q_from, q_to = self.check_q(q_from, "q_from"), self.check_q(q_to, "q_to")
+        return pin.dDifference(self.model, q_from, q_to, pin.ARG1)
+
+    def bounded_coordinates(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(q_idx, v_idx)``: the coordinates that have position limits, paired so that
+        ``q[q_idx]`` moves with ``v[v_idx]`` — one-DOF joints (``nq = nv``) whose limits
+        are finite and below 1e10. Continuous joints (cos/sin) and floating bases have
+        none."""
+        m = self.model
+        q_idx: list[int] = []
+        v_idx: list[int] = []
+        for j in self._joint_ids.values():
+            iq, iv, nq = m.idx_qs[j], m.idx_vs[j], m.nqs[j]
+            if nq != m.nvs[j]:
+                continue
+            for k in range(nq):
+                lo, hi = m.lowerPositionLimit[iq + k], m.upperPositionLimit[iq + k]
+                if abs(lo) < 1e10 and abs(hi) < 1e10:
+                    q_idx.append(iq + k)
+                    v_idx.append(iv + k)
+        return np.asarray(q_idx, dtype=int), np.asarray(v_idx, dtype=int)
+
+    def kinematics(self, q: ArrayLike, v: ArrayLike | None = None) -> Kinematics:
+        """A :class:`Kinematics` snapshot of the state ``(q, v)``: one forward pass for
+        every frame placement and Jacobian that a set of controllers reads at one tick."""
+        return Kinematics(self, self.check_q(q), None if v is None else self.check_v(v))
+
     def geometry_bounds(self, q: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """Axis-aligned world box ``(lower, upper)`` around the robot's collision geometry
         (visual geometry if there is none) at ``q``, from coal's local bounding boxes."""
@@ -372,3 +404,102 @@ class RobotModel:
             f"RobotModel({self.name!r}, nq={self.nq}, nv={self.nv}, "
             f"groups={list(self.groups)}, frames={len(self.frames)})"
         )
+
+
+class Kinematics:
+    """Kinematic quantities of one state ``(q, v)``, computed once and read many times.
+
+    Built by :meth:`RobotModel.kinematics`. The first pass computes every joint placement,
+    joint Jacobian and frame placement at ``q``; the centre of mass and the acceleration
+    drifts ``J̇(q, v) v`` (which need ``v``) are computed on first request. Every snapshot
+    of a model shares one ``pinocchio.Data`` of its own (separate from
+    :attr:`RobotModel.data`); a snapshot that another one has overwritten recomputes
+    itself transparently, so results are always those of its own ``(q, v)``. Arrays
+    returned are copies. Frames are named as in :attr:`RobotModel.frames`.
+    """
+
+    __slots__ = ("_com", "_drift", "_robot", "_stamp", "q", "v")
+
+    def __init__(self, robot: RobotModel, q: FloatArray, v: FloatArray | None) -> None:
+        self._robot = robot
+        self.q, self.v = q, v
+        self._pass()
+
+    def _pass(self) -> None:
+        robot = self._robot
+        data = robot._kinematics_data
+        if data is None:
+            data = robot._kinematics_data = robot.model.createData()
+        robot._kinematics_stamp = stamp = robot._kinematics_stamp + 1
+        pin.computeJointJacobians(robot.model, data, self.q)
+        pin.updateFramePlacements(robot.model, data)
+        self._stamp = stamp
+        self._com = self._drift = False
+
+    def _data(self) -> pin.Data:
+        if self._robot._kinematics_stamp != self._stamp:
+            self._pass()
+        return self._robot._kinematics_data
+
+    def _need_v(self, what: str) -> FloatArray:
+        if self.v is None:
+            raise InputError(f"{what} needs the joint velocity: build with kinematics(q, v)")
+        return self.v
+
+    def position(self, frame: str) -> FloatArray:
+        """World position of a frame, shape ``(3,)``."""
+        fid = self._robot._frame_id(frame)
+        return self._data().oMf[fid].translation.copy()
+
+    def rotation(self, frame: str) -> FloatArray:
+        """World orientation of a frame, shape ``(3, 3)``."""
+        fid = self._robot._frame_id(frame)
+        return self._data().oMf[fid].rotation.copy()
+
+    def jacobian(self, frame: str) -> FloatArray:
+        """World-aligned frame Jacobian ``[ṗ; ω] = J v``, shape ``(6, nv)``."""
+        fid = self._robot._frame_id(frame)
+        return pin.getFrameJacobian(self._robot.model, self._data(), fid, _WORLD_ALIGNED)
+
+    def drift(self, frame: str) -> FloatArray:
+        """``J̇(q, v) v``, the frame's classical acceleration at ``a = 0``, shape ``(6,)``."""
+        fid = self._robot._frame_id(frame)
+        data = self._data()
+        if not self._drift:
+            v = self._need_v("drift")
+            pin.forwardKinematics(self._robot.model, data, self.q, v, np.zeros_like(v))
+            self._drift = True
+        acc = pin.getFrameClassicalAcceleration(self._robot.model, data, fid, _WORLD_ALIGNED)
+        return acc.vector.copy()
+
+    def difference(self, q_ref: FloatArray) -> FloatArray:
+        """``q ⊖ q_ref`` (tangent vector from ``q_ref`` to this snapshot's ``q``), ``(nv,)``.
+        ``q_ref`` must be a valid configuration (checked by the caller)."""
+        return pin.difference(self._robot.model, q_ref, self.q)
+
+    def difference_jacobian(self, q_ref: FloatArray) -> FloatArray:
+        """``∂(q ⊖ q_ref)/∂q`` at this snapshot, ``(nv, nv)`` (``q_ref`` as above)."""
+        return pin.dDifference(self._robot.model, q_ref, self.q, pin.ARG1)
+
+    def _com_pass(self) -> pin.Data:
+        data = self._data()
+        if not self._com:
+            pin.jacobianCenterOfMass(self._robot.model, data, self.q)
+            self._com = True
+        return data
+
+    def com(self) -> FloatArray:
+        """Centre of mass in the world frame, shape ``(3,)``."""
+        return self._com_pass().com[0].copy()
+
+    def com_jacobian(self) -> FloatArray:
+        """Centre-of-mass Jacobian ``ċ = J_c v``, shape ``(3, nv)``."""
+        return self._com_pass().Jcom.copy()
+
+    def com_drift(self) -> FloatArray:
+        """``J̇_c(q, v) v``, the centre-of-mass acceleration at ``a = 0``, shape ``(3,)``."""
+        v = self._need_v("com_drift")
+        data = self._data()
+        pin.centerOfMass(self._robot.model, data, self.q, v, np.zeros_like(v))
+        self._com = self._drift = False  # the pass above rewrote the com and kinematics
+        return data.acom[0].copy()

@@ -3,11 +3,75 @@
 A primitive controller φ_σ^τ descends a potential φ computed from input resources σ
 (sensors) by driving output resources τ (joints). ``φ2 ◁ φ1`` (φ2 *subject to* φ1) lets
 φ2 act only in the null space of φ1; each primitive is one level of a strict
-hierarchical QP (:mod:`cbopt.cb.hqp`).
+hierarchical QP.
+
+>>> import robots
+>>> from cbopt import cb
+>>> ubot = robots.load("ubot")
+>>> reach = cb.FramePosition(ubot, "right_hand", [0.35, -0.15, 0.75], tau="right_arm", gain=2.0)
+>>> rest = cb.Posture(ubot, tau="arms")
+>>> program = rest.subject_to(reach)          # posture ◁ reach
+>>> hqp = cb.HierarchicalQP(ubot)
+>>> q = ubot.q0
+>>> for _ in range(400):
+...     q = ubot.integrate(q, hqp.solve(q, program, dt=0.02) * 0.02)
+>>> bool(reach.potential(q) < 1e-6), str(reach.status)
+(True, '1')
+
+Modules: :mod:`.resources` (σ, τ, sensor snapshots), :mod:`.controllers` (the kinds),
+:mod:`.composite` (``subject_to``, :func:`stack`), :mod:`.convergence` (X / − / 0 / 1),
+:mod:`.limits` (joint bounds), :mod:`.hierarchical_qp` (:class:`HierarchicalQP`) and
+:mod:`.hqp` (the strict lexicographic solver on plain matrices, and its back-ends).
 """
 
 from __future__ import annotations
 
 from cbopt.cb import hqp
+from cbopt.cb.composite import Composite, stack
+from cbopt.cb.controllers import (
+    CenterOfMass,
+    Controller,
+    FrameOrientation,
+    FramePosition,
+    JointLimits,
+    Posture,
+    Reference,
+    SampledReference,
+    Squeeze,
+    TaskRows,
+    TrajectoryTracking,
+)
+from cbopt.cb.convergence import ConvergencePredicate, ConvergenceSettings, Status
+from cbopt.cb.hierarchical_qp import HierarchicalQP, HQPSettings, HQPStep
+from cbopt.cb.limits import JointBounds
+from cbopt.cb.resources import SensorLike, SensorSnapshot, Sigma, Tau
+from cbopt.cb.state import ControlState
 
-__all__ = ["hqp"]
+__all__ = [
+    "CenterOfMass",
+    "Composite",
+    "ControlState",
+    "Controller",
+    "ConvergencePredicate",
+    "ConvergenceSettings",
+    "FrameOrientation",
+    "FramePosition",
+    "HQPSettings",
+    "HQPStep",
+    "HierarchicalQP",
+    "JointBounds",
+    "JointLimits",
+    "Posture",
+    "Reference",
+    "SampledReference",
+    "SensorLike",
+    "SensorSnapshot",
+    "Sigma",
+    "Squeeze",
+    "Status",
+    "TaskRows",
+    "Tau",
+    "TrajectoryTracking",
+    "hqp",
+    "stack",
+]

@@ -68,3 +68,33 @@ def random_stack(rng: np.random.Generator, n_levels: int = 3):
 def stacks():
     rng = np.random.default_rng(20240601)
     return [random_stack(rng) for _ in range(200)]
+
+
+def kkt_residuals(levels, lower, upper, x, *, active=1e-9, minimum_norm=True):
+    """Certificate of lexicographic optimality, level by level: the relative residual of
+    ``∇f_k(x) + Eᵀμ − λ_lo + λ_hi = 0`` with ``μ`` free (``E`` a row basis of the levels
+    above), ``λ ≥ 0`` on the bounds active at ``x``, solved by bounded least squares
+    (BVLS). Zero at every level (and for the final ``min ‖x‖²``) proves ``x`` is the
+    unique lexicographic solution, whatever solver produced it."""
+    from scipy.optimize import lsq_linear
+
+    n = x.size
+    stack = [*levels, *([(np.eye(n), np.zeros(n))] if minimum_norm else [])]
+    out = []
+    for k, (A, b) in enumerate(stack):
+        g = A.T @ (A @ x - b)
+        E = _row_basis(np.vstack([a for a, _ in stack[:k]])) if k else np.zeros((0, n))
+        at_lo, at_hi = np.flatnonzero(x <= lower + active), np.flatnonzero(x >= upper - active)
+        M = np.hstack([E.T, -np.eye(n)[:, at_lo], np.eye(n)[:, at_hi]])
+        if M.shape[1] == 0:
+            out.append(float(np.linalg.norm(g)) / max(1.0, float(np.linalg.norm(g))))
+            continue
+        lb = np.concatenate([np.full(E.shape[0], -np.inf), np.zeros(at_lo.size + at_hi.size)])
+        fit = lsq_linear(M, -g, bounds=(lb, np.inf), method="bvls", tol=1e-14)
+        out.append(float(np.linalg.norm(M @ fit.x + g)) / max(1.0, float(np.linalg.norm(g))))
+    return out
+
+
+@pytest.fixture(scope="session")
+def lexicographic_certificate():
+    return kkt_residuals

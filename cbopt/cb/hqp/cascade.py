@@ -35,6 +35,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import lapack
 
 from cbopt.cb.hqp.backends import Backend, LevelQP
 from cbopt.cb.hqp.levels import Equality, Level
@@ -54,9 +55,42 @@ class LexicographicSettings:
     """How far a closed-form step may cross a bound or inequality and still be accepted."""
     minimum_norm: bool = True
     """Spend the freedom left after the last level on ``min ‖x‖²`` (unique solution)."""
+    damping: float = 0.0
+    """``λ_max/σ_max`` of singularity-robust (variable) damping, 0 = exact least squares.
+    A level whose conditioning ``c = σ_min/σ_max`` (of its kept singular values) falls
+    below ``damping_threshold`` ``ε`` minimises ``‖A_k x − b_k‖² + λ²‖x_k‖²`` instead, with
+    ``λ² = (damping·σ_max)² (1 − (c/ε)²)`` (Maciejewski & Klein 1988; Chiaverini 1997,
+    made scale-free) and ``x_k`` its own step: near a singularity the step stays small
+    and smooth instead of saturating, and the fixed point (zero error where reachable) is
+    unchanged. The null space handed to the levels below is not damped, so priorities
+    stay strict: no lower level can change the level's residual."""
+    damping_threshold: float = 0.0
+    """``ε``: the conditioning ``σ_min/σ_max`` below which damping starts."""
 
 
 _OPTIMAL, _RELAXED, _FAILED = LevelStatus.OPTIMAL, LevelStatus.RELAXED, LevelStatus.FAILED
+
+
+def _dips_below(a: FloatArray, b: FloatArray) -> bool:
+    """Whether some ``a_i < b_i`` (``argmin`` is a C call; ``.any()`` goes through Python)."""
+    d = a - b
+    return bool(d[d.argmin()] < 0.0) if d.size else False
+
+
+_gesdd = lapack.dgesdd
+
+
+def _svd(M: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """``(Uᵀ, σ, V)`` of ``M = U diag(σ) Vᵀ`` with full square ``U`` and ``V``.
+
+    LAPACK's divide-and-conquer SVD called on ``Mᵀ`` (Fortran-ordered for a C-ordered
+    ``M``, so nothing is copied): it returns ``V`` and ``Uᵀ`` directly, at half the call
+    overhead of ``numpy.linalg.svd`` on the small matrices of a control stack."""
+    v, sigma, ut, info = _gesdd(M.T, compute_uv=1, full_matrices=1)
+    if info != 0:  # no convergence (practically never): the slower, more careful driver
+        U, sigma, Vt = np.linalg.svd(M)
+        return U.T, sigma, Vt.T
+    return ut, sigma, v
 
 
 class _Cascade:
@@ -72,10 +106,13 @@ class _Cascade:
         settings: LexicographicSettings,
     ) -> None:
         self.n = n
-        self.x = np.zeros(n)
+        # Start from the minimum-norm point of the box (0 unless the box excludes it).
+        self.x = np.clip(np.zeros(n), lower, upper)
+        self.at_origin = not self.x.any()  # x = 0 saves A x on the first level
         self.N: FloatArray | None = None
         self.lower, self.upper = lower, upper
-        self.boxed = np.flatnonzero(np.isfinite(lower) | np.isfinite(upper))
+        tol = settings.feasibility_tolerance
+        self._lower_ok, self._upper_ok = lower - tol, upper + tol
         self.rows: list[tuple[FloatArray, FloatArray, FloatArray]] = []  # (C, lo, hi)
         self.backend = backend
         self.settings = settings
@@ -86,15 +123,17 @@ class _Cascade:
         return self.n if self.N is None else int(self.N.shape[1])
 
     # ------------------------------------------------------------------ feasibility
-    def violation(self, x: FloatArray) -> float:
-        """Largest violation of the box and the gathered inequality rows at ``x``."""
-        worst = 0.0
-        if self.boxed.size:
-            worst = float(np.max(np.maximum(self.lower - x, x - self.upper)))
+    def feasible(self, x: FloatArray) -> bool:
+        """Whether ``x`` satisfies the box and the gathered inequality rows, up to the
+        feasibility tolerance."""
+        if _dips_below(x, self._lower_ok) or _dips_below(self._upper_ok, x):
+            return False
+        tol = self.settings.feasibility_tolerance
         for C, lo, hi in self.rows:
             cx = C @ x
-            worst = max(worst, float(np.max(np.maximum(lo - cx, cx - hi))))
-        return worst
+            if _dips_below(cx, lo - tol) or _dips_below(hi + tol, cx):
+                return False
+        return True
 
     def constraints(self) -> tuple[FloatArray | None, FloatArray, FloatArray]:
         """All inequalities as ``lo ≤ G z ≤ hi`` in the coordinates of ``N`` around the
@@ -103,8 +142,9 @@ class _Cascade:
         blocks, los, his = [], [], []
         if N is None and not self.rows:
             return None, np.minimum(self.lower - x, 0.0), np.maximum(self.upper - x, 0.0)
-        if self.boxed.size:
-            b = self.boxed
+        boxed = np.flatnonzero(np.isfinite(self.lower) | np.isfinite(self.upper))
+        if boxed.size:
+            b = boxed
             blocks.append(np.eye(self.n)[b] if N is None else N[b])
             los.append(np.minimum(self.lower[b] - x[b], 0.0))
             his.append(np.maximum(self.upper[b] - x[b], 0.0))
@@ -125,25 +165,46 @@ class _Cascade:
     # ------------------------------------------------------------------ levels
     def equality(self, A: FloatArray, b: FloatArray, key: int) -> tuple[LevelStatus, int]:
         """Solve ``min ‖A x − b‖²`` over the current optimal set, then shrink ``N``."""
-        if self.freedom == 0 or A.shape[0] == 0:
-            return _OPTIMAL, 0
         N = self.N
+        if A.shape[0] == 0 or (N is not None and N.shape[1] == 0):
+            return _OPTIMAL, 0
         M = A if N is None else A @ N
-        r = b - A @ self.x
-        U, sigma, Vt = np.linalg.svd(M)
-        tol = self.settings.rank_tolerance * max(1.0, float(sigma[0]) if sigma.size else 0.0)
-        rank = int(np.count_nonzero(sigma > tol))
+        r = b if self.at_origin else b - A @ self.x
+        Ut, sigma, V = _svd(M)
+        values = sigma.tolist()
+        tol = self.settings.rank_tolerance * max(1.0, values[0]) if values else 0.0
+        rank = 0
+        for value in values:  # σ is sorted, largest first
+            if value <= tol:
+                break
+            rank += 1
+        NV = V if N is None else N @ V  # the level's directions, then its null space
         status = _OPTIMAL
         if rank:
-            z = Vt[:rank].T @ ((U[:, :rank].T @ r) / sigma[:rank])
-            x = self.move(z)
-            if self.violation(x) <= self.settings.feasibility_tolerance:
+            damping = self._damping(values[0], values[rank - 1])
+            y = Ut[:rank] @ r
+            kept = sigma[:rank]
+            y *= kept / (kept * kept + damping) if damping else 1.0 / kept
+            x = self.x + NV[:, :rank] @ y
+            if self.feasible(x):
                 self.x = x
+                self.at_origin = False
             else:
-                status = self._qp(M.T @ M, -(M.T @ r), key)
-        null = Vt[rank:].T
-        self.N = null if N is None else N @ null
+                H = M.T @ M
+                if damping:
+                    range_ = V[:, :rank]
+                    H += damping * (range_ @ range_.T)
+                status = self._qp(H, -(M.T @ r), key)
+        self.N = NV[:, rank:]
         return status, rank
+
+    def _damping(self, largest: float, smallest: float) -> float:
+        """``λ²`` of the variable damping for a level's kept singular values."""
+        s = self.settings
+        conditioning = smallest / largest
+        if s.damping <= 0.0 or conditioning >= s.damping_threshold:
+            return 0.0
+        return (s.damping * largest) ** 2 * (1.0 - (conditioning / s.damping_threshold) ** 2)
 
     def inequality(self, C: FloatArray, lo: FloatArray, hi: FloatArray, key: int) -> LevelStatus:
         """Solve ``min ‖max(0, C x − hi, lo − C x)‖²`` over the current optimal set, then
@@ -168,8 +229,9 @@ class _Cascade:
         N = self.N
         z = -self.x if N is None else -(N.T @ self.x)
         x = self.move(z)
-        if self.violation(x) <= self.settings.feasibility_tolerance:
+        if self.feasible(x):
             self.x = x
+            self.at_origin = False
         else:
             self._qp(np.eye(self.freedom), -z, key)
 
@@ -190,6 +252,7 @@ class _Cascade:
         if z is None:
             return _FAILED
         self.x = self.move(z)
+        self.at_origin = False
         return _OPTIMAL
 
     def _slack_qp(self, C: FloatArray, lo: FloatArray, hi: FloatArray, key: int) -> LevelStatus:
@@ -211,6 +274,7 @@ class _Cascade:
         if z is None:
             return _FAILED
         self.x = self.move(z[:d])
+        self.at_origin = False
         return _OPTIMAL
 
 
@@ -235,15 +299,14 @@ def run_cascade(
     nullity = state.freedom
     if settings.minimum_norm:
         state.minimum_norm(len(levels))
-    x = state.x
-    bound_violation = max(0.0, float(np.max(np.maximum(lower - x, x - upper), initial=0.0)))
     return HQPSolution(
-        x=x,
-        residuals=tuple(level.residual(x) for level in levels),
+        x=state.x,
         level_status=tuple(statuses),
         ranks=tuple(ranks),
         nullity=nullity,
-        bound_violation=bound_violation,
         backend=backend.name,
         qp_solves=state.qp_solves,
+        levels=tuple(levels),
+        lower=lower,
+        upper=upper,
     )

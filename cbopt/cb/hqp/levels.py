@@ -33,6 +33,16 @@ class Equality:
         object.__setattr__(self, "A", A)
         object.__setattr__(self, "b", b)
 
+    @classmethod
+    def trusted(cls, A: FloatArray, b: FloatArray, name: str = "") -> Equality:
+        """A level from float64 arrays the caller has already checked (no copy, no
+        validation: the per-tick path of :class:`~cbopt.cb.HierarchicalQP`)."""
+        level = object.__new__(cls)
+        object.__setattr__(level, "A", A)
+        object.__setattr__(level, "b", b)
+        object.__setattr__(level, "name", name)
+        return level
+
     @property
     def n(self) -> int:
         """Number of variables (columns of ``A``)."""

@@ -2,10 +2,17 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from enum import StrEnum
+from functools import cached_property
+from typing import TYPE_CHECKING
+
+import numpy as np
 
 from cbopt.checks import FloatArray
+
+if TYPE_CHECKING:
+    from cbopt.cb.hqp.levels import Level
 
 
 class LevelStatus(StrEnum):
@@ -31,9 +38,6 @@ class HQPSolution:
     ----------
     x
         The solution, shape ``(n,)``.
-    residuals
-        Per level, ``‖A_k x − b_k‖`` (equality) or the norm of the violation of
-        ``lower ≤ C x ≤ upper`` (inequality), in the level's own units.
     level_status
         Per level, a :class:`LevelStatus`.
     ranks
@@ -42,23 +46,38 @@ class HQPSolution:
     nullity
         Dimension of the freedom left after the last level (spent on ``min ‖x‖²`` when
         ``minimum_norm`` is on).
-    bound_violation
-        Largest violation of ``lower ≤ x ≤ upper`` (0 up to the solver tolerance).
     backend
         Name of the back-end that solved the level QPs.
     qp_solves
         How many levels needed the back-end's QP (the others had a feasible closed-form
         least-squares solution).
+
+    ``residuals`` (per level, ``‖A_k x − b_k‖`` or the norm of an inequality level's
+    violation, in the level's units) and ``bound_violation`` are computed on first use.
     """
 
     x: FloatArray
-    residuals: tuple[float, ...]
     level_status: tuple[LevelStatus, ...]
     ranks: tuple[int, ...]
     nullity: int
-    bound_violation: float
     backend: str
     qp_solves: int
+    levels: tuple[Level, ...] = field(repr=False, default=())
+    """The levels solved (for the residuals)."""
+    lower: FloatArray | None = field(repr=False, default=None)
+    upper: FloatArray | None = field(repr=False, default=None)
+
+    @cached_property
+    def residuals(self) -> tuple[float, ...]:
+        """Per level, ``‖A_k x − b_k‖`` or the norm of its inequality violation."""
+        return tuple(level.residual(self.x) for level in self.levels)
+
+    @cached_property
+    def bound_violation(self) -> float:
+        """Largest violation of ``lower ≤ x ≤ upper`` (0 up to the solver tolerance)."""
+        if self.lower is None or self.upper is None or not self.x.size:
+            return 0.0
+        return max(0.0, float(np.max(np.maximum(self.lower - self.x, self.x - self.upper))))
 
     @property
     def status(self) -> LevelStatus:

@@ -1,0 +1,35 @@
+"""Control Basis controller kinds, one module per family (see :mod:`.base` for the math).
+
+========================  ==========================  ==================================
+kind                      error ``e``                 σ (reads)
+========================  ==========================  ==================================
+:class:`FramePosition`    ``p − p*`` (m)              a frame
+:class:`FrameOrientation` ``log₃(R*ᵀR)`` (rad)        a frame
+:class:`Posture`          ``q ⊖ q*`` on τ             joint encoders
+:class:`JointLimits`      depth into the limit margin joint encoders
+:class:`CenterOfMass`     ``c − c*`` (m)              the centre of mass
+:class:`Squeeze`          ``c·(s − s*)`` (m)          both hands and their contact forces
+:class:`TrajectoryTracking` ``q ⊖ q*(t)`` on τ        joint encoders and a reference
+========================  ==========================  ==================================
+"""
+
+from cbopt.cb.controllers.base import Controller, TaskRows
+from cbopt.cb.controllers.com import CenterOfMass
+from cbopt.cb.controllers.frame import FrameOrientation, FramePosition
+from cbopt.cb.controllers.joint_space import JointLimits, Posture
+from cbopt.cb.controllers.squeeze import Squeeze
+from cbopt.cb.controllers.tracking import Reference, SampledReference, TrajectoryTracking
+
+__all__ = [
+    "CenterOfMass",
+    "Controller",
+    "FrameOrientation",
+    "FramePosition",
+    "JointLimits",
+    "Posture",
+    "Reference",
+    "SampledReference",
+    "Squeeze",
+    "TaskRows",
+    "TrajectoryTracking",
+]

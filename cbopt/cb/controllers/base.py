@@ -1,0 +1,265 @@
+"""The abstract Control Basis controller: a potential over σ, descended through τ.
+
+Notation (per controller, at one tick): ``e(q, t) ∈ ℝᵐ`` is the error, the potential is
+``φ = ½ ‖e‖²``, and ``J = ∂e/∂q ∈ ℝ^{m×nv}`` (tangent-space derivative, so
+``ė = J v + ∂e/∂t``), with the columns outside τ set to zero: a controller never drives a
+joint it does not own. Subclasses implement only ``e``, ``J`` and, where they are not
+zero, the drift ``J̇ v`` and the reference's time derivatives; this base class turns them
+into one level of the hierarchical QP (as pink's ``Task`` turns them into an objective):
+
+- velocity level (unit of ``gain``: 1/s): ``J v = −k e − ∂e/∂t`` — first-order descent
+  ``ė = −k e``, so ``φ`` decays as ``e^{−2kt}``;
+- acceleration level: ``J a = −k² e − 2ζk (J v + ∂e/∂t) − J̇ v − ∂²e/∂t²`` — the
+  critically damped (``ζ = 1``) second-order law ``ë = −k² e − 2ζk ė``.
+
+The gradient of the potential is ``∂φ/∂q = Jᵀ e``; the velocity law is its Gauss–Newton
+descent. Each controller carries its convergence predicate (:mod:`cbopt.cb.convergence`).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any, ClassVar, NamedTuple
+
+import numpy as np
+
+from cbopt.cb.convergence import ConvergencePredicate, ConvergenceSettings, Status
+from cbopt.cb.resources import Sigma, Tau
+from cbopt.cb.state import ControlState
+from cbopt.checks import FloatArray, positive
+from cbopt.errors import InputError
+from cbopt.model import RobotModel
+
+if TYPE_CHECKING:
+    from cbopt.cb.composite import Composite
+
+
+class TaskRows(NamedTuple):
+    """One controller's rows of an HQP level: ``A x = b``, and the error they came from."""
+
+    A: FloatArray
+    """``J`` with the columns outside τ zeroed, shape ``(m, nv)``."""
+    b: FloatArray
+    """Desired ``J v`` (velocity level) or ``J a`` (acceleration level), shape ``(m,)``."""
+    error: FloatArray
+    """``e`` at this tick, shape ``(m,)``."""
+    error_rate_offset: FloatArray | None
+    """``∂e/∂t`` (the reference's own motion; ``None`` for a fixed target)."""
+
+
+_AXES = {"x": 0, "y": 1, "z": 2}
+
+
+def axes_indices(axes: str) -> np.ndarray:
+    """Indices of a subset of ``"xyz"`` (in that order, each at most once)."""
+    if not axes or any(a not in _AXES for a in axes) or len(set(axes)) != len(axes):
+        raise InputError(f"axes must be a non-empty subset of 'xyz', got {axes!r}")
+    return np.array(sorted(_AXES[a] for a in axes))
+
+
+class Controller(ABC):
+    """A primitive controller φ_σ^τ (see the module docstring for the math).
+
+    Parameters
+    ----------
+    robot
+        The robot whose sensors it reads and joints it drives.
+    tau
+        Output resources: a joint group of ``robot``, a joint, or a list of them.
+    gain
+        Convergence rate ``k`` in 1/s.
+    damping_ratio
+        ``ζ`` of the acceleration-level law (1 = critical damping).
+    name
+        Name in messages and in a composite's text; defaults to ``kind(frame…)``.
+    convergence
+        Settings of the convergence predicate.
+    """
+
+    kind: ClassVar[str]
+    """Short name of the controller kind (``"position"``, ``"posture"`` …)."""
+
+    def __init__(
+        self,
+        robot: RobotModel,
+        tau: str | list[str] | tuple[str, ...] | Tau = "all",
+        *,
+        gain: float = 1.0,
+        damping_ratio: float = 1.0,
+        name: str | None = None,
+        convergence: ConvergenceSettings | None = None,
+    ) -> None:
+        if not isinstance(robot, RobotModel):
+            raise InputError(f"robot must be a RobotModel, got {type(robot).__name__}")
+        self.robot = robot
+        self.tau = Tau.of(robot, tau)
+        self.gain = positive(gain, "gain")
+        self.damping_ratio = positive(damping_ratio, "damping_ratio", allow_zero=True)
+        self.name = name or self._default_name()
+        self.convergence = ConvergencePredicate(convergence)
+        self._mask = None if self.tau.size == robot.nv else self.tau.mask  # None: all joints
+        self._memo: tuple[ControlState, object] | None = None
+
+    # ------------------------------------------------------------------ subclass hooks
+    @property
+    @abstractmethod
+    def sigma(self) -> Sigma:
+        """Input resources σ."""
+
+    @abstractmethod
+    def _error(self, state: ControlState) -> FloatArray:
+        """``e(q, t)``, shape ``(m,)``."""
+
+    @abstractmethod
+    def _jacobian(self, state: ControlState) -> FloatArray:
+        """``∂e/∂q`` over all joints, shape ``(m, nv)`` (the base class masks it to τ)."""
+
+    def _drift(self, state: ControlState) -> FloatArray | None:
+        """``J̇(q, v) v``, shape ``(m,)`` (``None``: zero, as for joint-space errors)."""
+        return None
+
+    def _time_derivatives(self, state: ControlState) -> tuple[FloatArray, FloatArray] | None:
+        """``(∂e/∂t, ∂²e/∂t²)`` of a moving reference (``None`` for a fixed target)."""
+        return None
+
+    def has_reference(self) -> bool:
+        """Whether the controller has what it needs to act (a target, a reference)."""
+        return True
+
+    def _once(self, state: ControlState, compute: Callable[[ControlState], Any]) -> Any:
+        """``compute(state)``, evaluated once per state: the hooks of one tick share
+        intermediate results (a relative rotation, a reference sample …)."""
+        memo = self._memo
+        if memo is not None and memo[0] is state:
+            return memo[1]
+        value = compute(state)
+        self._memo = (state, value)
+        return value
+
+    def _settled(self, state: ControlState) -> bool:
+        """Whether the reference has stopped moving (a fixed target always has)."""
+        return True
+
+    def _default_name(self) -> str:
+        frames = ", ".join(self.sigma.frames)
+        return f"{self.kind}({frames})" if frames else f"{self.kind}({self.tau.name})"
+
+    # ------------------------------------------------------------------ public interface
+    def state(self, sensors: object) -> ControlState:
+        """The :class:`~cbopt.cb.state.ControlState` of a sensor snapshot or a ``q``."""
+        return ControlState.of(self.robot, sensors)
+
+    def _require_reference(self) -> None:
+        if not self.has_reference():
+            raise InputError(f"{self.name} has no reference: set its target first")
+
+    def error(self, sensors: object) -> FloatArray:
+        """The error ``e`` (units of the kind: m, rad …)."""
+        self._require_reference()
+        return self._error(self.state(sensors))
+
+    def jacobian(self, sensors: object) -> FloatArray:
+        """``J = ∂e/∂q`` restricted to τ (other columns zero), shape ``(m, nv)``."""
+        self._require_reference()
+        J = self._jacobian(self.state(sensors))
+        return J if self._mask is None else J * self._mask
+
+    def potential(self, sensors: object) -> float:
+        """``φ = ½ ‖e‖²``."""
+        e = self.error(sensors)
+        return 0.5 * float(e @ e)
+
+    def rows(self, state: ControlState, *, acceleration: bool = False) -> TaskRows:
+        """This controller's rows of a velocity-level (or acceleration-level) HQP level."""
+        e = self._error(state)
+        A = self._jacobian(state)
+        if self._mask is not None:
+            A = A * self._mask
+        moving = self._time_derivatives(state)
+        de_dt = None if moving is None else moving[0]
+        k = self.gain
+        if not acceleration:
+            b = -k * e if de_dt is None else -k * e - de_dt
+            return TaskRows(A, b, e, de_dt)
+        rate = A @ state.v if de_dt is None else A @ state.v + de_dt
+        b = -k * k * e - 2.0 * self.damping_ratio * k * rate
+        drift = self._drift(state)
+        if drift is not None:
+            b -= drift
+        if moving is not None:
+            b -= moving[1]
+        return TaskRows(A, b, e, de_dt)
+
+    def velocity_task(self, sensors: object) -> TaskRows:
+        """``(A, b, e)`` of the velocity level ``J v = −k e − ∂e/∂t``."""
+        self._require_reference()
+        return self.rows(self.state(sensors))
+
+    def acceleration_task(self, sensors: object) -> TaskRows:
+        """``(A, b, e)`` of the acceleration level (see the module docstring)."""
+        self._require_reference()
+        return self.rows(self.state(sensors), acceleration=True)
+
+    # ------------------------------------------------------------------ convergence
+    @property
+    def status(self) -> Status:
+        """The convergence predicate: X, −, 0 or 1."""
+        return self.convergence.status
+
+    def observe(
+        self, state: ControlState, rows: TaskRows | None, velocity: FloatArray, dt: float
+    ) -> Status:
+        """Feed the predicate one tick: the rows this tick (``None`` without reference)
+        and the joint velocity the command leads to over ``dt``."""
+        if rows is None:
+            return self.convergence.undefined()
+        e = rows.error
+        rate = float(e @ (rows.A @ velocity))  # φ̇ = eᵀ ė = eᵀ (J v + ∂e/∂t)
+        if rows.error_rate_offset is not None:
+            rate += float(e @ rows.error_rate_offset)
+        return self.convergence.update(0.5 * float(e @ e), -dt * rate, settled=self._settled(state))
+
+    def stop(self) -> None:
+        """Mark the controller as not running (predicate ``X``)."""
+        self.convergence.stop()
+
+    def _restart(self) -> None:
+        """A new target: the predicate starts over (running controllers come back 0)."""
+        self._memo = None
+        self.convergence.stop()
+
+    # ------------------------------------------------------------------ composition
+    def subject_to(self, other: Controller | Composite) -> Composite:
+        """``self ◁ other``: this controller acts only in the null space of ``other``."""
+        from cbopt.cb.composite import Composite
+
+        return Composite.of(other).then(self)
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.name!r}, {self.tau}, gain={self.gain})"
+
+
+class TargetController(Controller):
+    """A controller whose reference is a settable :attr:`target`; ``None`` leaves it
+    undefined (predicate ``−``, no rows in the HQP). Setting a target restarts the
+    convergence predicate. Subclasses say how a target is checked."""
+
+    _target: FloatArray | None = None
+
+    @abstractmethod
+    def _check_target(self, value: object) -> FloatArray:
+        """``value`` as this kind's target array, else a named :class:`InputError`."""
+
+    @property
+    def target(self) -> FloatArray | None:
+        """The target (a copy), or ``None``."""
+        return None if self._target is None else self._target.copy()
+
+    @target.setter
+    def target(self, value: object) -> None:
+        self._target = None if value is None else self._check_target(value)
+        self._restart()
+
+    def has_reference(self) -> bool:
+        return self._target is not None

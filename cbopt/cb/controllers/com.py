@@ -1,0 +1,53 @@
+"""Centre-of-mass controller (σ = the centre of mass)."""
+
+from __future__ import annotations
+
+from numpy.typing import ArrayLike
+
+from cbopt.cb.controllers.base import TargetController, axes_indices
+from cbopt.cb.resources import Sigma
+from cbopt.cb.state import ControlState
+from cbopt.checks import FloatArray, as_array
+from cbopt.model import RobotModel
+
+
+class CenterOfMass(TargetController):
+    """Bring the whole robot's centre of mass to a world position (``target``, m, ``(3,)``).
+
+    ``e = c(q)[axes] − c*[axes]`` (m), ``J = J_c(q)[axes]``, drift ``J̇_c v`` (the centre of
+    mass acceleration at ``a = 0``). ``axes="xy"`` keeps it over a support point only.
+    """
+
+    kind = "com"
+
+    def __init__(
+        self,
+        robot: RobotModel,
+        target: ArrayLike | None = None,
+        tau: str | list[str] | tuple[str, ...] = "all",
+        *,
+        axes: str = "xyz",
+        **options: object,
+    ) -> None:
+        self._axes = axes_indices(axes)
+        super().__init__(robot, tau, **options)  # type: ignore[arg-type]
+        self.target = target
+
+    @property
+    def sigma(self) -> Sigma:
+        return Sigma(com=True)
+
+    def _default_name(self) -> str:
+        return f"com({self.tau.name})"
+
+    def _check_target(self, value: object) -> FloatArray:
+        return as_array(value, f"{self.name} target", (3,))  # type: ignore[arg-type]
+
+    def _error(self, state: ControlState) -> FloatArray:
+        return (state.kinematics.com() - self._target)[self._axes]
+
+    def _jacobian(self, state: ControlState) -> FloatArray:
+        return state.kinematics.com_jacobian()[self._axes]
+
+    def _drift(self, state: ControlState) -> FloatArray:
+        return state.kinematics.com_drift()[self._axes]

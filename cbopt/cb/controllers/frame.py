@@ -1,0 +1,119 @@
+"""Frame position and frame orientation controllers (σ = one frame's placement)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import ArrayLike
+
+from cbopt.cb.controllers.base import TargetController, axes_indices
+from cbopt.cb.resources import Sigma
+from cbopt.cb.state import ControlState
+from cbopt.checks import FloatArray, as_array
+from cbopt.errors import InputError
+from cbopt.model import RobotModel
+
+
+class _FrameController(TargetController):
+    """A controller of one frame's placement (σ = that frame)."""
+
+    def __init__(
+        self,
+        robot: RobotModel,
+        frame: str,
+        target: object,
+        tau: str | list[str] | tuple[str, ...],
+        **options: object,
+    ) -> None:
+        robot.frame_id(frame)  # unknown frame → UnknownNameError now, not at the first tick
+        self.frame = frame
+        super().__init__(robot, tau, **options)  # type: ignore[arg-type]
+        self.target = target
+
+    @property
+    def sigma(self) -> Sigma:
+        return Sigma(frames=(self.frame,))
+
+
+class FramePosition(_FrameController):
+    """Bring a frame's origin to a world position (``target``, m, shape ``(3,)``).
+
+    ``e = p(q)[axes] − p*[axes]`` (m), ``J = J_lin(q)[axes]`` (world-aligned linear rows
+    of the frame Jacobian), drift ``J̇ v`` = the frame's classical linear acceleration at
+    ``a = 0``. Without a target the controller is undefined (predicate ``−``).
+    """
+
+    kind = "position"
+
+    def __init__(
+        self,
+        robot: RobotModel,
+        frame: str,
+        target: ArrayLike | None = None,
+        tau: str | list[str] | tuple[str, ...] = "all",
+        *,
+        axes: str = "xyz",
+        **options: object,
+    ) -> None:
+        self._axes = axes_indices(axes)
+        super().__init__(robot, frame, target, tau, **options)
+
+    def _check_target(self, value: object) -> FloatArray:
+        return as_array(value, f"{self.name} target", (3,))  # type: ignore[arg-type]
+
+    def _error(self, state: ControlState) -> FloatArray:
+        return (state.kinematics.position(self.frame) - self._target)[self._axes]
+
+    def _jacobian(self, state: ControlState) -> FloatArray:
+        return state.kinematics.jacobian(self.frame)[self._axes]
+
+    def _drift(self, state: ControlState) -> FloatArray:
+        return state.kinematics.drift(self.frame)[self._axes]
+
+
+class FrameOrientation(_FrameController):
+    """Bring a frame's orientation to a world rotation ``R*`` (``target``: a rotation
+    matrix or a ``pinocchio.SE3``).
+
+    ``e = log₃(R*ᵀ R(q))`` (rad, the rotation vector from target to frame, in the target
+    frame), ``J = Jlog₃(R*ᵀR) Rᵀ J_ang(q)`` — from ``R ← exp(ω̂ dt) R`` — and drift
+    ``Jlog₃ Rᵀ (J̇ v)_ang`` (the time derivative of ``Jlog₃`` itself is neglected: it is
+    second order in the error rate and vanishes at the target).
+    """
+
+    kind = "orientation"
+
+    def __init__(
+        self,
+        robot: RobotModel,
+        frame: str,
+        target: ArrayLike | pin.SE3 | None = None,
+        tau: str | list[str] | tuple[str, ...] = "all",
+        **options: object,
+    ) -> None:
+        super().__init__(robot, frame, target, tau, **options)
+
+    def _check_target(self, value: object) -> FloatArray:
+        R = value.rotation if isinstance(value, pin.SE3) else value
+        R = as_array(R, f"{self.name} target", (3, 3))  # type: ignore[arg-type]
+        if not (np.allclose(R.T @ R, np.eye(3), atol=1e-6) and np.linalg.det(R) > 0):
+            raise InputError(f"{self.name} target must be a rotation matrix (RᵀR = I)")
+        return R
+
+    def _relative(self, state: ControlState) -> tuple[FloatArray, FloatArray]:
+        """``(E, Jlog₃(E) Rᵀ)`` with ``E = R*ᵀ R``, once per tick."""
+        R = state.kinematics.rotation(self.frame)
+        E = self._target.T @ R
+        return E, pin.Jlog3(E) @ R.T
+
+    def _error(self, state: ControlState) -> FloatArray:
+        return pin.log3(self._once(state, self._relative)[0])
+
+    def _map(self, state: ControlState) -> FloatArray:
+        return self._once(state, self._relative)[1]
+
+    def _jacobian(self, state: ControlState) -> FloatArray:
+        return self._map(state) @ state.kinematics.jacobian(self.frame)[3:]
+
+    def _drift(self, state: ControlState) -> FloatArray:
+        return self._map(state) @ state.kinematics.drift(self.frame)[3:]

@@ -1,0 +1,98 @@
+"""Joint-space controllers: posture and the joint-limit potential (σ = joint encoders)."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from cbopt.cb.controllers.base import Controller, TargetController
+from cbopt.cb.resources import Sigma
+from cbopt.cb.state import ControlState
+from cbopt.checks import FloatArray, positive
+from cbopt.errors import InputError
+from cbopt.model import RobotModel
+
+
+class Posture(TargetController):
+    """Bring τ's joints to a posture ``q*`` (the robot's home posture by default).
+
+    ``e = (q ⊖ q*)[τ]`` (rad or m, one row per velocity DOF of τ) and
+    ``J = ∂(q ⊖ q*)/∂q`` restricted to τ's rows — the identity for revolute, prismatic and
+    continuous joints (so the wheels of the uBot are compared as angles), the SE(3) log
+    Jacobian for a floating base. Drift 0 (exact except for a floating base).
+    """
+
+    kind = "posture"
+
+    def __init__(
+        self,
+        robot: RobotModel,
+        target: ArrayLike | None = None,
+        tau: str | list[str] | tuple[str, ...] = "all",
+        **options: object,
+    ) -> None:
+        super().__init__(robot, tau, **options)  # type: ignore[arg-type]
+        self._rows = np.asarray(self.tau.v_indices)
+        self.target = robot.q0 if target is None else target  # type: ignore[assignment]
+
+    @property
+    def sigma(self) -> Sigma:
+        return Sigma(joints=self.tau.joints)
+
+    def _check_target(self, value: object) -> FloatArray:
+        """A configuration ``(nq,)`` (only τ's joints matter)."""
+        return self.robot.check_q(value, f"{self.name} target").copy()  # type: ignore[arg-type]
+
+    def _error(self, state: ControlState) -> FloatArray:
+        return state.kinematics.difference(self._target)[self._rows]
+
+    def _jacobian(self, state: ControlState) -> FloatArray:
+        return state.kinematics.difference_jacobian(self._target)[self._rows]
+
+
+class JointLimits(Controller):
+    """Joint-limit potential: push τ's joints out of a margin near their position limits.
+
+    For each τ coordinate with position limits ``[l, u]`` and margin ``m = margin·(u − l)``,
+    ``e = max(0, q − (u − m)) − max(0, (l + m) − q)`` (rad or m): zero inside the safe band,
+    the depth into the margin outside it. ``J`` has a 1 where ``e ≠ 0`` and zero rows
+    elsewhere, so the level constrains only the joints in a margin and leaves every other
+    direction free for the levels below. ``φ = ½‖e‖²`` is continuously differentiable.
+    Joints without position limits (continuous, floating base) are not rows.
+    """
+
+    kind = "joint_limits"
+
+    def __init__(
+        self,
+        robot: RobotModel,
+        tau: str | list[str] | tuple[str, ...] = "all",
+        *,
+        margin: float = 0.1,
+        **options: object,
+    ) -> None:
+        super().__init__(robot, tau, **options)  # type: ignore[arg-type]
+        margin = positive(margin, "margin")
+        if margin >= 0.5:
+            raise InputError(f"margin is a fraction of each joint's range < 0.5, got {margin}")
+        q_idx, v_idx = robot.bounded_coordinates()
+        own = np.isin(v_idx, self.tau.v_indices)
+        self._q_idx, self._v_idx = q_idx[own], v_idx[own]
+        lower, upper = robot.lower[self._q_idx], robot.upper[self._q_idx]
+        width = margin * (upper - lower)
+        self.safe_lower, self.safe_upper = lower + width, upper - width
+        self._selector = np.zeros((self._v_idx.size, robot.nv))
+        self._selector[np.arange(self._v_idx.size), self._v_idx] = 1.0
+
+    @property
+    def sigma(self) -> Sigma:
+        return Sigma(joints=self.tau.joints)
+
+    def _error(self, state: ControlState) -> FloatArray:
+        q = state.q[self._q_idx]
+        return np.maximum(q - self.safe_upper, 0.0) - np.maximum(self.safe_lower - q, 0.0)
+
+    def _jacobian(self, state: ControlState) -> FloatArray:
+        q = state.q[self._q_idx]
+        outside = (q > self.safe_upper) | (q < self.safe_lower)
+        return self._selector * outside[:, None]

@@ -1,0 +1,260 @@
+"""Controller kinds: Jacobians and drifts against finite differences, semantics, bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import robots
+from cbopt import cb
+from cbopt.errors import InputError, NonFiniteError, ShapeError, UnknownNameError
+
+H = 1e-6  # central-difference step (rad or m along one tangent direction)
+
+
+@pytest.fixture(scope="module")
+def talos():
+    return robots.load("talos")
+
+
+def fd_jacobian(robot, error, q):
+    """``∂e/∂q`` column by column: ``(e(q ⊕ h eᵢ) − e(q ⊖ h eᵢ)) / 2h``."""
+    columns = []
+    for i in range(robot.nv):
+        step = np.zeros(robot.nv)
+        step[i] = H
+        columns.append(
+            (error(robot.integrate(q, step)) - error(robot.integrate(q, -step))) / (2 * H)
+        )
+    return np.stack(columns, axis=1)
+
+
+def assert_jacobian_matches(controller, q, atol=1e-6):
+    robot = controller.robot
+    J = controller.jacobian(q)
+    fd = fd_jacobian(robot, controller.error, q) * controller.tau.mask
+    assert J.shape == fd.shape
+    assert np.allclose(J, fd, atol=atol), np.abs(J - fd).max()
+
+
+def configurations(robot, n, seed):
+    rng = np.random.default_rng(seed)
+    return [robot.random_configuration(rng, margin=0.01) for _ in range(n)]
+
+
+def frame_kinds(robot, frame, tau):
+    q0 = robot.q0
+    place = robot.frame_placement(q0, frame)
+    rotated = place.rotation @ pin.exp3(np.array([0.3, -0.2, 0.4]))
+    return [
+        cb.FramePosition(robot, frame, place.translation + [0.1, -0.05, 0.08], tau),
+        cb.FramePosition(robot, frame, place.translation, tau, axes="xz"),
+        cb.FrameOrientation(robot, frame, rotated, tau),
+        cb.CenterOfMass(robot, robot.com(q0) + 0.05, tau),
+        cb.Posture(robot, robot.random_configuration(np.random.default_rng(1)), tau),
+    ]
+
+
+@pytest.mark.parametrize(
+    ("name", "frame", "tau"),
+    [("ubot", "right_hand", "all"), ("ubot", "left_hand", "left_arm"),
+     ("panda", "panda_hand", "all"), ("talos", "arm_left_7_link", "all")],
+)  # fmt: skip
+def test_frame_com_posture_jacobians_equal_finite_differences(name, frame, tau, request):
+    robot = request.getfixturevalue(name)
+    for controller in frame_kinds(robot, frame, tau):
+        for q in configurations(robot, 3, seed=len(name) + len(frame)):
+            assert_jacobian_matches(controller, q)
+
+
+def test_joint_limit_jacobian_equals_finite_differences(ubot):
+    limits = cb.JointLimits(ubot, margin=0.2)
+    q_idx, _ = ubot.bounded_coordinates()
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        q = ubot.random_configuration(rng, margin=0.01)
+        near = rng.choice(q_idx, 4, replace=False)  # push a few joints into their margin
+        q[near] = np.where(rng.random(4) < 0.5, ubot.lower[near] + 0.05, ubot.upper[near] - 0.05)
+        e = limits.error(q)
+        assert (e != 0).sum() >= 4  # those joints are inside the margin
+        assert_jacobian_matches(limits, q)
+
+
+def test_joint_limit_potential_is_zero_inside_the_safe_band(arm):
+    limits = cb.JointLimits(arm, margin=0.1)
+    assert limits.potential(np.zeros(2)) == 0.0
+    assert np.all(limits.jacobian(np.zeros(2)) == 0.0)
+    q = arm.upper - 0.01  # inside the upper margins
+    e = limits.error(q)
+    assert np.all(e > 0) and np.allclose(e, q - limits.safe_upper)
+
+
+def test_squeeze_jacobian_is_minus_the_separation_gradient(ubot):
+    """Under the linear contact model the squeeze error moves as −sep(q)."""
+    squeeze = cb.Squeeze(ubot, 15.0, tau="arms")
+
+    def separation(q):
+        gap = ubot.frame_position(q, "right_hand") - ubot.frame_position(q, "left_hand")
+        return np.array([np.linalg.norm(gap)])
+
+    for q in configurations(ubot, 4, seed=5):
+        fd = -fd_jacobian(ubot, separation, q) * squeeze.tau.mask
+        assert np.allclose(squeeze.jacobian(q), fd, atol=1e-6)
+
+
+def test_squeeze_reads_force_along_the_hands(ubot):
+    q = ubot.q0
+    squeeze = cb.Squeeze(ubot, 10.0)
+    gap = ubot.frame_position(q, "right_hand") - ubot.frame_position(q, "left_hand")
+    d = gap / np.linalg.norm(gap)
+    held = cb.SensorSnapshot.at(ubot, q, contact_forces={"left_hand": -4 * d, "right_hand": 4 * d})
+    assert squeeze.squeeze_force(held) == pytest.approx(4.0)
+    assert squeeze.error(held)[0] == pytest.approx(squeeze.compliance * (4.0 - 10.0))
+    free = cb.SensorSnapshot.at(ubot, q)  # no contact listed: zero force, hands close
+    assert squeeze.error(free)[0] == pytest.approx(-10.0 * squeeze.compliance)
+    A, b, _, _ = squeeze.velocity_task(free)
+    v = np.linalg.pinv(A) @ b
+    assert (
+        float(
+            d
+            @ ((ubot.frame_jacobian(q, "right_hand") - ubot.frame_jacobian(q, "left_hand"))[:3] @ v)
+        )
+        < 0
+    )
+
+
+def test_tracking_jacobian_and_feedforward(ubot):
+    """A τ-coordinate reference (wheel angles included) and a full-configuration one."""
+    rng = np.random.default_rng(8)
+    tau = ["left_wheel_joint", "torso_yaw", "right_arm"]
+    x_ref, v_ref = rng.normal(size=6), rng.normal(size=6)
+    tracker = cb.TrajectoryTracking(ubot, tau, lambda t: (x_ref, v_ref))
+    for q in configurations(ubot, 3, seed=9):
+        state = cb.SensorSnapshot.at(ubot, q, t=0.5)
+        J = tracker.jacobian(state)
+        fd = fd_jacobian(ubot, lambda qq: tracker.error(cb.SensorSnapshot.at(ubot, qq, t=0.5)), q)
+        assert np.allclose(J, fd * tracker.tau.mask, atol=1e-6)
+        _, b, e, _ = tracker.velocity_task(state)
+        assert np.allclose(b, v_ref - tracker.gain * e)
+    wheel = ubot.q_indices("left_wheel_joint")
+    q = ubot.q0.copy()
+    q[wheel] = [np.cos(0.2), np.sin(0.2)]
+    wrapped = cb.TrajectoryTracking(ubot, "wheels", lambda t: ([0.2 + 2 * np.pi, 0.0], [0, 0]))
+    assert np.allclose(wrapped.error(q), [0.0, 0.0], atol=1e-12)  # angles, modulo 2π
+    full = cb.TrajectoryTracking(ubot, "right_arm", lambda t: (ubot.q0, np.zeros(4)))
+    assert np.allclose(full.error(ubot.q0), 0.0)
+
+
+def test_drifts_equal_second_derivatives_along_a_coasting_motion(ubot):
+    """Acceleration-level rows: ``J a = b`` with ``b + k²e + 2ζk J v = −J̇ v``, and ``J̇ v`` is
+    ë along ``q(t) = q ⊕ v t`` (zero acceleration)."""
+    rng = np.random.default_rng(11)
+    q = ubot.random_configuration(rng, margin=0.1)
+    v = rng.normal(size=ubot.nv)
+    place = ubot.frame_position(q, "left_hand")
+    kinds = [
+        cb.FramePosition(ubot, "left_hand", place + 0.1),
+        cb.CenterOfMass(ubot, ubot.com(q) + 0.02),
+        cb.Squeeze(ubot, 5.0),
+        cb.Posture(ubot),
+    ]
+    h = 1e-4
+    for c in kinds:
+        state = cb.SensorSnapshot.at(ubot, q, v)
+        A, b, e, _ = c.acceleration_task(state)
+        k, zeta = c.gain, c.damping_ratio
+        drift = -(b + k * k * e + 2 * zeta * k * (A @ v))
+
+        def err(t, c=c):
+            return c._error(c.state(ubot.integrate(q, v * t)))
+
+        if isinstance(c, cb.Squeeze):  # the modelled error moves as −sep: compare that
+
+            def err(t):  # the squeeze's own model of e(q(t))
+                qt = ubot.integrate(q, v * t)
+                gap = ubot.frame_position(qt, "right_hand") - ubot.frame_position(qt, "left_hand")
+                return -np.array([np.linalg.norm(gap)])
+
+        second = (err(h) - 2 * err(0.0) + err(-h)) / h**2
+        assert np.allclose(drift, second, atol=2e-4), (c.name, drift, second)
+
+
+def test_orientation_error_is_the_rotation_vector_to_the_target(panda):
+    q = panda.q0
+    R = panda.frame_placement(q, "panda_hand").rotation
+    offset = np.array([0.0, 0.0, 0.3])
+    c = cb.FrameOrientation(panda, "panda_hand", R @ pin.exp3(-offset))
+    assert np.allclose(c.error(q), offset, atol=1e-12)
+    assert c.potential(q) == pytest.approx(0.5 * 0.09)
+
+
+def test_resources_describe_what_a_controller_reads_and_drives(ubot):
+    reach = cb.FramePosition(ubot, "left_hand", [0.3, 0.2, 0.7], "left_arm")
+    assert reach.sigma.frames == ("left_hand",)
+    assert reach.tau.joints == ubot.groups["left_arm"]
+    assert str(reach.tau) == "τ=left_arm" and "left_hand" in str(reach.sigma)
+    assert np.all(reach.jacobian(ubot.q0)[:, reach.tau.mask == 0] == 0.0)
+    squeeze = cb.Squeeze(ubot, 5.0, tau="arms")
+    assert squeeze.sigma.forces == ("left_hand", "right_hand")
+    assert cb.TrajectoryTracking(ubot, "head").sigma.reference
+
+
+def test_sampled_reference_interpolates_and_holds_its_ends():
+    t = np.linspace(0.0, 1.0, 11)
+    x = np.stack([t**2, 1 - t], axis=1)
+    ref = cb.SampledReference(t, x)
+    xs, vs, _ = ref(0.55)
+    assert np.allclose(xs, [0.5 * (0.25 + 0.36), 0.45])
+    assert np.allclose(vs, [1.1, -1.0], atol=1e-9)
+    before, after = ref(-1.0), ref(5.0)
+    assert np.allclose(before[0], x[0]) and np.allclose(before[1], 0.0)
+    assert np.allclose(after[0], x[-1]) and np.allclose(after[1], 0.0)
+    assert ref.duration == 1.0
+
+
+def test_sampled_reference_from_a_recorded_trajectory(ubot):
+    from cbopt.trajectory import Trajectory
+
+    t = np.linspace(0, 1, 21)
+    qs = np.array([ubot.integrate(ubot.q0, np.full(ubot.nv, 0.2 * s)) for s in t])
+    ref = cb.SampledReference.from_trajectory(Trajectory.from_positions(t, qs), ubot, "right_arm")
+    x, v, _ = ref(0.5)
+    rows = list(cb.Tau.of(ubot, "right_arm").v_indices)
+    assert np.allclose(x, ubot.difference(ubot.neutral(), qs[10])[rows])
+    assert np.allclose(v, 0.2, atol=1e-6)
+
+
+# ---------------------------------------------------------------------- bad input
+def test_bad_input_is_named(ubot):
+    with pytest.raises(UnknownNameError, match="frame"):
+        cb.FramePosition(ubot, "left_foot", [0, 0, 0])
+    with pytest.raises(UnknownNameError, match="group or joint"):
+        cb.Posture(ubot, tau="tail")
+    with pytest.raises(ShapeError, match=r"shape \(3,\)"):
+        cb.FramePosition(ubot, "left_hand", [0, 0])
+    with pytest.raises(NonFiniteError):
+        cb.CenterOfMass(ubot, [0, np.nan, 0])
+    with pytest.raises(InputError, match="axes"):
+        cb.FramePosition(ubot, "left_hand", [0, 0, 0], axes="xw")
+    with pytest.raises(InputError, match="rotation"):
+        cb.FrameOrientation(ubot, "head", np.ones((3, 3)))
+    with pytest.raises(InputError, match="gain"):
+        cb.Posture(ubot, gain=0.0)
+    with pytest.raises(InputError, match="two different"):
+        cb.Squeeze(ubot, 5.0, hands=("left_hand", "left_hand"))
+    with pytest.raises(InputError, match="force"):
+        cb.Squeeze(ubot, -1.0)
+    with pytest.raises(InputError, match="margin"):
+        cb.JointLimits(ubot, margin=0.6)
+    with pytest.raises(InputError, match="no reference"):
+        cb.FramePosition(ubot, "left_hand").error(ubot.q0)
+    with pytest.raises(ShapeError, match=r"shape \(15,\)"):
+        cb.Posture(ubot).error(np.zeros(3))
+    bad = cb.TrajectoryTracking(ubot, "head", lambda t: (np.zeros(5), np.zeros(2)))
+    with pytest.raises(ShapeError, match="reference x"):
+        bad.error(ubot.q0)
+    with pytest.raises(InputError, match="callable"):
+        cb.TrajectoryTracking(ubot, "head", reference=[1, 2])
+    with pytest.raises(InputError, match="RobotModel"):
+        cb.Posture("ubot")
