@@ -70,10 +70,15 @@ class Case:
         self.bound_violation = 0.0
 
     def step(self, k: int) -> None:
+        """One closed-loop step (what is timed)."""
         for controller, center in self.movers:
             controller.target = circle(center, k)
         v = self.hqp.solve(self.q, self.composite, DT)
         self.q = self.robot.integrate(self.q, v * DT)
+
+    def step_and_record(self, k: int) -> None:
+        """A step, then what the back-end did in it (not timed)."""
+        self.step(k)
         sol = self.hqp.last.solution
         self.qp_solves += sol.qp_solves
         self.failures += not sol.ok
@@ -182,6 +187,8 @@ def main() -> None:
             continue
         case = panda_case(3, backend)
         t = median_step(case.step)
+        for k in range(STEPS):
+            case.step_and_record(k)
         print(f"{backend:<28} {t * 1e6:8.1f}  {case.qp_solves:9d}  {case.failures:8d}"
               f"  {case.bound_violation:10.1e}")  # fmt: skip
 

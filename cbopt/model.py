@@ -306,6 +306,12 @@ class RobotModel:
         q_from, q_to = self.check_q(q_from, "q_from"), self.check_q(q_to, "q_to")
         return pin.dDifference(self.model, q_from, q_to, pin.ARG1)
 
+    @property
+    def flat_tangent(self) -> bool:
+        """Whether every joint has one velocity DOF (revolute, prismatic, continuous), so
+        that ``∂(q ⊖ q_ref)/∂q`` is the identity everywhere (no floating base, no ball)."""
+        return all(self.model.nvs[j] == 1 for j in self._joint_ids.values())
+
     def bounded_coordinates(self) -> tuple[np.ndarray, np.ndarray]:
         """``(q_idx, v_idx)``: the coordinates that have position limits, paired so that
         ``q[q_idx]`` moves with ``v[v_idx]`` — one-DOF joints (``nq = nv``) whose limits
@@ -418,10 +424,11 @@ class Kinematics:
     returned are copies. Frames are named as in :attr:`RobotModel.frames`.
     """
 
-    __slots__ = ("_com", "_drift", "_robot", "_stamp", "q", "v")
+    __slots__ = ("_com", "_drift", "_frame_ids", "_oMf", "_robot", "_stamp", "q", "v")
 
     def __init__(self, robot: RobotModel, q: FloatArray, v: FloatArray | None) -> None:
         self._robot = robot
+        self._frame_ids = robot._frame_ids
         self.q, self.v = q, v
         self._pass()
 
@@ -433,6 +440,7 @@ class Kinematics:
         robot._kinematics_stamp = stamp = robot._kinematics_stamp + 1
         pin.computeJointJacobians(robot.model, data, self.q)
         pin.updateFramePlacements(robot.model, data)
+        self._oMf = data.oMf
         self._stamp = stamp
         self._com = self._drift = False
 
@@ -446,15 +454,22 @@ class Kinematics:
             raise InputError(f"{what} needs the joint velocity: build with kinematics(q, v)")
         return self.v
 
+    def _placement(self, frame: str) -> pin.SE3:
+        try:
+            fid = self._frame_ids[frame]
+        except KeyError:
+            fid = self._robot._frame_id(frame)  # raises the named error
+        if self._robot._kinematics_stamp != self._stamp:
+            self._pass()
+        return self._oMf[fid]
+
     def position(self, frame: str) -> FloatArray:
         """World position of a frame, shape ``(3,)``."""
-        fid = self._robot._frame_id(frame)
-        return self._data().oMf[fid].translation.copy()
+        return self._placement(frame).translation.copy()
 
     def rotation(self, frame: str) -> FloatArray:
         """World orientation of a frame, shape ``(3, 3)``."""
-        fid = self._robot._frame_id(frame)
-        return self._data().oMf[fid].rotation.copy()
+        return self._placement(frame).rotation.copy()
 
     def jacobian(self, frame: str) -> FloatArray:
         """World-aligned frame Jacobian ``[ṗ; ω] = J v``, shape ``(6, nv)``."""

@@ -200,7 +200,8 @@ class HierarchicalQP:
                 else:
                     used.append((controller, None))
             if len(rows) == 1:
-                levels.append(Equality.trusted(rows[0].A, rows[0].b))
+                identity = len(level) == 1 and level[0].jacobian_is_identity()
+                levels.append(Equality.trusted(rows[0].A, rows[0].b, identity=identity))
             elif rows:
                 A = np.vstack([r.A for r in rows])
                 levels.append(Equality.trusted(A, np.concatenate([r.b for r in rows])))

@@ -82,6 +82,11 @@ class JointBounds:
         self._q_idx, self._v_idx = robot.bounded_coordinates()
         self._lower = robot.lower[self._q_idx]
         self._upper = robot.upper[self._q_idx]
+        # The velocity level per velocity DOF: q read at q_of_v, limits ±inf where none.
+        self._q_of_v = np.zeros(nv, dtype=int)
+        self._q_of_v[self._v_idx] = self._q_idx
+        self._lower_v, self._upper_v = np.full(nv, -np.inf), np.full(nv, np.inf)
+        self._lower_v[self._v_idx], self._upper_v[self._v_idx] = self._lower, self._upper
 
     def _distances(self, q: FloatArray) -> tuple[FloatArray, FloatArray]:
         qb = q[self._q_idx]
@@ -103,12 +108,10 @@ class JointBounds:
     def velocity(self, q: FloatArray, dt: float) -> tuple[FloatArray, FloatArray]:
         """``(lo, hi)`` on the joint velocity ``v``, each ``(nv,)``."""
         vmax = self.velocity_limit
-        lo, hi = -vmax.copy(), vmax.copy()
-        up, down = self._distances(q)
-        i = self._v_idx
         g = self.position_gain / dt
-        hi[i] = np.minimum(hi[i], g * up)
-        lo[i] = np.maximum(lo[i], -g * down)
+        qv = q[self._q_of_v]
+        hi = np.minimum(vmax, g * (self._upper_v - qv))
+        lo = np.maximum(-vmax, g * (self._lower_v - qv))
         return self._uncross(lo, hi, vmax)
 
     def acceleration(

@@ -51,11 +51,20 @@ class TaskRows(NamedTuple):
 _AXES = {"x": 0, "y": 1, "z": 2}
 
 
-def axes_indices(axes: str) -> np.ndarray:
-    """Indices of a subset of ``"xyz"`` (in that order, each at most once)."""
+def selector(indices: object) -> slice | np.ndarray:
+    """Row indices as a ``slice`` when they are consecutive (a view, no copy, when
+    indexing), else as an index array."""
+    idx = np.asarray(indices, dtype=int)
+    if idx.size and np.array_equal(idx, np.arange(idx[0], idx[0] + idx.size)):
+        return slice(int(idx[0]), int(idx[0]) + idx.size)
+    return idx
+
+
+def axes_indices(axes: str) -> slice | np.ndarray:
+    """Selector of a subset of ``"xyz"`` (in that order, each at most once)."""
     if not axes or any(a not in _AXES for a in axes) or len(set(axes)) != len(axes):
         raise InputError(f"axes must be a non-empty subset of 'xyz', got {axes!r}")
-    return np.array(sorted(_AXES[a] for a in axes))
+    return selector(sorted(_AXES[a] for a in axes))
 
 
 class Controller(ABC):
@@ -79,6 +88,8 @@ class Controller(ABC):
 
     kind: ClassVar[str]
     """Short name of the controller kind (``"position"``, ``"posture"`` …)."""
+    follows_reference: ClassVar[bool] = False
+    """Whether the error moves on its own (``∂e/∂t ≠ 0``: a time-indexed reference)."""
 
     def __init__(
         self,
@@ -126,6 +137,11 @@ class Controller(ABC):
     def has_reference(self) -> bool:
         """Whether the controller has what it needs to act (a target, a reference)."""
         return True
+
+    def jacobian_is_identity(self) -> bool:
+        """Whether ``J`` is the ``nv × nv`` identity at every state (lets the HQP skip a
+        factorisation)."""
+        return False
 
     def _once(self, state: ControlState, compute: Callable[[ControlState], Any]) -> Any:
         """``compute(state)``, evaluated once per state: the hooks of one tick share
@@ -176,7 +192,7 @@ class Controller(ABC):
         A = self._jacobian(state)
         if self._mask is not None:
             A = A * self._mask
-        moving = self._time_derivatives(state)
+        moving = self._time_derivatives(state) if self.follows_reference else None
         de_dt = None if moving is None else moving[0]
         k = self.gain
         if not acceleration:

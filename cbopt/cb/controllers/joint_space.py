@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-from cbopt.cb.controllers.base import Controller, TargetController
+from cbopt.cb.controllers.base import Controller, TargetController, selector
 from cbopt.cb.resources import Sigma
 from cbopt.cb.state import ControlState
 from cbopt.checks import FloatArray, positive
@@ -32,7 +32,8 @@ class Posture(TargetController):
         **options: object,
     ) -> None:
         super().__init__(robot, tau, **options)  # type: ignore[arg-type]
-        self._rows = np.asarray(self.tau.v_indices)
+        self._rows = selector(self.tau.v_indices)
+        self._identity = tangent_selection(robot, self._rows)
         self.target = robot.q0 if target is None else target  # type: ignore[assignment]
 
     @property
@@ -47,7 +48,22 @@ class Posture(TargetController):
         return state.kinematics.difference(self._target)[self._rows]
 
     def _jacobian(self, state: ControlState) -> FloatArray:
+        if self._identity is not None:
+            return self._identity
         return state.kinematics.difference_jacobian(self._target)[self._rows]
+
+    def jacobian_is_identity(self) -> bool:
+        return self._identity is not None and self.tau.size == self.robot.nv
+
+
+def tangent_selection(robot: RobotModel, rows: slice | np.ndarray) -> FloatArray | None:
+    """``I[rows]`` (read-only) when ``∂(q ⊖ q_ref)/∂q = I`` for ``robot`` (only one-DOF
+    joints), else ``None`` (the Jacobian depends on ``q``)."""
+    if not robot.flat_tangent:
+        return None
+    rows_of_identity = np.eye(robot.nv)[rows]
+    rows_of_identity.setflags(write=False)
+    return rows_of_identity
 
 
 class JointLimits(Controller):

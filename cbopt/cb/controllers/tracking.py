@@ -20,7 +20,8 @@ from collections.abc import Callable, Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
-from cbopt.cb.controllers.base import Controller
+from cbopt.cb.controllers.base import Controller, selector
+from cbopt.cb.controllers.joint_space import tangent_selection
 from cbopt.cb.resources import Sigma, Tau
 from cbopt.cb.state import ControlState
 from cbopt.checks import FloatArray, as_array, positive, strictly_increasing
@@ -102,6 +103,7 @@ class TrajectoryTracking(Controller):
     """
 
     kind = "tracking"
+    follows_reference = True
 
     def __init__(
         self,
@@ -113,8 +115,9 @@ class TrajectoryTracking(Controller):
         **options: object,
     ) -> None:
         super().__init__(robot, tau, **options)  # type: ignore[arg-type]
-        self._rows = np.asarray(self.tau.v_indices)
-        self._q_rows = np.asarray(self.tau.q_indices)
+        self._rows = selector(self.tau.v_indices)
+        self._q_rows = selector(self.tau.q_indices)
+        self._identity = tangent_selection(robot, self._rows)
         self._neutral = robot.neutral()
         self.settle_speed = positive(settle_speed, "settle_speed")
         self._reference: Reference | None = None
@@ -171,7 +174,12 @@ class TrajectoryTracking(Controller):
         return state.kinematics.difference(self._sample(state)[0])[self._rows]
 
     def _jacobian(self, state: ControlState) -> FloatArray:
+        if self._identity is not None:
+            return self._identity
         return state.kinematics.difference_jacobian(self._sample(state)[0])[self._rows]
+
+    def jacobian_is_identity(self) -> bool:
+        return self._identity is not None and self.tau.size == self.robot.nv
 
     def _time_derivatives(self, state: ControlState) -> tuple[FloatArray, FloatArray] | None:
         _, v, a = self._sample(state)

@@ -107,12 +107,14 @@ class _Cascade:
     ) -> None:
         self.n = n
         # Start from the minimum-norm point of the box (0 unless the box excludes it).
-        self.x = np.clip(np.zeros(n), lower, upper)
-        self.at_origin = not self.x.any()  # x = 0 saves A x on the first level
+        self.x = np.zeros(n)
+        self.at_origin = True  # x = 0 saves A x on the first level
+        if n and (lower[lower.argmax()] > 0.0 or upper[upper.argmin()] < 0.0):
+            self.x = np.minimum(np.maximum(self.x, lower), upper)
+            self.at_origin = False
         self.N: FloatArray | None = None
         self.lower, self.upper = lower, upper
-        tol = settings.feasibility_tolerance
-        self._lower_ok, self._upper_ok = lower - tol, upper + tol
+        self._tolerance = -settings.feasibility_tolerance
         self.rows: list[tuple[FloatArray, FloatArray, FloatArray]] = []  # (C, lo, hi)
         self.backend = backend
         self.settings = settings
@@ -126,7 +128,9 @@ class _Cascade:
     def feasible(self, x: FloatArray) -> bool:
         """Whether ``x`` satisfies the box and the gathered inequality rows, up to the
         feasibility tolerance."""
-        if _dips_below(x, self._lower_ok) or _dips_below(self._upper_ok, x):
+        slack = x - self.lower
+        np.minimum(slack, self.upper - x, out=slack)
+        if slack[slack.argmin()] < self._tolerance:
             return False
         tol = self.settings.feasibility_tolerance
         for C, lo, hi in self.rows:
@@ -168,6 +172,7 @@ class _Cascade:
         N = self.N
         if A.shape[0] == 0 or (N is not None and N.shape[1] == 0):
             return _OPTIMAL, 0
+
         M = A if N is None else A @ N
         r = b if self.at_origin else b - A @ self.x
         Ut, sigma, V = _svd(M)
@@ -181,7 +186,7 @@ class _Cascade:
         NV = V if N is None else N @ V  # the level's directions, then its null space
         status = _OPTIMAL
         if rank:
-            damping = self._damping(values[0], values[rank - 1])
+            damping = self._damping(values[0], values[rank - 1]) if self.settings.damping else 0.0
             y = Ut[:rank] @ r
             kept = sigma[:rank]
             y *= kept / (kept * kept + damping) if damping else 1.0 / kept
@@ -205,6 +210,24 @@ class _Cascade:
         if s.damping <= 0.0 or conditioning >= s.damping_threshold:
             return 0.0
         return (s.damping * largest) ** 2 * (1.0 - (conditioning / s.damping_threshold) ** 2)
+
+    def identity(self, b: FloatArray, key: int) -> tuple[LevelStatus, int]:
+        """``min ‖x − b‖²`` over the current optimal set, with no factorisation: ``N`` has
+        orthonormal columns, so ``z = Nᵀ(b − x)``; the level fixes every direction left."""
+        d = self.freedom
+        if d == 0:
+            return _OPTIMAL, 0
+        r = b - self.x
+        z = r if self.N is None else self.N.T @ r
+        x = self.move(z)
+        status = _OPTIMAL
+        if self.feasible(x):
+            self.x = x
+            self.at_origin = False
+        else:
+            status = self._qp(np.eye(d), -z, key)  # H = NᵀN = I, g = −Nᵀr
+        self.N = np.zeros((self.n, 0))
+        return status, d
 
     def inequality(self, C: FloatArray, lo: FloatArray, hi: FloatArray, key: int) -> LevelStatus:
         """Solve ``min ‖max(0, C x − hi, lo − C x)‖²`` over the current optimal set, then
@@ -291,7 +314,10 @@ def run_cascade(
     statuses, ranks = [], []
     for key, level in enumerate(levels):
         if isinstance(level, Equality):
-            status, rank = state.equality(level.A, level.b, key)
+            if level.identity:
+                status, rank = state.identity(level.b, key)
+            else:
+                status, rank = state.equality(level.A, level.b, key)
         else:
             status, rank = state.inequality(level.C, level.lower, level.upper, key), 0
         statuses.append(status)

@@ -30,17 +30,28 @@ class Equality:
         label = self.name or "equality level"
         A = as_array(self.A, f"{label}: A", (None, None))
         b = as_array(self.b, f"{label}: b", (A.shape[0],))
+        if self.identity and not (
+            A.shape[0] == A.shape[1] and np.array_equal(A, np.eye(A.shape[0]))
+        ):
+            raise InputError(f"{label}: identity=True but A is not the identity matrix")
         object.__setattr__(self, "A", A)
         object.__setattr__(self, "b", b)
 
+    identity: bool = False
+    """``A`` is the identity matrix (a posture on every joint): the cascade then skips the
+    factorisation (set only when it is true; checked when given to the constructor)."""
+
     @classmethod
-    def trusted(cls, A: FloatArray, b: FloatArray, name: str = "") -> Equality:
+    def trusted(
+        cls, A: FloatArray, b: FloatArray, name: str = "", *, identity: bool = False
+    ) -> Equality:
         """A level from float64 arrays the caller has already checked (no copy, no
         validation: the per-tick path of :class:`~cbopt.cb.HierarchicalQP`)."""
         level = object.__new__(cls)
         object.__setattr__(level, "A", A)
         object.__setattr__(level, "b", b)
         object.__setattr__(level, "name", name)
+        object.__setattr__(level, "identity", identity)
         return level
 
     @property
