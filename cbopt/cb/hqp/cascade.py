@@ -27,7 +27,9 @@ false infeasibility.)
 Each equality level first tries the closed-form minimum-norm least-squares step
 ``z = (A_k N_{k−1})⁺ r``: if it satisfies every inequality it is optimal (the unconstrained
 minimum is attained inside the feasible set) and no QP is solved. Only levels whose step
-would cross a bound go to the back-end.
+would cross a bound go to the back-end. A level flagged ``identity`` (a posture on every
+joint) needs no factorisation at all: in the orthonormal basis ``N`` its step is
+``z = Nᵀ(b − x)``.
 """
 
 from __future__ import annotations
