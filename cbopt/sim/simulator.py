@@ -453,13 +453,19 @@ class Simulator:
 
     # ------------------------------------------------------------------ runs
     def run(
-        self, controller: Controller, duration: float, *, progress: bool = False
+        self,
+        controller: Controller,
+        duration: float,
+        *,
+        until: Callable[[], bool] | None = None,
+        progress: bool = False,
     ) -> SimTrajectory:
         """Run ``controller`` for ``duration`` seconds (rounded to whole steps) and return
         the :class:`~cbopt.sim.recording.SimTrajectory` of the run (its events: obstacles
-        appearing / removed, saturation, and the controller's own). It is also kept as
-        :attr:`last_run`; if the run fails, :attr:`last_run` holds the steps before the
-        error."""
+        appearing / removed, saturation, and the controller's own). With ``until`` the run
+        ends early, after the first step at whose end ``until()`` is true (``duration`` is
+        then the longest it may take). The run is also kept as :attr:`last_run`; if the run
+        fails, :attr:`last_run` holds the steps before the error."""
         if not callable(controller):
             raise InputError(f"controller must be callable (t, sensors) -> tau, got {controller!r}")
         n = round(positive(duration, "duration") / self.dt)
@@ -491,6 +497,8 @@ class Simulator:
                 rec.saturated.append(self._saturation.saturated)
                 rec.forces.append(self._dyn.link_forces)
                 rec.k = k + 1
+                if until is not None and until():
+                    break
         except BaseException:
             self.last_run = None
             if rec.k:  # keep what was simulated before the error, for a post-mortem

@@ -1,0 +1,303 @@
+"""Control programs: composite controllers run in sequence, each until it has converged.
+
+A :class:`ControlProgram` is the Control Basis' unit of behaviour: a list of
+:class:`ProgramStep` s, each a composite controller (``φ2 ◁ φ1 …``) and a timeout. It runs
+on the simulator through :class:`ProgramDriver`, a controller ``(t, sensors) → τ``:
+
+- every control period the current step's composite is solved by the
+  :class:`~cbopt.cb.HierarchicalQP` at the *measured* state, giving a joint velocity
+  command ``v_c``;
+- the command is integrated into a joint reference, ``q_r ← q_r ⊕ v_c Δt``, that a
+  computed-torque :class:`~cbopt.sim.JointTracker` follows with ``v_r = v_c``. Where a
+  hand is blocked — by the box it squeezes — the reference runs ahead of the measured
+  posture and the tracking error turns into contact force: the squeeze controller's
+  admittance closes the loop on the measured force;
+- the step ends when every controller of its composite reports the predicate value 1
+  (:mod:`cbopt.cb.convergence`), and the next step starts from there; a step that has not
+  converged after its timeout fails the program.
+
+:meth:`ControlProgram.run` records a :class:`Demonstration`: the simulated trajectory, the
+controller events (``start``, ``converged``, ``timeout`` — the candidate subgoals of a
+movement) and which step produced each sample.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from cbopt.cb.composite import Composite
+from cbopt.cb.controllers import Controller
+from cbopt.cb.convergence import Status
+from cbopt.cb.hierarchical_qp import HierarchicalQP
+from cbopt.checks import FloatArray, positive
+from cbopt.errors import InputError, SimulationError
+from cbopt.model import RobotModel
+from cbopt.sim import JointTracker, Sensors, SimTrajectory, Simulator
+from cbopt.trajectory import Event
+
+#: ``Demonstration.step_index`` of the samples recorded after the program ended.
+AFTER_PROGRAM = -1
+
+
+class ProgramTimeoutError(SimulationError):
+    """A program step did not converge within its timeout."""
+
+
+@dataclass(frozen=True)
+class ProgramStep:
+    """One step of a program: ``composite`` runs until every controller of ``until`` (by
+    default all of the composite's) reports 1, for at most ``timeout`` seconds.
+
+    Naming the step's goal controllers in ``until`` leaves out those that only shape the
+    motion in the null space of the others (a posture at the lowest priority may keep
+    drifting while a squeeze holds its force) — as the Control Basis judges a composite by
+    the predicate of the controller that defines it.
+    """
+
+    name: str
+    composite: Composite
+    timeout: float = 5.0
+    until: tuple[Controller, ...] = ()
+
+    def __post_init__(self) -> None:
+        if not self.name:
+            raise InputError("a program step needs a name")
+        composite = Composite.of(self.composite)
+        object.__setattr__(self, "composite", composite)
+        positive(self.timeout, f"timeout of step {self.name!r}")
+        until = tuple(self.until) or composite.controllers
+        members = {id(c) for c in composite.controllers}
+        for c in until:
+            if id(c) not in members:
+                raise InputError(f"step {self.name!r} waits for {c.name}, which it does not run")
+        object.__setattr__(self, "until", until)
+
+
+@dataclass(frozen=True)
+class DriverSettings:
+    """How a program drives the simulated robot (see the module docstring)."""
+
+    control_period: int = 5
+    """Simulator steps per HQP solve (the command is held in between)."""
+    kp: float = 900.0
+    """Joint-tracker stiffness (1/s²); damping is critical, ``2√kp``."""
+    settle: float = 0.3
+    """Seconds recorded after the last step converged (the robot holds its reference)."""
+
+    def __post_init__(self) -> None:
+        if int(self.control_period) != self.control_period or self.control_period < 1:
+            raise InputError(f"control_period must be an integer ≥ 1, got {self.control_period}")
+        positive(self.kp, "kp")
+        positive(self.settle, "settle", allow_zero=True)
+
+
+@dataclass(frozen=True, eq=False)
+class Demonstration:
+    """A recorded run of a program.
+
+    ``step_index[k]`` is the index into ``steps`` of the step that produced sample ``k``
+    (:data:`AFTER_PROGRAM` once the program ended); ``completed`` says whether every step
+    converged, else ``failure`` says why not.
+    """
+
+    trajectory: SimTrajectory
+    steps: tuple[str, ...]
+    step_index: np.ndarray
+    completed: bool
+    failure: str | None = None
+
+    def __post_init__(self) -> None:
+        index = np.asarray(self.step_index, dtype=int)
+        if index.shape != (self.trajectory.n_steps,):
+            raise InputError(
+                f"step_index must have one entry per sample ({self.trajectory.n_steps}), "
+                f"got shape {index.shape}"
+            )
+        object.__setattr__(self, "step_index", index)
+
+    @property
+    def events(self) -> tuple[Event, ...]:
+        """Every event of the run (the program's and the simulator's), in time order."""
+        return self.trajectory.events
+
+    def controller_events(self) -> list[Event]:
+        """The program's own events: ``start``, ``converged``, ``timeout``, ``completed``."""
+        kinds = {"start", "converged", "timeout", "completed"}
+        return [e for e in self.events if e.kind in kinds and e.data.get("program")]
+
+    def samples_of(self, step: str) -> np.ndarray:
+        """Indices of the samples produced by ``step``."""
+        if step not in self.steps:
+            raise InputError(f"no step {step!r}; the program's steps are {list(self.steps)}")
+        return np.flatnonzero(self.step_index == self.steps.index(step))
+
+    def step_spans(self) -> dict[str, tuple[float, float]]:
+        """``step → (start, end)`` times (s) of the steps that ran."""
+        t = self.trajectory.t
+        spans = {}
+        for i, name in enumerate(self.steps):
+            k = np.flatnonzero(self.step_index == i)
+            if k.size:
+                spans[name] = (float(t[k[0]]), float(t[k[-1]]))
+        return spans
+
+
+class ProgramDriver:
+    """The controller ``(t, sensors) → τ`` that runs a program (module docstring).
+
+    Its events (``pop_events``) are logged by :meth:`Simulator.run`; :attr:`finished` turns
+    true ``settle`` seconds after the last step converged or at once on a timeout.
+    """
+
+    def __init__(self, program: ControlProgram, dt: float, q_start: FloatArray) -> None:
+        self.program = program
+        self.dt = positive(dt, "dt")
+        s = program.settings
+        robot = program.robot
+        self.hqp = HierarchicalQP(robot, program.hqp_settings)
+        self.tracker = JointTracker(robot, kp=s.kp, hold=q_start)
+        self.q_ref = robot.check_q(q_start, "q_start").copy()
+        self.v_cmd = np.zeros(robot.nv)
+        self.step = 0
+        self.step_start = 0.0
+        self.tick = 0
+        self.failure: str | None = None
+        self.ended_at: float | None = None
+        self.step_log: list[int] = []
+        self._events: list[Event] = []
+        self._started = False
+        self._now = 0.0
+
+    @property
+    def finished(self) -> bool:
+        """Whether the run is over (completed and settled, or failed)."""
+        return self.failure is not None or (
+            self.ended_at is not None and self._now >= self.ended_at + self.program.settings.settle
+        )
+
+    @property
+    def completed(self) -> bool:
+        """Whether every step converged."""
+        return self.ended_at is not None and self.failure is None
+
+    def _emit(self, t: float, kind: str, source: str, **data: object) -> None:
+        self._events.append(Event(float(t), kind, source, {"program": True, **data}))
+
+    def pop_events(self) -> list[Event]:
+        events, self._events = self._events, []
+        return events
+
+    def _control(self, t: float, sensors: Sensors) -> None:
+        steps = self.program.steps
+        if not self._started:
+            self._started = True
+            self.step_start = t
+            self._emit(t, "start", steps[0].name, step=0)
+        step = steps[self.step]
+        control_dt = self.dt * self.program.settings.control_period
+        self.v_cmd = self.hqp.solve(sensors, step.composite, control_dt)
+        if all(c.status is Status.CONVERGED for c in step.until):
+            self._emit(t, "converged", step.name, step=self.step, duration=t - self.step_start)
+            self.step += 1
+            if self.step == len(steps):
+                self.ended_at = t
+                self.v_cmd = np.zeros_like(self.v_cmd)
+                self._emit(t, "completed", "program", duration=t)
+                return
+            self.step_start = t
+            self._emit(t, "start", steps[self.step].name, step=self.step)
+        elif t - self.step_start > step.timeout:
+            states = {c.name: str(c.status) for c in step.composite.controllers}
+            self.failure = (
+                f"step {step.name!r} did not converge within {step.timeout} s (predicates {states})"
+            )
+            self._emit(t, "timeout", step.name, step=self.step, predicates=states)
+            self.v_cmd = np.zeros_like(self.v_cmd)
+
+    def __call__(self, t: float, sensors: Sensors) -> FloatArray:
+        self._now = t
+        running = self.ended_at is None and self.failure is None
+        if running and self.tick % self.program.settings.control_period == 0:
+            self._control(t, sensors)
+            running = self.ended_at is None and self.failure is None
+        self.tick += 1
+        self.step_log.append(self.step if self.ended_at is None else AFTER_PROGRAM)
+        if running:
+            self.q_ref = self.program.robot.integrate(self.q_ref, self.v_cmd * self.dt)
+            self.tracker.set_reference(self.q_ref, self.v_cmd)
+        else:  # hold the last reference
+            self.tracker.set_reference(self.q_ref)
+        return self.tracker(t, sensors)
+
+
+class ControlProgram:
+    """A sequence of composite controllers (module docstring).
+
+    >>> program = ControlProgram(ubot, [("reach", posture.subject_to(reach)),
+    ...                                 ("squeeze", hold.subject_to(squeeze))])
+    >>> demo = program.run(sim)
+    """
+
+    def __init__(
+        self,
+        robot: RobotModel,
+        steps: Sequence[ProgramStep | tuple],
+        *,
+        settings: DriverSettings | None = None,
+        hqp_settings: object = None,
+    ) -> None:
+        self.robot = robot
+        parsed = [s if isinstance(s, ProgramStep) else ProgramStep(*s) for s in steps]
+        if not parsed:
+            raise InputError("a control program needs at least one step")
+        names = [s.name for s in parsed]
+        if len(set(names)) != len(names):
+            raise InputError(f"step names must be unique, got {names}")
+        for s in parsed:
+            if s.composite.robot is not robot:
+                raise InputError(
+                    f"step {s.name!r} drives {s.composite.robot.name!r}, not {robot.name!r}"
+                )
+        self.steps: tuple[ProgramStep, ...] = tuple(parsed)
+        self.settings = settings or DriverSettings()
+        self.hqp_settings = hqp_settings
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """The step names, in order."""
+        return tuple(s.name for s in self.steps)
+
+    def max_duration(self) -> float:
+        """The longest a run can take: every timeout plus the settling time (s)."""
+        return sum(s.timeout for s in self.steps) + self.settings.settle + 1.0
+
+    def run(
+        self, sim: Simulator, *, raise_on_timeout: bool = True, progress: bool = False
+    ) -> Demonstration:
+        """Run the program on ``sim`` from its current state and record the demonstration.
+
+        A step that times out raises :class:`ProgramTimeoutError` (with ``raise_on_timeout``)
+        or ends the run with ``Demonstration.completed`` false and the reason in
+        ``failure``.
+        """
+        if sim.robot is not self.robot:
+            raise InputError(
+                f"the simulator's robot is {sim.robot.name!r}, the program's {self.robot.name!r}"
+            )
+        driver = ProgramDriver(self, sim.dt, sim.q)
+        trajectory = sim.run(
+            driver, self.max_duration(), until=lambda: driver.finished, progress=progress
+        )
+        demo = Demonstration(
+            trajectory=trajectory,
+            steps=self.names,
+            step_index=np.asarray(driver.step_log[: trajectory.n_steps]),
+            completed=driver.completed,
+            failure=driver.failure,
+        )
+        if driver.failure is not None and raise_on_timeout:
+            raise ProgramTimeoutError(driver.failure)
+        return demo

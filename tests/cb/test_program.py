@@ -1,0 +1,96 @@
+"""ControlProgram: steps run in order until their predicates converge, in the simulator;
+the demonstration records the trajectory, the controller events and the producing step."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cbopt import cb
+from cbopt.cb.program import (
+    AFTER_PROGRAM,
+    ControlProgram,
+    DriverSettings,
+    ProgramStep,
+    ProgramTimeoutError,
+)
+from cbopt.errors import InputError
+from cbopt.sim import Simulator
+from cbopt.world import World
+
+CONV = cb.ConvergenceSettings(window=20, tolerance=1e-5, floor=1e-4)
+
+
+def _reach(arm, xz, name):
+    target = np.array([xz[0], 0.0, xz[1]])
+    return cb.FramePosition(arm, "tip", target, tau="arm", axes="xz", gain=4.0,
+                            convergence=CONV, name=name)  # fmt: skip
+
+
+def test_two_steps_run_in_order_and_are_recorded(arm):
+    first, second = _reach(arm, (0.6, 0.6), "first"), _reach(arm, (0.3, 1.5), "second")
+    program = ControlProgram(arm, [("first", first, 3.0), ("second", second, 3.0)],
+                             settings=DriverSettings(settle=0.1))  # fmt: skip
+    sim = Simulator(arm, dt=1e-3)
+    demo = program.run(sim)
+    assert demo.completed and demo.failure is None
+    kinds = [(e.kind, e.source) for e in demo.controller_events()]
+    assert kinds == [("start", "first"), ("converged", "first"), ("start", "second"),
+                     ("converged", "second"), ("completed", "program")]  # fmt: skip
+    traj = demo.trajectory
+    # every sample is attributed to the step that produced it, in order
+    assert demo.step_index[0] == 0 and demo.step_index[-1] == AFTER_PROGRAM
+    changes = np.flatnonzero(np.diff(demo.step_index))
+    assert demo.step_index[changes + 1].tolist() == [1, AFTER_PROGRAM]
+    spans = demo.step_spans()
+    converged = {e.source: e.t for e in demo.controller_events() if e.kind == "converged"}
+    assert spans["first"][1] < converged["first"] <= spans["second"][0] + 1e-9
+    # the run ends `settle` s after the last convergence, and the tip is on the target
+    assert traj.t[-1] == pytest.approx(converged["second"] + 0.1, abs=2e-3)
+    tip = arm.frame_position(traj.q[-1], "tip")
+    assert np.allclose(tip[[0, 2]], [0.3, 1.5], atol=5e-3)
+    at_first = arm.frame_position(traj.q[demo.samples_of("first")[-1]], "tip")
+    assert np.allclose(at_first[[0, 2]], [0.6, 0.6], atol=5e-3)
+
+
+def test_a_blocked_step_times_out(arm):
+    world = World.two_link_arm_obstacle(position=(0.75, 0.95), radius=0.1)
+    sim = Simulator(arm, world, dt=1e-3)
+    goal = _reach(arm, (1.0, 1.2), "through the sphere")
+    program = ControlProgram(arm, [("blocked", goal, 1.5)])
+    with pytest.raises(ProgramTimeoutError, match=r"'blocked' did not converge within 1\.5 s"):
+        program.run(sim)
+    sim.reset()
+    demo = program.run(sim, raise_on_timeout=False)
+    assert not demo.completed and "blocked" in demo.failure
+    assert [e.kind for e in demo.controller_events()] == ["start", "timeout"]
+    assert demo.trajectory.duration == pytest.approx(1.5, abs=0.02)
+    assert goal.convergence.blocked  # flat potential while still commanding motion
+
+
+def test_until_names_the_goal_controllers(arm):
+    reach = _reach(arm, (0.6, 0.6), "reach")
+    posture = cb.Posture(arm, tau="arm", gain=0.5)
+    step = ProgramStep("reach", posture.subject_to(reach), 3.0, until=(reach,))
+    assert step.until == (reach,)
+    assert ProgramStep("all", posture.subject_to(reach)).until == (reach, posture)
+    other = _reach(arm, (0.1, 0.1), "other")
+    with pytest.raises(InputError, match="waits for other"):
+        ProgramStep("reach", posture.subject_to(reach), until=(other,))
+
+
+def test_bad_programs(arm, ubot):
+    reach = _reach(arm, (0.6, 0.6), "reach")
+    with pytest.raises(InputError, match="at least one step"):
+        ControlProgram(arm, [])
+    with pytest.raises(InputError, match="unique"):
+        ControlProgram(arm, [("a", reach), ("a", _reach(arm, (0.5, 0.5), "b"))])
+    with pytest.raises(InputError, match="drives 'two_link_arm'"):
+        ControlProgram(ubot, [("a", reach)])
+    with pytest.raises(InputError, match="timeout"):
+        ProgramStep("a", reach, timeout=0.0)
+    with pytest.raises(InputError, match="control_period"):
+        DriverSettings(control_period=0)
+    program = ControlProgram(arm, [("a", reach)])
+    with pytest.raises(InputError, match="simulator's robot"):
+        program.run(Simulator(ubot))
