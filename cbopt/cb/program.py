@@ -23,8 +23,9 @@ movement) and which step produced each sample.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -32,7 +33,7 @@ from cbopt.cb.composite import Composite
 from cbopt.cb.controllers import Controller
 from cbopt.cb.convergence import Status
 from cbopt.cb.hierarchical_qp import HierarchicalQP
-from cbopt.checks import FloatArray, positive
+from cbopt.checks import FloatArray, as_array, positive
 from cbopt.errors import InputError, SimulationError
 from cbopt.model import RobotModel
 from cbopt.sim import JointTracker, Sensors, SimTrajectory, Simulator
@@ -86,8 +87,17 @@ class DriverSettings:
     """Joint-tracker stiffness (1/s²); damping is critical, ``2√kp``."""
     settle: float = 0.3
     """Seconds recorded after the last step converged (the robot holds its reference)."""
+    feedback: str = "measured"
+    """What the controllers read: ``"measured"`` — the sensed ``q, v`` (the Control Basis'
+    closed loop; a blocked joint makes the reference run ahead, which is how a squeeze
+    builds force) — or ``"reference"`` — the reference ``q_r`` and command itself, with
+    the sensed contact forces (a kinematic loop that shapes a safe reference, e.g. for
+    replaying a DMP under the joint-limit level: the tracker alone turns the offset to the
+    measured posture into force)."""
 
     def __post_init__(self) -> None:
+        if self.feedback not in ("measured", "reference"):
+            raise InputError(f"feedback must be 'measured' or 'reference', got {self.feedback!r}")
         if int(self.control_period) != self.control_period or self.control_period < 1:
             raise InputError(f"control_period must be an integer ≥ 1, got {self.control_period}")
         positive(self.kp, "kp")
@@ -99,24 +109,35 @@ class Demonstration:
     """A recorded run of a program.
 
     ``step_index[k]`` is the index into ``steps`` of the step that produced sample ``k``
-    (:data:`AFTER_PROGRAM` once the program ended); ``completed`` says whether every step
-    converged, else ``failure`` says why not.
+    (:data:`AFTER_PROGRAM` once the program ended); ``reference[k]`` is the joint
+    reference ``q_r`` ``(nq,)`` the tracker followed at sample ``k`` — the motor command,
+    which differs from the measured ``trajectory.q`` where a hand presses on something;
+    ``completed`` says whether every step converged, else ``failure`` says why not.
     """
 
     trajectory: SimTrajectory
     steps: tuple[str, ...]
     step_index: np.ndarray
+    reference: FloatArray
     completed: bool
     failure: str | None = None
 
     def __post_init__(self) -> None:
+        n = self.trajectory.n_steps
         index = np.asarray(self.step_index, dtype=int)
-        if index.shape != (self.trajectory.n_steps,):
+        if index.shape != (n,):
             raise InputError(
-                f"step_index must have one entry per sample ({self.trajectory.n_steps}), "
-                f"got shape {index.shape}"
+                f"step_index must have one entry per sample ({n}), got shape {index.shape}"
             )
         object.__setattr__(self, "step_index", index)
+        reference = as_array(self.reference, "reference", (n, self.trajectory.q.shape[1]))
+        object.__setattr__(self, "reference", reference)
+
+    @property
+    def final_reference(self) -> FloatArray:
+        """The joint reference the tracker held at the end ``(nq,)``: start the next
+        program from it to keep a grip (the squeeze lives in the reference's offset)."""
+        return self.reference[-1].copy()
 
     @property
     def events(self) -> tuple[Event, ...]:
@@ -145,6 +166,15 @@ class Demonstration:
         return spans
 
 
+class _Reference(NamedTuple):
+    """The reference state, read by the controllers in ``feedback="reference"`` mode."""
+
+    t: float
+    q: FloatArray
+    v: FloatArray
+    contact_forces: Mapping[str, FloatArray]
+
+
 class ProgramDriver:
     """The controller ``(t, sensors) → τ`` that runs a program (module docstring).
 
@@ -152,14 +182,15 @@ class ProgramDriver:
     true ``settle`` seconds after the last step converged or at once on a timeout.
     """
 
-    def __init__(self, program: ControlProgram, dt: float, q_start: FloatArray) -> None:
+    def __init__(self, program: ControlProgram, dt: float, q_ref: FloatArray) -> None:
         self.program = program
         self.dt = positive(dt, "dt")
         s = program.settings
         robot = program.robot
         self.hqp = HierarchicalQP(robot, program.hqp_settings)
-        self.tracker = JointTracker(robot, kp=s.kp, hold=q_start)
-        self.q_ref = robot.check_q(q_start, "q_start").copy()
+        self.q_ref = robot.check_q(q_ref, "q_ref").copy()
+        self.tracker = JointTracker(robot, kp=s.kp, hold=self.q_ref)
+        self.reference_log: list[FloatArray] = []
         self.v_cmd = np.zeros(robot.nv)
         self.step = 0
         self.step_start = 0.0
@@ -197,7 +228,10 @@ class ProgramDriver:
             self.step_start = t
             self._emit(t, "start", steps[0].name, step=0)
         step = steps[self.step]
-        control_dt = self.dt * self.program.settings.control_period
+        settings = self.program.settings
+        control_dt = self.dt * settings.control_period
+        if settings.feedback == "reference":
+            sensors = _Reference(t, self.q_ref, self.v_cmd, sensors.contact_forces)
         self.v_cmd = self.hqp.solve(sensors, step.composite, control_dt)
         if all(c.status is Status.CONVERGED for c in step.until):
             self._emit(t, "converged", step.name, step=self.step, duration=t - self.step_start)
@@ -225,6 +259,7 @@ class ProgramDriver:
             running = self.ended_at is None and self.failure is None
         self.tick += 1
         self.step_log.append(self.step if self.ended_at is None else AFTER_PROGRAM)
+        self.reference_log.append(self.q_ref)
         if running:
             self.q_ref = self.program.robot.integrate(self.q_ref, self.v_cmd * self.dt)
             self.tracker.set_reference(self.q_ref, self.v_cmd)
@@ -275,9 +310,18 @@ class ControlProgram:
         return sum(s.timeout for s in self.steps) + self.settings.settle + 1.0
 
     def run(
-        self, sim: Simulator, *, raise_on_timeout: bool = True, progress: bool = False
+        self,
+        sim: Simulator,
+        *,
+        q_ref: FloatArray | None = None,
+        raise_on_timeout: bool = True,
+        progress: bool = False,
     ) -> Demonstration:
         """Run the program on ``sim`` from its current state and record the demonstration.
+
+        The joint reference starts at ``q_ref`` (default: the measured posture ``sim.q``);
+        to continue a run that holds something, pass the previous run's
+        :attr:`Demonstration.final_reference`.
 
         A step that times out raises :class:`ProgramTimeoutError` (with ``raise_on_timeout``)
         or ends the run with ``Demonstration.completed`` false and the reason in
@@ -287,7 +331,7 @@ class ControlProgram:
             raise InputError(
                 f"the simulator's robot is {sim.robot.name!r}, the program's {self.robot.name!r}"
             )
-        driver = ProgramDriver(self, sim.dt, sim.q)
+        driver = ProgramDriver(self, sim.dt, sim.q if q_ref is None else q_ref)
         trajectory = sim.run(
             driver, self.max_duration(), until=lambda: driver.finished, progress=progress
         )
@@ -295,6 +339,7 @@ class ControlProgram:
             trajectory=trajectory,
             steps=self.names,
             step_index=np.asarray(driver.step_log[: trajectory.n_steps]),
+            reference=np.array(driver.reference_log[: trajectory.n_steps]),
             completed=driver.completed,
             failure=driver.failure,
         )

@@ -94,3 +94,32 @@ def test_bad_programs(arm, ubot):
     program = ControlProgram(arm, [("a", reach)])
     with pytest.raises(InputError, match="simulator's robot"):
         program.run(Simulator(ubot))
+
+
+def test_reference_is_recorded_and_can_be_continued(arm):
+    reach = _reach(arm, (0.6, 0.6), "reach")
+    program = ControlProgram(arm, [("reach", reach, 3.0)], settings=DriverSettings(settle=0.05))
+    sim = Simulator(arm, dt=1e-3)
+    demo = program.run(sim)
+    ref, q = demo.reference, demo.trajectory.q
+    assert ref.shape == q.shape
+    # free motion: the tracker lags at most ~ v_max / ω_n (ω_n = √kp = 30 rad/s), and
+    # catches up once the reference stops
+    lag_bound = arm.velocity_limit.max() / np.sqrt(program.settings.kp)
+    assert np.abs(ref - q).max() < lag_bound
+    assert np.abs(ref[-1] - q[-1]).max() < 1e-3
+    assert np.allclose(demo.final_reference, ref[-1])
+    # a second program starts from the held reference: no jump in the command
+    back = _reach(arm, (0.3, 1.5), "back")
+    second = ControlProgram(arm, [("back", back, 3.0)]).run(sim, q_ref=demo.final_reference)
+    assert np.allclose(second.reference[0], demo.final_reference, atol=1e-6)
+
+
+def test_reference_feedback_shapes_the_reference_exactly(arm):
+    reach = _reach(arm, (0.6, 0.6), "reach")
+    settings = DriverSettings(feedback="reference", settle=0.05)
+    demo = ControlProgram(arm, [("reach", reach, 3.0)], settings=settings).run(Simulator(arm))
+    tip = arm.frame_position(demo.final_reference, "tip")
+    assert np.allclose(tip[[0, 2]], [0.6, 0.6], atol=3e-3)  # the reference itself converged
+    with pytest.raises(InputError, match="feedback"):
+        DriverSettings(feedback="both")
