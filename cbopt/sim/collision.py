@@ -72,8 +72,8 @@ class CollisionScene:
         What to simulate.
     margin, skin
         Speculative contact distance and skin-list distance (m), ``skin > margin``.
-    max_patch_points, patch_tolerance, curved_samples
-        Contact-patch settings (see :class:`~cbopt.sim.contacts.ContactSettings`).
+    max_patch_points, patch_tolerance, curved_samples, convex_meshes
+        Contact settings (see :class:`~cbopt.sim.contacts.ContactSettings`).
     robot_friction
         μ of the robot's surfaces.
     """
@@ -89,11 +89,15 @@ class CollisionScene:
         patch_tolerance: float,
         curved_samples: int,
         robot_friction: float,
+        convex_meshes: bool = True,
     ) -> None:
         self.world = world
         self.margin, self.skin, self.cap = margin, skin, max_patch_points
+        self.base_margin, self.base_skin = margin, skin
         self._robot_friction = robot_friction
         self.model, self.geom_model = self._build_models(robot, world)
+        if convex_meshes:
+            _convexify(self.geom_model)
         self.data = self.model.createData()
         self.n_robot_geoms = (
             len(robot.collision_model.geometryObjects) if (robot.collision_model) else 0
@@ -132,6 +136,7 @@ class CollisionScene:
     def _build_models(robot: RobotModel, world: World) -> tuple[pin.Model, pin.GeometryModel]:
         robot_geom = robot.collision_model or pin.GeometryModel()
         model, geom = pin.Model(robot.model), robot_geom.copy()
+        geom.removeAllCollisionPairs()  # a loader's self-collision pairs: not modelled
         if world.box is not None:
             box = world.box
             box_model = pin.Model()
@@ -311,6 +316,25 @@ class CollisionScene:
         self._select()
         self._travel = 0.0
 
+    def adapt(self, speed_bound: float, dt: float) -> None:
+        """Widen the speculative margin when bodies move fast: a pair farther apart than
+        the margin at one detection must not be able to interpenetrate by the next, so the
+        margin is kept above ``1.5 × speed_bound × dt`` (with 25 % headroom when it grows),
+        and the skin above twice the margin; both return to the settings' values once the
+        bodies slow down."""
+        needed = 1.5 * speed_bound * dt
+        grow = needed > self.margin
+        shrink = self.margin > self.base_margin and 1.25 * needed < 0.5 * self.margin
+        if not (grow or shrink):
+            return
+        self.margin = max(self.base_margin, 1.25 * needed)
+        self.skin = max(self.base_skin, 2.0 * self.margin)
+        for request in self.geom_data.collisionRequests:
+            request.security_margin = self.margin
+        for request in self._broad_data.collisionRequests:
+            request.security_margin = self.skin
+        self._travel = math.inf  # the skin list was made for the old distances
+
     def detect(self, q: FloatArray) -> tuple[list[Pair], list, list, list[float]]:
         """The contact points at ``q`` (full model): for each point its pair, position
         (world), contact frame (columns t₁, t₂, n) and gap (m). Also leaves the joint
@@ -367,6 +391,16 @@ class CollisionScene:
                 depth = -min(c.penetration_depth for c in cr.getContacts())
                 out.append((pair.names[0], pair.names[1], depth))
         return out
+
+
+def _convexify(geom: pin.GeometryModel) -> None:
+    """Replace every mesh (BVH) by its convex hull (qhull), as MuJoCo does for collisions:
+    GJK/EPA and contact patches on a hull are fast and well defined."""
+    for obj in geom.geometryObjects:
+        mesh = obj.geometry
+        if _is_mesh(mesh) and mesh.num_vertices >= 4:
+            mesh.buildConvexHull(True, "Qt")
+            obj.geometry = mesh.convex
 
 
 def _is_mesh(geometry: coal.CollisionGeometry) -> bool:

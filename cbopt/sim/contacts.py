@@ -58,13 +58,18 @@ class ContactSettings:
     ----------
     margin
         Speculative contact distance (m): pairs closer than this enter the contact
-        problem. It must exceed the largest approach speed × dt/2 (5 mm covers 10 m/s at
-        dt = 1 ms).
+        problem. It must exceed the largest approach speed × dt (5 mm covers 5 m/s at
+        dt = 1 ms); the simulator widens it while bodies move faster (up to
+        ``1.5 × Σ_j |v_j| R_j × dt``, see :mod:`cbopt.sim.collision`).
     skin
         Skin-list distance (m, > margin): pairs farther than this are not checked until
         the bodies may have moved ``skin − margin`` (see :mod:`cbopt.sim.collision`).
     baumgarte
         Fraction β of a penetration pushed out per step (0 < β ≤ 1).
+    max_push_out
+        Largest separating velocity (m/s) the push-out may ask for, so that a deep
+        penetration (after a fast impact) is resolved over a few steps instead of
+        launching a light body.
     robot_friction
         Coulomb μ of the robot's surfaces (combined with the other object's μ as √(μ₁μ₂)).
     max_patch_points
@@ -73,6 +78,10 @@ class ContactSettings:
         coal's patch tolerance (m): support points within it belong to the patch.
     curved_samples
         Points sampled on the rim of a curved face (cylinder, capsule) in a patch.
+    convex_meshes
+        Collide a mesh link (example-robot-data robots) as its convex hull, as MuJoCo
+        does: exact for convex parts, and GJK/EPA and contact patches are fast and well
+        defined on hulls (``False`` keeps the triangle meshes: slower, cavities kept).
     damping
         Regularisation added to the Delassus diagonal (m/s per N·s).
     max_iterations, tolerance
@@ -95,10 +104,12 @@ class ContactSettings:
     margin: float = 5e-3
     skin: float = 0.03
     baumgarte: float = 0.2
+    max_push_out: float = 0.2
     robot_friction: float = 0.8
     max_patch_points: int = 4
     patch_tolerance: float = 1e-5
     curved_samples: int = 4
+    convex_meshes: bool = True
     damping: float = 1e-10
     max_iterations: int = 300
     tolerance: float = 1e-8
@@ -115,6 +126,7 @@ class ContactSettings:
         if not 0.0 < self.baumgarte <= 1.0:
             raise InputError(f"baumgarte must be in (0, 1], got {self.baumgarte}")
         positive(self.robot_friction, "robot_friction", allow_zero=True)
+        positive(self.max_push_out, "max_push_out")
         for name in ("max_patch_points", "curved_samples", "max_iterations"):
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
@@ -165,7 +177,7 @@ class ContactDynamics:
             robot, world, margin=settings.margin, skin=settings.skin,
             max_patch_points=settings.max_patch_points,
             patch_tolerance=settings.patch_tolerance, curved_samples=settings.curved_samples,
-            robot_friction=settings.robot_friction,
+            robot_friction=settings.robot_friction, convex_meshes=settings.convex_meshes,
         )  # fmt: skip
         self.model, self.data, self.links = self.scene.model, self.scene.data, self.scene.links
         self._obstacles = {o.name for o in world.obstacles}
@@ -239,6 +251,7 @@ class ContactDynamics:
         # the first half step moved the bodies at v: the bound of the last step's v⁺
         # unless the state jumped since (which refreshes the skin list anyway)
         bound = self._bound if v is self._bound_of else scene.speed_bound(v)
+        scene.adapt(bound, dt)
         scene.moved(0.5 * dt * bound)
         pairs, points, frames, gaps = scene.detect(q)
         if pairs:
@@ -290,8 +303,8 @@ class ContactDynamics:
         chol.compute(m, d, cms, cds, self.settings.damping)
         J = pin.getConstraintsJacobian(m, d, cms, cds)
         g = J @ v_free
-        scale, beta = 2.0 / dt, self.settings.baumgarte
-        g[2::3] += [gap * scale if gap > 0.0 else beta * gap * scale for gap in gaps]
+        scale, beta, cap = 2.0 / dt, self.settings.baumgarte, -self.settings.max_push_out
+        g[2::3] += [gap * scale if gap > 0.0 else max(beta * gap * scale, cap) for gap in gaps]
         result = self._result
         if warm:
             result.setConstraintImpulseGuess(self._impulses)

@@ -7,6 +7,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+import robots
 from cbopt.errors import InputError, SimulationError, UnknownNameError
 from cbopt.sim import ContactSettings, JointTracker, Simulator
 from cbopt.sim.scripted import WaypointReference
@@ -229,3 +230,34 @@ def test_a_mesh_robot_pressing_on_a_sphere(panda):
     generalised = sum(_point_jacobian(panda, q, p.second, p.position).T @ p.force for p in pressing)
     net = traj.tau[-1] - panda.gravity(q)
     assert np.linalg.norm(net + generalised) <= 0.05 * np.linalg.norm(net)
+
+
+def test_a_fast_box_does_not_tunnel_through_the_table(ubot):
+    """Thrown down at 40 m/s (4 cm per step, the table top is 3 cm thick) the box is caught:
+    the speculative margin widens with the speed bound."""
+    table = Table(height=0.2, position=(0.36, 0.0))
+    box = Box(pose=[0.36, 0.0, table.height + 0.08 + 0.1055])  # lands between two steps
+    sim = Simulator(ubot, World(table=table, box=box))
+    sim.set_state(ubot.q0, box_velocity=[0.0, 0.0, -40.0, 0.0, 0.0, 0.0])
+    traj = sim.run(lambda t, s: ubot.gravity(s.q), 0.3)
+    z_rest = table.height + 0.08
+    assert traj.box_pose[:, 2].min() > z_rest - 0.01
+    assert traj.box_pose[-1, 2] == pytest.approx(z_rest, abs=1e-4)
+    assert sim._dyn.scene.margin == ContactSettings().margin  # back to normal once still
+
+
+def test_a_limp_quadruped_falls_without_gaining_energy():
+    """Solo-12 (mesh links, floating base) dropped limp: it collapses on the floor; contact
+    never adds energy (passive), nothing diverges."""
+    solo = robots.load("solo12")
+    q0 = solo.q0.copy()
+    q0[2] = 0.4
+    sim = Simulator(solo, World(), q0=q0)
+    traj = sim.run(lambda t, s: np.zeros(solo.nv), 0.6)
+    m, d = solo.model, solo.model.createData()
+    energy = [pin.computeKineticEnergy(m, d, q, v) + pin.computePotentialEnergy(m, d, q)
+              for q, v in zip(traj.q, traj.v, strict=True)]  # fmt: skip
+    assert max(energy) <= energy[0] * (1 + 1e-6)
+    assert traj.q[-1, 2] < 0.1 and min(p.gap for p in sim.contacts()) > -5e-3
+    touching = {p.second for p in sim.contacts() if p.first == "floor" and p.force[2] > 0.1}
+    assert touching  # it lies on the floor
