@@ -11,8 +11,11 @@ setting the new targets:
 - uBot (both hands ◁ head orientation ◁ posture) and Talos (both feet ◁ centre of mass ◁
   posture), 3 levels, against pink's weighted equivalent.
 
-It also prints, per cbopt back-end, the Panda 3-level step time and what the back-ends
-did on it (level QPs solved, failures, largest bound violation).
+The two loops of a row run step by step in alternation, so the load of a shared machine
+weighs on both alike. It also prints, per cbopt back-end, the Panda 3-level step time and
+what the back-end did (level QPs solved, failures, largest bound violation), once with
+targets in reach and once with a far target at a high gain, where the velocity limits
+bind and the level QPs go to the back-end.
 
 Run: ``python benchmarks/hqp_vs_pink.py`` (needs the ``bench`` extra for pin-pink).
 """
@@ -39,14 +42,26 @@ RATE = 5.0  # 1/s: task convergence rate in both libraries (pink's gain = RATE·
 
 def median_step(step: Callable[[int], object], steps: int = STEPS) -> float:
     """Median wall time (s) of one closed-loop step over ``steps`` steps, after warm-up."""
+    return paired_median_steps(step, None, steps)[0]
+
+
+def paired_median_steps(
+    ours: Callable[[int], object], peer: Callable[[int], object] | None, steps: int = STEPS
+) -> tuple[float, float]:
+    """Median step times (s) of two closed loops run step by step in alternation, so that
+    the load of a shared machine weighs on both alike."""
+    runners = [f for f in (ours, peer) if f is not None]
     for k in range(WARMUP):
-        step(k)
-    times = []
+        for f in runners:
+            f(k)
+    times: list[list[float]] = [[] for _ in runners]
     for k in range(WARMUP, WARMUP + steps):
-        start = time.perf_counter()
-        step(k)
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
+        for f, record in zip(runners, times, strict=True):
+            start = time.perf_counter()
+            f(k)
+            record.append(time.perf_counter() - start)
+    medians = [statistics.median(t) for t in times]
+    return medians[0], (medians[1] if peer is not None else float("nan"))
 
 
 def circle(center: np.ndarray, k: int, radius: float = 0.05, period: float = 2.0) -> np.ndarray:
@@ -85,11 +100,12 @@ class Case:
         self.bound_violation = max(self.bound_violation, sol.bound_violation)
 
 
-def panda_case(levels: int, backend: str = "daqp") -> Case:
+def panda_case(levels: int, backend: str = "daqp", far: bool = False) -> Case:
     panda = robots.load("panda")
     start = panda.frame_placement(panda.q0, "panda_hand")
-    center = start.translation + np.array([0.05, 0.05, -0.05])
-    pos = cb.FramePosition(panda, "panda_hand", center, gain=RATE)
+    offset = [0.5, 0.3, -0.3] if far else [0.05, 0.05, -0.05]
+    center = start.translation + np.array(offset)
+    pos = cb.FramePosition(panda, "panda_hand", center, gain=4 * RATE if far else RATE)
     ori = cb.FrameOrientation(panda, "panda_hand", start.rotation, gain=RATE)
     posture = cb.Posture(panda, gain=RATE)
     composite = cb.stack((pos, ori), posture) if levels == 2 else cb.stack(pos, ori, posture)
@@ -173,24 +189,27 @@ def main() -> None:
     cases = [panda_case(2), panda_case(3), ubot_case(), talos_case()]
     rows = []
     for case in cases:
-        ours = median_step(case.step)
-        peer = median_step(pink_step_for(case, "daqp"))
-        rows.append((f"{case.name} vs pink(daqp)", ours, peer))
+        rows.append((f"{case.name} vs pink(daqp)",
+                     *paired_median_steps(case.step, pink_step_for(case, "daqp"))))  # fmt: skip
         if case.name.startswith("panda 2"):
-            rows.append((f"{case.name} vs pink(proxqp)", ours, median_step(
-                pink_step_for(case, "proxqp"))))  # fmt: skip
+            fresh = panda_case(2)
+            times = paired_median_steps(fresh.step, pink_step_for(fresh, "proxqp"))
+            rows.append((f"{case.name} vs pink(proxqp)", *times))
     report(rows, ours="cbopt", peer="pink")
     print()
-    print(f"{'panda 3 levels by back-end':<28} {'µs/step':>8}  level QPs  failures  bound viol.")
+    print("panda 3 levels by back-end, targets within reach (bounds idle) and 0.5 m away at")
+    print("a high gain (velocity limits bind: the back-end's QP runs):")
+    print(f"{'':<24} {'µs/step':>8}  level QPs  failures  bound viol.")
     for backend in cb.hqp.backends.available():
         if backend == "numpy":
             continue
-        case = panda_case(3, backend)
-        t = median_step(case.step)
-        for k in range(STEPS):
-            case.step_and_record(k)
-        print(f"{backend:<28} {t * 1e6:8.1f}  {case.qp_solves:9d}  {case.failures:8d}"
-              f"  {case.bound_violation:10.1e}")  # fmt: skip
+        for label, far in (("idle", False), ("binding", True)):
+            case = panda_case(3, backend, far=far)
+            t = median_step(case.step)
+            for k in range(STEPS):
+                case.step_and_record(k)
+            print(f"{backend + ' ' + label:<24} {t * 1e6:8.1f}  {case.qp_solves:9d}"
+                  f"  {case.failures:8d}  {case.bound_violation:10.1e}")  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -108,14 +108,16 @@ class ConvergencePredicate:
         command of this tick predicts (negative if it predicts an increase). ``settled``
         is false while the controller's reference is still moving."""
         s = self.settings
-        self._potentials.append(float(potential))
-        self._peak = max(self._peak, float(potential))
-        self._commanded.append(max(float(commanded_decrease), 0.0))
-        if len(self._potentials) < s.window:
+        potentials = self._potentials
+        potentials.append(potential)
+        if potential > self._peak:
+            self._peak = potential
+        self._commanded.append(commanded_decrease if commanded_decrease > 0.0 else 0.0)
+        if len(potentials) < s.window:
             self._status, self._blocked = Status.MOVING, False
             return self._status
-        bound = s.tolerance * max(self._peak, s.floor)
-        flat = max(self._potentials) - min(self._potentials) <= bound
+        bound = s.tolerance * (self._peak if self._peak > s.floor else s.floor)
+        flat = max(potentials) - min(potentials) <= bound
         quiet = sum(self._commanded) <= bound
         self._blocked = flat and not quiet
         self._status = Status.CONVERGED if flat and quiet and settled else Status.MOVING

@@ -26,7 +26,7 @@ class ControlState:
 
     def __init__(self, robot: RobotModel, sensors: object) -> None:
         self.robot = robot
-        if hasattr(sensors, "q"):
+        if not isinstance(sensors, np.ndarray) and hasattr(sensors, "q"):
             try:
                 t = float(sensors.t)  # type: ignore[attr-defined]
                 q, v = sensors.q, sensors.v  # type: ignore[attr-defined]

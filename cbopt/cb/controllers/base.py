@@ -231,10 +231,12 @@ class Controller(ABC):
         if rows is None:
             return self.convergence.undefined()
         e = rows.error
-        rate = float(e @ (rows.A @ velocity))  # φ̇ = eᵀ ė = eᵀ (J v + ∂e/∂t)
-        if rows.error_rate_offset is not None:
-            rate += float(e @ rows.error_rate_offset)
-        return self.convergence.update(0.5 * float(e @ e), -dt * rate, settled=self._settled(state))
+        rate = (rows.A @ velocity) @ e  # φ̇ = eᵀ ė = eᵀ (J v + ∂e/∂t)
+        if rows.error_rate_offset is None:
+            return self.convergence.update(0.5 * float(e @ e), -dt * float(rate))
+        rate += rows.error_rate_offset @ e
+        settled = self._settled(state)
+        return self.convergence.update(0.5 * float(e @ e), -dt * float(rate), settled=settled)
 
     def stop(self) -> None:
         """Mark the controller as not running (predicate ``X``)."""

@@ -7,7 +7,7 @@ from numpy.typing import ArrayLike
 from cbopt.cb.controllers.base import TargetController, axes_indices
 from cbopt.cb.resources import Sigma
 from cbopt.cb.state import ControlState
-from cbopt.checks import FloatArray, as_array
+from cbopt.checks import FloatArray, as_vector
 from cbopt.model import RobotModel
 
 
@@ -41,7 +41,7 @@ class CenterOfMass(TargetController):
         return f"com({self.tau.name})"
 
     def _check_target(self, value: object) -> FloatArray:
-        return as_array(value, f"{self.name} target", (3,))  # type: ignore[arg-type]
+        return as_vector(value, f"{self.name} target", 3).copy()  # type: ignore[arg-type]
 
     def _error(self, state: ControlState) -> FloatArray:
         return (state.kinematics.com() - self._target)[self._axes]

@@ -34,6 +34,7 @@ joint) needs no factorisation at all: in the orthonormal basis ``N`` its step is
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -71,6 +72,7 @@ class LexicographicSettings:
 
 
 _OPTIMAL, _RELAXED, _FAILED = LevelStatus.OPTIMAL, LevelStatus.RELAXED, LevelStatus.FAILED
+_NORMAL_EQUATIONS_FLOOR = 1e-3  # σ_min/σ_max above which normal equations lose ≤ 1e-10
 
 
 def _dips_below(a: FloatArray, b: FloatArray) -> bool:
@@ -79,20 +81,34 @@ def _dips_below(a: FloatArray, b: FloatArray) -> bool:
     return bool(d[d.argmin()] < 0.0) if d.size else False
 
 
-_gesdd = lapack.dgesdd
+_gesdd, _potrf, _potrs, _pocon = lapack.dgesdd, lapack.dpotrf, lapack.dpotrs, lapack.dpocon
 
 
 def _svd(M: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """``(Uᵀ, σ, V)`` of ``M = U diag(σ) Vᵀ`` with full square ``U`` and ``V``.
+    """``(Uᵀ, σ, V)`` of ``M = U diag(σ) Vᵀ``: ``V`` square (its trailing columns span the
+    null space), ``Uᵀ`` at least its first ``min(m, d)`` rows.
 
     LAPACK's divide-and-conquer SVD called on ``Mᵀ`` (Fortran-ordered for a C-ordered
     ``M``, so nothing is copied): it returns ``V`` and ``Uᵀ`` directly, at half the call
-    overhead of ``numpy.linalg.svd`` on the small matrices of a control stack."""
-    v, sigma, ut, info = _gesdd(M.T, compute_uv=1, full_matrices=1)
+    overhead of ``numpy.linalg.svd``; a tall ``M`` skips the unneeded full ``U``."""
+    full = M.shape[0] < M.shape[1]
+    v, sigma, ut, info = _gesdd(M.T, compute_uv=1, full_matrices=full)
     if info != 0:  # no convergence (practically never): the slower, more careful driver
         U, sigma, Vt = np.linalg.svd(M)
         return U.T, sigma, Vt.T
     return ut, sigma, v
+
+
+def _well_posed_normal_equations(M: FloatArray, floor: float) -> FloatArray | None:
+    """Cholesky factor of ``MᵀM`` when ``M`` has full column rank with conditioning
+    ``σ_min/σ_max ≥ floor`` (estimated by LAPACK's ``dpocon``), else ``None``."""
+    G = M.T @ M
+    norm1 = float(np.abs(G).sum(axis=0).max())  # ‖G‖₁, before the factorisation overwrites G
+    factor, info = _potrf(G, lower=0, overwrite_a=1)
+    if info != 0:
+        return None
+    rcond, info = _pocon(factor, norm1)
+    return factor if info == 0 and rcond >= floor * floor else None
 
 
 class _Cascade:
@@ -177,6 +193,10 @@ class _Cascade:
 
         M = A if N is None else A @ N
         r = b if self.at_origin else b - A @ self.x
+        if M.shape[0] >= M.shape[1]:
+            taken = self._takes_all(M, r, key)
+            if taken is not None:
+                return taken
         Ut, sigma, V = _svd(M)
         values = sigma.tolist()
         tol = self.settings.rank_tolerance * max(1.0, values[0]) if values else 0.0
@@ -193,17 +213,34 @@ class _Cascade:
             kept = sigma[:rank]
             y *= kept / (kept * kept + damping) if damping else 1.0 / kept
             x = self.x + NV[:, :rank] @ y
-            if self.feasible(x):
-                self.x = x
-                self.at_origin = False
-            else:
+
+            def hessian() -> FloatArray:
                 H = M.T @ M
                 if damping:
-                    range_ = V[:, :rank]
-                    H += damping * (range_ @ range_.T)
-                status = self._qp(H, -(M.T @ r), key)
+                    H += damping * (V[:, :rank] @ V[:, :rank].T)
+                return H
+
+            status = self._accept_or_qp(x, hessian, lambda: -(M.T @ r), key)
         self.N = NV[:, rank:]
         return status, rank
+
+    def _takes_all(self, M: FloatArray, r: FloatArray, key: int) -> tuple[LevelStatus, int] | None:
+        """A level with full column rank in the null space above (a posture over every
+        remaining direction) leaves no null space to hand down, so when it is well
+        conditioned its least squares needs no SVD: the normal equations
+        ``(MᵀM) z = Mᵀr`` by Cholesky (error ~ κ²·ε, with κ ≤ 1/floor). ``None`` when the
+        level is not that well conditioned (then the SVD path, with its damping)."""
+        s = self.settings
+        floor = max(s.damping_threshold if s.damping else 0.0, _NORMAL_EQUATIONS_FLOOR)
+        factor = _well_posed_normal_equations(M, floor)
+        if factor is None:
+            return None
+        g = M.T @ r
+        z, _ = _potrs(factor, g)
+        status = self._accept_or_qp(self.move(z), lambda: M.T @ M, lambda: -g, key)
+        d = M.shape[1]
+        self.N = np.zeros((self.n, 0))
+        return status, d
 
     def _damping(self, largest: float, smallest: float) -> float:
         """``λ²`` of the variable damping for a level's kept singular values."""
@@ -221,13 +258,8 @@ class _Cascade:
             return _OPTIMAL, 0
         r = b - self.x
         z = r if self.N is None else self.N.T @ r
-        x = self.move(z)
-        status = _OPTIMAL
-        if self.feasible(x):
-            self.x = x
-            self.at_origin = False
-        else:
-            status = self._qp(np.eye(d), -z, key)  # H = NᵀN = I, g = −Nᵀr
+        # H = NᵀN = I, g = −Nᵀr
+        status = self._accept_or_qp(self.move(z), lambda: np.eye(d), lambda: -z, key)
         self.N = np.zeros((self.n, 0))
         return status, d
 
@@ -253,14 +285,26 @@ class _Cascade:
             return
         N = self.N
         z = -self.x if N is None else -(N.T @ self.x)
-        x = self.move(z)
+        d = self.freedom
+        self._accept_or_qp(self.move(z), lambda: np.eye(d), lambda: -z, key)
+
+    # ------------------------------------------------------------------ back-end calls
+    def _accept_or_qp(
+        self,
+        x: FloatArray,
+        hessian: Callable[[], FloatArray],
+        gradient: Callable[[], FloatArray],
+        key: int,
+    ) -> LevelStatus:
+        """Take the level's closed-form step to ``x`` if it is feasible — the unconstrained
+        optimum inside the feasible set is the constrained one — else solve the level's
+        QP ``min ½ zᵀHz + gᵀz`` (``H`` and ``g`` built only then)."""
         if self.feasible(x):
             self.x = x
             self.at_origin = False
-        else:
-            self._qp(np.eye(self.freedom), -z, key)
+            return _OPTIMAL
+        return self._qp(hessian(), gradient(), key)
 
-    # ------------------------------------------------------------------ back-end calls
     def _solve(self, H: FloatArray, g: FloatArray, G, lo, hi, key: int) -> FloatArray | None:
         """One back-end call, on the QP scaled to unit largest Hessian diagonal (the
         minimiser is unchanged; back-end tolerances become relative)."""
