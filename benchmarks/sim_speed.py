@@ -48,7 +48,7 @@ def main() -> None:
     script = box_task_script(ubot, world)
 
     # the floor: bare ABA on the simulator's own model (robot + free box)
-    model = sim._dyn.model
+    model = sim.full_model
     data = model.createData()
     q = np.concatenate([ubot.q0, pin.SE3ToXYZQUAT(world.box.pose)])
     v, tau = np.zeros(model.nv), np.zeros(model.nv)

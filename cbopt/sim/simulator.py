@@ -76,6 +76,14 @@ class LinkForces(Mapping[str, FloatArray]):
             raise UnknownNameError("robot link with collision geometry", link,
                                    list(self._index)) from None  # fmt: skip
 
+    def __contains__(self, link: object) -> bool:
+        return link in self._index
+
+    def get(self, link: str, default: Any = None) -> Any:  # type: ignore[override]
+        """The force on ``link``, or ``default`` for a link without collision geometry."""
+        i = self._index.get(link)
+        return default if i is None else self._forces[i]
+
     def __iter__(self) -> Iterator[str]:
         return iter(self._index)
 
@@ -291,6 +299,12 @@ class Simulator:
     def box_velocity(self) -> FloatArray | None:
         """Box ``[linear; angular]`` velocity in the world frame ``(6,)``, or ``None``."""
         return None if self.world.box is None else self._box_state()[1].copy()
+
+    @property
+    def full_model(self) -> pin.Model:
+        """The Pinocchio model that is integrated: the robot's joints, then the box's
+        free-flyer (named after the box) when the world has a box."""
+        return self._model
 
     @property
     def link_names(self) -> tuple[str, ...]:

@@ -7,7 +7,13 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from cbopt.errors import InputError, NonFiniteError, ShapeError, SimulationError
+from cbopt.errors import (
+    InputError,
+    NonFiniteError,
+    ShapeError,
+    SimulationError,
+    UnknownNameError,
+)
 from cbopt.sim import SensorNoise, Sensors, SimTrajectory, Simulator
 from cbopt.world import Table, World
 
@@ -69,6 +75,12 @@ def test_sensors_record(ubot):
     assert isinstance(s, Sensors) and s.t == 0.0
     assert np.array_equal(s.q, ubot.q0) and s.q is not sim._q
     assert {"left_hand", "right_hand"} <= set(s.contact_forces)
+    assert "left_hand" in s.contact_forces and "nose" not in s.contact_forces
+    assert s.contact_forces.get("nose") is None and s.contact_forces.get("left_hand") is not None
+    with pytest.raises(UnknownNameError, match="nose"):
+        s.contact_forces["nose"]
+    with pytest.raises(ValueError):
+        s.contact_forces["left_hand"][0] = 1.0  # read-only
     assert all(np.array_equal(f, np.zeros(3)) for f in s.contact_forces.values())
     assert np.allclose(s.box_pose.translation, world.box.pose.translation)
     assert np.array_equal(s.box_velocity, np.zeros(6))
