@@ -188,6 +188,9 @@ class ProgramDriver:
         s = program.settings
         robot = program.robot
         self.hqp = HierarchicalQP(robot, program.hqp_settings)
+        for step in program.steps:  # fresh predicates: nothing carried over from a past run
+            for controller in step.composite.controllers:
+                controller.stop()
         self.q_ref = robot.check_q(q_ref, "q_ref").copy()
         self.tracker = JointTracker(robot, kp=s.kp, hold=self.q_ref)
         self.reference_log: list[FloatArray] = []

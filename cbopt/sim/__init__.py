@@ -18,7 +18,7 @@ integrator.
 from cbopt.sim.actuators import EffortSaturation
 from cbopt.sim.contacts import ContactPoint, ContactSettings
 from cbopt.sim.recording import SimTrajectory
-from cbopt.sim.simulator import Controller, SensorNoise, Sensors, Simulator
+from cbopt.sim.simulator import Controller, SensorNoise, Sensors, SimSnapshot, Simulator
 from cbopt.sim.tracker import JointTracker, TrackerInfo
 
 __all__ = [
@@ -29,6 +29,7 @@ __all__ = [
     "JointTracker",
     "SensorNoise",
     "Sensors",
+    "SimSnapshot",
     "SimTrajectory",
     "Simulator",
     "TrackerInfo",

@@ -126,6 +126,19 @@ class Sensors(NamedTuple):
 Controller = Callable[[float, Sensors], ArrayLike]
 
 
+class SimSnapshot(NamedTuple):
+    """A saved :class:`Simulator` state (:meth:`Simulator.snapshot`); arrays are copies."""
+
+    k: int
+    q: FloatArray
+    v: FloatArray
+    v_before: FloatArray
+    tau: FloatArray
+    present: Mapping[str, bool]
+    pending: tuple[tuple[float, str, bool], ...]
+    rng_state: Mapping[str, Any]
+
+
 class Simulator:
     """Rigid-body simulation of a robot in a :class:`~cbopt.world.World`.
 
@@ -258,6 +271,38 @@ class Simulator:
             self._q, self._v = old
             self._box_cache = None
             raise
+        self._dyn.clear()
+
+    def snapshot(self) -> SimSnapshot:
+        """The whole simulation state — time, robot and box, obstacle presence and
+        schedule, noise generator — to come back to with :meth:`restore` (e.g. to try
+        several actions from one situation). The event log is not part of it."""
+        return SimSnapshot(
+            k=self._k,
+            q=self._q.copy(),
+            v=self._v.copy(),
+            v_before=self._v_before.copy(),
+            tau=self._tau.copy(),
+            present={name: self._dyn.is_present(name) for name in self._obstacle_names},
+            pending=tuple(self._pending),
+            rng_state=self._rng.bit_generator.state,
+        )
+
+    def restore(self, snapshot: SimSnapshot) -> None:
+        """Go back to a :meth:`snapshot` of this simulator. The contact solver restarts
+        cold (no warm start), so the continuation matches the original run to the
+        solver's tolerance rather than bit for bit."""
+        if not isinstance(snapshot, SimSnapshot) or snapshot.q.shape != self._q.shape:
+            raise InputError("restore() takes a snapshot() of this simulator")
+        self._k = snapshot.k
+        self._q, self._v = snapshot.q.copy(), snapshot.v.copy()
+        self._v_before, self._tau = snapshot.v_before.copy(), snapshot.tau.copy()
+        for name, present in snapshot.present.items():
+            self._dyn.set_present(name, present)
+        self._pending = list(snapshot.pending)
+        self._rng.bit_generator.state = snapshot.rng_state
+        self._box_cache = None
+        self._saturation.reset()
         self._dyn.clear()
 
     @property

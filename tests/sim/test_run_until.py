@@ -26,3 +26,31 @@ def test_run_stops_after_the_first_step_at_which_until_holds(arm):
 def test_run_without_until_takes_the_whole_duration(arm):
     sim = Simulator(arm, dt=1e-3)
     assert sim.run(JointTracker(arm), 0.02).n_steps == 20
+
+
+def test_snapshot_and_restore_come_back_to_a_situation(ubot):
+    from cbopt.sim import JointTracker, Simulator
+    from cbopt.world import World
+
+    world = World.ubot_box_task(obstacle=True, obstacle_remove_at=0.05)
+    sim = Simulator(ubot, world, dt=1e-3)
+    tracker = JointTracker(ubot, joints="arms")
+    q_ref = ubot.q0
+    q_ref[ubot.q_indices("left_shoulder_pitch")] += 0.3
+    tracker.set_reference(q_ref[ubot.q_indices("arms")])
+    sim.run(tracker, 0.02)
+    snap = sim.snapshot()
+    first = sim.run(tracker, 0.06)
+    assert "left_post" not in sim.obstacles_present  # removed by the schedule at 0.05 s
+    sim.restore(snap)
+    assert np.isclose(sim.t, 0.02) and "left_post" in sim.obstacles_present
+    again = sim.run(tracker, 0.06)
+    assert np.allclose(again.t, first.t)
+    assert np.allclose(again.q, first.q, atol=1e-9)  # free motion: no contact warm start
+    assert np.allclose(again.box_pose, first.box_pose, atol=1e-6)
+    import pytest
+
+    from cbopt.errors import InputError
+
+    with pytest.raises(InputError, match="snapshot"):
+        Simulator(ubot).restore(snap)
