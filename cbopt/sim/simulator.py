@@ -43,8 +43,9 @@ from cbopt.trajectory import Event
 from cbopt.world import Obstacle, World, as_pose
 
 _WORLD = pin.Convention.WORLD
-#: |q|² + |v|² beyond this (|v| ≈ 10⁶ rad/s or m/s) is a diverged simulation, not motion.
-_DIVERGED = 1e12
+#: A coordinate or velocity beyond this (10⁶ m, rad, m/s or rad/s) is a diverged
+#: simulation, not motion.
+_DIVERGED = 1e6
 
 
 @dataclass(frozen=True)
@@ -480,11 +481,10 @@ class Simulator:
         v_free = v + dt * pin.aba(m, d, q_mid, v + half * a_predicted, tau_full, _WORLD)
         v_next = self._dyn.solve(q_mid, v, v_free, dt, d)
         q_next = pin.integrate(m, q_mid, half * v_next)
-        with np.errstate(over="ignore", invalid="ignore"):  # an overflow is the error below
-            size = float(q_next @ q_next) + float(v_next @ v_next)
+        size = max(float(np.abs(q_next).max()), float(np.abs(v_next).max()))
         if not size < _DIVERGED:  # also catches NaN
             raise SimulationError(
-                f"the state diverged at t = {t:.4g} s (step {self._k}): |q|² + |v|² = "
+                f"the state diverged at t = {t:.4g} s (step {self._k}): max(|q|, |v|) = "
                 f"{size:.3g}; the torques or the contact problem are ill-posed"
             )
         if not self._dyn.converged and self._converged:
