@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -27,6 +28,47 @@ from cbopt.checks import FloatArray, as_array, is_ready
 from cbopt.errors import InputError, ModelError, ShapeError, UnknownNameError
 
 _WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+#: Pinocchio joint models of :meth:`RobotModel.kinematic_tree`: short name → (kind, index of
+#: the coordinate axis); ``None`` for the unaligned kinds, whose axis is read from the joint.
+_ONE_DOF_JOINTS: dict[str, tuple[str, int | None]] = {
+    **{
+        f"JointModel{p}{c}": (kind, i)
+        for p, kind in (("R", "revolute"), ("RUB", "continuous"), ("P", "prismatic"))
+        for i, c in enumerate("XYZ")
+    },
+    "JointModelRevoluteUnaligned": ("revolute", None),
+    "JointModelRevoluteUnboundedUnaligned": ("continuous", None),
+    "JointModelPrismaticUnaligned": ("prismatic", None),
+}
+
+
+class TreeJoint(NamedTuple):
+    """One joint of :meth:`RobotModel.kinematic_tree` and the body it carries, in plain
+    numbers (SI units, the joint's frame unless said otherwise).
+
+    ``kind`` is ``"revolute"``, ``"continuous"`` (revolute without limits, stored in ``q``
+    as ``(cos θ, sin θ)``) or ``"prismatic"``; ``axis`` the unit joint axis; ``parent`` the
+    index of the parent joint in the tree (``-1``: the fixed world); ``rotation`` and
+    ``translation`` the joint's placement in its parent's frame at zero joint motion
+    (``x_parent = R x + p``); ``mass``, ``com`` and ``inertia`` (rotational, about the centre
+    of mass) the body, with every body welded to it by fixed joints merged in; ``iq``, ``iv``
+    the joint's first index in ``q`` and ``v``; ``armature`` the reflected rotor inertia
+    added to ``M``'s diagonal.
+    """
+
+    name: str
+    kind: str
+    axis: FloatArray
+    parent: int
+    rotation: FloatArray
+    translation: FloatArray
+    mass: float
+    com: FloatArray
+    inertia: FloatArray
+    iq: int
+    iv: int
+    armature: float
 
 
 class RobotModel:
@@ -146,6 +188,11 @@ class RobotModel:
         return self.model.effortLimit.copy()
 
     @property
+    def gravity_acceleration(self) -> FloatArray:
+        """The gravitational acceleration in the world frame, shape ``(3,)`` (m/s²)."""
+        return self.model.gravity.linear.copy()
+
+    @property
     def total_mass(self) -> float:
         """Sum of all link masses in kg."""
         return float(sum(inertia.mass for inertia in self.model.inertias))
@@ -229,6 +276,14 @@ class RobotModel:
             start = self.model.idx_qs[j]
             idx.extend(range(start, start + self.model.nqs[j]))
         return np.asarray(idx, dtype=int)
+
+    def supporting_joints(self, resource: str | Sequence[str]) -> tuple[str, ...]:
+        """The joints on the paths from the root to each joint of a group / joint / list of
+        them, those joints included, in model order: the joints whose torque the motion of
+        ``resource`` changes (Featherstone's support set κ)."""
+        ids = {int(j) for joint in self.joints_of(resource)
+               for j in self.model.supports[self._joint_ids[joint]]}  # fmt: skip
+        return tuple(n for n, j in self._joint_ids.items() if j in ids)
 
     def frame_id(self, frame: str) -> int:
         """Pinocchio's index of a named frame (for callers that loop over one frame)."""
@@ -396,6 +451,72 @@ class RobotModel:
             raise ShapeError(f"q must have shape (nq,) or (n_steps, nq), got {np.shape(q)}")
         q, v, a = self.check_q(q), self.check_v(v), self.check_v(a, "a")
         return pin.rnea(m, self.data, q, v, a)
+
+    def inverse_dynamics_derivatives(
+        self, q: ArrayLike, v: ArrayLike, a: ArrayLike
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Analytical partial derivatives of :meth:`inverse_dynamics`: ``(∂τ/∂q, ∂τ/∂v,
+        ∂τ/∂a = M(q))`` (Carpentier & Mansard 2018, ``computeRNEADerivatives``).
+
+        Each is ``(nv, nv)`` for one state, or ``(n_steps, nv, nv)`` for a trajectory (same
+        inputs as :meth:`inverse_dynamics`). ``∂τ/∂q`` is taken in the tangent space: its
+        column ``k`` is the change of ``τ`` along ``q ⊕ ε e_k`` (for a continuous joint, the
+        derivative with respect to its angle).
+        """
+        m, d = self.model, self.data
+        if np.ndim(q) == 2:
+            q = as_array(q, "q", (None, m.nq))
+            n = q.shape[0]
+            v = as_array(v, "v", (n, m.nv))
+            a = as_array(a, "a", (n, m.nv))
+            out = np.empty((3, n, m.nv, m.nv))
+            for i in range(n):
+                out[:, i] = pin.computeRNEADerivatives(m, d, q[i], v[i], a[i])
+            return out[0], out[1], out[2]
+        if np.ndim(q) != 1:
+            raise ShapeError(f"q must have shape (nq,) or (n_steps, nq), got {np.shape(q)}")
+        q, v, a = self.check_q(q), self.check_v(v), self.check_v(a, "a")
+        dq, dv, da = pin.computeRNEADerivatives(m, d, q, v, a)
+        return dq.copy(), dv.copy(), da.copy()
+
+    def kinematic_tree(self) -> tuple[TreeJoint, ...]:
+        """The joints in model order (parents first) with their placements, axes and bodies
+        as plain numbers (:class:`TreeJoint`): what a dynamics algorithm written outside
+        Pinocchio needs, e.g. the symbolic RNEA of :mod:`cbopt.dynamics.symbolic`.
+
+        Only one-DOF revolute, continuous and prismatic joints are described; any other
+        joint (spherical, free-flyer, planar, helical, mimic …) raises :class:`ModelError`.
+        """
+        m = self.model
+        tree: list[TreeJoint] = []
+        for j in range(1, m.njoints):
+            joint = m.joints[j]
+            short = joint.shortname()
+            if short not in _ONE_DOF_JOINTS:
+                raise ModelError(
+                    f"{self.name}: joint {m.names[j]!r} is a {short}; the kinematic tree "
+                    f"describes revolute, continuous and prismatic joints only"
+                )
+            kind, index = _ONE_DOF_JOINTS[short]
+            axis = np.eye(3)[index] if index is not None else np.array(joint.extract().axis)
+            placement, body = m.jointPlacements[j], m.inertias[j]
+            tree.append(
+                TreeJoint(
+                    name=m.names[j],
+                    kind=kind,
+                    axis=axis / np.linalg.norm(axis),
+                    parent=int(m.parents[j]) - 1,
+                    rotation=placement.rotation.copy(),
+                    translation=placement.translation.copy(),
+                    mass=float(body.mass),
+                    com=body.lever.copy(),
+                    inertia=body.inertia.copy(),
+                    iq=int(m.idx_qs[j]),
+                    iv=int(m.idx_vs[j]),
+                    armature=float(m.armature[m.idx_vs[j]]),
+                )
+            )
+        return tuple(tree)
 
     def forward_dynamics(self, q: ArrayLike, v: ArrayLike, tau: ArrayLike) -> FloatArray:
         """``a = M(q)⁻¹ (τ − C(q, v) v − g(q))`` (ABA), shape ``(nv,)``."""

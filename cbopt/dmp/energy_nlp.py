@@ -1,0 +1,250 @@
+"""The CasADi NLP of an :class:`~cbopt.dmp.energy_problem.EnergyProblem` and its solve.
+
+The decision variables are the weights ``w = vec(W)`` (``n_dof · n_basis``); the formulas
+are those of :mod:`cbopt.dmp.energy_problem`, evaluated on CasADi expressions, with the
+torques from :class:`~cbopt.dynamics.InverseDynamicsCallback` (Gauss–Newton Hessian) or
+the symbolic RNEA (exact Hessian, convexified by eigenvalue clipping since the constraint
+curvature makes it indefinite). Solved by CasADi's ``sqpmethod`` with an active-set QP
+(DAQP by default, or qpOASES) or by IPOPT, from the learned weights.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any, NamedTuple
+
+import casadi as ca
+import numpy as np
+from tqdm.auto import tqdm
+
+from cbopt.checks import FloatArray
+from cbopt.dmp.energy_problem import EnergyProblem, Ops, Signals
+from cbopt.dynamics import InverseDynamicsCallback, symbolic_inverse_dynamics
+
+if TYPE_CHECKING:
+    from cbopt.dmp.optimize import EnergySettings
+
+
+#: Smallest eigenvalue ``sqpmethod`` keeps when it convexifies an exact Hessian (the
+#: symbolic dynamics); with CasADi's default 1e-7 the QP solver fails on the two-link arm.
+CONVEXIFY_MARGIN = 1e-4
+
+
+#: DAQP's primal tolerance is this fraction of ``feasibility_tolerance``: it applies to
+#: its scaled rows, and its default 1e-6 left 4e-5 rad/s velocity-limit violations on the
+#: uBot arm.
+DAQP_TIGHTER = 1e-3
+
+
+class NlpOutcome(NamedTuple):
+    """What the solver returned: the weights ``W`` (``(n_basis, n_dof)``), whether it
+    reported success, its own status text and the iterations it took."""
+
+    weights: FloatArray
+    success: bool
+    status: str
+    iterations: int
+
+
+def casadi_ops(torques: Any) -> Ops:
+    """:class:`Ops` on CasADi expressions; ``torques`` maps ``(X, Ẋ, Ẍ)`` (columns are
+    samples) to ``T``, so the rows-are-samples signals are transposed around it."""
+    return Ops(
+        const=ca.DM,
+        flat=ca.vec,
+        total=lambda e: ca.sum1(ca.sum2(e)),
+        sqrt=ca.sqrt,
+        torques=lambda x, xd, xdd: torques(x.T, xd.T, xdd.T).T,
+    )
+
+
+class _Progress(ca.Callback):
+    """An ``iteration_callback`` that advances a tqdm bar and shows the cost."""
+
+    def __init__(self, nlp: dict[str, ca.MX], bar: tqdm) -> None:
+        ca.Callback.__init__(self)
+        self._names = ca.nlpsol_out()
+        x, g = nlp["x"].sparsity(), nlp["g"].sparsity()
+        self._sparsity = {
+            "x": x,
+            "f": ca.Sparsity.dense(1, 1),
+            "g": g,
+            "lam_x": x,
+            "lam_g": g,
+            "lam_p": ca.Sparsity(0, 1),
+        }
+        self._bar = bar
+        self.construct("progress", {})
+
+    def get_n_in(self) -> int:
+        return len(self._names)
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_name_in(self, i: int) -> str:
+        return self._names[i]
+
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        return self._sparsity[self._names[i]]
+
+    def eval(self, arg: list[ca.DM]) -> list[ca.DM]:
+        self._bar.update(1)
+        self._bar.set_postfix(cost=f"{float(arg[self._names.index('f')]):.6g}", refresh=False)
+        return [ca.DM(0)]
+
+
+def _solver_options(settings: EnergySettings) -> tuple[str, dict]:
+    """The ``nlpsol`` plug-in and its options."""
+    if settings.nlp_solver == "ipopt":
+        return "ipopt", {
+            "print_time": False,
+            "ipopt": {
+                "print_level": 5 if settings.verbose else 0,
+                "max_iter": settings.max_iterations,
+                "tol": settings.tolerance,
+                "constr_viol_tol": settings.feasibility_tolerance,
+                "sb": "yes",
+            },
+        }
+    qp_options: dict[str, Any] = {"error_on_fail": False}
+    if settings.qp_solver == "daqp":
+        qp_options["daqp"] = {"primal_tol": settings.feasibility_tolerance * DAQP_TIGHTER}
+    if settings.qp_solver == "qpoases":
+        qp_options["printLevel"] = "tabular" if settings.verbose else "none"
+    return "sqpmethod", {
+        "qpsol": settings.qp_solver,
+        "qpsol_options": qp_options,
+        "max_iter": settings.max_iterations,
+        "tol_du": settings.tolerance,
+        "tol_pr": settings.feasibility_tolerance,
+        "print_header": settings.verbose,
+        "print_iteration": settings.verbose,
+        "print_status": settings.verbose,
+        "print_time": False,
+        "error_on_fail": False,
+    }
+
+
+class _GaussNewtonHessian(ca.Callback):
+    """``(X, Ẋ, Ẍ) → 2 Jᵀ diag(c) J / E(w₀)``, the Gauss–Newton Hessian of the torque
+    energy in the weights, with ``J = ∂vec(T)/∂w`` assembled from the RNEA derivatives of
+    ``torques`` (the Pinocchio sweep its Jacobian already made at these inputs) and the
+    affine map::
+
+        ∂T[k, i]/∂W[b, j] = ∂τ_i/∂x_j Sx[k, b] + ∂τ_i/∂ẋ_j Sv[k, b] + ∂τ_i/∂ẍ_j Sa[k, b]
+    """
+
+    def __init__(self, problem: EnergyProblem, torques: InverseDynamicsCallback) -> None:
+        ca.Callback.__init__(self)
+        self._torques = torques
+        amap = problem.amap
+        self._maps = (amap.Sx, amap.Sv, amap.Sa)
+        self._root_weights = np.sqrt(2.0 * problem.quadrature / problem.energy_scale)
+        self._n = problem.n_weights
+        self.construct("gauss_newton_hessian", {})
+
+    def get_n_in(self) -> int:
+        return 3
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        return self._torques.sparsity_in(i)
+
+    def get_sparsity_out(self, i: int) -> ca.Sparsity:
+        return ca.Sparsity.dense(self._n, self._n)
+
+    def eval(self, arg: list[ca.DM]) -> list[FloatArray]:
+        blocks = self._torques.torque_derivatives(arg)
+        jac = sum(np.einsum("kij,kb->kijb", d, S) for d, S in zip(blocks, self._maps, strict=True))
+        jac *= self._root_weights[:, None, None, None]
+        jac = jac.reshape(-1, self._n)
+        return [jac.T @ jac]
+
+
+def _trust_hessian(problem: EnergyProblem) -> ca.DM:
+    """Hessian of the trust term, ``2 λ / (n_dof n_basis) I``."""
+    return ca.DM.eye(problem.n_weights) * (2.0 * problem.trust_weight / problem.n_weights)
+
+
+def _hessian_option(
+    problem: EnergyProblem,
+    torques: InverseDynamicsCallback,
+    w: ca.MX,
+    signals: Signals,
+    n_g: int,
+    ipopt: bool,
+) -> tuple[ca.Function, _GaussNewtonHessian]:
+    """The ``hess_lag`` option ``σ (H_GN + H_trust)`` (the constraints add no curvature)
+    and the callback it calls (keep a reference to it); IPOPT takes the upper triangle."""
+    callback = _GaussNewtonHessian(problem, torques)
+    sigma, lam_g, p = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", n_g), ca.MX.sym("p", 0)
+    hess = sigma * (callback(*(e.T for e in signals[:3])) + _trust_hessian(problem))
+    if ipopt:
+        hess, name = ca.triu(hess), "triu:hess:gamma:x:x"
+    else:
+        name = "hess:gamma:x:x"
+    function = ca.Function(
+        "hess_lag", [w, p, sigma, lam_g], [hess], ["x", "p", "lam:f", "lam:g"], [name]
+    )
+    return function, callback
+
+
+def solve(problem: EnergyProblem, settings: EnergySettings) -> NlpOutcome:
+    """Build the NLP of ``problem`` and solve it from the learned weights.
+
+    The linear groups enter as ``A w + b`` with the exact ``A`` of
+    :meth:`~cbopt.dmp.energy_problem.EnergyProblem.linear_constraints`, the torque limits
+    through the dynamics. The torque objective with Pinocchio's dynamics gets the
+    Gauss–Newton Hessian (:class:`_GaussNewtonHessian`); otherwise CasADi differentiates
+    the Lagrangian (exactly for the symbolic dynamics; for the callback, without the
+    torques' second derivatives), and ``sqpmethod`` convexifies it.
+    """
+    n_samples, n_basis, n_dof = problem.amap.t.size, problem.dmp.n_basis, problem.dmp.n_dof
+    if settings.dynamics == "symbolic":
+        torques: Any = symbolic_inverse_dynamics(problem.joints, n_samples)
+    else:
+        torques = InverseDynamicsCallback(problem.joints, n_samples)
+    ops = casadi_ops(torques)
+    w = ca.MX.sym("w", n_basis * n_dof)
+    W = ca.reshape(w, n_basis, n_dof)
+    signals = problem.signals(W, ops)
+    rows = problem.linear_constraints()
+    nonlinear = problem.nonlinear_constraints
+    g = ca.vertcat(
+        ca.sparsify(ca.DM(rows.A)) @ w + ca.DM(rows.b),
+        *(ops.flat(c.value(signals)) for c in nonlinear),
+    )
+    lbg = np.concatenate([rows.lower, *(c.lower for c in nonlinear)])
+    ubg = np.concatenate([rows.upper, *(c.upper for c in nonlinear)])
+    nlp = {"x": w, "f": problem.cost(W, signals, ops), "g": g}
+    plugin, options = _solver_options(settings)
+    keep: list[ca.Callback] = []  # CasADi does not own Python callbacks
+    if settings.dynamics == "pinocchio" and settings.objective == "torque":
+        options["hess_lag"], hessian = _hessian_option(
+            problem, torques, w, signals, g.shape[0], ipopt=plugin == "ipopt"
+        )
+        keep.append(hessian)
+    elif plugin == "sqpmethod":
+        options["convexify_strategy"] = "eigen-clip"
+        options["convexify_margin"] = CONVEXIFY_MARGIN
+    bar = tqdm(desc="energy", unit="it", delay=0.5, disable=not settings.progress, leave=False)
+    options["iteration_callback"] = progress = _Progress(nlp, bar)
+    try:
+        solver = ca.nlpsol("energy", plugin, nlp, options)
+        solution = solver(x0=problem.weights.T.ravel(), lbg=lbg, ubg=ubg)
+    finally:
+        bar.close()
+    try:
+        stats = solver.stats()
+    except RuntimeError:  # sqpmethod leaves no status when its QP solver fails
+        stats = {"success": False, "return_status": "QP_Solver_Failed"}
+    weights = np.asarray(solution["x"], dtype=np.float64).reshape(n_dof, n_basis).T
+    del keep, progress
+    return NlpOutcome(
+        weights=weights,
+        success=bool(stats["success"]),
+        status=str(stats["return_status"]),
+        iterations=int(stats.get("iter_count", 0)),
+    )

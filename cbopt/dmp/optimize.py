@@ -1,0 +1,362 @@
+r"""Energy-optimal DMP weights under subgoal, goal, joint and torque constraints (CasADi).
+
+:func:`optimize_energy` changes the weights of a learned DMP so that the movement costs
+less effort while it still passes every :class:`~cbopt.dmp.subgoals.Subgoal`, arrives at
+the goal at rest and respects the joint, velocity and torque limits of the robot. The
+problem (objective, constraints, grid) is stated in :mod:`cbopt.dmp.energy_problem`; in
+short::
+
+    minimise   E(w) / E(w₀) + λ ‖w − w₀‖² / (n_dof n_basis)
+    E(w) = ∫ ‖τ(t)‖² dt   (or ∫ Σ_j |τ_j q̇_j| dt, smoothed: settings.objective = "power")
+
+with ``τ`` from Pinocchio's inverse dynamics along the rollout, which is exactly affine in
+the weights on a fixed grid (:meth:`~cbopt.dmp.DMP.affine_rollout`): the subgoal, goal and
+limit constraints are linear and only the torques are nonlinear. The NLP is solved by
+CasADi's ``sqpmethod`` with the DAQP active-set QP solver and a Gauss–Newton Hessian from
+Pinocchio's analytical RNEA derivatives (:mod:`cbopt.dmp.energy_nlp`).
+
+**Execute the result on the same grid.** The constraints hold at the samples of the grid
+``t = 0, dt, …`` of the optimisation, for the DMP's exact integrator with that step. The
+optimised DMP carries the start, goal, ``τ`` and ``dt`` of the optimisation, so its default
+:meth:`~cbopt.dmp.DMP.rollout` (and :meth:`EnergyResult.rollout`) reproduces exactly the
+optimised movement, and online :meth:`~cbopt.dmp.DMP.step` calls with that ``dt`` do too.
+Another step changes the motion by the integrator's O(dt²) interpolation error (about
+1e-4 rad between 10 ms and 1 ms on a 1 s reach), and limits may then be exceeded by as
+much between the samples.
+"""
+
+from __future__ import annotations
+
+import time as _time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from enum import StrEnum
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from cbopt.checks import FloatArray, positive
+from cbopt.dmp.dmp import DMP, DMPTrajectory
+from cbopt.dmp.energy_nlp import solve
+from cbopt.dmp.energy_problem import OBJECTIVES, EnergyProblem, build_problem, numpy_ops
+from cbopt.dmp.subgoals import Subgoal
+from cbopt.dynamics import DrivenJoints
+from cbopt.errors import InputError, UnknownNameError
+from cbopt.model import RobotModel
+
+DYNAMICS = ("pinocchio", "symbolic")
+SOLVERS = ("auto", "sqp", "ipopt")
+QP_SOLVERS = ("daqp", "qpoases")
+
+
+@dataclass(frozen=True)
+class EnergySettings:
+    """Settings of :func:`optimize_energy` (defaults measured on the two-link arm and the
+    uBot arm of ``tests/dmp/test_optimize.py`` and ``benchmarks/energy_vs_cmaes.py``).
+
+    - ``objective``: ``"torque"`` (``∫ ‖τ‖² dt``) or ``"power"`` (``∫ Σ_j |τ_j q̇_j| dt``
+      with ``|p|`` smoothed to ``√(p² + ε²) − ε``).
+    - ``trust_weight`` ``λ`` of the trust term ``λ ‖w − w₀‖² / (n_dof n_basis)`` (rad⁻²,
+      against an energy of 1 for the unoptimised DMP): larger keeps the movement closer to
+      the learned one; ``1e-4`` trades a weight change of 0.1 rad RMS for 1e-6 of the
+      energy.
+    - ``power_smoothing``: ``ε`` as a fraction of the unoptimised DMP's mean ``|τ_j q̇_j|``.
+    - ``dynamics``: ``"pinocchio"`` (a ``casadi.Callback`` over Pinocchio's RNEA, analytical
+      Jacobian, Gauss–Newton Hessian; any one-DOF joint) or ``"symbolic"`` (the RNEA in
+      CasADi SX, exact Hessian; revolute, continuous and prismatic joints; slower — the
+      cross-check).
+    - ``solver``: ``"sqp"`` (CasADi ``sqpmethod``), ``"ipopt"``, or ``"auto"``: ``sqp``
+      with the Gauss–Newton Hessian of ``dynamics="pinocchio"`` (a convex QP per
+      iteration; ~7 iterations on the two-link arm, 10× faster than IPOPT there), IPOPT
+      with the exact, indefinite Hessian of ``"symbolic"`` (``sqpmethod`` must convexify
+      it and then needs ~80 iterations). ``qp_solver`` is ``sqpmethod``'s QP solver:
+      ``"daqp"`` (dual active set, ~15× faster than qpOASES here) or ``"qpoases"``.
+    - ``max_iterations``; ``tolerance`` on stationarity (``sqpmethod``'s ``tol_du``,
+      IPOPT's ``tol``); ``feasibility_tolerance``: the largest constraint violation (rad,
+      rad/s, rad/s², N·m) accepted in a solution.
+    - ``progress`` shows a tqdm bar of the iterations when a solve lasts over 0.5 s;
+      ``verbose`` prints the solver's own log.
+    """
+
+    objective: str = "torque"
+    trust_weight: float = 1e-4
+    power_smoothing: float = 0.1
+    dynamics: str = "pinocchio"
+    solver: str = "auto"
+    qp_solver: str = "daqp"
+    max_iterations: int = 100
+    tolerance: float = 1e-6
+    feasibility_tolerance: float = 1e-7
+    progress: bool = True
+    verbose: bool = False
+
+    @property
+    def nlp_solver(self) -> str:
+        """``solver`` with ``"auto"`` resolved (see above)."""
+        if self.solver != "auto":
+            return self.solver
+        return "sqp" if (self.dynamics, self.objective) == ("pinocchio", "torque") else "ipopt"
+
+    def __post_init__(self) -> None:
+        for name, known in (
+            ("objective", OBJECTIVES),
+            ("dynamics", DYNAMICS),
+            ("solver", SOLVERS),
+            ("qp_solver", QP_SOLVERS),
+        ):
+            if getattr(self, name) not in known:
+                raise UnknownNameError(f"EnergySettings.{name}", str(getattr(self, name)), known)
+        positive(self.trust_weight, "EnergySettings.trust_weight", allow_zero=True)
+        positive(self.power_smoothing, "EnergySettings.power_smoothing")
+        positive(self.tolerance, "EnergySettings.tolerance")
+        positive(self.feasibility_tolerance, "EnergySettings.feasibility_tolerance")
+        if not isinstance(self.max_iterations, int) or self.max_iterations < 1:
+            raise InputError(
+                f"EnergySettings.max_iterations must be an integer ≥ 1, got {self.max_iterations!r}"
+            )
+
+
+class EnergyStatus(StrEnum):
+    """How an optimisation ended (equal to its plain string: ``status == "optimal"``)."""
+
+    #: Converged, and every constraint holds within ``feasibility_tolerance``.
+    OPTIMAL = "optimal"
+    #: Every constraint holds but the solver stopped before it could confirm optimality
+    #: (``max_iterations``, or no further progress); the energy may fall further.
+    STOPPED = "stopped"
+    #: No weights meeting the constraints: found before solving (each obvious conflict by
+    #: name), by the elastic LP of the linear constraints, or the solver ended outside
+    #: only the torque limits (the message says which).
+    INFEASIBLE = "infeasible"
+    #: The solver broke down (an error, non-finite values, or it stopped outside
+    #: constraints that can hold).
+    FAILED = "failed"
+
+
+@dataclass(frozen=True, eq=False)
+class EnergyResult:
+    """What :func:`optimize_energy` found.
+
+    ``dmp`` is a new DMP with the optimised weights, whose learned start, goal, ``τ``,
+    initial velocity and step are those of the optimisation (so ``dmp.rollout()`` is the
+    optimised movement; the input DMP is untouched). Unless :attr:`success` it holds the
+    solver's last weights (the learned ones if nothing was solved), for inspection.
+
+    ``energy_before``/``energy_after`` are ``E`` of the learned and optimised movements on
+    the grid (N²·m²·s for ``objective="torque"``, J for ``"power"``); ``violations`` maps
+    each constraint group — every subgoal by name, ``goal position``, ``goal velocity``,
+    ``goal acceleration``, ``joint limits``, ``velocity limits``, ``torque limits`` — to
+    its largest violation in its unit (0 where it holds); ``message`` explains the status
+    (for an infeasible request, every obvious conflict by name). ``trajectory`` and
+    ``torques`` (shape ``(n, n_tau)``, columns ``joints.torque_joints``) are the optimised
+    movement on the grid, ``trajectory_before``/``torques_before`` the learned one.
+    ``solve_time`` is the wall time of the whole call (s).
+    """
+
+    dmp: DMP
+    status: EnergyStatus
+    message: str
+    energy_before: float
+    energy_after: float
+    violations: Mapping[str, float]
+    iterations: int
+    solve_time: float
+    dt: float
+    joints: DrivenJoints
+    trajectory: DMPTrajectory
+    torques: FloatArray
+    trajectory_before: DMPTrajectory
+    torques_before: FloatArray
+    settings: EnergySettings = field(repr=False)
+
+    @property
+    def success(self) -> bool:
+        """Whether the optimised DMP meets every constraint (``optimal`` or ``stopped``)."""
+        return self.status in (EnergyStatus.OPTIMAL, EnergyStatus.STOPPED)
+
+    @property
+    def reduction(self) -> float:
+        """``1 − energy_after / energy_before``: the fraction of the energy saved."""
+        return 1.0 - self.energy_after / self.energy_before if self.energy_before else 0.0
+
+    def rollout(self, duration: float | None = None) -> DMPTrajectory:
+        """The optimised movement on the optimisation's grid (same start, goal, ``τ`` and
+        ``dt``), optionally continued to ``duration`` seconds."""
+        return self.dmp.rollout(dt=self.dt, duration=duration)
+
+    def configurations(self, trajectory: DMPTrajectory | None = None) -> FloatArray:
+        """The robot's configurations ``q`` (shape ``(n, nq)``) along ``trajectory``
+        (default: the optimised one), the held joints at their posture."""
+        return self.joints.configurations((trajectory or self.trajectory).x)
+
+
+def optimize_energy(
+    dmp: DMP,
+    model: RobotModel,
+    subgoals: Sequence[Subgoal] = (),
+    *,
+    joints: str | Sequence[str] | None = None,
+    posture: ArrayLike | None = None,
+    torque_limits: Mapping[str, float] | ArrayLike | None = None,
+    x0: ArrayLike | None = None,
+    goal: ArrayLike | None = None,
+    tau: float | None = None,
+    dt: float | None = None,
+    settings: EnergySettings | None = None,
+) -> EnergyResult:
+    """Optimise the weights of ``dmp`` for energy on ``model`` (module docstring).
+
+    Parameters
+    ----------
+    dmp
+        A fitted DMP; its DOF drive ``joints`` of ``model`` in order.
+    subgoals
+        :class:`~cbopt.dmp.subgoals.Subgoal` records (``q`` of shape ``(n_dof,)``, times in
+        ``[0, τ]``); unnamed ones are called ``"subgoal 1"``, ``"subgoal 2"`` …
+    joints
+        The model joints the DMP's DOF drive (a group, a joint or a list; default every
+        joint of the model), one-DOF joints only. The other joints hold ``posture``
+        (shape ``(nq,)``, default ``model.q0``) at rest.
+    torque_limits
+        ``|τ|`` limits: a mapping joint name → N·m overriding the model's, or a vector of
+        shape ``(nv,)`` (``inf``: no limit). Default: the model's effort limits, where a
+        limit ≤ 0 or not finite (URDFs that omit it) means none. Velocity limits come from
+        the model likewise.
+    x0, goal, tau
+        The movement to optimise (default the learned one), as for
+        :meth:`~cbopt.dmp.DMP.rollout`; ``dt`` the grid step (default the DMP's rollout
+        step). Execute the result with the same ``dt`` (module docstring).
+    settings
+        :class:`EnergySettings` (objective, trust weight, solver …).
+
+    Returns an :class:`EnergyResult`. An infeasible request — a subgoal, the start or the
+    goal outside the joint limits, limits below the static load at the goal or of a held
+    joint, a subgoal at the start or end that misses it — is reported as
+    ``status == "infeasible"`` with each conflict named in ``message``, without a solve;
+    one the solver finds infeasible likewise. Bad arguments (wrong shapes, unknown joints,
+    a subgoal outside the movement, a negative tolerance …) raise
+    :class:`~cbopt.errors.CBOptError` subclasses.
+    """
+    start = _time.perf_counter()
+    settings = EnergySettings() if settings is None else settings
+    if not isinstance(settings, EnergySettings):
+        raise InputError(f"settings must be EnergySettings, got {type(settings).__name__}")
+    if not isinstance(model, RobotModel):
+        raise InputError(f"model must be a RobotModel, got {type(model).__name__}")
+    driven = DrivenJoints.of(model, joints, posture=posture)
+    problem = build_problem(
+        dmp,
+        driven,
+        subgoals,
+        x0=x0,
+        goal=goal,
+        tau=tau,
+        dt=dt,
+        torque_limits=torque_limits,
+        objective=settings.objective,
+        smoothing=settings.power_smoothing,
+        trust_weight=settings.trust_weight,
+    )
+    if problem.problems:
+        message = "infeasible before solving: " + "; ".join(problem.problems)
+        return _result(
+            problem, problem.weights, EnergyStatus.INFEASIBLE, message, 0, settings, start
+        )
+    try:
+        outcome = solve(problem, settings)
+    except RuntimeError as exc:  # CasADi reports a breakdown of a plug-in this way
+        return _result(
+            problem,
+            problem.weights,
+            EnergyStatus.FAILED,
+            f"solver error: {exc}",
+            0,
+            settings,
+            start,
+        )
+    if not np.isfinite(outcome.weights).all():
+        return _result(
+            problem,
+            problem.weights,
+            EnergyStatus.FAILED,
+            f"solver: {outcome.status}, non-finite weights",
+            outcome.iterations,
+            settings,
+            start,
+        )
+    violations = problem.violations(problem.signals(outcome.weights, numpy_ops(driven)))
+    summary = f"solver: {outcome.status} after {outcome.iterations} iterations"
+    violated = {k: v for k, v in violations.items() if v > settings.feasibility_tolerance}
+    if not violated:
+        status = EnergyStatus.OPTIMAL if outcome.success else EnergyStatus.STOPPED
+        return _result(
+            problem, outcome.weights, status, summary, outcome.iterations, settings, start
+        )
+    conflicts = problem.linear_conflicts(settings.feasibility_tolerance)
+    worst = ", ".join(f"{k} by {v:.3g}" for k, v in violated.items())
+    if conflicts:
+        status = EnergyStatus.INFEASIBLE
+        message = "the linear constraints cannot all hold: " + "; ".join(conflicts)
+    elif set(violated) == {"torque limits"}:
+        status = EnergyStatus.INFEASIBLE
+        message = f"no weights within the torque limits found (locally infeasible): {worst}"
+    else:
+        status = EnergyStatus.FAILED
+        message = f"the solver stopped with {worst} violated, though these constraints can hold"
+    return _result(
+        problem,
+        outcome.weights,
+        status,
+        f"{message}; {summary}",
+        outcome.iterations,
+        settings,
+        start,
+    )
+
+
+def _optimised_dmp(problem: EnergyProblem, weights: FloatArray) -> DMP:
+    """A copy of the problem's DMP with ``weights`` (``(n_basis, n_dof)``) whose learned
+    movement is the optimised one (start, goal, ``τ``, initial velocity, step)."""
+    data = problem.dmp.to_dict()
+    data.update(
+        weights=weights.T.tolist(),
+        x0=problem.x0.tolist(),
+        goal=problem.goal.tolist(),
+        tau=problem.tau,
+        v0=problem.v0.tolist(),
+        dt=problem.dt,
+    )
+    return DMP.from_dict(data)
+
+
+def _result(
+    problem: EnergyProblem,
+    weights: FloatArray,
+    status: EnergyStatus,
+    message: str,
+    iterations: int,
+    settings: EnergySettings,
+    start: float,
+) -> EnergyResult:
+    ops = numpy_ops(problem.joints)
+    before = problem.signals(problem.weights, ops)
+    after = problem.signals(weights, ops)
+    dmp = _optimised_dmp(problem, weights)
+    original = _optimised_dmp(problem, problem.weights)
+    return EnergyResult(
+        dmp=dmp,
+        status=status,
+        message=message,
+        energy_before=float(problem.energy(before, ops)),
+        energy_after=float(problem.energy(after, ops)),
+        violations=problem.violations(after),
+        iterations=iterations,
+        solve_time=_time.perf_counter() - start,
+        dt=problem.dt,
+        joints=problem.joints,
+        trajectory=dmp.rollout(),
+        torques=after.tau,
+        trajectory_before=original.rollout(),
+        torques_before=before.tau,
+        settings=settings,
+    )
