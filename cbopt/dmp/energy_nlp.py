@@ -10,6 +10,7 @@ curvature makes it indefinite). Solved by CasADi's ``sqpmethod`` with an active-
 
 from __future__ import annotations
 
+import dataclasses
 from typing import TYPE_CHECKING, Any, NamedTuple
 
 import casadi as ca
@@ -17,7 +18,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from cbopt.checks import FloatArray
-from cbopt.dmp.energy_problem import EnergyProblem, Ops, Signals
+from cbopt.dmp.energy_problem import EnergyProblem, Ops, Signals, numpy_ops
 from cbopt.dynamics import InverseDynamicsCallback, symbolic_inverse_dynamics
 
 if TYPE_CHECKING:
@@ -191,8 +192,59 @@ def _hessian_option(
     return function, callback
 
 
-def solve(problem: EnergyProblem, settings: EnergySettings) -> NlpOutcome:
-    """Build the NLP of ``problem`` and solve it from the learned weights.
+def _dynamics(problem: EnergyProblem, settings: EnergySettings) -> Any:
+    """The torques as a CasADi function of the trajectory, per ``settings.dynamics``."""
+    n_samples = problem.amap.t.size
+    if settings.dynamics == "symbolic":
+        return symbolic_inverse_dynamics(problem.joints, n_samples)
+    return InverseDynamicsCallback(problem.joints, n_samples)
+
+
+def _linear_part(problem: EnergyProblem, w: ca.MX) -> tuple[ca.MX, FloatArray, FloatArray]:
+    """The linear groups as ``A w + b`` with their bounds."""
+    rows = problem.linear_constraints()
+    return ca.sparsify(ca.DM(rows.A)) @ w + ca.DM(rows.b), rows.lower, rows.upper
+
+
+def _run(
+    nlp: dict[str, ca.MX],
+    plugin: str,
+    options: dict,
+    start: FloatArray,
+    bounds: dict[str, FloatArray],
+    settings: EnergySettings,
+    label: str,
+) -> tuple[FloatArray, dict[str, Any]]:
+    """Solve ``nlp`` from ``start`` with a progress bar; the solution and the stats."""
+    bar = tqdm(desc=label, unit="it", delay=0.5, disable=not settings.progress, leave=False)
+    options = dict(options, iteration_callback=_Progress(nlp, bar))
+    try:
+        solver = ca.nlpsol("energy", plugin, nlp, options)
+        solution = solver(x0=start, **bounds)
+    finally:
+        bar.close()
+    try:
+        stats = solver.stats()
+    except RuntimeError:  # sqpmethod leaves no status when its QP solver fails
+        stats = {"success": False, "return_status": "QP_Solver_Failed"}
+    return np.asarray(solution["x"], dtype=np.float64).ravel(), stats
+
+
+def _outcome(z: FloatArray, stats: dict[str, Any], problem: EnergyProblem) -> NlpOutcome:
+    n_basis, n_dof = problem.weights.shape
+    return NlpOutcome(
+        weights=z[: n_basis * n_dof].reshape(n_dof, n_basis).T,
+        success=bool(stats["success"]),
+        status=str(stats["return_status"]),
+        iterations=int(stats.get("iter_count", 0)),
+    )
+
+
+def solve(
+    problem: EnergyProblem, settings: EnergySettings, start: FloatArray | None = None
+) -> NlpOutcome:
+    """Build the NLP of ``problem`` and solve it from ``start`` (default: the learned
+    weights; shape ``(n_basis, n_dof)``).
 
     The linear groups enter as ``A w + b`` with the exact ``A`` of
     :meth:`~cbopt.dmp.energy_problem.EnergyProblem.linear_constraints`, the torque limits
@@ -201,50 +253,100 @@ def solve(problem: EnergyProblem, settings: EnergySettings) -> NlpOutcome:
     the Lagrangian (exactly for the symbolic dynamics; for the callback, without the
     torques' second derivatives), and ``sqpmethod`` convexifies it.
     """
-    n_samples, n_basis, n_dof = problem.amap.t.size, problem.dmp.n_basis, problem.dmp.n_dof
-    if settings.dynamics == "symbolic":
-        torques: Any = symbolic_inverse_dynamics(problem.joints, n_samples)
-    else:
-        torques = InverseDynamicsCallback(problem.joints, n_samples)
+    torques = _dynamics(problem, settings)
     ops = casadi_ops(torques)
+    n_basis, n_dof = problem.weights.shape
     w = ca.MX.sym("w", n_basis * n_dof)
     W = ca.reshape(w, n_basis, n_dof)
     signals = problem.signals(W, ops)
-    rows = problem.linear_constraints()
+    linear, lower, upper = _linear_part(problem, w)
     nonlinear = problem.nonlinear_constraints
-    g = ca.vertcat(
-        ca.sparsify(ca.DM(rows.A)) @ w + ca.DM(rows.b),
-        *(ops.flat(c.value(signals)) for c in nonlinear),
-    )
-    lbg = np.concatenate([rows.lower, *(c.lower for c in nonlinear)])
-    ubg = np.concatenate([rows.upper, *(c.upper for c in nonlinear)])
+    g = ca.vertcat(linear, *(ops.flat(c.value(signals)) for c in nonlinear))
+    lbg = np.concatenate([lower, *(c.lower for c in nonlinear)])
+    ubg = np.concatenate([upper, *(c.upper for c in nonlinear)])
     nlp = {"x": w, "f": problem.cost(W, signals, ops), "g": g}
     plugin, options = _solver_options(settings)
-    keep: list[ca.Callback] = []  # CasADi does not own Python callbacks
+    hessian = None  # CasADi does not own Python callbacks: keep it alive for the solve
     if settings.dynamics == "pinocchio" and settings.objective == "torque":
         options["hess_lag"], hessian = _hessian_option(
             problem, torques, w, signals, g.shape[0], ipopt=plugin == "ipopt"
         )
-        keep.append(hessian)
     elif plugin == "sqpmethod":
         options["convexify_strategy"] = "eigen-clip"
         options["convexify_margin"] = CONVEXIFY_MARGIN
-    bar = tqdm(desc="energy", unit="it", delay=0.5, disable=not settings.progress, leave=False)
-    options["iteration_callback"] = progress = _Progress(nlp, bar)
-    try:
-        solver = ca.nlpsol("energy", plugin, nlp, options)
-        solution = solver(x0=problem.weights.T.ravel(), lbg=lbg, ubg=ubg)
-    finally:
-        bar.close()
-    try:
-        stats = solver.stats()
-    except RuntimeError:  # sqpmethod leaves no status when its QP solver fails
-        stats = {"success": False, "return_status": "QP_Solver_Failed"}
-    weights = np.asarray(solution["x"], dtype=np.float64).reshape(n_dof, n_basis).T
-    del keep, progress
-    return NlpOutcome(
-        weights=weights,
-        success=bool(stats["success"]),
-        status=str(stats["return_status"]),
-        iterations=int(stats.get("iter_count", 0)),
+    start = problem.weights if start is None else start
+    z, stats = _run(
+        nlp, plugin, options, start.T.ravel(), {"lbg": lbg, "ubg": ubg}, settings, "energy"
     )
+    del hessian
+    return _outcome(z, stats, problem)
+
+
+class Restoration(NamedTuple):
+    """The weights that exceed the torque limits least, by ``excess`` (N·m per torque
+    joint with a limit, in :attr:`DrivenJoints.torque_joints` order), and the solve."""
+
+    weights: FloatArray
+    excess: dict[str, float]
+    outcome: NlpOutcome
+
+
+def restore_torque_limits(problem: EnergyProblem, settings: EnergySettings) -> Restoration:
+    """Feasibility restoration for the torque limits: with one slack ``s_i ≥ 0`` per torque
+    joint, solve (``sqpmethod``, DAQP, the learned weights as start)::
+
+        min  Σ_i s_i / τ_max,i + λ ‖w − w₀‖² / (n_dof n_basis) + μ ‖s‖²
+        s.t. the linear groups,   |T[k, i]| ≤ τ_max,i + s_i  at every sample
+
+    (``μ = λ / 100`` keeps the QPs strictly convex). Its QPs are feasible whenever the
+    linear groups are, so it tells whether any weights meet the torque limits (all
+    ``s_i`` within tolerance) — and gives a start for the energy NLP from which they do.
+    """
+    (group,) = problem.nonlinear_constraints
+    torques = _dynamics(problem, settings)
+    ops = casadi_ops(torques)
+    n_basis, n_dof = problem.weights.shape
+    n_w, limit = n_basis * n_dof, group.upper.reshape(-1, problem.amap.t.size)[:, 0]
+    z = ca.MX.sym("z", n_w + limit.size)
+    w, slack = z[:n_w], z[n_w:]
+    W = ca.reshape(w, n_basis, n_dof)
+    value = group.value(problem.signals(W, ops))  # (n, m): the limited torques
+    spread = ca.repmat(slack.T, value.shape[0], 1)
+    linear, lower, upper = _linear_part(problem, w)
+    g = ca.vertcat(linear, ops.flat(value + spread), ops.flat(value - spread))
+    inf = np.full(group.lower.size, np.inf)
+    lbg = np.concatenate([lower, group.lower, -inf])
+    ubg = np.concatenate([upper, inf, group.upper])
+    mu = problem.trust_weight / 100
+    step = W - ca.DM(problem.weights)
+    f = (
+        ca.dot(ca.DM(1.0 / limit), slack)
+        + mu * ca.sumsqr(slack)
+        + problem.trust_weight / n_w * ca.sumsqr(step)
+    )
+    sigma, lam_g, p = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.shape[0]), ca.MX.sym("p", 0)
+    diagonal = np.r_[np.full(n_w, 2 * problem.trust_weight / n_w), np.full(limit.size, 2 * mu)]
+    hess = ca.Function(
+        "hess_lag",
+        [z, p, sigma, lam_g],
+        [sigma * ca.DM(np.diag(diagonal))],
+        ["x", "p", "lam:f", "lam:g"],
+        ["hess:gamma:x:x"],
+    )
+    _, options = _solver_options(dataclasses.replace(settings, solver="sqp"))
+    options["hess_lag"] = hess
+    signals0 = problem.signals(problem.weights, numpy_ops(problem.joints))
+    start_slack = np.maximum(np.abs(group.value(signals0)) - limit, 0.0).max(axis=0)
+    bounds = {"lbg": lbg, "ubg": ubg, "lbx": np.r_[np.full(n_w, -np.inf), np.zeros(limit.size)]}
+    zs, stats = _run(
+        {"x": z, "f": f, "g": g},
+        "sqpmethod",
+        options,
+        np.r_[problem.weights.T.ravel(), start_slack],
+        bounds,
+        settings,
+        "torque limits",
+    )
+    names = [problem.joints.torque_joints[i] for i in group.columns]
+    excess = dict(zip(names, zs[n_w:].tolist(), strict=True))
+    return Restoration(_outcome(zs, stats, problem).weights, excess, _outcome(zs, stats, problem))

@@ -41,6 +41,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike
+from scipy import sparse
 from scipy.optimize import linprog
 
 from cbopt.checks import FloatArray, as_vector, positive
@@ -97,7 +98,8 @@ class Ops(NamedTuple):
 class Bounded:
     """A named constraint group ``lower ≤ value(signals) ≤ upper`` (flattened
     column-major; bounds may be ``±inf``). ``unit`` names the unit of its violation;
-    ``linear`` says whether ``value`` is affine in the weights (it does not use ``tau``)."""
+    ``linear`` says whether ``value`` is affine in the weights (it does not use ``tau``);
+    ``columns`` are the signal's columns a limit group constrains at every sample."""
 
     name: str
     value: Callable[[Signals], Any]
@@ -105,6 +107,7 @@ class Bounded:
     upper: FloatArray
     unit: str
     linear: bool = True
+    columns: tuple[int, ...] = ()
 
     def violation(self, signals: Signals) -> float:
         """The largest amount by which a numeric ``signals`` breaks the group (≥ 0)."""
@@ -248,8 +251,9 @@ class EnergyProblem:
         rows = self.linear_constraints()
         m, n = rows.A.shape
         hi, lo = np.isfinite(rows.upper), np.isfinite(rows.lower)
-        eye = np.eye(m)
-        A_ub = np.vstack([np.hstack([rows.A[hi], -eye[hi]]), np.hstack([-rows.A[lo], -eye[lo]])])
+        eye = sparse.eye(m, format="csr")
+        A = sparse.csr_matrix(rows.A)
+        A_ub = sparse.vstack([sparse.hstack([A[hi], -eye[hi]]), sparse.hstack([-A[lo], -eye[lo]])])
         b_ub = np.concatenate([(rows.upper - rows.b)[hi], (rows.b - rows.lower)[lo]])
         cost = np.concatenate([np.zeros(n), np.ones(m)])
         bounds = [(None, None)] * n + [(0.0, None)] * m
@@ -465,7 +469,7 @@ def _every_sample(
         return getattr(s, signal)[first:, columns]
 
     lo, hi = np.repeat(lower[cols], rows), np.repeat(upper[cols], rows)
-    return Bounded(name, value, lo, hi, unit, linear=signal != "tau")
+    return Bounded(name, value, lo, hi, unit, linear=signal != "tau", columns=tuple(columns))
 
 
 # ---------------------------------------------------------------------- obvious infeasibility

@@ -31,13 +31,14 @@ import time as _time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from enum import StrEnum
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from cbopt.checks import FloatArray, positive
 from cbopt.dmp.dmp import DMP, DMPTrajectory
-from cbopt.dmp.energy_nlp import solve
+from cbopt.dmp.energy_nlp import restore_torque_limits, solve
 from cbopt.dmp.energy_problem import OBJECTIVES, EnergyProblem, build_problem, numpy_ops
 from cbopt.dmp.subgoals import Subgoal
 from cbopt.dynamics import DrivenJoints
@@ -125,11 +126,11 @@ class EnergyStatus(StrEnum):
     #: (``max_iterations``, or no further progress); the energy may fall further.
     STOPPED = "stopped"
     #: No weights meeting the constraints: found before solving (each obvious conflict by
-    #: name), by the elastic LP of the linear constraints, or the solver ended outside
-    #: only the torque limits (the message says which).
+    #: name), by the elastic LP of the linear constraints (the groups that conflict), or by
+    #: the torque-limit restoration (how much the best weights still exceed each limit).
     INFEASIBLE = "infeasible"
-    #: The solver broke down (an error, non-finite values, or it stopped outside
-    #: constraints that can hold).
+    #: The solver broke down: an error, non-finite values, or it stopped outside
+    #: constraints that can hold.
     FAILED = "failed"
 
 
@@ -260,58 +261,66 @@ def optimize_energy(
     if problem.problems:
         message = "infeasible before solving: " + "; ".join(problem.problems)
         return _result(
-            problem, problem.weights, EnergyStatus.INFEASIBLE, message, 0, settings, start
+            problem, problem.weights, _Verdict(EnergyStatus.INFEASIBLE, message, 0), settings, start
         )
     try:
-        outcome = solve(problem, settings)
+        weights, verdict = _solve(problem, settings)
     except RuntimeError as exc:  # CasADi reports a breakdown of a plug-in this way
-        return _result(
-            problem,
-            problem.weights,
-            EnergyStatus.FAILED,
-            f"solver error: {exc}",
-            0,
-            settings,
-            start,
-        )
+        weights, verdict = problem.weights, _Verdict(EnergyStatus.FAILED, f"solver error: {exc}", 0)
+    return _result(problem, weights, verdict, settings, start)
+
+
+class _Verdict(NamedTuple):
+    status: EnergyStatus
+    message: str
+    iterations: int
+
+
+def _violated(problem: EnergyProblem, weights: FloatArray, tolerance: float) -> dict[str, float]:
+    signals = problem.signals(weights, numpy_ops(problem.joints))
+    return {k: v for k, v in problem.violations(signals).items() if v > tolerance}
+
+
+def _solve(problem: EnergyProblem, settings: EnergySettings) -> tuple[FloatArray, _Verdict]:
+    """Solve, and when the solution breaks a constraint, find out why:
+
+    1. the elastic LP of the linear groups names the ones that conflict (infeasible);
+    2. otherwise the torque limits are to blame: the restoration NLP finds the least
+       excess over them; if it is positive the request is infeasible by that much, else
+       the energy NLP is solved again from the restored weights.
+    """
+    tol = settings.feasibility_tolerance
+    outcome = solve(problem, settings)
+    iterations = outcome.iterations
     if not np.isfinite(outcome.weights).all():
-        return _result(
-            problem,
-            problem.weights,
-            EnergyStatus.FAILED,
-            f"solver: {outcome.status}, non-finite weights",
-            outcome.iterations,
-            settings,
-            start,
+        return problem.weights, _Verdict(
+            EnergyStatus.FAILED, f"solver: {outcome.status}, non-finite weights", iterations
         )
-    violations = problem.violations(problem.signals(outcome.weights, numpy_ops(driven)))
-    summary = f"solver: {outcome.status} after {outcome.iterations} iterations"
-    violated = {k: v for k, v in violations.items() if v > settings.feasibility_tolerance}
+    violated = _violated(problem, outcome.weights, tol)
+    conflicts = problem.linear_conflicts(tol) if violated else []
+    if violated and not conflicts and problem.nonlinear_constraints:
+        restored = restore_torque_limits(problem, settings)
+        iterations += restored.outcome.iterations
+        over = {j: e for j, e in restored.excess.items() if e > tol}
+        if over:
+            excess = ", ".join(f"{j} by {e:.3g} N·m" for j, e in over.items())
+            message = f"the torque limits cannot be met: the best weights still exceed {excess}"
+            return restored.weights, _Verdict(EnergyStatus.INFEASIBLE, message, iterations)
+        outcome = solve(problem, settings, start=restored.weights)
+        iterations += outcome.iterations
+        violated = _violated(problem, outcome.weights, tol)
+    summary = f"solver: {outcome.status} after {iterations} iterations"
     if not violated:
         status = EnergyStatus.OPTIMAL if outcome.success else EnergyStatus.STOPPED
-        return _result(
-            problem, outcome.weights, status, summary, outcome.iterations, settings, start
-        )
-    conflicts = problem.linear_conflicts(settings.feasibility_tolerance)
-    worst = ", ".join(f"{k} by {v:.3g}" for k, v in violated.items())
+        return outcome.weights, _Verdict(status, summary, iterations)
     if conflicts:
-        status = EnergyStatus.INFEASIBLE
         message = "the linear constraints cannot all hold: " + "; ".join(conflicts)
-    elif set(violated) == {"torque limits"}:
-        status = EnergyStatus.INFEASIBLE
-        message = f"no weights within the torque limits found (locally infeasible): {worst}"
-    else:
-        status = EnergyStatus.FAILED
-        message = f"the solver stopped with {worst} violated, though these constraints can hold"
-    return _result(
-        problem,
-        outcome.weights,
-        status,
-        f"{message}; {summary}",
-        outcome.iterations,
-        settings,
-        start,
-    )
+        return outcome.weights, _Verdict(
+            EnergyStatus.INFEASIBLE, f"{message}; {summary}", iterations
+        )
+    worst = ", ".join(f"{k} by {v:.3g}" for k, v in violated.items())
+    message = f"the solver stopped with {worst} violated, though these constraints can hold"
+    return outcome.weights, _Verdict(EnergyStatus.FAILED, f"{message}; {summary}", iterations)
 
 
 def _optimised_dmp(problem: EnergyProblem, weights: FloatArray) -> DMP:
@@ -332,9 +341,7 @@ def _optimised_dmp(problem: EnergyProblem, weights: FloatArray) -> DMP:
 def _result(
     problem: EnergyProblem,
     weights: FloatArray,
-    status: EnergyStatus,
-    message: str,
-    iterations: int,
+    verdict: _Verdict,
     settings: EnergySettings,
     start: float,
 ) -> EnergyResult:
@@ -345,12 +352,12 @@ def _result(
     original = _optimised_dmp(problem, problem.weights)
     return EnergyResult(
         dmp=dmp,
-        status=status,
-        message=message,
+        status=verdict.status,
+        message=verdict.message,
         energy_before=float(problem.energy(before, ops)),
         energy_after=float(problem.energy(after, ops)),
         violations=problem.violations(after),
-        iterations=iterations,
+        iterations=verdict.iterations,
         solve_time=_time.perf_counter() - start,
         dt=problem.dt,
         joints=problem.joints,

@@ -1,0 +1,173 @@
+"""optimize_energy on the two-link arm and the uBot arm: the energy falls while every
+subgoal, the goal and all limits hold on the grid (1e-6) and when the optimised DMP is
+rolled out again (1e-3 rad); the numbers it reports are the ones it says."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cbopt.dmp import DMP
+from cbopt.dmp.optimize import EnergyResult, EnergySettings, EnergyStatus, optimize_energy
+from tests.dmp.energy_cases import DT, two_link, ubot_arm
+
+QUIET = EnergySettings(progress=False)
+
+
+def _optimise(case, **kwargs) -> EnergyResult:
+    kwargs = {"settings": QUIET, "joints": case.joints, "dt": DT, **kwargs}
+    return optimize_energy(case.dmp, case.robot, kwargs.pop("subgoals", case.subgoals), **kwargs)
+
+
+@pytest.fixture(scope="module")
+def arm_result() -> EnergyResult:
+    return _optimise(two_link())
+
+
+def _torque_energy(robot, driven, traj) -> float:
+    """``∫ ‖τ‖² dt`` (trapezoid) of a rollout, by RobotModel directly."""
+    tau = robot.inverse_dynamics(driven.configurations(traj.x), driven.velocities(traj.v),
+                                 driven.velocities(traj.a))[:, driven.torque_index]  # fmt: skip
+    c = np.full(traj.n_steps, DT)
+    c[[0, -1]] = DT / 2
+    return float(c @ (tau**2).sum(axis=1))
+
+
+def _check_constraints(case, result, traj, atol, rate_tol=None):
+    """Subgoals, goal at rest, joint/velocity/torque limits of ``traj``, checked from its
+    samples alone: positions within ``atol`` (rad); the final velocity within ``rate_tol``
+    (rad/s, default ``atol``), velocities and torques within ``rate_tol`` of their limits,
+    relatively."""
+    driven, robot = result.joints, case.robot
+    rate_tol = atol if rate_tol is None else rate_tol
+    for sg in case.subgoals:
+        x = np.array([np.interp(sg.time, traj.t, traj.x[:, j]) for j in range(driven.n_dof)])
+        assert sg.violation(x) <= atol, sg.name
+    np.testing.assert_allclose(traj.x[-1], case.dmp.goal, atol=atol)
+    np.testing.assert_allclose(traj.v[-1], 0.0, atol=rate_tol)
+    assert (traj.x[1:] >= driven.lower - atol).all() and (traj.x[1:] <= driven.upper + atol).all()
+    assert (np.abs(traj.v[1:]) <= driven.velocity_limit * (1 + rate_tol)).all()
+    tau = robot.inverse_dynamics(driven.configurations(traj.x), driven.velocities(traj.v),
+                                 driven.velocities(traj.a))  # fmt: skip
+    limit = robot.effort_limit
+    assert (np.abs(tau) <= limit * (1 + rate_tol)).all()
+
+
+def test_energy_falls_by_a_tenth_and_every_constraint_holds_on_the_grid(arm_result):
+    case = two_link()
+    assert arm_result.status is EnergyStatus.OPTIMAL and arm_result.success
+    assert arm_result.reduction >= 0.10
+    assert arm_result.energy_after < 0.9 * arm_result.energy_before
+    assert set(arm_result.violations) == {"via", "pre-grasp", "goal position", "goal velocity",
+                                          "goal acceleration", "joint limits", "velocity limits",
+                                          "torque limits"}  # fmt: skip
+    assert max(arm_result.violations.values()) <= 1e-6
+    _check_constraints(case, arm_result, arm_result.trajectory, atol=1e-6)
+    np.testing.assert_allclose(arm_result.trajectory.a[-1], 0.0, atol=1e-6)
+    assert arm_result.iterations > 0 and arm_result.solve_time > 0
+    assert arm_result.dt == pytest.approx(DT)
+
+
+def test_reported_energies_and_torques_are_recomputable(arm_result):
+    case = two_link()
+    robot, driven = case.robot, arm_result.joints
+    assert arm_result.energy_before == pytest.approx(
+        _torque_energy(robot, driven, case.dmp.rollout(dt=DT)), rel=1e-9
+    )
+    assert arm_result.energy_after == pytest.approx(
+        _torque_energy(robot, driven, arm_result.trajectory), rel=1e-9
+    )
+    traj = arm_result.trajectory
+    tau = robot.inverse_dynamics(driven.configurations(traj.x), driven.velocities(traj.v),
+                                 driven.velocities(traj.a))  # fmt: skip
+    np.testing.assert_allclose(arm_result.torques, tau[:, driven.torque_index], atol=1e-9)
+    np.testing.assert_allclose(arm_result.trajectory_before.x, case.dmp.rollout(dt=DT).x,
+                               atol=1e-12)  # fmt: skip
+
+
+def test_rolling_the_optimised_dmp_out_again_keeps_every_constraint(arm_result):
+    case = two_link()
+    dmp = arm_result.dmp
+    # its own default rollout, a copy rebuilt from JSON, and online steps repeat the grid
+    again = DMP.from_dict(dmp.to_dict()).rollout()
+    np.testing.assert_allclose(again.x, arm_result.trajectory.x, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(arm_result.rollout().x, again.x, rtol=0, atol=1e-12)
+    dmp.reset()
+    online = np.array([dmp.step(DT).x for _ in range(again.n_steps - 1)])
+    np.testing.assert_allclose(online, again.x[1:], rtol=0, atol=1e-9)
+    _check_constraints(case, arm_result, again, atol=1e-6)
+    # another step changes the motion by the integrator's interpolation error only
+    fine = dmp.rollout(dt=1e-3)
+    _check_constraints(case, arm_result, fine, atol=1e-3, rate_tol=2e-2)
+
+
+def test_the_input_dmp_is_untouched_and_the_result_carries_the_movement(arm_result):
+    case = two_link()
+    before = case.dmp.to_dict()
+    result = _optimise(case)
+    assert case.dmp.to_dict() == before
+    out = result.dmp
+    assert out is not case.dmp and out.n_basis == case.dmp.n_basis and out.K == case.dmp.K
+    assert not np.allclose(out.weights, case.dmp.weights)
+    np.testing.assert_array_equal(out.goal, case.dmp.goal)
+    assert (out.tau, out.dt) == (case.dmp.tau, pytest.approx(DT))
+    q = result.configurations()
+    assert q.shape == (result.trajectory.n_steps, case.robot.nq)
+
+
+def test_exact_hessian_cross_check(arm_result):
+    """The symbolic RNEA with its exact Hessian (IPOPT) reaches the optimum of the
+    Gauss–Newton SQP over Pinocchio."""
+    exact = _optimise(two_link(), settings=EnergySettings(progress=False, dynamics="symbolic"))
+    assert exact.status is EnergyStatus.OPTIMAL
+    assert exact.energy_after == pytest.approx(arm_result.energy_after, rel=1e-4)
+    np.testing.assert_allclose(exact.trajectory.x, arm_result.trajectory.x, atol=2e-3)
+
+
+def test_trust_weight_keeps_the_movement_closer(arm_result):
+    case = two_link()
+    tight = _optimise(case, settings=EnergySettings(progress=False, trust_weight=1e-1))
+    assert tight.success
+    assert 0 < tight.reduction < arm_result.reduction
+    moved = [np.abs(r.dmp.weights - case.dmp.weights).mean() for r in (tight, arm_result)]
+    assert moved[0] < moved[1]
+
+
+def test_power_objective():
+    case = two_link()
+    result = _optimise(case, settings=EnergySettings(progress=False, objective="power"))
+    assert result.status is EnergyStatus.OPTIMAL
+    assert result.reduction >= 0.05
+    assert max(result.violations.values()) <= 1e-6
+    traj = result.trajectory
+    power = np.abs(result.torques * traj.v)  # the arm's two joints are its torque joints
+    mean_power = np.abs(result.torques_before * result.trajectory_before.v).mean()
+    eps = result.settings.power_smoothing * mean_power
+    smooth = np.sqrt(power**2 + eps**2) - eps
+    c = np.full(traj.n_steps, DT)
+    c[[0, -1]] = DT / 2
+    assert result.energy_after == pytest.approx(float(c @ smooth.sum(axis=1)), rel=1e-9)
+
+
+def test_a_new_goal_and_time_scale():
+    case = two_link()
+    goal = case.dmp.goal + np.array([0.1, -0.15])
+    result = _optimise(case, subgoals=(), goal=goal, tau=1.2)
+    assert result.success and result.reduction > 0
+    np.testing.assert_allclose(result.dmp.rollout().x[-1], goal, atol=1e-9)
+    assert result.dmp.tau == 1.2 and result.trajectory.t[-1] == pytest.approx(1.2)
+
+
+def test_ubot_arm_improves_with_the_other_joints_held():
+    case = ubot_arm()
+    result = _optimise(case)
+    assert result.status is EnergyStatus.OPTIMAL
+    assert result.reduction >= 0.10
+    assert result.joints.joints == case.robot.groups["right_arm"]
+    assert result.joints.torque_joints == ("torso_yaw", *case.robot.groups["right_arm"])
+    assert max(result.violations.values()) <= 1e-6
+    _check_constraints(case, result, result.dmp.rollout(), atol=1e-6)
+    _check_constraints(case, result, result.dmp.rollout(dt=1e-3), atol=1e-3, rate_tol=2e-2)
+    q = result.configurations()
+    held = np.setdiff1d(np.arange(case.robot.nq), case.robot.q_indices("right_arm"))
+    np.testing.assert_array_equal(q[:, held], np.tile(case.robot.q0[held], (len(q), 1)))
