@@ -221,7 +221,9 @@ class ProgramDriver:
         self._events.append(Event(float(t), kind, source, {"program": True, **data}))
 
     def pop_events(self) -> list[Event]:
-        events, self._events = self._events, []
+        """The program's events since the last call, and its tracker's saturation events
+        (the tracker clips at the effort limits before the simulator sees the torque)."""
+        events, self._events = self._events + self.tracker.pop_events(), []
         return events
 
     def _control(self, t: float, sensors: Sensors) -> None:

@@ -123,3 +123,15 @@ def test_reference_feedback_shapes_the_reference_exactly(arm):
     assert np.allclose(tip[[0, 2]], [0.6, 0.6], atol=3e-3)  # the reference itself converged
     with pytest.raises(InputError, match="feedback"):
         DriverSettings(feedback="both")
+
+
+def test_tracker_saturation_is_reported(arm):
+    # a fast reach asks the elbow for more torque than its 20 N·m at the start: the
+    # driver's tracker clips it, and the demonstration says so
+    reach = cb.FramePosition(arm, "tip", [0.55, 0.0, 1.65], tau="arm", axes="xz", gain=3.0,
+                             convergence=CONV)  # fmt: skip
+    demo = ControlProgram(arm, [("reach", reach, 4.0)]).run(Simulator(arm, dt=1e-3))
+    saturation = demo.trajectory.events_of("saturation")
+    assert saturation and saturation[0].source == "JointTracker" and saturation[0].t < 0.1
+    assert demo.trajectory.events_of("saturation_end")
+    assert np.isclose(np.abs(demo.trajectory.tau).max(axis=0), arm.effort_limit).any()
