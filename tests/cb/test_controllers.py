@@ -213,6 +213,18 @@ def test_sampled_reference_interpolates_and_holds_its_ends():
     assert ref.duration == 1.0
 
 
+def test_sampled_reference_gives_its_end_samples():
+    # a motion that starts moving (a DMP rollout: ẍ(0) ≠ 0) starts with that acceleration
+    t = np.linspace(0.0, 1.0, 11)
+    x, v, a = np.c_[t**3 + t], np.c_[3 * t**2 + 1], np.c_[6 * t]
+    ref = cb.SampledReference(t, x, v, a)
+    for k in (0, -1):
+        sample = ref(float(t[k]))
+        assert np.allclose(sample[0], x[k]) and np.allclose(sample[1], v[k])
+        assert np.allclose(sample[2], a[k])
+    assert np.allclose(ref(1.0 + 1e-9)[1], 0.0) and np.allclose(ref(-1e-9)[1], 0.0)
+
+
 def test_sampled_reference_from_a_recorded_trajectory(ubot):
     from cbopt.trajectory import Trajectory
 

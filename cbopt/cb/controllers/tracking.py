@@ -36,7 +36,9 @@ Reference = Callable[[float], Sequence[ArrayLike]]
 class SampledReference:
     """A reference from samples: ``x*`` piecewise linear between strictly increasing times
     ``t`` (shape ``(n,)``), with ``v*`` and ``a*`` given or from second-order finite
-    differences; before ``t[0]`` and after ``t[-1]`` it holds the end point at rest.
+    differences; at ``t[0]`` and ``t[-1]`` it gives those samples (a motion that starts
+    with a velocity or an acceleration starts with it), before and after it holds the end
+    point at rest.
 
     Arrays are ``(n_steps, n_τ)``.
     """
@@ -83,11 +85,11 @@ class SampledReference:
 
     def __call__(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
         ts = self.t
-        if t <= ts[0] or t >= ts[-1]:
-            end = 0 if t <= ts[0] else -1
+        if t < ts[0] or t > ts[-1]:
+            end = 0 if t < ts[0] else -1
             zero = np.zeros(self.x.shape[1])
             return self.x[end].copy(), zero, zero.copy()
-        i = int(np.searchsorted(ts, t, side="right")) - 1
+        i = min(int(np.searchsorted(ts, t, side="right")) - 1, ts.size - 2)
         w = (t - ts[i]) / (ts[i + 1] - ts[i])
         x = (1.0 - w) * self.x[i] + w * self.x[i + 1]
         v = (1.0 - w) * self.v[i] + w * self.v[i + 1]
