@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from cbopt.checks import FloatArray, as_array, strictly_increasing
+from cbopt.checks import FloatArray, as_array, positive, strictly_increasing
 from cbopt.errors import ShapeError
 
 
@@ -95,3 +95,25 @@ class Trajectory:
     def events_of(self, kind: str) -> list[Event]:
         """The events of one kind, in time order."""
         return [e for e in self.events if e.kind == kind]
+
+    def integrated_squared_jerk(self) -> float:
+        """Smoothness cost ``∫ Σ_j (d³q_j/dt³)² dt`` (rad²/s⁵ for joints; lower is smoother;
+        Flash & Hogan 1985): the jerk is ``ȧ`` by second-order finite differences of the
+        recorded accelerations, the integral by the trapezoid rule over the samples."""
+        if self.n_steps < 3:
+            raise ShapeError(f"need at least 3 samples for a jerk, got {self.n_steps}")
+        jerk = np.gradient(self.a, self.t, axis=0, edge_order=2)
+        return float(np.trapezoid(np.einsum("ij,ij->i", jerk, jerk), self.t))
+
+    def settling_time(self, goal: ArrayLike, tolerance: float) -> float | None:
+        """Time since ``t[0]`` from which every coordinate of ``q`` stays within
+        ``tolerance`` of ``goal`` (shape ``(n_q,)``) to the end of the record, or ``None``
+        if the last sample is not within it (coordinates compared as they are stored)."""
+        goal = as_array(goal, "goal", (self.q.shape[1],))
+        tolerance = positive(tolerance, "tolerance")
+        outside = np.flatnonzero(np.abs(self.q - goal).max(axis=1) > tolerance)
+        if outside.size == 0:
+            return 0.0
+        if outside[-1] == self.n_steps - 1:
+            return None
+        return float(self.t[outside[-1] + 1] - self.t[0])
