@@ -48,7 +48,10 @@ Modules: :mod:`~cbopt.dmp.basis` (canonical system, Gaussian basis),
 :mod:`~cbopt.dmp.fitting` (targets, least squares, gradient descent),
 :mod:`~cbopt.dmp.history` (the online state record and its bounded history),
 :mod:`~cbopt.dmp.trim` (cutting the quiescent segments out of a demonstration),
-:mod:`~cbopt.dmp.dmp` (the :class:`DMP` itself).
+:mod:`~cbopt.dmp.dmp` (the :class:`DMP` itself), :mod:`~cbopt.dmp.subgoals` (the
+:class:`Subgoal` record), :mod:`~cbopt.dmp.optimize` (energy-optimal weights under subgoal,
+goal and limit constraints, with :mod:`~cbopt.dmp.energy_problem` and
+:mod:`~cbopt.dmp.energy_nlp`; imported on first use, as it loads CasADi).
 
 References
 ----------
@@ -60,19 +63,38 @@ primitives: learning attractor models for motor behaviors. Neural Computation 25
 328–373.
 """
 
+from typing import Any
+
 from cbopt.dmp.dmp import DMP, AffineRollout, DMPTrajectory, FitInfo, StepResult
 from cbopt.dmp.fitting import GDSettings
 from cbopt.dmp.history import DMPState
+from cbopt.dmp.subgoals import Subgoal
 from cbopt.dmp.trim import TrimResult, trim_quiescent
+
+_OPTIMIZE = ("EnergyResult", "EnergySettings", "EnergyStatus", "optimize_energy")
 
 __all__ = [
     "DMP",
     "AffineRollout",
     "DMPState",
     "DMPTrajectory",
+    "EnergyResult",
+    "EnergySettings",
+    "EnergyStatus",
     "FitInfo",
     "GDSettings",
     "StepResult",
+    "Subgoal",
     "TrimResult",
+    "optimize_energy",
     "trim_quiescent",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    """The names of :mod:`cbopt.dmp.optimize`, imported (with CasADi) on first use."""
+    if name in _OPTIMIZE:
+        from cbopt.dmp import optimize
+
+        return getattr(optimize, name)
+    raise AttributeError(f"module 'cbopt.dmp' has no attribute {name!r}")

@@ -1,0 +1,233 @@
+"""cbopt's energy optimiser against CMA-ES (dmpbbo's black-box anchor) on the same problem.
+
+Two cases: the two-link arm swinging up past two subgoals, and the uBot's right arm (4 DOF,
+the other joints held) reaching past a pre-grasp subgoal; 50 Gaussians per DOF, a 10 ms
+grid. Both optimisers minimise the same cost, ``E(w)/E(w₀) + λ ‖w − w₀‖²/n_w`` with ``E``
+the torque energy from Pinocchio's RNEA (:mod:`cbopt.dmp.energy_problem`), under the same
+constraints:
+
+- cbopt: :func:`cbopt.dmp.optimize.optimize_energy` (sqpmethod + DAQP, Gauss–Newton);
+  its optimum ``J*`` is the reference.
+- CMA-ES (``cma``): the goal equalities (position, velocity, acceleration at the end) are
+  removed by searching in the null space of their linear constraints, ``w = w_p + N z``;
+  the subgoal boxes and the joint, velocity and torque limits are quadratic penalties
+  ``ρ Σ excess²``. Started at the learned weights projected onto the equalities.
+
+For each optimiser: time and rollouts (cost evaluations along the whole trajectory; for
+cbopt, its SQP iterations, each one rollout with derivatives) until the cost is within
+10 %, 5 % and 1 % of ``J*`` at a point whose constraint violations are all below
+``FEASIBLE`` (1e-3, in rad, rad/s or N·m — cbopt's solution meets them to 1e-7; cbopt's
+row is its whole solve). CMA-ES gets a budget of rollouts; when it runs out before 1 %, the
+speed-up printed is a lower bound. Aims: ≤ 0.2 s on the
+two-link arm, ≤ 2 s on the uBot arm, ≥ 30× faster than CMA-ES.
+Run: ``python benchmarks/energy_vs_cmaes.py``.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import NamedTuple
+
+import cma
+import numpy as np
+from _timing import best_time  # benchmarks/ is on sys.path when run as a script
+from scipy.linalg import null_space
+
+import robots
+from cbopt.dmp import DMP
+from cbopt.dmp.energy_problem import (
+    GOAL_GROUPS,
+    EnergyProblem,
+    Signals,
+    build_problem,
+    numpy_ops,
+)
+from cbopt.dmp.optimize import EnergySettings, optimize_energy
+from cbopt.dmp.subgoals import Subgoal
+from cbopt.dynamics import DrivenJoints
+from cbopt.model import RobotModel
+
+DT = 0.01
+FEASIBLE = 1e-3
+WITHIN = 0.01
+MILESTONES = (0.10, 0.05, WITHIN)  # gaps to J* reported on the way
+SETTINGS = EnergySettings(progress=False)
+PENALTY = 1e4  # ρ: a violation of 0.01 costs 1 (the learned movement's energy)
+SIGMA0 = 0.3  # CMA-ES initial step in the null-space coordinates (rad, like the weights)
+
+
+class Case(NamedTuple):
+    name: str
+    robot: RobotModel
+    dmp: DMP
+    subgoals: tuple[Subgoal, ...]
+    joints: str | None
+    budget: int
+
+
+def _reach(x0: np.ndarray, goal: np.ndarray, detour: np.ndarray, duration: float):
+    """A minimum-jerk reach plus a smooth detour, at rest at both ends, at 1 kHz."""
+    t = np.linspace(0.0, duration, round(duration * 1000) + 1)
+    r = t / duration
+    path = np.outer(10 * r**3 - 15 * r**4 + 6 * r**5, goal - x0)
+    return t, x0 + path + np.outer((16 * r**2 * (1 - r) ** 2) ** 2, detour)
+
+
+def cases() -> list[Case]:
+    arm = robots.load("two_link_arm")
+    t, x = _reach(arm.q0, np.array([0.4, 1.4]), np.array([0.3, -0.4]), 1.0)
+    arm_subgoals = tuple(
+        Subgoal(s, x[round(s * 1000)], 0.02, name=n) for n, s in (("via", 0.3), ("pre-grasp", 0.7))
+    )
+    ubot = robots.load("ubot")
+    start = ubot.q0[ubot.q_indices("right_arm")]
+    tu, xu = _reach(start, np.array([-0.6, 0.35, 0.3, 1.3]), np.array([0.2, -0.15, 0.2, 0.3]), 1.5)
+    return [
+        Case("two-link arm", arm, DMP(2).fit(t, x), arm_subgoals, None, 50_000),
+        Case(
+            "uBot right arm",
+            ubot,
+            DMP(4).fit(tu, xu),
+            (Subgoal(0.6, xu[600], 0.03, name="pre-grasp"),),
+            "right_arm",
+            30_000,
+        ),
+    ]
+
+
+def ours(case: Case) -> tuple[float, int, float]:
+    """cbopt's time (best of 5), iterations and optimal cost ``J*``."""
+
+    def run():
+        return optimize_energy(
+            case.dmp, case.robot, case.subgoals, joints=case.joints, dt=DT, settings=SETTINGS
+        )
+
+    result = run()
+    assert result.success, result.message
+    seconds = best_time(run, number=1, repeat=5)
+    problem = _problem(case)
+    ops = numpy_ops(problem.joints)
+    W = result.dmp.weights.T
+    return seconds, result.iterations, float(problem.cost(W, problem.signals(W, ops), ops))
+
+
+def _problem(case: Case) -> EnergyProblem:
+    driven = DrivenJoints.of(case.robot, case.joints)
+    return build_problem(
+        case.dmp,
+        driven,
+        case.subgoals,
+        x0=None,
+        goal=None,
+        tau=None,
+        dt=DT,
+        torque_limits=None,
+        objective="torque",
+        smoothing=SETTINGS.power_smoothing,
+        trust_weight=SETTINGS.trust_weight,
+    )
+
+
+class BlackBox:
+    """Cost and constraint excess of weights ``w_p + N z``, a whole CMA-ES population at
+    a time (one rollout per candidate; the RNEA of all their samples in one sweep)."""
+
+    def __init__(self, problem: EnergyProblem) -> None:
+        self.problem, self.ops = problem, numpy_ops(problem.joints)
+        rows = problem.linear_constraints()
+        eq = np.isin(rows.names, GOAL_GROUPS)
+        A, target = rows.A[eq], rows.lower[eq] - rows.b[eq]
+        w0 = problem.weights.T.ravel()
+        self.w_p = w0 - np.linalg.pinv(A) @ (A @ w0 - target)
+        self.N = null_space(A)
+        self.groups = [g for g in problem.constraints if g.name not in GOAL_GROUPS]
+        self.rollouts = 0
+
+    def __call__(self, Z: np.ndarray) -> list[tuple[float, float, float]]:
+        """``(penalised cost, cost, largest violation)`` of each row of ``Z``."""
+        problem, amap = self.problem, self.problem.amap
+        n_basis, n_dof = problem.weights.shape
+        Ws = (self.w_p + Z @ self.N.T).reshape(len(Z), n_dof, n_basis).transpose(0, 2, 1)
+        x, xd, xdd = (
+            np.einsum("kb,lbj->lkj", S, Ws) + o
+            for S, o in ((amap.Sx, amap.ox), (amap.Sv, amap.ov), (amap.Sa, amap.oa))
+        )
+        n = amap.t.size
+        tau = problem.joints.torques(*(a.reshape(-1, n_dof) for a in (x, xd, xdd)))
+        tau = tau.reshape(len(Z), n, -1)
+        self.rollouts += len(Z)
+        out = []
+        for i, W in enumerate(Ws):
+            signals = Signals(x[i], xd[i], xdd[i], tau[i])
+            cost = float(problem.cost(W, signals, self.ops))
+            over = np.concatenate([_excess(g, signals) for g in self.groups])
+            out.append((cost + PENALTY * float(over @ over), cost, float(over.max(initial=0.0))))
+        return out
+
+
+def _excess(group, signals: Signals) -> np.ndarray:
+    value = np.ravel(group.value(signals), order="F")
+    return np.maximum(group.lower - value, 0.0) + np.maximum(value - group.upper, 0.0)
+
+
+class Run(NamedTuple):
+    """A CMA-ES run: seconds and rollouts when the best feasible cost first came within
+    each of ``MILESTONES`` of ``J*`` (``None``: not within the budget), the best feasible
+    cost, and the totals."""
+
+    reached: dict[float, tuple[float, int] | None]
+    best: float
+    seconds: float
+    rollouts: int
+
+
+def cmaes(case: Case, target: float) -> Run:
+    """CMA-ES (seeded) until a feasible cost within 1 % of ``target`` or the budget."""
+    box = BlackBox(_problem(case))
+    options = {"seed": 1, "verbose": -9, "maxfevals": case.budget, "tolfun": 0, "tolx": 0}
+    es = cma.CMAEvolutionStrategy(np.zeros(box.N.shape[1]), SIGMA0, options)
+    reached: dict[float, tuple[float, int] | None] = dict.fromkeys(MILESTONES)
+    best = np.inf
+    start = time.perf_counter()
+    while not es.stop() and reached[WITHIN] is None:
+        candidates = es.ask()
+        scores = box(np.asarray(candidates))
+        es.tell(candidates, [s[0] for s in scores])
+        best = min([best, *(c for _, c, v in scores if v <= FEASIBLE)])
+        for gap in MILESTONES:
+            if reached[gap] is None and best <= target * (1 + gap):
+                reached[gap] = (time.perf_counter() - start, box.rollouts)
+    return Run(reached, best, time.perf_counter() - start, box.rollouts)
+
+
+def main() -> None:
+    print(
+        f"{'case':<15} {'optimiser':<7} {'J':>8}  "
+        + "  ".join(f"{f'within {g:.0%}':>17}" for g in MILESTONES)
+        + "  speed-up at 1 %"
+    )
+    for case in cases():
+        seconds, iterations, optimum = ours(case)
+        run = cmaes(case, optimum)
+        ours_cell = f"{seconds:7.3f}s {iterations:7d}"
+        print(
+            f"{case.name:<15} {'cbopt':<7} {optimum:8.5f}  "
+            + "  ".join(f"{ours_cell:>17}" for _ in MILESTONES)
+        )
+        cells = [
+            f"{r[0]:7.2f}s {r[1]:7d}" if r else f"> {run.rollouts} (budget)"
+            for r in run.reached.values()
+        ]
+        done = run.reached[WITHIN]
+        t_peer, n_peer, bound = (*done, "") if done else (run.seconds, run.rollouts, "≥ ")
+        speed = f"{bound}{t_peer / seconds:.0f}× time, {bound}{n_peer / iterations:.0f}× rollouts"
+        print(
+            f"{'':<15} {'CMA-ES':<7} {run.best:8.5f}  "
+            + "  ".join(f"{c:>17}" for c in cells)
+            + f"  {speed}"
+        )
+
+
+if __name__ == "__main__":
+    main()
