@@ -126,6 +126,7 @@ def _problem(case: Case) -> EnergyProblem:
         objective="torque",
         smoothing=SETTINGS.power_smoothing,
         trust_weight=SETTINGS.trust_weight,
+        samples_per_basis=SETTINGS.samples_per_basis,
     )
 
 

@@ -310,10 +310,11 @@ def build_problem(
     objective: str,
     smoothing: float,
     trust_weight: float,
+    samples_per_basis: int,
 ) -> EnergyProblem:
     """Validate a request and build its :class:`EnergyProblem` (arguments as for
     :func:`~cbopt.dmp.optimize.optimize_energy`; ``smoothing`` is relative to the mean
-    absolute power of the unoptimised DMP)."""
+    absolute power of the unoptimised DMP; ``dt=None`` is :func:`default_step`)."""
     if not isinstance(dmp, DMP):
         raise InputError(f"dmp must be a DMP, got {type(dmp).__name__}")
     if not dmp.is_fitted:
@@ -323,10 +324,12 @@ def build_problem(
             f"the DMP has {dmp.n_dof} DOF but joints names {joints.n_dof} "
             f"({', '.join(joints.joints)}); give one joint per DOF"
         )
+    tau = dmp.tau if tau is None else positive(tau, "tau")
+    if dt is None:
+        dt = default_step(dmp, tau, samples_per_basis)
     amap = dmp.affine_rollout(x0, goal, tau, dt)
     if amap.t.size < 3:
         raise InputError(f"dt = {dt} leaves {amap.t.size} samples; the grid needs at least 3")
-    tau = dmp.tau if tau is None else positive(tau, "tau")
     goal = dmp.goal if goal is None else as_vector(goal, "goal", dmp.n_dof)
     step = float(amap.t[1] - amap.t[0])
     effort = _effort_limits(joints, torque_limits)
@@ -368,6 +371,15 @@ def build_problem(
     e0 = float(problem.energy(before, ops))
     problems = (*_obvious_problems(problem, subgoals, effort), *held_problems)
     return replace(problem, energy_scale=e0 if e0 > 0 else 1.0, problems=problems)
+
+
+def default_step(dmp: DMP, tau: float, samples_per_basis: int) -> float:
+    """The default grid step: ``τ / (samples_per_basis · n_basis)`` — the forcing term
+    varies no faster than its Gaussians, so a few samples per Gaussian resolve the
+    movement — or the DMP's own rollout step (its demonstration's, scaled to ``τ``) when
+    that is coarser."""
+    assert dmp.dt is not None and dmp.tau is not None
+    return max(dmp.dt * tau / dmp.tau, tau / (samples_per_basis * dmp.n_basis))
 
 
 # ---------------------------------------------------------------------- validation

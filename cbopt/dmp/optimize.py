@@ -9,20 +9,32 @@ short::
     minimise   E(w) / E(w₀) + λ ‖w − w₀‖² / (n_dof n_basis)
     E(w) = ∫ ‖τ(t)‖² dt   (or ∫ Σ_j |τ_j q̇_j| dt, smoothed: settings.objective = "power")
 
-with ``τ`` from Pinocchio's inverse dynamics along the rollout, which is exactly affine in
-the weights on a fixed grid (:meth:`~cbopt.dmp.DMP.affine_rollout`): the subgoal, goal and
-limit constraints are linear and only the torques are nonlinear. The NLP is solved by
-CasADi's ``sqpmethod`` with the DAQP active-set QP solver and a Gauss–Newton Hessian from
-Pinocchio's analytical RNEA derivatives (:mod:`cbopt.dmp.energy_nlp`).
+with ``τ`` from Pinocchio's inverse dynamics along the rollout — the torques of the DMP's
+joints and of the held joints that carry them (an arm's torso), whose effort the movement
+changes — and the rollout exactly affine in the weights on a fixed grid
+(:meth:`~cbopt.dmp.DMP.affine_rollout`): the subgoal, goal and limit constraints are
+linear and only the torques are nonlinear. The NLP is solved by CasADi's ``sqpmethod``
+with the DAQP active-set QP solver and a Gauss–Newton Hessian from Pinocchio's analytical
+RNEA derivatives (:mod:`cbopt.dmp.energy_nlp`): ~0.15 s on a two-link arm, ~1 s on a
+4-DOF uBot arm (10 ms grid), hundreds of times faster than CMA-ES
+(``benchmarks/energy_vs_cmaes.py``).
+
+An impossible request is a result, not an exception: ``status == "infeasible"`` and the
+message names each conflict — found before solving (a subgoal, the start or the goal
+outside the joint limits; a torque limit below the static load at the goal or of a held
+joint; a subgoal at the start or the end that misses it), by an elastic LP of the linear
+constraints (which of them cannot hold together), or by a restoration NLP for the torque
+limits (by how much the best weights still exceed each).
 
 **Execute the result on the same grid.** The constraints hold at the samples of the grid
 ``t = 0, dt, …`` of the optimisation, for the DMP's exact integrator with that step. The
 optimised DMP carries the start, goal, ``τ`` and ``dt`` of the optimisation, so its default
 :meth:`~cbopt.dmp.DMP.rollout` (and :meth:`EnergyResult.rollout`) reproduces exactly the
 optimised movement, and online :meth:`~cbopt.dmp.DMP.step` calls with that ``dt`` do too.
-Another step changes the motion by the integrator's O(dt²) interpolation error (about
-1e-4 rad between 10 ms and 1 ms on a 1 s reach), and limits may then be exceeded by as
-much between the samples.
+Another step changes the motion by the integrator's O(dt²) interpolation error: on the
+tests' two-link swing optimised at 10 ms and run at 1 ms, by up to 1.3e-3 rad, and an
+active velocity limit is exceeded by 1.2 % between the samples; optimised on the default
+5 ms grid, by 3.4e-4 rad and 0.15 %.
 """
 
 from __future__ import annotations
@@ -75,6 +87,10 @@ class EnergySettings:
     - ``max_iterations``; ``tolerance`` on stationarity (``sqpmethod``'s ``tol_du``,
       IPOPT's ``tol``); ``feasibility_tolerance``: the largest constraint violation (rad,
       rad/s, rad/s², N·m) accepted in a solution.
+    - ``samples_per_basis``: the default grid (``dt=None``) has this many samples per
+      Gaussian of the movement, ``dt = τ / (samples_per_basis · n_basis)`` (5 ms for a
+      1 s movement with 50 Gaussians), or the DMP's own step if coarser. The NLP grows
+      with the samples (on the uBot arm: 1 s at 10 ms, 3 s at 5 ms, 15 s at 1 ms).
     - ``progress`` shows a tqdm bar of the iterations when a solve lasts over 0.5 s;
       ``verbose`` prints the solver's own log.
     """
@@ -88,6 +104,7 @@ class EnergySettings:
     max_iterations: int = 100
     tolerance: float = 1e-6
     feasibility_tolerance: float = 1e-7
+    samples_per_basis: int = 4
     progress: bool = True
     verbose: bool = False
 
@@ -111,10 +128,10 @@ class EnergySettings:
         positive(self.power_smoothing, "EnergySettings.power_smoothing")
         positive(self.tolerance, "EnergySettings.tolerance")
         positive(self.feasibility_tolerance, "EnergySettings.feasibility_tolerance")
-        if not isinstance(self.max_iterations, int) or self.max_iterations < 1:
-            raise InputError(
-                f"EnergySettings.max_iterations must be an integer ≥ 1, got {self.max_iterations!r}"
-            )
+        for name in ("max_iterations", "samples_per_basis"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or value < 1:
+                raise InputError(f"EnergySettings.{name} must be an integer ≥ 1, got {value!r}")
 
 
 class EnergyStatus(StrEnum):
@@ -225,8 +242,12 @@ def optimize_energy(
         the model likewise.
     x0, goal, tau
         The movement to optimise (default the learned one), as for
-        :meth:`~cbopt.dmp.DMP.rollout`; ``dt`` the grid step (default the DMP's rollout
-        step). Execute the result with the same ``dt`` (module docstring).
+        :meth:`~cbopt.dmp.DMP.rollout`.
+    dt
+        The grid step (s); default ``settings.samples_per_basis`` samples per Gaussian, or
+        the DMP's own step if coarser (:func:`~cbopt.dmp.energy_problem.default_step`).
+        Execute the result with the same ``dt`` (module docstring; the result's DMP has it
+        as its step).
     settings
         :class:`EnergySettings` (objective, trust weight, solver …).
 
@@ -257,6 +278,7 @@ def optimize_energy(
         objective=settings.objective,
         smoothing=settings.power_smoothing,
         trust_weight=settings.trust_weight,
+        samples_per_basis=settings.samples_per_basis,
     )
     if problem.problems:
         message = "infeasible before solving: " + "; ".join(problem.problems)

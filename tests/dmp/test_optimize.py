@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from cbopt.dmp import DMP
+from cbopt.dmp.energy_problem import default_step
 from cbopt.dmp.optimize import EnergyResult, EnergySettings, EnergyStatus, optimize_energy
-from tests.dmp.energy_cases import DT, two_link, ubot_arm
+from tests.dmp.energy_cases import DT, reach, two_link, ubot_arm
 
 QUIET = EnergySettings(progress=False)
 
@@ -171,3 +172,12 @@ def test_ubot_arm_improves_with_the_other_joints_held():
     q = result.configurations()
     held = np.setdiff1d(np.arange(case.robot.nq), case.robot.q_indices("right_arm"))
     np.testing.assert_array_equal(q[:, held], np.tile(case.robot.q0[held], (len(q), 1)))
+
+
+def test_the_default_grid_resolves_the_gaussians():
+    case = two_link()
+    assert default_step(case.dmp, case.dmp.tau, 4) == pytest.approx(1.0 / 200)  # 4 per Gaussian
+    assert default_step(case.dmp, 2.0, 4) == pytest.approx(2.0 / 200)
+    t, x = reach(case.robot.q0, np.array([0.4, 1.4]), np.array([0.3, -0.4]), 1.0)
+    coarse = DMP(2).fit(t[::20], x[::20])  # a 50 Hz demonstration keeps its own step
+    assert default_step(coarse, 1.0, 4) == pytest.approx(0.02)

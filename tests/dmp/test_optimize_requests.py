@@ -172,6 +172,7 @@ def test_bad_dmp_and_model():
         ({"tolerance": float("nan")}, InputError, "tolerance"),
         ({"max_iterations": 0}, InputError, "max_iterations must be an integer ≥ 1"),
         ({"max_iterations": 2.5}, InputError, "max_iterations"),
+        ({"samples_per_basis": 0}, InputError, "samples_per_basis must be an integer ≥ 1"),
     ],
 )
 def test_bad_settings(kwargs, error, words):
