@@ -136,7 +136,7 @@ class BlackBox:
 
     def __init__(self, problem: EnergyProblem) -> None:
         self.problem, self.ops = problem, numpy_ops(problem.joints)
-        rows = problem.linear_constraints()
+        rows = problem.linear_rows
         eq = np.isin(rows.names, GOAL_GROUPS)
         A, target = rows.A[eq], rows.lower[eq] - rows.b[eq]
         w0 = problem.weights.T.ravel()
@@ -162,14 +162,9 @@ class BlackBox:
         for i, W in enumerate(Ws):
             signals = Signals(x[i], xd[i], xdd[i], tau[i])
             cost = float(problem.cost(W, signals, self.ops))
-            over = np.concatenate([_excess(g, signals) for g in self.groups])
+            over = np.concatenate([g.excess(signals) for g in self.groups])
             out.append((cost + PENALTY * float(over @ over), cost, float(over.max(initial=0.0))))
         return out
-
-
-def _excess(group, signals: Signals) -> np.ndarray:
-    value = np.ravel(group.value(signals), order="F")
-    return np.maximum(group.lower - value, 0.0) + np.maximum(value - group.upper, 0.0)
 
 
 class Run(NamedTuple):

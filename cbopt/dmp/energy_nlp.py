@@ -1,11 +1,16 @@
 """The CasADi NLP of an :class:`~cbopt.dmp.energy_problem.EnergyProblem` and its solve.
 
 The decision variables are the weights ``w = vec(W)`` (``n_dof · n_basis``); the formulas
-are those of :mod:`cbopt.dmp.energy_problem`, evaluated on CasADi expressions, with the
-torques from :class:`~cbopt.dynamics.InverseDynamicsCallback` (Gauss–Newton Hessian) or
-the symbolic RNEA (exact Hessian, convexified by eigenvalue clipping since the constraint
-curvature makes it indefinite). Solved by CasADi's ``sqpmethod`` with an active-set QP
-(DAQP by default, or qpOASES) or by IPOPT, from the learned weights.
+are those of :mod:`cbopt.dmp.energy_problem`, evaluated on CasADi expressions, the linear
+groups as one constant sparse matrix, the torques from
+:class:`~cbopt.dynamics.InverseDynamicsCallback` or the symbolic RNEA. The Hessian of the
+Lagrangian is, for the torque objective with Pinocchio's dynamics, the Gauss–Newton one
+(:class:`_GaussNewtonHessian`: positive definite, one convex QP per ``sqpmethod``
+iteration); otherwise CasADi's — exact for the symbolic RNEA, without the torques' second
+derivatives through the callback — which is indefinite: IPOPT handles that, ``sqpmethod``
+convexifies it by eigenvalue clipping. :func:`solve` runs from the learned weights;
+:func:`restore_torque_limits` is the feasibility restoration used when a solve ends
+outside the torque limits.
 """
 
 from __future__ import annotations
@@ -202,7 +207,7 @@ def _dynamics(problem: EnergyProblem, settings: EnergySettings) -> Any:
 
 def _linear_part(problem: EnergyProblem, w: ca.MX) -> tuple[ca.MX, FloatArray, FloatArray]:
     """The linear groups as ``A w + b`` with their bounds."""
-    rows = problem.linear_constraints()
+    rows = problem.linear_rows
     return ca.sparsify(ca.DM(rows.A)) @ w + ca.DM(rows.b), rows.lower, rows.upper
 
 
@@ -282,13 +287,17 @@ def solve(
     return _outcome(z, stats, problem)
 
 
-class Restoration(NamedTuple):
-    """The weights that exceed the torque limits least, by ``excess`` (N·m per torque
-    joint with a limit, in :attr:`DrivenJoints.torque_joints` order), and the solve."""
+#: Smallest weight of the restoration's regularisation (its ``λ``): it keeps its QPs
+#: strictly convex when the energy's trust weight is 0.
+RESTORATION_REGULARISATION = 1e-6
 
-    weights: FloatArray
-    excess: dict[str, float]
+
+class Restoration(NamedTuple):
+    """The restoration's solve (its weights exceed the torque limits least) and, per torque
+    joint with a limit, the ``excess`` left (N·m)."""
+
     outcome: NlpOutcome
+    excess: dict[str, float]
 
 
 def restore_torque_limits(problem: EnergyProblem, settings: EnergySettings) -> Restoration:
@@ -298,7 +307,8 @@ def restore_torque_limits(problem: EnergyProblem, settings: EnergySettings) -> R
         min  Σ_i s_i / τ_max,i + λ ‖w − w₀‖² / (n_dof n_basis) + μ ‖s‖²
         s.t. the linear groups,   |T[k, i]| ≤ τ_max,i + s_i  at every sample
 
-    (``μ = λ / 100`` keeps the QPs strictly convex). Its QPs are feasible whenever the
+    (``λ`` the trust weight, at least :data:`RESTORATION_REGULARISATION`, and ``μ = λ/100``
+    keep the QPs strictly convex). Its QPs are feasible whenever the
     linear groups are, so it tells whether any weights meet the torque limits (all
     ``s_i`` within tolerance) — and gives a start for the energy NLP from which they do.
     """
@@ -317,15 +327,12 @@ def restore_torque_limits(problem: EnergyProblem, settings: EnergySettings) -> R
     inf = np.full(group.lower.size, np.inf)
     lbg = np.concatenate([lower, group.lower, -inf])
     ubg = np.concatenate([upper, inf, group.upper])
-    mu = problem.trust_weight / 100
+    lam = max(problem.trust_weight, RESTORATION_REGULARISATION)
+    mu = lam / 100
     step = W - ca.DM(problem.weights)
-    f = (
-        ca.dot(ca.DM(1.0 / limit), slack)
-        + mu * ca.sumsqr(slack)
-        + problem.trust_weight / n_w * ca.sumsqr(step)
-    )
+    f = ca.dot(ca.DM(1.0 / limit), slack) + mu * ca.sumsqr(slack) + lam / n_w * ca.sumsqr(step)
     sigma, lam_g, p = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.shape[0]), ca.MX.sym("p", 0)
-    diagonal = np.r_[np.full(n_w, 2 * problem.trust_weight / n_w), np.full(limit.size, 2 * mu)]
+    diagonal = np.r_[np.full(n_w, 2 * lam / n_w), np.full(limit.size, 2 * mu)]
     hess = ca.Function(
         "hess_lag",
         [z, p, sigma, lam_g],
@@ -349,4 +356,4 @@ def restore_torque_limits(problem: EnergyProblem, settings: EnergySettings) -> R
     )
     names = [problem.joints.torque_joints[i] for i in group.columns]
     excess = dict(zip(names, zs[n_w:].tolist(), strict=True))
-    return Restoration(_outcome(zs, stats, problem).weights, excess, _outcome(zs, stats, problem))
+    return Restoration(_outcome(zs, stats, problem), excess)

@@ -37,6 +37,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
+from functools import cached_property
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -109,12 +110,15 @@ class Bounded:
     linear: bool = True
     columns: tuple[int, ...] = ()
 
-    def violation(self, signals: Signals) -> float:
-        """The largest amount by which a numeric ``signals`` breaks the group (≥ 0)."""
+    def excess(self, signals: Signals) -> FloatArray:
+        """By how much each row breaks its bounds for numeric ``signals`` (0 where it
+        holds), flattened like the bounds."""
         value = np.ravel(self.value(signals), order="F")
-        return float(
-            max(np.max(self.lower - value, initial=0.0), np.max(value - self.upper, initial=0.0))
-        )
+        return np.maximum(self.lower - value, 0.0) + np.maximum(value - self.upper, 0.0)
+
+    def violation(self, signals: Signals) -> float:
+        """The largest :meth:`excess` (≥ 0)."""
+        return float(self.excess(signals).max(initial=0.0))
 
 
 @dataclass(frozen=True, eq=False)
@@ -217,11 +221,12 @@ class EnergyProblem:
         torque_joints = self.joints.torque_joints
         return [torque_joints.index(j) for j in self.joints.joints]
 
-    def linear_constraints(self) -> LinearRows:
+    @cached_property
+    def linear_rows(self) -> LinearRows:
         """The groups that do not involve the torques as ``lower ≤ A vec(W) + b ≤ upper``
         (``vec`` column-major, so column ``i`` of ``A`` is weight ``i mod n_basis`` of DOF
         ``i // n_basis``). Exact: each group is affine in ``W``, so ``A``'s columns are the
-        changes of its value at the unit weights."""
+        changes of its value at the unit weights. Computed once."""
         groups = [g for g in self.constraints if g.linear]
         ops = numpy_ops(self.joints)
 
@@ -248,7 +253,7 @@ class EnergyProblem:
 
         Empty when the optimum is within ``tolerance``; otherwise every group with a
         positive slack and its largest one (the violation the best weights leave)."""
-        rows = self.linear_constraints()
+        rows = self.linear_rows
         m, n = rows.A.shape
         hi, lo = np.isfinite(rows.upper), np.isfinite(rows.lower)
         eye = sparse.eye(m, format="csr")
@@ -284,7 +289,7 @@ class EnergyProblem:
         return out
 
 
-NUMPY_OPS_BASE = dict(
+_NUMPY_OPS = dict(
     const=lambda a: a,
     flat=lambda e: np.ravel(e, order="F"),
     total=np.sum,
@@ -294,7 +299,7 @@ NUMPY_OPS_BASE = dict(
 
 def numpy_ops(joints: DrivenJoints) -> Ops:
     """:class:`Ops` on numpy arrays, torques from Pinocchio."""
-    return Ops(**NUMPY_OPS_BASE, torques=joints.torques)
+    return Ops(**_NUMPY_OPS, torques=joints.torques)
 
 
 def build_problem(
@@ -394,10 +399,19 @@ def _effort_limits(
         return effort
     if isinstance(torque_limits, Mapping):
         for name, limit in torque_limits.items():
-            effort[model.v_indices(name)] = positive(limit, f"torque limit of {name}")
+            index = model.v_indices(name)
+            try:
+                value = float(limit)
+            except (TypeError, ValueError):
+                value = math.nan
+            if not value > 0:  # NaN too
+                raise InputError(
+                    f"torque limit of {name} must be a number > 0 N·m (inf: none), got {limit!r}"
+                )
+            effort[index] = value
         return effort
     given = as_vector(torque_limits, "torque_limits", model.nv, finite=False)
-    if np.isnan(given).any() or (given <= 0).any():
+    if not (given > 0).all():
         raise InputError(f"torque_limits must be > 0 (inf: no limit), got {given.tolist()}")
     return given.copy()
 

@@ -327,8 +327,10 @@ def _solve(problem: EnergyProblem, settings: EnergySettings) -> tuple[FloatArray
         if over:
             excess = ", ".join(f"{j} by {e:.3g} N·m" for j, e in over.items())
             message = f"the torque limits cannot be met: the best weights still exceed {excess}"
-            return restored.weights, _Verdict(EnergyStatus.INFEASIBLE, message, iterations)
-        outcome = solve(problem, settings, start=restored.weights)
+            if not restored.outcome.success:
+                message += f" (the restoration stopped: {restored.outcome.status})"
+            return restored.outcome.weights, _Verdict(EnergyStatus.INFEASIBLE, message, iterations)
+        outcome = solve(problem, settings, start=restored.outcome.weights)
         iterations += outcome.iterations
         violated = _violated(problem, outcome.weights, tol)
     summary = f"solver: {outcome.status} after {iterations} iterations"

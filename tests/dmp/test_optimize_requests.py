@@ -106,7 +106,7 @@ def test_torque_limits_the_motion_cannot_meet():
 
 def test_torque_limits_that_bind_but_can_be_met():
     case = two_link()
-    result = _optimise(case, torque_limits={"shoulder": 20.0})
+    result = _optimise(case, torque_limits={"shoulder": 20.0, "elbow": np.inf})
     assert result.status is EnergyStatus.OPTIMAL
     assert np.abs(result.torques[:, 0]).max() == pytest.approx(20.0, abs=1e-6)  # active
     assert max(result.violations.values()) <= 1e-6
@@ -128,7 +128,8 @@ def test_torque_limits_that_bind_but_can_be_met():
         ({"joints": ["shoulder", "wrist"]}, UnknownNameError, "'wrist'"),
         ({"joints": ["shoulder"]}, ShapeError, "the DMP has 2 DOF but joints names 1"),
         ({"posture": [0.0]}, ShapeError, "posture must have shape (2,)"),
-        ({"torque_limits": {"shoulder": -1.0}}, InputError, "torque limit of shoulder"),
+        ({"torque_limits": {"shoulder": -1.0}}, InputError, "torque limit of shoulder must be"),
+        ({"torque_limits": {"shoulder": "big"}}, InputError, "got 'big'"),
         ({"torque_limits": {"knee": 1.0}}, UnknownNameError, "'knee'"),
         ({"torque_limits": [1.0, 2.0, 3.0]}, ShapeError, "torque_limits must have shape (2,)"),
         ({"torque_limits": [1.0, 0.0]}, InputError, "torque_limits must be > 0"),
