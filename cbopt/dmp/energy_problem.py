@@ -282,10 +282,13 @@ class EnergyProblem:
         return tuple(g for g in self.constraints if not g.linear)
 
     def violations(self, signals: Signals) -> dict[str, float]:
-        """Every group's violation (:meth:`Bounded.violation`) by name; ``torque limits``
-        includes :attr:`held_load`."""
+        """Every group's violation (:meth:`Bounded.violation`) by name, the limit groups
+        always listed (0 when nothing has such a limit); ``torque limits`` includes
+        :attr:`held_load`."""
         out = {g.name: g.violation(signals) for g in self.constraints}
-        out["torque limits"] = max(out.get("torque limits", 0.0), self.held_load)
+        for name in LIMIT_GROUPS:
+            out.setdefault(name, 0.0)
+        out["torque limits"] = max(out["torque limits"], self.held_load)
         return out
 
 

@@ -43,6 +43,7 @@ import time as _time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from enum import StrEnum
+from types import MappingProxyType
 from typing import NamedTuple
 
 import numpy as np
@@ -79,11 +80,13 @@ class EnergySettings:
       CasADi SX, exact Hessian; revolute, continuous and prismatic joints; slower — the
       cross-check).
     - ``solver``: ``"sqp"`` (CasADi ``sqpmethod``), ``"ipopt"``, or ``"auto"``: ``sqp``
-      with the Gauss–Newton Hessian of ``dynamics="pinocchio"`` (a convex QP per
-      iteration; ~7 iterations on the two-link arm, 10× faster than IPOPT there), IPOPT
-      with the exact, indefinite Hessian of ``"symbolic"`` (``sqpmethod`` must convexify
-      it and then needs ~80 iterations). ``qp_solver`` is ``sqpmethod``'s QP solver:
-      ``"daqp"`` (dual active set, ~15× faster than qpOASES here) or ``"qpoases"``.
+      for the torque objective with ``dynamics="pinocchio"``, whose Gauss–Newton Hessian
+      makes each iteration one convex QP (7 iterations on the two-link arm, 5× faster
+      than IPOPT with the same Hessian), IPOPT otherwise, where the Hessian is indefinite
+      (with the symbolic RNEA's exact Hessian ``sqpmethod`` must convexify it and then
+      needs ~80 iterations; the power objective has the bilinear ``τ q̇``).
+      ``qp_solver`` is ``sqpmethod``'s QP solver: ``"daqp"`` (dual active set, 15× faster
+      per QP than qpOASES here) or ``"qpoases"``.
     - ``max_iterations``; ``tolerance`` on stationarity (``sqpmethod``'s ``tol_du``,
       IPOPT's ``tol``); ``feasibility_tolerance``: the largest constraint violation (rad,
       rad/s, rad/s², N·m) accepted in a solution.
@@ -380,7 +383,7 @@ def _result(
         message=verdict.message,
         energy_before=float(problem.energy(before, ops)),
         energy_after=float(problem.energy(after, ops)),
-        violations=problem.violations(after),
+        violations=MappingProxyType(problem.violations(after)),
         iterations=verdict.iterations,
         solve_time=_time.perf_counter() - start,
         dt=problem.dt,

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from cbopt.dmp import DMP
-from cbopt.dmp.energy_problem import default_step
+from cbopt.dmp.energy_problem import GOAL_GROUPS, LIMIT_GROUPS, default_step
 from cbopt.dmp.optimize import EnergyResult, EnergySettings, EnergyStatus, optimize_energy
 from tests.dmp.energy_cases import DT, reach, two_link, ubot_arm
 
@@ -63,6 +63,8 @@ def test_energy_falls_by_a_tenth_and_every_constraint_holds_on_the_grid(arm_resu
                                           "goal acceleration", "joint limits", "velocity limits",
                                           "torque limits"}  # fmt: skip
     assert max(arm_result.violations.values()) <= 1e-6
+    with pytest.raises(TypeError):
+        arm_result.violations["via"] = 0.0  # read-only, like the rest of the result
     _check_constraints(case, arm_result, arm_result.trajectory, atol=1e-6)
     np.testing.assert_allclose(arm_result.trajectory.a[-1], 0.0, atol=1e-6)
     assert arm_result.iterations > 0 and arm_result.solve_time > 0
@@ -155,6 +157,7 @@ def test_a_new_goal_and_time_scale():
     goal = case.dmp.goal + np.array([0.1, -0.15])
     result = _optimise(case, subgoals=(), goal=goal, tau=1.2)
     assert result.success and result.reduction > 0
+    assert tuple(result.violations) == (*GOAL_GROUPS, *LIMIT_GROUPS)
     np.testing.assert_allclose(result.dmp.rollout().x[-1], goal, atol=1e-9)
     assert result.dmp.tau == 1.2 and result.trajectory.t[-1] == pytest.approx(1.2)
 
