@@ -503,22 +503,24 @@ def _every_sample(
 
 # ---------------------------------------------------------------------- obvious infeasibility
 def _held_loads(joints: DrivenJoints, effort: FloatArray) -> tuple[float, list[str]]:
-    """Static torques of the held joints that are not torque joints (constant during the
-    movement: nothing they carry moves) against their limits."""
+    """Static torques of the held one-DOF joints that are not torque joints (constant
+    during the movement: nothing they carry moves) against their limits; multi-DOF joints
+    (a free-flyer base) have no actuator."""
     model = joints.model
-    others = [j for j in model.joint_names if j not in joints.torque_joints]
-    if not others:
-        return 0.0, []
-    idx = model.v_indices(others)
-    load = np.abs(model.gravity(joints.posture))[idx]
-    excess = load - effort[idx]
-    problems = [
-        f"torque limits: held joint {name!r} needs {need:.4g} N·m to hold the posture, "
-        f"its limit is {lim:.4g} N·m"
-        for name, need, lim, e in zip(others, load, effort[idx], excess, strict=True)
-        if e > 0
-    ]
-    return float(max(excess.max(), 0.0)), problems
+    load = np.abs(model.gravity(joints.posture))
+    excess, problems = 0.0, []
+    for name in model.joint_names:
+        index = model.v_indices(name)
+        if name in joints.torque_joints or index.size != 1:
+            continue
+        need, limit = float(load[index[0]]), float(effort[index[0]])
+        excess = max(excess, need - limit)
+        if need > limit:
+            problems.append(
+                f"torque limits: held joint {name!r} needs {need:.4g} N·m to hold "
+                f"the posture, its limit is {limit:.4g} N·m"
+            )
+    return excess, problems
 
 
 def _outside(

@@ -5,8 +5,9 @@ joints of a :class:`~cbopt.model.RobotModel`; every other joint holds its value 
 ``posture`` at rest. A continuous joint's coordinate is its angle ``θ`` (stored in ``q`` as
 ``(cos θ, sin θ)``). The torques that matter are those of the *torque joints*: by default the
 driven joints and the held joints that carry them, whose torques the motion changes
-(:meth:`~cbopt.model.RobotModel.supporting_joints`); the torque of any other held joint is
-its constant static load.
+(:meth:`~cbopt.model.RobotModel.supporting_joints`), one-DOF joints only — a multi-DOF joint
+(a free-flyer base) has no actuator; the torque of any other held joint is its constant
+static load.
 """
 
 from __future__ import annotations
@@ -59,29 +60,26 @@ class DrivenJoints:
         torque_joints: str | Sequence[str] | None = None,
     ) -> DrivenJoints:
         """Drive ``joints`` (a group, a joint, or a list of them; all joints by default)
-        with the others at ``posture`` (default ``model.q0``). ``torque_joints`` defaults to
-        the joints supporting the driven ones, the driven ones included."""
+        with the others at ``posture`` (default ``model.q0``). ``torque_joints`` (one-DOF
+        joints) defaults to the one-DOF joints supporting the driven ones, the driven ones
+        included."""
         if not isinstance(model, RobotModel):
             raise InputError(f"model must be a RobotModel, got {type(model).__name__}")
         names = model.joint_names if joints is None else model.joints_of(joints)
         if not names:
             raise InputError("joints names no joint to drive")
-        for name in names:
-            nv = model.v_indices(name).size
-            if nv != 1:
-                raise InputError(
-                    f"joint {name!r} has {nv} velocity DOF; a trajectory coordinate drives "
-                    f"a one-DOF joint"
-                )
+        _one_dof(model, names, "a trajectory coordinate drives a one-DOF joint")
         q_index = np.array([model.q_indices(n)[0] for n in names], dtype=np.intp)
         v_index = np.array([model.v_indices(n)[0] for n in names], dtype=np.intp)
         continuous = np.array([model.q_indices(n).size == 2 for n in names])
         posture = model.q0 if posture is None else model.check_q(posture, "posture").copy()
         if torque_joints is None:
-            torques = model.supporting_joints(names)
+            supports = model.supporting_joints(names)
+            torques = tuple(n for n in supports if model.v_indices(n).size == 1)
         else:
             chosen = set(model.joints_of(torque_joints))
             torques = tuple(n for n in model.joint_names if n in chosen)
+            _one_dof(model, torques, "a torque joint has one DOF")
         torque_index = model.v_indices(torques) if torques else np.zeros(0, dtype=np.intp)
         return cls(model, tuple(names), posture, torques, q_index, v_index, continuous,
                    torque_index)  # fmt: skip
@@ -166,6 +164,13 @@ class DrivenJoints:
         )
         rows, cols = self.torque_index[:, None], self.v_index[None, :]
         return tuple(d[:, rows, cols] for d in derivatives)  # type: ignore[return-value]
+
+
+def _one_dof(model: RobotModel, names: Sequence[str], expected: str) -> None:
+    for name in names:
+        nv = model.v_indices(name).size
+        if nv != 1:
+            raise InputError(f"joint {name!r} has {nv} velocity DOF; {expected}")
 
 
 def _positive_or_inf(limits: FloatArray) -> FloatArray:

@@ -55,3 +55,22 @@ def test_bad_input(ubot):
     model.appendBodyToJoint(ball, pin.Inertia.FromSphere(1.0, 0.1), pin.SE3.Identity())
     with pytest.raises(InputError, match="'ball' has 3 velocity DOF"):
         DrivenJoints.of(RobotModel(model))
+
+
+def test_a_free_flyer_base_is_held_but_has_no_actuator():
+    model = pin.Model()
+    base = model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "root_joint")
+    model.appendBodyToJoint(base, pin.Inertia.FromBox(5.0, 0.3, 0.3, 0.1), pin.SE3.Identity())
+    arm = model.addJoint(base, pin.JointModelRY(), pin.SE3(np.eye(3), np.array([0.2, 0, 0])), "arm")
+    model.appendBodyToJoint(arm, pin.Inertia.FromCylinder(1.0, 0.03, 0.4), pin.SE3.Identity())
+    robot = RobotModel(model, name="floating")
+    driven = DrivenJoints.of(robot, ["arm"])
+    assert driven.torque_joints == ("arm",) and driven.n_tau == 1
+    x = np.array([[0.3], [0.5]])
+    tau = driven.torques(x, np.ones((2, 1)), np.zeros((2, 1)))
+    q = driven.configurations(x)
+    v = driven.velocities(np.ones((2, 1)))
+    want = [pin.rnea(model, model.createData(), q[k], v[k], np.zeros(7))[6] for k in range(2)]
+    np.testing.assert_allclose(tau[:, 0], want, atol=1e-12)
+    with pytest.raises(InputError, match="'root_joint' has 6 velocity DOF; a torque joint"):
+        DrivenJoints.of(robot, ["arm"], torque_joints=["root_joint", "arm"])
