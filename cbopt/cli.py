@@ -11,7 +11,7 @@ import problems
 from cbopt.errors import CBOptError
 
 #: The main job of ``make demo``.
-DEMO_PROBLEM = "robot_gallery"
+DEMO_PROBLEM = "ubot_box_pickup"
 
 
 def _run(name: str, out: Path, quick: bool) -> int:

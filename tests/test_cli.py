@@ -22,20 +22,26 @@ def test_unknown_problem_is_a_clear_error(capsys, tmp_path):
     assert not (tmp_path / "no_such_problem").exists()
 
 
-def test_demo_writes_what_it_promises(tmp_path):
-    # the installed console script, as `make demo` runs it
+def test_run_writes_what_it_promises(tmp_path):
+    # the console script, as `cbopt run robot_gallery` runs it
     result = subprocess.run(
-        [sys.executable, "-m", "cbopt.cli", "demo", "--out", str(tmp_path), "--quick"],
+        [sys.executable, "-m", "cbopt.cli", "run", "robot_gallery", "--out", str(tmp_path)],
         capture_output=True, text=True, timeout=600, check=False,
     )  # fmt: skip
     assert result.returncode == 0, result.stderr
-    report = tmp_path / cli.DEMO_PROBLEM
+    report = tmp_path / "robot_gallery"
     assert str(report) in result.stdout
     metrics = json.loads((report / "metrics.json").read_text())
     for name in ("two_link_arm", "ubot"):
         for file in metrics[name]["files"]:
             assert (report / file).stat().st_size > 10_000
     assert metrics["ubot"]["nv"] == 13
+
+
+def test_the_main_job_is_the_box_pickup_pipeline():
+    # tests/problems/test_ubot_box_pickup.py runs it end to end through cli.main
+    assert cli.DEMO_PROBLEM == "ubot_box_pickup"
+    assert cli.DEMO_PROBLEM in problems.available()
 
 
 def test_every_problem_has_run_and_main():

@@ -23,8 +23,8 @@ movement) and which step produced each sample.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, replace
 from typing import NamedTuple
 
 import numpy as np
@@ -75,6 +75,29 @@ class ProgramStep:
             if id(c) not in members:
                 raise InputError(f"step {self.name!r} waits for {c.name}, which it does not run")
         object.__setattr__(self, "until", until)
+
+
+@dataclass(frozen=True)
+class DeferredStep:
+    """A step bound to the sensors when it starts: ``make(sensors)`` returns the
+    :class:`ProgramStep` to run (the Control Basis binds a controller's σ resources at run
+    time — e.g. hand targets read from the box pose sensor at the start of a grasp).
+    ``timeout`` bounds the made step's own."""
+
+    name: str
+    make: Callable[[Sensors], ProgramStep]
+    timeout: float = 5.0
+
+    def __post_init__(self) -> None:
+        positive(self.timeout, f"timeout of step {self.name!r}")
+
+    def bind(self, sensors: Sensors, robot: RobotModel) -> ProgramStep:
+        step = self.make(sensors)
+        if not isinstance(step, ProgramStep) or step.composite.robot is not robot:
+            raise InputError(
+                f"deferred step {self.name!r} must make a ProgramStep for {robot.name!r}"
+            )
+        return replace(step, name=self.name) if step.name != self.name else step
 
 
 @dataclass(frozen=True)
@@ -189,8 +212,10 @@ class ProgramDriver:
         robot = program.robot
         self.hqp = HierarchicalQP(robot, program.hqp_settings)
         for step in program.steps:  # fresh predicates: nothing carried over from a past run
-            for controller in step.composite.controllers:
-                controller.stop()
+            if isinstance(step, ProgramStep):
+                for controller in step.composite.controllers:
+                    controller.stop()
+        self.current: ProgramStep | None = None
         self.q_ref = robot.check_q(q_ref, "q_ref").copy()
         self.tracker = JointTracker(robot, kp=s.kp, hold=self.q_ref)
         self.reference_log: list[FloatArray] = []
@@ -226,15 +251,25 @@ class ProgramDriver:
         events, self._events = self._events + self.tracker.pop_events(), []
         return events
 
+    def _start(self, t: float, sensors: Sensors) -> None:
+        planned = self.program.steps[self.step]
+        self.current = (
+            planned.bind(sensors, self.program.robot)
+            if isinstance(planned, DeferredStep)
+            else planned
+        )
+        self.step_start = t
+        self._emit(t, "start", planned.name, step=self.step)
+
     def _control(self, t: float, sensors: Sensors) -> None:
         steps = self.program.steps
         if not self._started:
             self._started = True
-            self.step_start = t
-            self._emit(t, "start", steps[0].name, step=0)
-        step = steps[self.step]
+            self._start(t, sensors)
+        step = self.current
         settings = self.program.settings
         control_dt = self.dt * settings.control_period
+        raw = sensors
         if settings.feedback == "reference":
             sensors = _Reference(t, self.q_ref, self.v_cmd, sensors.contact_forces)
         self.v_cmd = self.hqp.solve(sensors, step.composite, control_dt)
@@ -246,8 +281,7 @@ class ProgramDriver:
                 self.v_cmd = np.zeros_like(self.v_cmd)
                 self._emit(t, "completed", "program", duration=t)
                 return
-            self.step_start = t
-            self._emit(t, "start", steps[self.step].name, step=self.step)
+            self._start(t, raw)
         elif t - self.step_start > step.timeout:
             states = {c.name: str(c.status) for c in step.composite.controllers}
             self.failure = (
@@ -284,24 +318,26 @@ class ControlProgram:
     def __init__(
         self,
         robot: RobotModel,
-        steps: Sequence[ProgramStep | tuple],
+        steps: Sequence[ProgramStep | DeferredStep | tuple],
         *,
         settings: DriverSettings | None = None,
         hqp_settings: object = None,
     ) -> None:
         self.robot = robot
-        parsed = [s if isinstance(s, ProgramStep) else ProgramStep(*s) for s in steps]
+        parsed = [
+            s if isinstance(s, ProgramStep | DeferredStep) else ProgramStep(*s) for s in steps
+        ]
         if not parsed:
             raise InputError("a control program needs at least one step")
         names = [s.name for s in parsed]
         if len(set(names)) != len(names):
             raise InputError(f"step names must be unique, got {names}")
         for s in parsed:
-            if s.composite.robot is not robot:
+            if isinstance(s, ProgramStep) and s.composite.robot is not robot:
                 raise InputError(
                     f"step {s.name!r} drives {s.composite.robot.name!r}, not {robot.name!r}"
                 )
-        self.steps: tuple[ProgramStep, ...] = tuple(parsed)
+        self.steps: tuple[ProgramStep | DeferredStep, ...] = tuple(parsed)
         self.settings = settings or DriverSettings()
         self.hqp_settings = hqp_settings
 

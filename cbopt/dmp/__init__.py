@@ -47,7 +47,8 @@ Modules: :mod:`~cbopt.dmp.basis` (canonical system, Gaussian basis),
 :mod:`~cbopt.dmp.integrate` (exact discretisation of the spring–damper),
 :mod:`~cbopt.dmp.fitting` (targets, least squares, gradient descent),
 :mod:`~cbopt.dmp.history` (the online state record and its bounded history),
-:mod:`~cbopt.dmp.trim` (cutting the quiescent segments out of a demonstration),
+:mod:`~cbopt.dmp.trim` (cutting the quiescent segments out of a demonstration, and
+playing its slow convergence tails faster),
 :mod:`~cbopt.dmp.dmp` (the :class:`DMP` itself), :mod:`~cbopt.dmp.subgoals` (the
 :class:`Subgoal` record), :mod:`~cbopt.dmp.optimize` (energy-optimal weights under subgoal,
 goal and limit constraints, with :mod:`~cbopt.dmp.energy_problem` and
@@ -69,7 +70,7 @@ from cbopt.dmp.dmp import DMP, AffineRollout, DMPTrajectory, FitInfo, StepResult
 from cbopt.dmp.fitting import GDSettings
 from cbopt.dmp.history import DMPState
 from cbopt.dmp.subgoals import Subgoal
-from cbopt.dmp.trim import TrimResult, trim_quiescent
+from cbopt.dmp.trim import TrimResult, compress_slow, trim_quiescent
 
 _OPTIMIZE = ("EnergyResult", "EnergySettings", "EnergyStatus", "optimize_energy")
 
@@ -86,6 +87,7 @@ __all__ = [
     "StepResult",
     "Subgoal",
     "TrimResult",
+    "compress_slow",
     "optimize_energy",
     "trim_quiescent",
 ]

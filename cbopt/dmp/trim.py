@@ -55,6 +55,20 @@ def _runs(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
     return list(zip(starts.tolist(), ends.tolist(), strict=True))
 
 
+def _demonstration(
+    t: ArrayLike, x: ArrayLike, v: ArrayLike | None
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """``(t, x, ẋ)`` checked: strictly increasing ``t``, ``x`` of shape ``(n, n_dof)``
+    with n ≥ 3, ``ẋ`` given or by finite differences."""
+    t = strictly_increasing(t, "t")
+    n = t.size
+    x = as_array(x, "x", (n, None))
+    if n < 3:
+        raise InputError(f"a demonstration needs at least 3 samples, got {n}")
+    xd = np.gradient(x, t, axis=0, edge_order=2) if v is None else as_array(v, "v", x.shape)
+    return t, x, xd
+
+
 def trim_quiescent(
     t: ArrayLike,
     x: ArrayLike,
@@ -74,15 +88,11 @@ def trim_quiescent(
     with one median sampling step, so the kept samples stay evenly timed across it; the
     positions on either side of a cut differ by at most ``speed_tol`` times the pause.
     """
-    t = strictly_increasing(t, "t")
+    t, x, xd = _demonstration(t, x, v)
     n = t.size
-    x = as_array(x, "x", (n, None))
-    if n < 3:
-        raise InputError(f"a demonstration needs at least 3 samples, got {n}")
     speed_tol = positive(speed_tol, "speed_tol")
     min_duration = positive(min_duration, "min_duration")
     keep = positive(keep, "keep", allow_zero=True)
-    xd = np.gradient(x, t, axis=0, edge_order=2) if v is None else as_array(v, "v", x.shape)
     quiet = np.abs(xd).max(axis=1) < speed_tol
 
     kept = np.ones(n, dtype=bool)
@@ -113,3 +123,36 @@ def trim_quiescent(
     steps[gaps] = float(np.median(np.diff(t)))
     new_t = t[index[0]] + np.concatenate([[0.0], np.cumsum(steps)])
     return TrimResult(new_t, x[index], index, tuple(removed), t)
+
+
+def compress_slow(
+    t: ArrayLike,
+    x: ArrayLike,
+    *,
+    v: ArrayLike | None = None,
+    speed_floor: float,
+    max_speedup: float = 4.0,
+) -> TrimResult:
+    """Re-time a demonstration so that it never moves slower than ``speed_floor`` (rad/s,
+    on ``max_j |ẋ_j|``) unless that would speed it up by more than ``max_speedup``: the
+    same path, with the slow approach tails of a Control Basis demonstration — each
+    controller converging exponentially before the next may start — played faster.
+
+    Each sample interval ``Δt_k`` becomes ``Δt_k / r_k`` with ``r_k = clip(speed_floor /
+    speed_k, 1, max_speedup)`` (``speed_k`` the mean of the interval's two end speeds), so
+    positions are kept exactly and time stays strictly increasing. Returns a
+    :class:`TrimResult` with every sample kept (``removed`` empty; :meth:`~TrimResult.map_time`
+    maps event times onto the new clock).
+    """
+    t, x, xd = _demonstration(t, x, v)
+    n = t.size
+    speed_floor = positive(speed_floor, "speed_floor")
+    max_speedup = positive(max_speedup, "max_speedup")
+    if max_speedup < 1.0:
+        raise InputError(f"max_speedup must be ≥ 1 (1 keeps the timing), got {max_speedup}")
+    speed = np.abs(xd).max(axis=1)
+    interval_speed = 0.5 * (speed[1:] + speed[:-1])
+    with np.errstate(divide="ignore"):
+        rate = np.clip(speed_floor / interval_speed, 1.0, max_speedup)
+    new_t = t[0] + np.concatenate([[0.0], np.cumsum(np.diff(t) / rate)])
+    return TrimResult(new_t, x.copy(), np.arange(n), (), t)

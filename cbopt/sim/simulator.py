@@ -303,6 +303,10 @@ class Simulator:
         self._pending = list(snapshot.pending)
         self._rng.bit_generator.state = snapshot.rng_state
         self._box_cache = None
+        self._converged = True
+        robot_q = self._q[: self._nq]
+        self._outside = (robot_q < self._lower) | (robot_q > self._upper)
+        self._outside_any = bool(self._outside.any())
         self._saturation.reset()
         self._dyn.clear()
 

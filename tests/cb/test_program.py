@@ -135,3 +135,27 @@ def test_tracker_saturation_is_reported(arm):
     assert saturation and saturation[0].source == "JointTracker" and saturation[0].t < 0.1
     assert demo.trajectory.events_of("saturation_end")
     assert np.isclose(np.abs(demo.trajectory.tau).max(axis=0), arm.effort_limit).any()
+
+
+def test_a_deferred_step_binds_its_targets_when_it_starts(arm):
+    from cbopt.cb.program import DeferredStep
+
+    made_at = []
+
+    def reach_from_here(sensors):
+        made_at.append(sensors.t)
+        tip = arm.frame_position(sensors.q, "tip")
+        goal = _reach(arm, (tip[0] - 0.1, tip[2] + 0.1), "relative")
+        return ProgramStep("ignored", goal, 3.0)
+
+    first = _reach(arm, (0.6, 0.6), "first")
+    program = ControlProgram(
+        arm, [("first", first, 3.0), DeferredStep("relative", reach_from_here, 2.0)],
+        settings=DriverSettings(settle=0.05),
+    )  # fmt: skip
+    demo = program.run(Simulator(arm, dt=1e-3))
+    assert demo.completed and demo.steps == ("first", "relative")
+    converged = {e.source: e.t for e in demo.controller_events() if e.kind == "converged"}
+    assert made_at == [pytest.approx(converged["first"])]  # bound once, when it started
+    tip = arm.frame_position(demo.trajectory.q[-1], "tip")
+    assert np.allclose(tip[[0, 2]], [0.5, 0.7], atol=5e-3)

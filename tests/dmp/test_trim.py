@@ -96,3 +96,34 @@ def test_bad_arguments():
         trim_quiescent(t[:2], x[:2])
     with pytest.raises(InputError, match="strictly increasing"):
         trim_quiescent(t[::-1], x)
+
+
+def test_compress_slow_keeps_the_path_and_speeds_up_slow_stretches():
+    from cbopt.dmp.trim import compress_slow
+
+    t = np.linspace(0.0, 4.0, 4001)
+    # a fast move, then a slow exponential approach (a CB convergence tail)
+    x = np.where(t < 1.0, t, 1.0 + 0.2 * (1.0 - np.exp(-(t - 1.0))))[:, None]
+    out = compress_slow(t, x, speed_floor=0.5, max_speedup=4.0)
+    assert np.array_equal(out.x, x) and np.array_equal(out.index, np.arange(t.size))
+    assert np.all(np.diff(out.t) > 0) and out.t[0] == t[0]
+    # every interval is played between 1× and 4× faster
+    shrink = np.diff(out.t) / np.diff(t)
+    assert np.all(shrink >= 0.25 - 1e-12) and np.all(shrink <= 1.0 + 1e-12)
+    # on the slow tail the speed is lifted to the floor where the cap allows it
+    speed_old = np.abs(np.diff(x[:, 0]) / np.diff(t))
+    speed_new = np.abs(np.diff(out.x[:, 0]) / np.diff(out.t))
+    tail = (t[:-1] > 1.01) & (4.0 * speed_old > 0.5)
+    assert np.allclose(speed_new[tail], 0.5, rtol=1e-2)
+    assert np.isclose(out.map_time(1.0), 1.0, atol=2e-3)  # the fast part keeps its time
+    assert out.t[-1] < t[-1]
+
+
+def test_compress_slow_bad_input():
+    from cbopt.dmp.trim import compress_slow
+
+    t = np.linspace(0, 1, 10)
+    with pytest.raises(InputError, match="max_speedup"):
+        compress_slow(t, t[:, None], speed_floor=1.0, max_speedup=0.5)
+    with pytest.raises(InputError, match="speed_floor"):
+        compress_slow(t, t[:, None], speed_floor=0.0)

@@ -1,0 +1,321 @@
+"""The uBot box task shared by the box problems: controllers, actions, outcome, state.
+
+The task (report §4): pick the box up with both ball hands, lift it, put it back down and
+let go. The Control Basis primitives, all driving the arms (τ = ``arms``); every target is
+bound to the sensors when the action starts (:meth:`BoxTask.action`):
+
+- ``reach``: both hands to the pre-grasp points, ``CLEARANCE`` outside the box's ±y faces
+  at the grasp height (``FramePosition`` per hand, one level), home posture below;
+- ``squeeze``: the two-hand squeeze towards ``SQUEEZE_FORCE`` N at the top, the hands'
+  x–z positions held where they are below it, posture below that;
+- ``lift``: the squeeze on top, the hands' x–z positions raised until the box is ``LIFT``
+  above its resting height, posture;
+- ``place``: the squeeze on top, the hands lowered until the box rests, posture;
+- ``release``: both hands out to ``OPEN_CLEARANCE`` beside the faces, posture below;
+- distractors: ``raise_hands`` (hands high above the box, no grasp), ``look`` (the head
+  turns down to the box: other τ resources, no arm moves), ``home`` (arm posture only).
+
+A primitive without its input is undefined (predicate −) and left out: the squeeze has no
+input unless both hands are at the box's faces (:meth:`BoxTask.at_box`), ``place`` none
+unless the box is up; an action whose defining primitive is undefined holds the arms still.
+
+In the issue's words these are reach ◁ posture, squeeze ◁ reach, lift ◁ squeeze, place ◁
+squeeze, release ◁ posture: each name is the controller that defines the action; the
+composites above list, top first, what actually has priority (a squeeze must keep its
+force while the lift moves the hands, so the squeeze is the higher level).
+
+The task succeeds (:func:`task_outcome`) when the box was lifted ≥ 0.1 m while held, put
+back down while still held (a drop does not count), is within 2 cm of where it started,
+and both hands have let go. The learner's state is in :mod:`problems._box_learning`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from cbopt import cb
+from cbopt.cb.program import ControlProgram, DeferredStep, DriverSettings, ProgramStep
+from cbopt.model import RobotModel
+from cbopt.sim import SimTrajectory
+from cbopt.trajectory import Trajectory
+from cbopt.world import World
+
+#: Task geometry and force (m, N).
+SQUEEZE_FORCE = 25.0
+LIFT = 0.15
+GRASP_HEIGHT = 0.03  # above the box centre: held above its centre of mass it hangs stably
+CLEARANCE = 0.03
+OPEN_CLEARANCE = 0.06
+RAISED = 0.25  # the distractor's hand height above the grasp
+LOOK_TILT = 0.5  # rad, the head's tilt when it looks at the box
+#: Success thresholds (m).
+LIFTED = 0.10
+PLACED = 0.02
+RESTING = 0.01  # the box is down on the table within this of its start height
+#: Predicate tolerances of the static state (m and N).
+POSITION_TOL = 0.01
+FORCE_TOL = 0.2  # relative to SQUEEZE_FORCE
+FREE_FORCE = 0.5  # N: a hand under this force has let go
+
+TASK_ACTIONS = ("reach", "squeeze", "lift", "place", "release")
+DISTRACTORS = ("raise_hands", "look", "home")
+ACTIONS = TASK_ACTIONS + DISTRACTORS
+
+#: Convergence predicates: hands moving freely must end close to their targets (the grasp
+#: starts from there); in contact the forces fluctuate, so the test is looser.
+CONVERGENCE = cb.ConvergenceSettings(window=20, tolerance=1e-3, floor=1e-4)
+FREE_CONVERGENCE = cb.ConvergenceSettings(window=20, tolerance=1e-5, floor=1e-4)
+DRIVER = DriverSettings(control_period=5, kp=900.0, settle=0.2)
+TIMEOUT = 6.0
+HAND_RADIUS = 0.04
+GRASP_RANGE = 0.02  # m: how far from the box's faces the squeeze still has its input
+HAND_GAIN = 3.0  # 1/s, hands moving freely
+CARRY_GAIN = 3.0  # 1/s, hands carrying the box (slower: it hangs as a pendulum)
+
+
+@dataclass(frozen=True)
+class BoxGeometry:
+    """Where the task's hand targets are (world frame, m): the box's centre in x–y as the
+    box pose sensor reads it, its centre height when it rests on the table, its width."""
+
+    centre: np.ndarray
+    half_width: float
+    rise: float = 0.0
+    """How far the box is above its resting height now (m)."""
+
+    @classmethod
+    def of(cls, world: World, pose: pin.SE3 | None = None) -> BoxGeometry:
+        """From the box pose sensor (``pose``; the world's initial pose by default)."""
+        box = world.box
+        position = (box.pose if pose is None else pose).translation
+        resting = world.table.top_z() + box.size[2] / 2
+        return cls(np.array([position[0], position[1], resting]), box.size[1] / 2,
+                   float(position[2] - resting))  # fmt: skip
+
+    def hands(self, clearance: float, dz: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """Left and right hand centres ``clearance`` outside the ±y faces, ``dz`` above
+        the grasp height of the box resting on the table."""
+        y = self.half_width + HAND_RADIUS + clearance
+        up = np.array([0.0, 0.0, GRASP_HEIGHT + dz])
+        return self.centre + [0.0, y, 0.0] + up, self.centre + [0.0, -y, 0.0] + up
+
+
+class BoxTask:
+    """The task's primitives and actions for one robot and world (module docstring).
+
+    Every action is a :class:`~cbopt.cb.program.DeferredStep`: its hand targets are bound
+    to the box pose sensor when the action starts (the Control Basis binds σ at run time),
+    so a box that has moved is still grasped where it is.
+    """
+
+    def __init__(self, robot: RobotModel, world: World) -> None:
+        self.robot, self.world = robot, world
+
+    # ------------------------------------------------------------------ primitives
+    def _hands(self, box: BoxGeometry, name: str, clearance: float, dz: float = 0.0,
+               axes: str = "xyz") -> tuple[cb.FramePosition, cb.FramePosition]:  # fmt: skip
+        left, right = box.hands(clearance, dz)
+        convergence = FREE_CONVERGENCE if axes == "xyz" else CONVERGENCE
+        options = {"axes": axes, "gain": HAND_GAIN, "convergence": convergence}
+        return (
+            cb.FramePosition(self.robot, "left_hand", left, "left_arm", name=f"{name}_left",
+                             **options),
+            cb.FramePosition(self.robot, "right_hand", right, "right_arm", name=f"{name}_right",
+                             **options),
+        )  # fmt: skip
+
+    def _posture(self) -> cb.Posture:
+        return cb.Posture(self.robot, tau="arms", gain=0.5, convergence=CONVERGENCE)
+
+    def _squeeze(self) -> cb.Squeeze:
+        return cb.Squeeze(self.robot, SQUEEZE_FORCE, tau="arms", gain=20.0,
+                          convergence=CONVERGENCE)  # fmt: skip
+
+    def _step(self, name: str, *levels, goal: slice = slice(-1, None)) -> ProgramStep:
+        """``levels`` top first, the posture below them; the step ends when the levels
+        that define the action (``goal``: the squeeze and the hands it holds for
+        ``squeeze`` — so the box has settled in the grip before it is lifted —, the hand
+        targets for the others) have converged; the squeeze kept while carrying and the
+        posture only hold the grip or shape the arm."""
+        composite = cb.stack(*levels, self._posture())
+        until = tuple(
+            c for level in levels[goal] for c in (level if isinstance(level, tuple) else (level,))
+        )
+        return ProgramStep(name, composite, TIMEOUT, until=until)
+
+    def _carry(self, name: str, q: np.ndarray, dz: float) -> tuple[cb.FramePosition, ...]:
+        """The hands' x–z targets ``dz`` above where they are at ``q`` (carrying)."""
+        options = {"axes": "xz", "gain": CARRY_GAIN, "convergence": CONVERGENCE}
+        return tuple(
+            cb.FramePosition(self.robot, f"{side}_hand",
+                             self.robot.frame_position(q, f"{side}_hand") + [0.0, 0.0, dz],
+                             f"{side}_arm", name=f"{name}_{side}", **options)
+            for side in ("left", "right")
+        )  # fmt: skip
+
+    def bound(self, name: str, box: BoxGeometry, q: np.ndarray) -> ProgramStep:
+        """The program step of one action of :data:`ACTIONS` for the box at ``box`` and
+        the robot at ``q`` (both read from the sensors when the action starts). Lifting
+        and placing move the hands from where they are by what the box pose sensor says is
+        left: up to ``LIFT`` above the box's resting height, down until it rests."""
+        hands = self._hands
+        grip = (self._squeeze(),) if self.at_box(box, q) else ()
+        builders: dict[str, Callable[[], ProgramStep]] = {
+            "reach": lambda: self._step("reach", hands(box, "pregrasp", CLEARANCE)),
+            "squeeze": lambda: (
+                self._step(
+                    "squeeze", self._squeeze(), self._carry("grasp", q, 0.0), goal=slice(None)
+                )
+                if grip
+                else self._undefined("squeeze", q)
+            ),
+            "lift": lambda: self._step("lift", *grip, self._carry("lifted", q, LIFT - box.rise)),
+            "place": lambda: (
+                self._step("place", *grip, self._carry("placed", q, -box.rise))
+                if box.rise > LIFTED / 2
+                else self._undefined("place", q)
+            ),
+            "release": lambda: self._step("release", hands(box, "open", OPEN_CLEARANCE)),
+            "raise_hands": lambda: self._step("raise_hands", hands(box, "high", CLEARANCE, RAISED)),
+            "look": lambda: ProgramStep("look", self._look(q), TIMEOUT),
+            "home": lambda: ProgramStep("home", self._posture(), TIMEOUT),
+        }
+        if name not in builders:
+            raise KeyError(f"unknown box-task action {name!r}; expected one of {ACTIONS}")
+        return builders[name]()
+
+    def at_box(self, box: BoxGeometry, q: np.ndarray) -> bool:
+        """Whether both hands are at the box's faces where it is now — between touching
+        them and the pre-grasp clearance, at the grasp height (within ``GRASP_RANGE``): only
+        then does
+        the squeeze have its input (the hands' contact with the box); elsewhere it is
+        undefined (predicate −) and left out of the composites."""
+        near = [box.hands(c) for c in (0.0, CLEARANCE)]
+        for i, frame in enumerate(("left_hand", "right_hand")):
+            p = self.robot.frame_position(q, frame)
+            lo, hi = sorted((near[0][i][1], near[1][i][1]))
+            if not (lo - GRASP_RANGE <= p[1] <= hi + GRASP_RANGE):
+                return False
+            at_grasp = near[0][i] + [0.0, 0.0, box.rise]
+            if np.abs(p[[0, 2]] - at_grasp[[0, 2]]).max() > GRASP_RANGE:
+                return False
+        return True
+
+    def _undefined(self, name: str, q: np.ndarray) -> ProgramStep:
+        """An action whose defining controller has no input here: the arms hold still."""
+        hold = cb.Posture(self.robot, q, tau="arms", gain=1.0, convergence=CONVERGENCE)
+        return ProgramStep(name, hold, TIMEOUT)
+
+    def action(self, name: str) -> DeferredStep:
+        """One action of :data:`ACTIONS`, bound to the box pose sensor when it starts."""
+        if name not in ACTIONS:
+            raise KeyError(f"unknown box-task action {name!r}; expected one of {ACTIONS}")
+        return DeferredStep(
+            name,
+            lambda sensors: self.bound(
+                name, BoxGeometry.of(self.world, sensors.box_pose), sensors.q
+            ),
+            TIMEOUT,
+        )
+
+    def _look(self, q: np.ndarray) -> cb.Posture:
+        """Turn the head down towards the box (τ = head: it moves no arm)."""
+        target = q.copy()
+        target[self.robot.q_indices("head_tilt")] = LOOK_TILT
+        return cb.Posture(self.robot, target, tau="head", gain=3.0, name="look",
+                          convergence=FREE_CONVERGENCE)  # fmt: skip
+
+    def program(self, actions: tuple[str, ...] = TASK_ACTIONS) -> ControlProgram:
+        """A control program running ``actions`` in order."""
+        return ControlProgram(self.robot, [self.action(a) for a in actions], settings=DRIVER)
+
+
+# ---------------------------------------------------------------------- outcome
+@dataclass(frozen=True)
+class TaskOutcome:
+    """What a run achieved (heights and distances in m)."""
+
+    max_lift: float
+    lifted_while_held: bool
+    placed_while_held: bool
+    final_offset: float
+    released: bool
+
+    @property
+    def completed(self) -> bool:
+        """Picked up, lifted ≥ 0.1 m, put down while held and let go — wherever it was put
+        down (a movement generalised to a new goal may put it elsewhere)."""
+        return self.lifted_while_held and self.placed_while_held and self.released
+
+    @property
+    def success(self) -> bool:
+        """:attr:`completed`, and the box is back within 2 cm of where it started."""
+        return self.completed and self.final_offset <= PLACED
+
+
+@dataclass
+class CarryMemory:
+    """Whether the box has been lifted, and then carried down to rest while held all along
+    (a drop ends a carry: the box must be lifted again). Fed run by run."""
+
+    lifted: bool = False
+    placed: bool = False
+    carried: bool = False
+
+    def update(self, rise: np.ndarray, held: np.ndarray) -> None:
+        """One run's box height above its start (m) and held flags, per sample."""
+        for k in range(rise.size):
+            if not held[k]:
+                self.carried = False
+            elif rise[k] >= LIFTED:
+                self.carried = self.lifted = True
+            elif self.carried and abs(rise[k]) <= RESTING:
+                self.placed = True
+
+
+def task_outcome(trajectory: SimTrajectory, world: World) -> TaskOutcome:
+    """Judge a recorded run (module docstring): the box's height above its start, whether
+    both hands held it from the lift until it was back down (:class:`CarryMemory`), where
+    it ended, and the final hand forces."""
+    start = world.box.pose.translation
+    box = trajectory.box_pose[:, :3]
+    rise = box[:, 2] - start[2]
+    pressing = np.stack(
+        [np.linalg.norm(trajectory.contact_forces[h], axis=1) > FREE_FORCE
+         for h in ("left_hand", "right_hand")]
+    )  # fmt: skip
+    memory = CarryMemory()
+    memory.update(rise, pressing.all(axis=0))
+    return TaskOutcome(
+        max_lift=float(rise.max()),
+        lifted_while_held=memory.lifted,
+        placed_while_held=memory.placed,
+        final_offset=float(np.linalg.norm(box[-1] - start)),
+        released=not bool(pressing[:, -1].any()),
+    )
+
+
+# ---------------------------------------------------------------------- DMP execution
+def tracking_step(
+    task: BoxTask, reference: Trajectory, t0: float, *, name: str = "dmp", slack: float = 2.0
+) -> ProgramStep:
+    """A program step that tracks ``reference`` — arm-joint angles ``(n, 8)`` over
+    ``reference.t`` (from 0), started at simulator time ``t0`` — with the trajectory-tracking
+    controller under the joint-limit level (``tracking ◁ joint limits``). Run it with
+    :data:`DMP_DRIVER` (reference feedback: the HQP shapes a safe joint reference, the
+    computed-torque tracker turns its offset from the measured posture into the squeeze)."""
+    robot = task.robot
+    sampled = cb.SampledReference(reference.t + t0, reference.q, reference.v, reference.a)
+    tracking = cb.TrajectoryTracking(robot, "arms", sampled, gain=20.0, settle_speed=1e-3,
+                                     convergence=CONVERGENCE, name=name)  # fmt: skip
+    limits = cb.JointLimits(robot, "arms", margin=0.02, gain=5.0)
+    return ProgramStep(name, cb.stack(limits, tracking), reference.duration + slack,
+                       until=(tracking,))  # fmt: skip
+
+
+#: How a DMP is executed: the tracking composite reads the reference state.
+DMP_DRIVER = DriverSettings(control_period=5, kp=900.0, settle=0.3, feedback="reference")

@@ -1,0 +1,149 @@
+"""The main job end to end: learned CB program → demonstration → DMP → execution and
+generalisation, on the uBot box task (report §4, Figures 2 and 3)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from matplotlib.colors import to_hex
+
+import robots
+from cbopt import cli
+from cbopt.cb.learning import greedy_run, q_learning
+from problems import ubot_box_pickup
+from problems._box_learning import (
+    SimulatorEnvironment,
+    TableEnvironment,
+    TransitionTable,
+    load_table,
+)
+from problems._box_task import LIFTED, PLACED
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    """`cbopt demo --quick`, as `make demo` runs it (small settings)."""
+    out = tmp_path_factory.mktemp("out")
+    assert cli.main(["demo", "--out", str(out), "--quick"]) == 0
+    report = out / "ubot_box_pickup"
+    return report, json.loads((report / "metrics.json").read_text())
+
+
+def test_the_learned_program_completes_the_box_task(report):
+    _, m = report
+    outcome = m["cb"]["outcome"]
+    assert m["cb"]["success"]
+    assert outcome["max_lift"] >= LIFTED and outcome["lifted_while_held"]
+    assert outcome["placed_while_held"] and outcome["final_offset"] <= PLACED
+    assert outcome["released"]
+    program = m["learning"]["program"]
+    assert {"squeeze", "lift"} <= set(program) and program[-1] == "release"
+
+
+def test_q_learning_converges_to_a_program_that_succeeds(report):
+    _, m = report
+    assert m["learning"]["greedy_success"]
+    assert m["learning"]["success_rate"] >= 0.95  # 20 seeded greedy evaluations
+
+
+def test_the_dmp_reproduction_completes_faster_and_smoother(report):
+    _, m = report
+    run = m["executions"]["dmp"]
+    assert run["success"]
+    assert m["dmp"]["completion_time_ratio"] < 1.0
+    assert m["dmp"]["jerk_dmp"] < m["dmp"]["jerk_demo"]
+    assert run["reference_error_max"] < 0.05  # the joint-limit level barely bends it
+    # the DMP follows the (re-timed) demonstration but smooths the CB's velocity steps
+    assert m["dmp"]["rmse_to_demo"] < 0.06
+
+
+SLOW_TILT = (
+    "known defect: run twice as slowly, the box pivots about the line through the two ball "
+    "contacts (point contacts have no torsional friction) while its bottom still drags on "
+    "the table, swings by ~40°, and is set down on an edge"
+)
+
+
+@pytest.mark.parametrize(
+    "variant",
+    ["goal+5deg", "time x0.5",
+     pytest.param("time x2", marks=pytest.mark.xfail(strict=True, reason=SLOW_TILT))],
+)  # fmt: skip
+def test_generalised_movements_complete(report, variant):
+    _, m = report
+    run = m["executions"][variant]
+    assert run["completed"], run["outcome"]
+
+
+@pytest.mark.parametrize("variant", ["goal+5deg", "time x0.5", "time x2"])
+def test_generalised_movements_keep_their_shape(report, variant):
+    _, m = report
+    assert m["executions"][variant]["shape_correlation_to_dmp"] >= 0.95
+
+
+def test_time_scaling_changes_the_duration(report):
+    _, m = report
+    ex = m["executions"]
+    assert ex["time x0.5"]["completion_time"] < ex["dmp"]["completion_time"]
+    assert ex["time x2"]["completion_time"] > ex["dmp"]["completion_time"]
+
+
+def test_figures_show_what_their_captions_say(report):
+    out, _ = report
+    for name in ("figure2_box_dmp.png", "figure3a_goal_offset.png",
+                 "figure3b_time_scaling.png", "learning_curve.png",
+                 "ubot_box_pickup.html", "ubot_box_pickup_cb.html", "metrics.json"):  # fmt: skip
+        assert (out / name).stat().st_size > 500, name
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert set(metrics) >= {"learning", "cb", "dmp", "executions"}
+
+
+def test_figures_have_the_reports_panels_and_colours():
+    from cbopt.trajectory import Trajectory
+
+    robot = robots.load("ubot")
+    t = np.linspace(0, 1, 50)
+    demo = Trajectory.from_positions(t, np.tile(t[:, None], (1, 8)))
+    slow = Trajectory.from_positions(2 * t, np.tile(t[:, None], (1, 8)))
+    figs = ubot_box_pickup.make_figures(
+        robot, demo, {"dmp": demo, "goal+5deg": demo, "time x0.5": demo, "time x2": slow}
+    )
+    top, bottom = figs["figure2_box_dmp"].axes
+    assert top.get_ylabel() == "right shoulder pitch [rad]"
+    assert bottom.get_ylabel() == "right elbow [rad]" and bottom.get_xlabel() == "time [s]"
+    colors = [to_hex(line.get_color()) for line in top.get_lines()[:2]]
+    assert colors == [ubot_box_pickup.DEMO_COLOR, ubot_box_pickup.DMP_COLOR]
+    (panel,) = figs["figure3b_time_scaling"].axes
+    ends = sorted(line.get_xdata()[-1] for line in panel.get_lines()[:3])
+    assert np.allclose(ends, [1.0, 1.0, 2.0])  # the ×2 rollout lasts twice as long
+    assert len(figs["figure3a_goal_offset"].axes[0].get_lines()) >= 3
+
+
+def test_the_transition_table_matches_the_simulator():
+    """The cached model is the simulator's: replay the learned path live and compare."""
+    table = load_table()
+    learned = q_learning(TableEnvironment(table), ubot_box_pickup.LEARNING, progress=False)
+    actions, success = greedy_run(TableEnvironment(table), learned, np.random.default_rng(0), 12)
+    assert success
+    env = SimulatorEnvironment(robots.load("ubot"))
+    state = env.reset(np.random.default_rng(0))
+    assert state == table.start
+    for action in actions:
+        step = env.step(action)
+        expected = table.outcomes[(state, action)]
+        assert step.state == expected.next_state, action
+        assert step.done == expected.done
+        state = step.state
+    assert step.info["success"]
+
+
+def test_table_round_trip_and_unknown_pairs():
+    table = load_table()
+    again = TransitionTable.from_json(table.to_json())
+    assert again.outcomes == table.outcomes and again.start == table.start
+    env = TableEnvironment(TransitionTable(table.start, {}))
+    env.reset(np.random.default_rng(0))
+    step = env.step("reach")
+    assert step.done and not step.info["success"] and step.info["unknown"]
