@@ -24,7 +24,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
-from cbopt.checks import FloatArray, as_array, is_ready
+from cbopt.checks import FloatArray, as_array, is_ready, positive
 from cbopt.errors import InputError, ModelError, ShapeError, UnknownNameError
 
 _WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -209,6 +209,7 @@ class RobotModel:
         coordinates uniform in [−π, π). With ``resource`` only those joints move from
         :attr:`q0`. Built in the tangent space and integrated, so cos/sin pairs stay unit.
         """
+        margin = positive(margin, "margin", allow_zero=True)
         dq = np.zeros(self.nv)
         q_start = self.q0 if resource is not None else self.neutral()
         joints = self.joints_of(resource) if resource is not None else self.joint_names
@@ -217,6 +218,11 @@ class RobotModel:
             if iq.size == iv.size and np.all(self.model.upperPositionLimit[iq] < 1e10):
                 lo = self.model.lowerPositionLimit[iq] + margin
                 hi = self.model.upperPositionLimit[iq] - margin
+                if np.any(lo > hi):
+                    raise InputError(
+                        f"margin {margin} is more than half the range of {joint} "
+                        f"([{lo[0] - margin:g}, {hi[0] + margin:g}])"
+                    )
                 dq[iv] = rng.uniform(lo, hi) - q_start[iq]
             else:
                 dq[iv] = rng.uniform(-np.pi, np.pi, iv.size)

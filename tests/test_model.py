@@ -7,7 +7,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from cbopt.errors import CBOptError, NonFiniteError, ShapeError, UnknownNameError
+from cbopt.errors import CBOptError, InputError, NonFiniteError, ShapeError, UnknownNameError
 
 WA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -190,3 +190,10 @@ def test_unknown_name_error_is_readable(ubot):
     message = str(info.value)
     assert message.startswith("unknown frame of ubot 'nose'")
     assert isinstance(info.value, LookupError)
+
+
+def test_random_configuration_rejects_a_margin_wider_than_a_joint(panda, rng):
+    with pytest.raises(InputError, match="more than half the range of panda_finger_joint1"):
+        panda.random_configuration(rng, margin=0.1)
+    with pytest.raises(InputError, match="margin"):
+        panda.random_configuration(rng, margin=-0.1)
