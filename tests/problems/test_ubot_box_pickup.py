@@ -60,9 +60,10 @@ def test_the_dmp_reproduction_completes_faster_and_smoother(report):
 
 
 SLOW_TILT = (
-    "known defect: run twice as slowly, the box pivots about the line through the two ball "
-    "contacts (point contacts have no torsional friction) while its bottom still drags on "
-    "the table, swings by ~40°, and is set down on an edge"
+    "known defect: the box pivots freely about the line through the two ball contacts "
+    "(point contacts have no torsional friction); run twice as slowly, the DMP's hands end "
+    "up ~2 cm ahead of the box's centre of mass as they lift it, so it hangs tilted by "
+    "~40° and is set down on an edge"
 )
 
 
