@@ -170,7 +170,8 @@ def q_learning(
                 break
         epsilon = max(settings.epsilon_min, epsilon * settings.epsilon_decay)
         if progress:
-            bar.set_postfix(success=f"{successes[max(0, episode - 19) : episode + 1].mean():.2f}")
+            recent = successes[max(0, episode - 19) : episode + 1].mean()
+            bar.set_postfix(success=f"{recent:.2f}", refresh=False)  # drawn at tqdm's own pace
     curve = LearningCurve(returns, lengths, successes)
     return QLearningResult(q=q, curve=curve, settings=settings)
 
