@@ -25,11 +25,13 @@ DMP execution) and ``metrics.json``. Run ``python -m problems.ubot_box_pickup`` 
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from dataclasses import asdict, replace
 from pathlib import Path
 
 import numpy as np
 from matplotlib.figure import Figure
+from numpy.typing import ArrayLike
 from tqdm.auto import tqdm
 
 import robots
@@ -110,16 +112,29 @@ def arm_columns(robot: RobotModel) -> np.ndarray:
     return robot.q_indices("arms")
 
 
-def fit_dmp(robot: RobotModel, demo: Demonstration) -> tuple[DMP, Trajectory, float]:
-    """Cut the CB pauses from the arm-joint motor command, play its slow convergence tails
-    faster, and fit the DMP to the result; also returns the seconds saved."""
+def retime(
+    robot: RobotModel, demo: Demonstration
+) -> tuple[Trajectory, Callable[[ArrayLike], np.ndarray]]:
+    """The arm-joint motor command with the CB pauses cut and its slow convergence tails
+    played faster — what the DMP learns — and the map from the demonstration's times
+    (e.g. of its events) to that clock."""
     cols = arm_columns(robot)
     t, x = demo.trajectory.t, demo.reference[:, cols]
     cut = trim_quiescent(t, x, **TRIM)
     fast = compress_slow(cut.t - cut.t[0], cut.x, **COMPRESS)
-    shown = Trajectory.from_positions(fast.t, fast.x)
-    dmp = DMP(len(cols), n_basis=N_BASIS).fit(shown)
-    return dmp, shown, float(demo.trajectory.duration - fast.t[-1])
+
+    def clock(times: ArrayLike) -> np.ndarray:
+        return fast.map_time(cut.map_time(times) - cut.t[0])
+
+    return Trajectory.from_positions(fast.t, fast.x), clock
+
+
+def fit_dmp(robot: RobotModel, demo: Demonstration) -> tuple[DMP, Trajectory, float]:
+    """Fit the DMP to the re-timed demonstration (:func:`retime`); also returns the
+    seconds saved."""
+    shown, _ = retime(robot, demo)
+    dmp = DMP(shown.n_dof, n_basis=N_BASIS).fit(shown)
+    return dmp, shown, float(demo.trajectory.duration - shown.t[-1])
 
 
 def execute(task: BoxTask, sim: Simulator, reference: Trajectory) -> Demonstration:

@@ -50,7 +50,9 @@ Modules: :mod:`~cbopt.dmp.basis` (canonical system, Gaussian basis),
 :mod:`~cbopt.dmp.trim` (cutting the quiescent segments out of a demonstration, and
 playing its slow convergence tails faster),
 :mod:`~cbopt.dmp.dmp` (the :class:`DMP` itself), :mod:`~cbopt.dmp.subgoals` (the
-:class:`Subgoal` record), :mod:`~cbopt.dmp.optimize` (energy-optimal weights under subgoal,
+:class:`Subgoal` record), :mod:`~cbopt.dmp.detection` (subgoals found in a demonstration's
+events and contact changes), :mod:`~cbopt.dmp.enforce` (the phase held at each subgoal
+until its predicate holds), :mod:`~cbopt.dmp.optimize` (energy-optimal weights under subgoal,
 goal and limit constraints, with :mod:`~cbopt.dmp.energy_problem` and
 :mod:`~cbopt.dmp.energy_nlp`; imported on first use, as it loads CasADi).
 

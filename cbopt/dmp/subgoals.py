@@ -1,25 +1,42 @@
-"""Subgoals: joint positions a movement must pass at given times.
+"""Subgoals: joint positions a movement must pass at given times, and what must hold there.
 
 A :class:`Subgoal` says that the DMP's DOF must be within ``tol`` of ``q`` at ``time``
-seconds after the start of the movement. :func:`cbopt.dmp.optimize.optimize_energy` keeps
-every subgoal while it changes the weights.
-
-This module is also where subgoals will be *found* and *enforced*: detecting them from a
-recorded Control Basis demonstration (controller convergence and contact events: pre-grasp,
-grasp, lift, place, release) and holding the phase at a subgoal until it is reached while
-the DMP runs. Both build on the same record.
+seconds after the start of the movement (the phase ``s = e^{−α time/τ}``), and carries the
+predicate that tells at run time whether it was achieved (:meth:`Subgoal.holds`: by default
+the measured DOF inside the tolerance box; a grasp asks for contact forces instead).
+:func:`cbopt.dmp.optimize.optimize_energy` keeps every subgoal's box while it changes the
+weights; :mod:`cbopt.dmp.detection` finds subgoals in a recorded demonstration and
+:mod:`cbopt.dmp.enforce` holds the phase at each one until its predicate holds.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from cbopt.checks import FloatArray, as_array
 from cbopt.errors import InputError, ShapeError
+
+
+class SubgoalCheck(NamedTuple):
+    """What a subgoal's predicate reads at run time: the wall time ``t`` (s), the measured
+    positions ``x`` of the DMP's DOF ``(n_dof,)`` (rad; the reference itself in a run
+    without a robot), the ``reference`` the DMP commands ``(n_dof,)`` and the robot's
+    ``sensors`` (e.g. :class:`cbopt.sim.Sensors`: contact forces, box pose), or ``None``."""
+
+    t: float
+    x: FloatArray
+    reference: FloatArray
+    sensors: Any = None
+
+
+#: A run-time predicate: ``check -> bool``.
+Predicate = Callable[[SubgoalCheck], bool]
 
 
 @dataclass(frozen=True, eq=False)
@@ -30,13 +47,16 @@ class Subgoal:
     the subgoal holds at ``x`` when ``|x_j − q_j| ≤ tol_j`` for every DOF ``j`` (a box,
     so the constraint it makes is linear). ``name`` labels it in results (``""``: the
     consumer numbers it). The arguments are validated and stored as float64 arrays
-    (``tol`` broadcast to ``q``'s shape).
+    (``tol`` broadcast to ``q``'s shape). ``predicate`` (a callable of a
+    :class:`SubgoalCheck`) decides at run time whether the subgoal was achieved; ``None``
+    means the measured positions lie in the box (:meth:`holds`).
     """
 
     time: float
     q: FloatArray
     tol: float | FloatArray
     name: str = ""
+    predicate: Predicate | None = None
 
     def __post_init__(self) -> None:
         try:
@@ -57,6 +77,8 @@ class Subgoal:
             raise InputError(f"subgoal tol must be ≥ 0 rad, got {self.tol!r}")
         if not isinstance(self.name, str):
             raise InputError(f"subgoal name must be a string, got {type(self.name).__name__}")
+        if self.predicate is not None and not callable(self.predicate):
+            raise InputError(f"subgoal predicate must be callable, got {self.predicate!r}")
         object.__setattr__(self, "time", time)
         object.__setattr__(self, "q", q)
         object.__setattr__(self, "tol", np.broadcast_to(tol, q.shape).copy())
@@ -71,6 +93,23 @@ class Subgoal:
         ``max_j max(|x_j − q_j| − tol_j, 0)`` in rad (``0`` when the subgoal holds)."""
         x = as_array(x, "x", (self.n_dof,))
         return float(max(np.max(np.abs(x - self.q) - self.tol), 0.0))
+
+    def holds(self, check: SubgoalCheck) -> bool:
+        """Whether the subgoal is achieved in ``check``: its predicate, or by default
+        ``violation(check.x) == 0``."""
+        if self.predicate is None:
+            return self.violation(check.x) == 0.0
+        return bool(self.predicate(check))
+
+    def select(self, index: ArrayLike) -> Subgoal:
+        """The same subgoal on a subset of the DOF (``index`` into ``q``), e.g. one arm of
+        a two-arm movement."""
+        index = np.asarray(index)
+        if index.ndim != 1 or index.size == 0 or not np.issubdtype(index.dtype, np.integer):
+            raise InputError(f"index must be a non-empty vector of DOF indices, got {index!r}")
+        if index.min() < -self.n_dof or index.max() >= self.n_dof:
+            raise InputError(f"index {index.tolist()} is out of range for {self.n_dof} DOF")
+        return Subgoal(self.time, self.q[index], self.tol[index], self.name, self.predicate)
 
     def __repr__(self) -> str:
         label = f", name={self.name!r}" if self.name else ""

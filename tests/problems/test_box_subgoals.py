@@ -1,0 +1,83 @@
+"""Subgoals of the uBot box task: detected in the CB demonstration, enforced in the
+simulator (a DMP aimed too high misses the grasp unless its phase is held there)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import robots
+from cbopt.dmp import DMP
+from cbopt.dmp.detection import BoxHeld, HandsPress
+from cbopt.sim import Simulator
+from cbopt.trajectory import Trajectory
+from cbopt.world import World
+from problems._box_subgoals import demonstration_subgoals, execute_enforced, run_subgoals
+from problems._box_task import LIFTED, BoxTask
+from problems.ubot_box_pickup import retime
+
+#: The reach-and-grasp DMP's goal with both shoulder pitches this much higher (rad).
+PITCH_ERROR = 0.5
+
+
+@pytest.fixture(scope="module")
+def box():
+    robot = robots.load("ubot")
+    world = World.ubot_box_task()
+    demo = BoxTask(robot, world).program().run(Simulator(robot, world))
+    return robot, world, demo, demonstration_subgoals(robot, demo)
+
+
+@pytest.fixture(scope="module")
+def grasp_dmp(box):
+    """A DMP of the demonstration's first part: reach, touch and grip, up to the squeeze's
+    convergence; and its subgoals (those before its end)."""
+    robot, _, demo, subgoals = box
+    shown, _ = retime(robot, demo)
+    end = next(sg.time for sg in subgoals if sg.name == "squeeze converged")
+    k = int(np.searchsorted(shown.t, end))
+    dmp = DMP(shown.n_dof, n_basis=40).fit(Trajectory.from_positions(shown.t[:k], shown.q[:k]))
+    return dmp, tuple(sg for sg in subgoals if sg.time < dmp.tau - 0.05)
+
+
+def test_detection_finds_the_grasp_and_the_lift(box):
+    robot, world, demo, subgoals = box
+    names = [sg.name for sg in subgoals]
+    assert {"pre-grasp", "grasp", "lifted", "placed", "released"} <= set(names)
+    assert names.index("pre-grasp") < names.index("grasp") < names.index("lifted")
+    assert names.index("lifted") < names.index("placed") < names.index("released")
+    times = [sg.time for sg in subgoals]
+    assert times == sorted(times) and times[0] > 0 and times[-1] < retime(robot, demo)[0].t[-1]
+    grasp, lifted = (next(sg for sg in subgoals if sg.name == n) for n in ("grasp", "lifted"))
+    assert isinstance(grasp.predicate, HandsPress) and isinstance(lifted.predicate, BoxHeld)
+    assert lifted.predicate.low == pytest.approx(world.box.pose.translation[2] + LIFTED / 2)
+    # the subgoal's q is the motor command the DMP learned, at the subgoal's time
+    shown, _ = retime(robot, demo)
+    at = [np.interp(grasp.time, shown.t, shown.q[:, j]) for j in range(shown.n_dof)]
+    np.testing.assert_allclose(grasp.q, at, atol=5e-3)
+    # the demonstration itself achieves what was detected in it
+    assert {"grasp", "lifted", "placed", "released"} <= run_subgoals(demo.trajectory)
+
+
+def test_a_goal_error_misses_the_grasp_unless_the_grasp_is_enforced(box, grasp_dmp):
+    robot, world, _, _ = box
+    dmp, subgoals = grasp_dmp
+    assert [sg.name for sg in subgoals] == ["pre-grasp", "grasp"]
+    arms = robot.groups["arms"]
+    goal = dmp.goal.copy()
+    goal[[arms.index(f"{side}_shoulder_pitch") for side in ("left", "right")]] += PITCH_ERROR
+
+    own = execute_enforced(robot, world, dmp, ())
+    assert "grasp" in run_subgoals(own.trajectory)  # the learned goal grips the box
+
+    missed = execute_enforced(robot, world, dmp, (), goal=goal)
+    assert "grasp" not in run_subgoals(missed.trajectory)
+    assert missed.report.outcomes == ()
+
+    enforced = execute_enforced(robot, world, dmp, subgoals, goal=goal)
+    assert "grasp" in run_subgoals(enforced.trajectory)
+    report = enforced.report
+    assert report.reached == ("pre-grasp", "grasp") and report.timed_out == ()
+    assert report.outcome("pre-grasp").wait > 0.1  # held until the hands were in place
+    kinds = [e.kind for e in enforced.trajectory.events if e.kind.startswith("subgoal")]
+    assert kinds == ["subgoal_hold", "subgoal_reached"] * 2
