@@ -54,7 +54,12 @@ playing its slow convergence tails faster),
 events and contact changes), :mod:`~cbopt.dmp.enforce` (the phase held at each subgoal
 until its predicate holds), :mod:`~cbopt.dmp.optimize` (energy-optimal weights under subgoal,
 goal and limit constraints, with :mod:`~cbopt.dmp.energy_problem` and
-:mod:`~cbopt.dmp.energy_nlp`; imported on first use, as it loads CasADi).
+:mod:`~cbopt.dmp.energy_nlp`; imported on first use, as it loads CasADi),
+:mod:`~cbopt.dmp.monitor` (the report's blocked-movement test),
+:mod:`~cbopt.dmp.recovery` (phase reversal, deflection around the contact),
+:mod:`~cbopt.dmp.supervisor` (a monitored, recoverable online run) and
+:mod:`~cbopt.dmp.execution` (that run in the simulator; these three are imported on first
+use, as they load the robot model and the simulator).
 
 References
 ----------
@@ -66,39 +71,54 @@ primitives: learning attractor models for motor behaviors. Neural Computation 25
 328–373.
 """
 
+import importlib
 from typing import Any
 
 from cbopt.dmp.dmp import DMP, AffineRollout, DMPTrajectory, FitInfo, StepResult
 from cbopt.dmp.fitting import GDSettings
 from cbopt.dmp.history import DMPState
+from cbopt.dmp.monitor import ErrorMonitor
 from cbopt.dmp.subgoals import Subgoal
 from cbopt.dmp.trim import TrimResult, compress_slow, trim_quiescent
 
 _OPTIMIZE = ("EnergyResult", "EnergySettings", "EnergyStatus", "optimize_energy")
+_LAZY = {
+    **dict.fromkeys(_OPTIMIZE, "optimize"),
+    **dict.fromkeys(("Deflection", "PhaseReversal"), "recovery"),
+    **dict.fromkeys(("NominalOffset", "Supervisor"), "supervisor"),
+    **dict.fromkeys(("SupervisedRun", "nominal_offset", "run_supervised"), "execution"),
+}
 
 __all__ = [
     "DMP",
     "AffineRollout",
     "DMPState",
     "DMPTrajectory",
+    "Deflection",
     "EnergyResult",
     "EnergySettings",
     "EnergyStatus",
+    "ErrorMonitor",
     "FitInfo",
     "GDSettings",
+    "NominalOffset",
+    "PhaseReversal",
     "StepResult",
     "Subgoal",
+    "SupervisedRun",
+    "Supervisor",
     "TrimResult",
     "compress_slow",
+    "nominal_offset",
     "optimize_energy",
+    "run_supervised",
     "trim_quiescent",
 ]
 
 
 def __getattr__(name: str) -> Any:
-    """The names of :mod:`cbopt.dmp.optimize`, imported (with CasADi) on first use."""
-    if name in _OPTIMIZE:
-        from cbopt.dmp import optimize
-
-        return getattr(optimize, name)
+    """The names of :mod:`cbopt.dmp.optimize` (CasADi) and of the recovery modules (the
+    robot model, the simulator), imported on first use."""
+    if name in _LAZY:
+        return getattr(importlib.import_module(f"cbopt.dmp.{_LAZY[name]}"), name)
     raise AttributeError(f"module 'cbopt.dmp' has no attribute {name!r}")
