@@ -47,7 +47,11 @@ from cbopt.world import World
 #: Task geometry and force (m, N).
 SQUEEZE_FORCE = 25.0
 LIFT = 0.15
-GRASP_HEIGHT = 0.03  # above the box centre: held above its centre of mass it hangs stably
+#: The hands grip the box through its centre of mass: gravity has no torque about the grasp
+#: line, so the soft-finger grip (:mod:`cbopt.sim.torsion`) holds it level with the hands
+#: for any torsional friction (gripped 3 cm higher, a grip below γ ≈ 7 mm slips back and
+#: sets the box down tilted).
+GRASP_HEIGHT = 0.0
 CLEARANCE = 0.03
 OPEN_CLEARANCE = 0.06
 RAISED = 0.25  # the distractor's hand height above the grasp
@@ -74,7 +78,7 @@ TIMEOUT = 6.0
 HAND_RADIUS = 0.04
 GRASP_RANGE = 0.02  # m: how far from the box's faces the squeeze still has its input
 HAND_GAIN = 3.0  # 1/s, hands moving freely
-CARRY_GAIN = 3.0  # 1/s, hands carrying the box (slower: it hangs as a pendulum)
+CARRY_GAIN = 3.0  # 1/s, hands carrying the box
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,9 @@
 
 Modelling notes: every contact (robot–table, robot–box, robot–obstacle, robot–floor,
 box–table, box–obstacle, box–floor) goes through Pinocchio's frictional contact
-machinery; no case needs a fallback model. Robot self-collision is not modelled. See
+machinery; no case needs a fallback model. Ball contacts (the uBot's hands) are soft
+fingers: torsional friction about the normal, bounded by ``γ f_n``
+(:mod:`cbopt.sim.torsion`). Robot self-collision is not modelled. See
 :mod:`cbopt.sim.contacts` for the contact step and :mod:`cbopt.sim.simulator` for the
 integrator.
 """

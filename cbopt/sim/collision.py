@@ -61,6 +61,7 @@ class Pair:
     obstacle: str | None  # the obstacle in the pair (switched on and off), if any
     names: tuple[str, str]
     mesh: bool  # a geometry is a mesh (BVH): orient the patch normal by the contact's
+    ball: bool  # a geometry is a sphere: a point contact (soft-finger torsion applies)
 
 
 class CollisionScene:
@@ -207,6 +208,8 @@ class CollisionScene:
                 math.sqrt(self._friction(cp.first) * self._friction(cp.second)),
                 link, sign, next((n for n in names if n in obstacles), None), names,
                 any(_is_mesh(gm.geometryObjects[g].geometry) for g in (cp.first, cp.second)),
+                any(isinstance(gm.geometryObjects[g].geometry, coal.Sphere)
+                    for g in (cp.first, cp.second)),
             ))  # fmt: skip
         return pairs
 

@@ -22,11 +22,16 @@ One velocity-level (impulse) step, on the robot + box model of
    (``gap < 0``) to push a fraction β of a penetration out by the end of the step
    (Baumgarte). The solver itself adds no position correction.
 3. ``v⁺ = v_free + M⁻¹ Jᵀ λ``; the contact force over the step is ``f = λ / dt``.
+4. Soft fingers: at a ball contact (a sphere on anything: the uBot's hands) a torque about
+   the normal, bounded by ``γ f_n`` (``torsional_friction``), opposes the relative spin
+   (:mod:`cbopt.sim.torsion`), a projection alternated with step 2 ``torsion_passes``
+   times.
 
 Impulses are warm-started from the previous step while the set of contacts persists
-(about 7× fewer ADMM iterations). A point contact transmits no torque: a ball touching a
-face (the uBot's hands on the box) has neither torsional nor rolling friction, so a box
-pinched between two balls can pivot about the line through the contacts. Every contact —
+(about 7× fewer ADMM iterations). A point contact of Coulomb friction alone transmits no
+torque: a box pinched between two balls would pivot freely about the line through the
+contacts. Step 4 gives ball contacts the torsional friction of a real, slightly flattened
+ball (the soft-finger model); they still have no rolling friction. Every contact —
 robot–table, robot–box, robot–obstacle, robot–floor, box–table, box–obstacle, box–floor —
 goes through this machinery; none needs a fallback model.
 """
@@ -44,6 +49,7 @@ from cbopt.checks import FloatArray, positive
 from cbopt.errors import InputError, SimulationError, UnknownNameError
 from cbopt.model import RobotModel
 from cbopt.sim.collision import CollisionScene, Pair
+from cbopt.sim.torsion import TorsionalFriction
 from cbopt.world import World
 
 _WORLD = pin.Convention.WORLD
@@ -92,6 +98,15 @@ class ContactSettings:
         Start ADMM from the previous impulses while the contact set persists.
     overlap_tolerance
         Largest interpenetration (m) accepted where an object starts or appears.
+    torsional_friction
+        Soft-finger coefficient γ (m) of ball contacts (a sphere geometry on anything):
+        the torque about the contact normal is bounded by ``γ f_n`` (see
+        :mod:`cbopt.sim.torsion`; 0 leaves them point contacts). For a circular patch of
+        radius ``a`` under uniform pressure ``γ = (2/3) μ a``: the default, 8 mm, is a
+        rubber-covered hand (μ = 0.8) flattened into a patch of 1.5 cm radius.
+    torsion_passes
+        How many times the torsion and Coulomb projections alternate (a staggered
+        projection; 1: the Coulomb impulses do not see the torsional ones).
     sleep, sleep_speed, sleep_time
         Put the box to sleep once its speed (m/s, rad/s) has stayed below
         ``sleep_speed`` for ``sleep_time`` s with only fixed objects within its skin
@@ -115,6 +130,8 @@ class ContactSettings:
     tolerance: float = 1e-8
     warm_start: bool = True
     overlap_tolerance: float = 1e-4
+    torsional_friction: float = 8e-3
+    torsion_passes: int = 2
     sleep: bool = True
     sleep_speed: float = 1e-4
     sleep_time: float = 0.2
@@ -135,6 +152,11 @@ class ContactSettings:
         positive(self.damping, "damping")
         positive(self.tolerance, "tolerance")
         positive(self.overlap_tolerance, "overlap_tolerance")
+        positive(self.torsional_friction, "torsional_friction", allow_zero=True)
+        if not isinstance(self.torsion_passes, int) or self.torsion_passes < 1:
+            raise InputError(
+                f"torsion_passes must be a positive integer, got {self.torsion_passes!r}"
+            )
         positive(self.sleep_speed, "sleep_speed")
         positive(self.sleep_time, "sleep_time")
 
@@ -148,7 +170,9 @@ class ContactPoint(NamedTuple):
     """One contact point of the last step (world frame, SI units).
 
     ``force`` is what ``first`` exerts on ``second`` (N); ``normal`` points from ``first``
-    to ``second``; ``gap`` is their signed distance (m, < 0 when they interpenetrate).
+    to ``second``; ``gap`` is their signed distance (m, < 0 when they interpenetrate);
+    ``torque`` is the soft-finger torque ``first`` exerts on ``second`` about ``normal``
+    (N·m, 0 except at a ball contact, see :mod:`cbopt.sim.torsion`).
     """
 
     first: str
@@ -157,6 +181,7 @@ class ContactPoint(NamedTuple):
     normal: FloatArray
     force: FloatArray
     gap: float
+    torque: float = 0.0
 
 
 class ContactDynamics:
@@ -187,6 +212,8 @@ class ContactDynamics:
         admm.absolute_feasibility_tol = admm.relative_feasibility_tol = settings.tolerance
         admm.absolute_complementarity_tol = admm.relative_complementarity_tol = settings.tolerance
         self._admm = admm
+        gamma = settings.torsional_friction
+        self._torsion = TorsionalFriction(gamma) if gamma > 0.0 else None
         self._solver = pin.ADMMConstraintSolver(12)
         self._result = pin.ADMMSolverResult()
         self._lower = np.tril(np.ones((self.model.nv, self.model.nv), dtype=bool), -1)
@@ -236,6 +263,7 @@ class ContactDynamics:
         self._frames: list = []
         self._gaps: list[float] = []
         self._frames_array = np.zeros((0, 3, 3))
+        self._torques = np.zeros(0)
         self.link_forces = _frozen(np.zeros((len(self.links), 3)))
         self.iterations = 0
         self.converged = True
@@ -305,26 +333,56 @@ class ContactDynamics:
         g = J @ v_free
         scale, beta, cap = 2.0 / dt, self.settings.baumgarte, -self.settings.max_push_out
         g[2::3] += [gap * scale if gap > 0.0 else max(beta * gap * scale, cap) for gap in gaps]
-        result = self._result
-        if warm:
-            result.setConstraintImpulseGuess(self._impulses)
-        else:
-            result.clearConstraintImpulseGuess()
-        delassus = chol.getDelassusOperatorCholeskyExpression()
-        self.converged = self._solver.solve(delassus, g, cms, cds, self._admm, result)
-        self.iterations = result.iterations
-        impulses = result.retrieveConstraintImpulses()  # a new array
-        if not _isfinite(sum(impulses.tolist())):
-            raise SimulationError("the contact solver returned non-finite impulses")
-        self._layout, self._impulses = layout, impulses
         self._pairs, self._points, self._frames, self._gaps = pairs, points, frames, gaps
         frames_array = np.array(frames)
         self._frames_array = frames_array
-        world = np.matmul(frames_array, impulses.reshape(-1, 3, 1)).reshape(-1, 3)
-        self.link_forces = _frozen(self._link_selection @ world)  # N: impulses / dt
+        self.iterations, self.converged = 0, True
+        impulses = self._coulomb(chol, g, self._impulses if warm else None)
         minv = pin.computeMinverse(m, aba_data)  # M(q)⁻¹ from the last ABA: upper triangle
         np.copyto(minv, minv.T, where=self._lower)
-        return v_free + minv @ (J.T @ impulses)
+        v_next = v_free + minv @ (J.T @ impulses)
+        self._torques = np.zeros(len(pairs))
+        if self._balls.size:
+            impulses, v_next = self._soft_fingers(chol, J, g, minv, v_free, impulses)
+        self._layout, self._impulses = layout, impulses
+        world = np.matmul(frames_array, impulses.reshape(-1, 3, 1)).reshape(-1, 3)
+        self.link_forces = _frozen(self._link_selection @ world)  # N: impulses / dt
+        return v_next
+
+    def _coulomb(self, chol, g: FloatArray, guess: FloatArray | None) -> FloatArray:
+        """Step 2: the Coulomb impulses ``λ`` for the free contact velocity ``g``."""
+        result = self._result
+        if guess is None:
+            result.clearConstraintImpulseGuess()
+        else:
+            result.setConstraintImpulseGuess(guess)
+        delassus = chol.getDelassusOperatorCholeskyExpression()
+        converged = self._solver.solve(delassus, g, self._cms, self._cds, self._admm, result)
+        self.converged = self.converged and converged
+        self.iterations += result.iterations
+        impulses = result.retrieveConstraintImpulses()  # a new array
+        if not _isfinite(sum(impulses.tolist())):
+            raise SimulationError("the contact solver returned non-finite impulses")
+        return impulses
+
+    def _soft_fingers(self, chol, J, g, minv, v_free, impulses) -> tuple[FloatArray, FloatArray]:
+        """Step 4 (module docstring): torsional impulses ``x`` at the ball contacts,
+        alternated with the Coulomb step ``torsion_passes`` times (the Coulomb step sees
+        the last ``x``; the torsion bound the last normal impulses). Returns ``λ`` and
+        ``v⁺``."""
+        balls = self._balls
+        joints = [(self._pairs[k].joint1, self._pairs[k].joint2) for k in balls]
+        T = self._torsion.rows(self.model, self.data, joints, self._frames_array[balls, :, 2])
+        MT = minv @ T.T
+        G, JMT = T @ MT, J @ MT
+        x = np.zeros(balls.size)
+        for k in range(self.settings.torsion_passes):
+            if k:
+                impulses = self._coulomb(chol, g + JMT @ x, impulses)
+            v_coulomb = v_free + minv @ (J.T @ impulses)
+            x = self._torsion.impulses(G, T @ v_coulomb, impulses[2::3][balls])
+        self._torques[balls] = x / self._dt
+        return impulses, v_coulomb + MT @ x
 
     def _build_constraints(self, pairs: list[Pair], dt: float) -> None:
         m = self.model
@@ -347,6 +405,8 @@ class ContactDynamics:
                 selection[pair.link, k] = pair.sign / dt  # impulse (N·s) → force (N)
         self._link_selection = selection
         self._dt = dt
+        torsion = self._torsion is not None
+        self._balls = np.array([k for k, p in enumerate(pairs) if torsion and p.ball], dtype=int)
 
     def _place_constraints(self, pairs: list[Pair], points: list, frames: list) -> None:
         """Put each constraint's frame at its contact point, in both joints' frames."""
@@ -376,10 +436,22 @@ class ContactDynamics:
         return (
             tuple(
                 ContactPoint(
-                    pair.names[0], pair.names[1], np.array(p), R[:, 2].copy(), f, float(gap)
+                    pair.names[0],
+                    pair.names[1],
+                    np.array(p),
+                    R[:, 2].copy(),
+                    f,
+                    float(gap),
+                    float(torque),
                 )
-                for pair, p, R, f, gap in zip(
-                    self._pairs, self._points, self._frames, forces, self._gaps, strict=True
+                for pair, p, R, f, gap, torque in zip(
+                    self._pairs,
+                    self._points,
+                    self._frames,
+                    forces,
+                    self._gaps,
+                    self._torques,
+                    strict=True,
                 )
             )
             + self._sleeping

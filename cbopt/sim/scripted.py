@@ -151,7 +151,7 @@ def box_task_script(
     *,
     squeeze_force: float = 25.0,
     lift: float = 0.15,
-    grasp_height: float = 0.03,
+    grasp_height: float = 0.0,
     kp: float = 900.0,
     clearance: float = 0.03,
     move_time: float = 0.8,
@@ -162,13 +162,14 @@ def box_task_script(
 
     From the home posture the ball hands go to ``clearance`` (m) outside the box's ±y
     faces, ``grasp_height`` (m) above its centre, squeeze, lift the box by ``lift`` (m),
-    put it back, open and return home. Two point contacts cannot resist a rotation about
-    the line through them, so the box pivots on it: gripped above its centre of mass it
-    hangs as a stable pendulum (it swings a little while carried), gripped below it would
-    topple. The squeeze is made by the tracking error: a computed-torque tracker
-    with gain ``kp`` is, at rest, a joint-space spring ``τ = kp M(q) (q_r − q)``, so the
-    reference ``q_r = q_c + (kp M)⁻¹ Σ_h J_hᵀ f_h`` (``q_c``: hands just touching the
-    faces, ``J_h``: hand position Jacobians) makes each hand press on the box with
+    put it back, open and return home. The ball hands are soft fingers
+    (:mod:`cbopt.sim.torsion`): while the grip sticks, the box turns with the hands about
+    the line through the two contacts; gripped through its centre of mass (the default)
+    gravity has no torque about that line to make the grip slip. The squeeze is made by
+    the tracking error: a computed-torque tracker with gain ``kp`` is, at rest, a
+    joint-space spring ``τ = kp M(q) (q_r − q)``, so the reference
+    ``q_r = q_c + (kp M)⁻¹ Σ_h J_hᵀ f_h`` (``q_c``: hands just touching the faces,
+    ``J_h``: hand position Jacobians) makes each hand press on the box with
     ``f_h`` = ``squeeze_force`` N inwards, plus half the box weight upwards while it is
     lifted and put back. Each move takes ``move_time`` (squeezing and releasing
     ``squeeze_time``) and the hands rest ``hold_time`` at each waypoint (s).

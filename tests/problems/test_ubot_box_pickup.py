@@ -48,6 +48,14 @@ def test_q_learning_converges_to_a_program_that_succeeds(report):
     assert m["learning"]["success_rate"] >= 0.95  # 20 seeded greedy evaluations
 
 
+def test_the_learned_policy_succeeds_live_from_perturbed_starts(report):
+    """The greedy policy run live in the simulator — not on the cached transition model —
+    with the box moved by up to ±1 cm (``evaluate_live``; measured 9 of 10 seeded starts,
+    the quick demo runs the first two)."""
+    _, m = report
+    assert m["learning"]["live_success_rate"] >= 0.5
+
+
 def test_the_dmp_reproduction_completes_faster_and_smoother(report):
     _, m = report
     run = m["executions"]["dmp"]
@@ -59,19 +67,7 @@ def test_the_dmp_reproduction_completes_faster_and_smoother(report):
     assert m["dmp"]["rmse_to_demo"] < 0.06
 
 
-SLOW_TILT = (
-    "known defect: the box pivots freely about the line through the two ball contacts "
-    "(point contacts have no torsional friction); run twice as slowly, the DMP's hands end "
-    "up ~2 cm ahead of the box's centre of mass as they lift it, so it hangs tilted by "
-    "~40° and is set down on an edge"
-)
-
-
-@pytest.mark.parametrize(
-    "variant",
-    ["goal+5deg", "time x0.5",
-     pytest.param("time x2", marks=pytest.mark.xfail(strict=True, reason=SLOW_TILT))],
-)  # fmt: skip
+@pytest.mark.parametrize("variant", ["goal+5deg", "time x0.5", "time x2"])
 def test_generalised_movements_complete(report, variant):
     _, m = report
     run = m["executions"][variant]

@@ -65,7 +65,7 @@ def test_the_layout_is_reachable_and_clear(ubot, world):
         for hand, side in HANDS:
             p = ubot.frame_position(q, hand)
             gap = 0.03 if name == "pregrasp" else 0.0
-            grip = box + [0.0, side * (0.08 + 0.04 + gap), 0.03]  # 3 cm above the centre
+            grip = box + [0.0, side * (0.08 + 0.04 + gap), 0.0]  # through the centre
             assert np.allclose(p, grip, atol=1e-5)
         assert np.all(q >= ubot.lower) and np.all(q <= ubot.upper)
     # every waypoint posture is free of the table (the simulator checks on placing)
@@ -100,10 +100,10 @@ def test_squeeze_lift_put_back_release(ubot, world):
     # held up: the hands carry the weight
     lift_force = sum(traj.contact_forces[h][k_lift, 2] for h, _ in HANDS)
     assert -lift_force == pytest.approx(world.box.mass * 9.81, rel=0.05)
-    # gripped above its centre of mass, the box hangs from the two contacts as a stable
-    # pendulum: it swings a little while carried, and is put back flat
+    # the soft-finger grip turns the box with the hands (tests/sim/test_torsion.py): it
+    # tilts while carried and is put back flat
     tilt = [np.linalg.norm(pin.log3(pin.XYZQUATToSE3(p).rotation)) for p in traj.box_pose]
-    assert max(tilt) < np.radians(25) and tilt[-1] < np.radians(0.5)
+    assert max(tilt) < np.radians(45) and tilt[-1] < np.radians(0.5)
     # put back, released: it rests on the table again, nothing touches it
     assert traj.box_pose[-1, 2] == pytest.approx(z0, abs=1e-4)
     assert np.abs(traj.box_velocity[-1]).max() < 1e-3
