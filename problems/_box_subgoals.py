@@ -11,6 +11,7 @@ motor command the DMP learns and the times are on its clock
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import NamedTuple
 
 import numpy as np
@@ -35,18 +36,33 @@ HANDS = ("left_hand", "right_hand")
 GRIP = 0.8  # of SQUEEZE_FORCE: the hands grip the box
 DETECTION = DetectionSettings(contact_force=FREE_FORCE, grasp_force=GRIP * SQUEEZE_FORCE,
                               lift=LIFTED, resting=RESTING)  # fmt: skip
+#: ... and a subgoal every 0.05 s of the DMP's clock while the hands hold the box.
+HOLDING = replace(DETECTION, hold_spacing=0.05, tol=0.005)
 
 
 def demonstration_subgoals(
-    robot: RobotModel, demo: Demonstration, settings: DetectionSettings = DETECTION
+    robot: RobotModel,
+    demo: Demonstration,
+    settings: DetectionSettings = DETECTION,
+    *,
+    dmp: DMP | None = None,
 ) -> tuple[Subgoal, ...]:
     """The subgoals of a box-task demonstration over both arms (8 DOF, the order of the
-    ``arms`` group) on the clock of the DMP learned from it."""
+    ``arms`` group) on the clock of the DMP learned from it (:data:`DETECTION`; with
+    :data:`HOLDING` also the grip's whole course). Their positions are the demonstrated
+    motor command's, or with ``dmp`` the learned DMP's own at the same moments (the
+    reproduction that completes the task, which differs from the demonstration by its
+    fitting error: both arms' grip stays the one the DMP executes)."""
     _, clock = retime(robot, demo)
     traj = demo.trajectory
-    return detect_subgoals(traj.t, demo.reference[:, arm_columns(robot)],
-                           demo.controller_events(), contacts=ContactRecord.of(traj, HANDS),
-                           time_map=clock, settings=settings)  # fmt: skip
+    x = demo.reference[:, arm_columns(robot)]
+    if dmp is not None:
+        own = dmp.rollout()
+        on_clock = clock(traj.t)
+        x = np.column_stack([np.interp(on_clock, own.t, own.x[:, j]) for j in range(dmp.n_dof)])
+    return detect_subgoals(traj.t, x, demo.controller_events(),
+                           contacts=ContactRecord.of(traj, HANDS), time_map=clock,
+                           settings=settings)  # fmt: skip
 
 
 def run_subgoals(run: SimTrajectory, settings: DetectionSettings = DETECTION) -> set[str]:

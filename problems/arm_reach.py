@@ -100,7 +100,9 @@ class Settings:
             raise InputError(f"n_basis must be an integer ≥ 2, got {self.n_basis!r}")
 
 
-#: Small settings for tests and notebooks: a coarser step, fewer Gaussians and frames.
+#: The problem's settings, and small ones for tests and notebooks: a coarser step, fewer
+#: Gaussians and frames.
+DEFAULT = Settings()
 QUICK = Settings(dt=2e-3, n_basis=30, fps=15.0)
 
 
@@ -142,16 +144,32 @@ def check_reachable(target: tuple[float, float]) -> None:
         )
 
 
-def demonstrate(robot: RobotModel, settings: Settings, *, progress: bool = False) -> Demonstration:
-    """Run the CB program ``reach ◁ joint_limits`` from the home posture and record it."""
-    check_reachable(settings.target)
-    target = np.array([settings.target[0], 0.0, settings.target[1]])
-    reach = cb.FramePosition(robot, "tip", target, tau="arm", axes="xz",
+def reach_step(
+    robot: RobotModel, settings: Settings, target: tuple[float, float], name: str = "reach"
+) -> ProgramStep:
+    """The program step ``reach ◁ joint_limits``: the tip to ``target`` ``(x, z)`` (m)."""
+    check_reachable(target)
+    goal = np.array([target[0], 0.0, target[1]])
+    reach = cb.FramePosition(robot, "tip", goal, tau="arm", axes="xz",
                              gain=settings.reach_gain, convergence=settings.convergence,
-                             name="reach")  # fmt: skip
+                             name=name)  # fmt: skip
     limits = cb.JointLimits(robot, tau="arm", margin=settings.limit_margin)
-    step = ProgramStep("reach", reach.subject_to(limits), settings.timeout, until=(reach,))
-    program = ControlProgram(robot, [step], settings=DriverSettings(kp=settings.tracker_kp))
+    return ProgramStep(name, reach.subject_to(limits), settings.timeout, until=(reach,))
+
+
+def demonstrate(
+    robot: RobotModel,
+    settings: Settings,
+    *,
+    via: tuple[tuple[float, float], ...] = (),
+    progress: bool = False,
+) -> Demonstration:
+    """Run the CB program ``reach ◁ joint_limits`` from the home posture and record it
+    (first through the tip positions ``via``, each a step ``via 1``, ``via 2`` … run to
+    convergence)."""
+    steps = [reach_step(robot, settings, p, f"via {i + 1}") for i, p in enumerate(via)]
+    steps.append(reach_step(robot, settings, settings.target))
+    program = ControlProgram(robot, steps, settings=DriverSettings(kp=settings.tracker_kp))
     return program.run(Simulator(robot, dt=settings.dt), progress=progress)
 
 

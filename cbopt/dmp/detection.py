@@ -20,13 +20,16 @@ subgoal         when (first sample, in this order)            predicate at run t
 ``lifted``      then, still gripped, the box ≥ ``lift`` up    :class:`BoxHeld` (≥ ``lift``)
 ``placed``      then, still touched, the box back down        :class:`BoxHeld` (resting)
 ``released``    then every hand free (< ``contact_force``)    :class:`HandsFree`
+                for ``persist`` s (at its end)
+``holding k``   optional, every ``hold_spacing`` s in between   :class:`HandsPress` (touch)
 ==============  ============================================  =============================
 
 Demonstration times map to the DMP's clock through ``time_map`` (e.g. the composition of
 :meth:`~cbopt.dmp.trim.TrimResult.map_time` of the trimming and re-timing the DMP was fitted
 after). Subgoals within ``margin`` of the movement's start or end are left out — the start
 and the goal are the DMP's own — as are those within ``min_separation`` of an earlier one
-(a contact subgoal replaces a convergence at the same moment).
+(a contact change replaces a convergence at the same moment, which replaces a holding
+subgoal).
 """
 
 from __future__ import annotations
@@ -55,6 +58,9 @@ class DetectionSettings:
     - ``margin``, ``min_separation``: see the module docstring (s, on the DMP's clock);
     - ``persist``: a contact state counts from the first sample after which it lasts this
       long (s; the impact of a hand on the box spikes its force for a few ms);
+    - ``hold_spacing``: while the hands hold the box, from the grasp to the release, also
+      a ``holding k`` subgoal every this many seconds of the DMP's clock (0: none) — in
+      contact the motor command carries the grip, so its whole course is a subgoal;
     - ``check_fraction``: the run-time predicates ask for this fraction of the force and
       the lift (and allow the resting height divided by it): the demonstration only just
       crossed each threshold at its subgoal, a reproduction need not cross it as far.
@@ -69,6 +75,7 @@ class DetectionSettings:
     min_separation: float = 0.05
     check_fraction: float = 0.5
     persist: float = 0.1
+    hold_spacing: float = 0.0
 
     def __post_init__(self) -> None:
         if not 0.0 < self.check_fraction <= 1.0:
@@ -77,7 +84,7 @@ class DetectionSettings:
             )
         for name in ("tol", "contact_force", "grasp_force", "lift", "resting"):
             positive(getattr(self, name), f"DetectionSettings.{name}")
-        for name in ("margin", "min_separation", "persist"):
+        for name in ("margin", "min_separation", "persist", "hold_spacing"):
             positive(getattr(self, name), f"DetectionSettings.{name}", allow_zero=True)
         if self.grasp_force < self.contact_force:
             raise InputError(
@@ -199,6 +206,16 @@ class _Candidate(NamedTuple):
     predicate: Predicate | None
 
 
+def _rank(c: _Candidate) -> int:
+    """Which of two subgoals too close together stays (lower): a contact change, then a
+    convergence in contact, one without, a holding subgoal."""
+    if c.name == "holding":
+        return 3
+    if c.name.endswith("converged") or c.name == "pre-grasp":
+        return 1 if c.predicate is not None else 2
+    return 0
+
+
 def _convergences(events: Sequence[Any]) -> list[_Candidate]:
     found = []
     for e in events:
@@ -257,8 +274,14 @@ def _contact_changes(
                 down = BoxHeld(hands, s.contact_force, z0 - rest, z0 + rest)
                 found.append(_Candidate(float(t[k]), "placed", down))
     released = first(~touching, k)
-    if released is not None:
-        found.append(_Candidate(float(t[released]), "released", HandsFree(hands, s.contact_force)))
+    if released is not None:  # when the hands have been free for `persist`: clear of the box
+        clear = min(released + n - 1, t.size - 1)
+        found.append(_Candidate(float(t[clear]), "released", HandsFree(hands, s.contact_force)))
+    if s.hold_spacing > 0:  # every sample of the grip; thinned on the DMP's clock
+        end = t.size if released is None else released
+        grasp = int(np.searchsorted(t, found[0].t))
+        holding = HandsPress(hands, s.contact_force)
+        found += [_Candidate(float(t[k]), "holding", holding) for k in range(grasp + 1, end)]
     return found, touching
 
 
@@ -312,19 +335,26 @@ def detect_subgoals(
     if clock.shape != demo_times.shape or not np.isfinite(clock).all():
         raise InputError(f"time_map must map {demo_times.size} times to as many finite times")
     start, end = clock[-2], clock[-1]
-    order = sorted(
-        range(len(candidates)), key=lambda i: (clock[i], candidates[i].predicate is None)
-    )
     kept: list[tuple[float, _Candidate]] = []
-    for i in order:
-        time = float(clock[i] - start)
+    last_hold = -np.inf
+    for i in sorted(range(len(candidates)), key=lambda i: (clock[i], _rank(candidates[i]))):
+        time, c = float(clock[i] - start), candidates[i]
         if not s.margin <= time <= end - start - s.margin:
             continue
+        if c.name == "holding":
+            if time - last_hold < s.hold_spacing:
+                continue
+            last_hold = time
         if kept and time - kept[-1][0] < s.min_separation:
-            if kept[-1][1].predicate is None and candidates[i].predicate is not None:
-                kept[-1] = (time, candidates[i])
+            if _rank(c) < _rank(kept[-1][1]):
+                kept[-1] = (time, c)
             continue
-        kept.append((time, candidates[i]))
+        kept.append((time, c))
+    count = 0
+    for j, (time, c) in enumerate(kept):  # number the holding subgoals
+        if c.name == "holding":
+            count += 1
+            kept[j] = (time, c._replace(name=f"holding {count}"))
     columns = range(x.shape[1])
     return tuple(
         Subgoal(time, [np.interp(c.t, t, x[:, j]) for j in columns], s.tol, c.name, c.predicate)

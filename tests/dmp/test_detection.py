@@ -55,9 +55,10 @@ def test_contact_changes_and_the_clock():
     by_name = {sg.name: sg for sg in subgoals}
     assert list(by_name) == ["pre-grasp", "grasp", "squeeze converged", "lifted", "placed",
                              "released", "release converged"]  # fmt: skip
-    # grip reaches 18 N at 2.45 s (the spike at 1.5 s does not last); times halved
+    # grip reaches 18 N at 2.45 s (the spike at 1.5 s does not last); free for 0.1 s at
+    # 8.1 s; times halved
     expected = {"pre-grasp": 1.0, "grasp": 2.45, "lifted": 4.0 + 0.1 / 0.15,
-                "placed": 7.0 - 0.01 / 0.15, "released": 8.0}  # fmt: skip
+                "placed": 7.0 - 0.01 / 0.15, "released": 8.1}  # fmt: skip
     for name, t in expected.items():
         assert by_name[name].time == pytest.approx(t / 2, abs=0.011), name
     assert by_name["grasp"].tol.tolist() == [0.05, 0.05]

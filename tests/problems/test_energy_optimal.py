@@ -1,0 +1,68 @@
+"""`cbopt run energy_optimal --quick` end to end: the energy falls on the two-link arm and on
+the uBot arm while every subgoal, the goal and the limits hold on the grid (1e-6) and when
+re-simulated (1e-3 rad), and the optimised uBot DMP still completes the box task."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from cbopt import cli
+
+GRID = 1e-6
+SIMULATED = 1e-3
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    out = tmp_path_factory.mktemp("out")
+    assert cli.main(["run", "energy_optimal", "--out", str(out), "--quick"]) == 0
+    folder = out / "energy_optimal"
+    return folder, json.loads((folder / "metrics.json").read_text())
+
+
+def test_the_report_is_written(report):
+    folder, m = report
+    for name in m["files"]:
+        assert (folder / name).stat().st_size > 1000, name
+    assert {"two_link_energy.png", "ubot_arm_energy.png", "energy_bars.png",
+            "energy_optimal.html"} <= set(m["files"])  # fmt: skip
+
+
+@pytest.mark.parametrize("case", ["two_link", "ubot_arm"])
+def test_energy_falls_and_every_constraint_holds_on_the_grid(report, case):
+    m = report[1][case]
+    assert m["status"] == "optimal"
+    assert m["energy_after"] < m["energy_before"]
+    assert m["reduction"] == pytest.approx(1 - m["energy_after"] / m["energy_before"])
+    assert m["grid_violation_max"] <= GRID
+    groups = set(m["grid_violations"])
+    assert {"goal position", "goal velocity", "joint limits", "torque limits"} <= groups
+    assert set(m["subgoals"]) <= groups
+
+
+def test_two_link_arm(report):
+    m = report[1]["two_link"]
+    assert m["reduction"] >= 0.10
+    assert m["subgoals"] == ["via 1 converged"]
+    sim = m["simulated"]  # the optimised DMP tracked in the simulator
+    assert sim["subgoals"] <= SIMULATED and sim["goal"] <= SIMULATED
+    assert sim["joint_limits"] <= SIMULATED and sim["saturation_events"] == 0
+
+
+def test_ubot_arm_keeps_the_box_task(report):
+    m = report[1]["ubot_arm"]
+    assert {"pre-grasp", "grasp", "lifted", "placed", "released"} <= set(m["subgoals"])
+    assert m["n_holding_subgoals"] > 10  # the grip's course
+    # the reference the simulated robot tracked passes every subgoal, ends at the goal
+    ref = m["simulated_reference"]
+    assert ref["subgoals"] <= SIMULATED and ref["goal"] <= SIMULATED
+    assert ref["joint_limits"] <= SIMULATED
+    assert m["outcome_before"]["success"]
+    after = m["outcome_after"]
+    assert after["completed"] and after["lifted_while_held"] and after["placed_while_held"]
+    assert after["released"]
+    enforced = m["enforced"]  # the optimised DMP with its subgoals enforced
+    assert {"grasp", "lifted"} <= set(enforced["reached"])
+    assert enforced["outcome"]["placed_while_held"] and enforced["outcome"]["released"]
