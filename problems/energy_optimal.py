@@ -60,14 +60,12 @@ from problems._box_task import BoxTask, task_outcome
 BEFORE, AFTER = DMP_COLOR, "#2ca02c"  # learned DMP blue, optimised green
 
 
-#: The optimisers' settings. Trust weights (the default is 1e-4): on the two-link arm
-#: 3e-2 keeps the shape — the arm hangs lower before it rises through the via point (37 %
+#: The optimisers' settings. On the two-link arm a trust weight of 3e-2 (the default is
+#: 1e-4) keeps the shape — the arm hangs lower before it rises through the via point (37 %
 #: less energy; 1e-4 cuts 83 % by swinging the arm to and fro like a pendulum, up to 1.7
-#: rad from the learned path); on the uBot 3e-3 — the optimiser does not know the box or
-#: the table, so the free reach must stay near the learned one (at 1e-4 it swings 0.66
-#: rad lower, the hands hit the box and the task fails).
+#: rad from the learned path). The uBot arm keeps the default and its tube (``tube``).
 ARM_ENERGY = EnergySettings(trust_weight=3e-2, progress=False)
-UBOT_ENERGY = EnergySettings(trust_weight=3e-3, progress=False)
+UBOT_ENERGY = EnergySettings(progress=False)
 ENFORCEMENT = EnforcementSettings()
 
 
@@ -92,6 +90,10 @@ class Settings:
     """Keep the grip's whole course as subgoals (:data:`problems._box_subgoals.HOLDING`):
     the optimiser does not know the box, and in contact the motor command carries the
     squeeze."""
+    tube: tuple[float, float] = (0.1, 0.1)
+    """``(spacing, tol)``: the uBot arm also passes within ``tol`` rad of the learned DMP
+    every ``spacing`` s (``tube k`` subgoals) — the optimiser knows neither the box nor the
+    table, and without the tube its free reach swings the arm down into them."""
     quick_learning: bool = False
     """Learn the box program with half the episodes."""
 
@@ -192,7 +194,7 @@ def ubot_arm(settings: Settings, *, progress: bool = False) -> UbotCase:
     arms = robot.groups["arms"]
     index = np.array([arms.index(j) for j in robot.groups[settings.ubot_arm]])
     arm = select_dof(dmp, index)
-    arm_subgoals = tuple(sg.select(index) for sg in subgoals)
+    arm_subgoals = tuple(sg.select(index) for sg in subgoals) + tube(arm, *settings.tube)
     result = optimize_energy(arm, robot, arm_subgoals, joints=settings.ubot_arm,
                              dt=settings.ubot_dt, settings=settings.ubot_energy)  # fmt: skip
     before = _with_step(dmp, result.dt)
@@ -211,6 +213,22 @@ def ubot_arm(settings: Settings, *, progress: bool = False) -> UbotCase:
                 runs["after"].trajectory, columns, labels)  # fmt: skip
     return UbotCase(case, world, before, after, demonstrated, outcomes["before"], outcomes["after"],
                     runs["after"].reference, enforced.trajectory, enforced.report)  # fmt: skip
+
+
+def tube(dmp: DMP, spacing: float, tol: float) -> tuple[Subgoal, ...]:
+    """Subgoals ``tube 1``, ``tube 2`` … every ``spacing`` s of the learned movement, within
+    ``tol`` of it (none if ``tol`` is infinite)."""
+    if not np.isfinite(tol):
+        return ()
+    own = dmp.rollout()
+    times = np.arange(spacing, dmp.tau - spacing / 2, spacing)
+    return tuple(Subgoal(t, [np.interp(t, own.t, own.x[:, j]) for j in range(dmp.n_dof)], tol,
+                         f"tube {k + 1}") for k, t in enumerate(times))  # fmt: skip
+
+
+def _minor(sg: Subgoal) -> bool:
+    """A subgoal of the grip's course or of the tube (drawn small, counted apart)."""
+    return sg.name.startswith(("holding", "tube"))
 
 
 def _with_step(dmp: DMP, dt: float) -> DMP:
@@ -246,7 +264,7 @@ def executed_errors(case: Case, q: np.ndarray, subgoals: tuple[Subgoal, ...] = (
 
 def _optimisation(case: Case) -> dict:
     r = case.result
-    named = [sg.name for sg in case.subgoals if not sg.name.startswith("holding")]
+    named = [sg.name for sg in case.subgoals if not _minor(sg)]
     return {
         "status": str(r.status),
         "message": r.message,
@@ -259,7 +277,8 @@ def _optimisation(case: Case) -> dict:
         "n_weights": int(case.dmp.weights.size),
         "n_samples": int(r.trajectory.n_steps),
         "subgoals": named,
-        "n_holding_subgoals": len(case.subgoals) - len(named),
+        "n_holding_subgoals": sum(sg.name.startswith("holding") for sg in case.subgoals),
+        "n_tube_subgoals": sum(sg.name.startswith("tube") for sg in case.subgoals),
         "grid_violations": dict(r.violations),
         "grid_violation_max": max(r.violations.values()),
         "max_change_rad": float(np.abs(r.trajectory.x - r.trajectory_before.x).max()),
@@ -292,7 +311,7 @@ def measure(arm: Case, ubot: UbotCase) -> dict:
 def case_figure(case: Case, title: str) -> Figure:
     """Per DOF, the joint angle (left) and its torque (right) of the learned (blue) and
     the optimised (green) DMP on the optimisation grid; each subgoal a black bar of its
-    tolerance (the uBot's grip-holding subgoals small grey ones)."""
+    tolerance (the uBot's grip-holding and tube subgoals small grey ones)."""
     r = case.result
     n = case.dmp.n_dof
     fig = Figure(figsize=(10.0, 2.0 + 1.9 * n), layout="constrained")
@@ -307,7 +326,7 @@ def case_figure(case: Case, title: str) -> Figure:
             ax.plot(traj.t, traj.x[:, j], color=colour, linewidth=1.5, label=name)
             tx.plot(traj.t, tau[:, torque_of[label]], color=colour, linewidth=1.3, label=name)
         for sg in case.subgoals:
-            holding = sg.name.startswith("holding")
+            holding = _minor(sg)
             ax.errorbar(sg.time, sg.q[j], yerr=sg.tol[j], fmt="." if holding else "o",
                         color="0.6" if holding else "black", markersize=2 if holding else 4,
                         capsize=0 if holding else 3, linewidth=0.8, zorder=3)  # fmt: skip
@@ -315,7 +334,7 @@ def case_figure(case: Case, title: str) -> Figure:
         tx.set_ylabel(f"τ {label} [N·m]", fontsize=8)
         for a in (ax, tx):
             a.grid(True, linewidth=0.3, alpha=0.6)
-    named = [sg for sg in case.subgoals if not sg.name.startswith("holding")]
+    named = [sg for sg in case.subgoals if not _minor(sg)]
     line = {"arrowstyle": "-", "color": "0.5", "linewidth": 0.5}
     for i, sg in enumerate(named):  # staggered, so that neighbours do not overlap
         axes[0, 0].annotate(sg.name, (sg.time, sg.q[0]), textcoords="offset points",
