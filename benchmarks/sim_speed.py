@@ -4,8 +4,9 @@ on it): steps per second, real-time factor, and the ratio of a simulator step to
 
 Cases: the box resting on the table, hands free — asleep (the default: nothing moves near
 it, so its contacts are not solved) and with sleeping off (4 box–table contacts solved
-every step) —, the box grasped and held up by the two ball hands (2 hand–box contacts),
-and the whole scripted box task (approach, squeeze, lift, put back, release).
+every step) —, the box grasped and held up by the two ball hands (2 hand–box contacts;
+soft fingers, the default, and plain point contacts: the cost of the torsional-friction
+passes), and the whole scripted box task (approach, squeeze, lift, put back, release).
 Aim: ≥ 10× real time on one core.
 Run: ``python benchmarks/sim_speed.py [--quick]``.
 """
@@ -72,11 +73,16 @@ def main() -> None:
     held = JointTracker(ubot, kp=script.kp, joints="arms",
                         reference=script.postures["lift"][ubot.q_indices("arms")])  # fmt: skip
 
-    def grasp():
-        sim.set_state(lifted[0], lifted[1], box_pose=lifted[2], box_velocity=lifted[3])
+    point = Simulator(ubot, world, contact=ContactSettings(torsional_friction=0.0))
+    for label, simulator in (("box grasped (held up)", sim), ("  … point contacts", point)):
 
-    rows.append(("box grasped (held up)", _time_run(sim, held, duration, repeat, grasp)))
-    assert sim.box_pose.translation[2] > world.box.pose.translation[2] + 0.1, "dropped the box"
+        def grasp(simulator=simulator):
+            simulator.set_state(lifted[0], lifted[1], box_pose=lifted[2],
+                                box_velocity=lifted[3])  # fmt: skip
+
+        rows.append((label, _time_run(simulator, held, duration, repeat, grasp)))
+        z = simulator.box_pose.translation[2]
+        assert z > world.box.pose.translation[2] + 0.1, "dropped the box"
     task = script.reference.duration
     rows.append(
         ("whole box task", _time_run(sim, tracker, task, 1 if args.quick else 3, sim.reset))
