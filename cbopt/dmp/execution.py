@@ -25,8 +25,9 @@ from cbopt.trajectory import Event
 
 @dataclass(frozen=True, eq=False)
 class SupervisedRun:
-    """A monitored execution: the simulator's ``trajectory``; per sample the measured
-    state of the DMP's joints ``(n, n_dof)``, the ``reference``
+    """A monitored execution: the simulator's ``trajectory``; per sample (tick) the measured
+    state of the DMP's joints ``(n, n_dof)``, the DMP state it was ``compared`` with and the
+    ``desired`` state (that plus the nominal offset), the ``reference``
     the tracker followed ``(n, n_dof)``, the desired state the monitor compared with
     ``(n, n_dof)``, the DMP's phase ``s`` ``(n,)`` and the supervisor's ``mode`` (index into
     :data:`~cbopt.dmp.supervisor.MODES`, ``(n,)``); the ``outcome`` (``"completed"``,
@@ -34,8 +35,9 @@ class SupervisedRun:
 
     trajectory: SimTrajectory
     measured: FloatArray
-    reference: FloatArray
+    compared: FloatArray
     desired: FloatArray
+    reference: FloatArray
     s: FloatArray
     mode: np.ndarray
     outcome: str
@@ -59,16 +61,15 @@ class SupervisedRun:
         return np.flatnonzero(self.mode == MODES.index(mode))
 
 
-def nominal_offset(run: SupervisedRun, tau: float, alpha: float, step: float) -> NominalOffset:
-    """The :class:`NominalOffset` of an unobstructed run: at every tick the measured state
-    minus the DMP state it was compared with, against the movement time ``−τ ln s / α``,
-    resampled every ``step`` seconds (the run must have played forwards only)."""
+def nominal_offset(run: SupervisedRun, dt: float) -> NominalOffset:
+    """The :class:`NominalOffset` of an unobstructed run ticking every ``dt`` seconds: at
+    movement tick ``i`` the measured state minus the DMP state it was compared with. The
+    run must have played
+    forwards only, so tick ``i`` is movement time ``i dt``; the offset is exact there."""
     if run.samples_in("reversing").size or run.samples_in("deflecting").size:
         raise InputError("the nominal offset must come from a run without recoveries")
-    t_m = -positive(tau, "tau") * np.log(run.s[:-1]) / positive(alpha, "alpha")
-    offset = run.measured[1:] - run.reference[:-1]
-    grid = np.arange(t_m[0], t_m[-1], positive(step, "step"))
-    return NominalOffset(grid, np.stack([np.interp(grid, t_m, o) for o in offset.T], axis=1))
+    n = run.s.size
+    return NominalOffset(np.arange(n) * positive(dt, "dt"), run.measured - run.compared)
 
 
 class SupervisedController:
@@ -87,7 +88,7 @@ class SupervisedController:
         self._settle = positive(settle, "settle", allow_zero=True)
         self.ended_at: float | None = None
         self._now = 0.0
-        self.log: list[tuple[FloatArray, FloatArray, FloatArray, float, int]] = []
+        self.log: list[tuple[FloatArray, FloatArray, FloatArray, FloatArray, float, int]] = []
         self._modes = {m: i for i, m in enumerate(MODES)}
 
     @property
@@ -101,13 +102,15 @@ class SupervisedController:
         sup = self.supervisor
         self._now = t
         x = sensors.q[self._iq]
+        compared = sup.compared
+        desired = sup.desired(compared)
         if self._wants_contacts:
             ref = sup.tick(x, sensors.q, sensors.contact_forces)
         else:
             ref = sup.tick(x)
         if self.ended_at is None and sup.finished:
             self.ended_at = t
-        self.log.append((x, ref.x, sup.desired(ref.x), sup.dmp.s, self._modes[sup.mode]))
+        self.log.append((x, compared, desired, ref.x, sup.dmp.s, self._modes[sup.mode]))
         self.tracker.set_reference(ref.x, ref.v, ref.a)
         return self.tracker(t, sensors)
 
@@ -135,10 +138,11 @@ def run_supervised(
     limit = 3.0 * supervisor.tau + settle if max_duration is None else max_duration
     trajectory = sim.run(controller, limit, until=lambda: controller.finished, progress=progress)
     n = trajectory.n_steps
-    measured, reference, desired, s, mode = zip(*controller.log[:n], strict=True)
+    measured, compared, desired, reference, s, mode = zip(*controller.log[:n], strict=True)
     return SupervisedRun(
         trajectory=trajectory,
         measured=np.array(measured),
+        compared=np.array(compared),
         reference=np.array(reference),
         desired=np.array(desired),
         s=np.array(s),

@@ -20,7 +20,10 @@ Two ways to measure the error (:attr:`ErrorMonitor.mode`):
 
 "Non-decreasing over the window" is a run-length count: each step whose error is not
 below the previous one lengthens the run, any fall resets it to 0, and the window is
-non-decreasing exactly when the run is at least ``k`` long.
+non-decreasing exactly when the run is at least ``k`` long. A :attr:`~ErrorMonitor.tolerance`
+``δ ≥ 0`` lets a step fall by at most ``δ`` and still count (``e_{i+1} ≥ e_i − δ``): the
+resolution below which two errors are the same (round-off in the desired state, an
+encoder's quantum). ``δ = 0``, the default, is the report's test exactly.
 """
 
 from __future__ import annotations
@@ -54,15 +57,27 @@ class ErrorMonitor:
         The threshold ``ε`` on the rise ``e_t − e_{t−k}`` (rad for joint states; ≥ 0).
     mode
         ``"norm"`` (default) or ``"per_dof"``.
+    tolerance
+        ``δ``: a fall of at most this much between steps still counts as non-decreasing
+        (module docstring; ≥ 0, default 0).
     n_dof
         Size of the states; ``None`` takes it from the first :meth:`update`.
     """
 
-    def __init__(self, k: int, epsilon: float, *, mode: str = "norm", n_dof: int | None = None):
+    def __init__(
+        self,
+        k: int,
+        epsilon: float,
+        *,
+        mode: str = "norm",
+        tolerance: float = 0.0,
+        n_dof: int | None = None,
+    ) -> None:
         if isinstance(k, bool) or not isinstance(k, int | np.integer) or k < 1:
             raise InputError(f"k must be an integer ≥ 1 (steps of history), got {k!r}")
         self.k = int(k)
         self.epsilon = positive(epsilon, "epsilon", allow_zero=True)
+        self.tolerance = positive(tolerance, "tolerance", allow_zero=True)
         if mode not in MODES:
             raise InputError(f"mode must be one of {MODES}, got {mode!r}")
         self.mode = mode
@@ -145,7 +160,7 @@ class ErrorMonitor:
         if not _isfinite(e):
             raise NonFiniteError(f"x and x_desired must be finite, got the difference {d}")
         self._run = self._run + 1 if e >= self._previous else 0  # type: ignore[operator]
-        self._previous = e
+        self._previous = e - self.tolerance
         ring = self._ring
         ring.append(e)  # type: ignore[union-attr]
         if len(ring) <= self.k:  # type: ignore[arg-type]
@@ -178,7 +193,7 @@ class ErrorMonitor:
             raise NonFiniteError(f"x and x_desired must be finite, got the difference {d}")
         rising = e >= self._previous
         self._run = (self._run + 1) * rising  # type: ignore[operator]
-        self._previous = e
+        self._previous = e - self.tolerance
         k, ring = self.k, self._ring
         ring.append(e)  # type: ignore[union-attr]
         if len(ring) <= k:  # type: ignore[arg-type]
@@ -191,4 +206,7 @@ class ErrorMonitor:
         return self.detected
 
     def __repr__(self) -> str:
-        return f"ErrorMonitor(k={self.k}, epsilon={self.epsilon:g}, mode={self.mode!r})"
+        return (
+            f"ErrorMonitor(k={self.k}, epsilon={self.epsilon:g}, mode={self.mode!r}, "
+            f"tolerance={self.tolerance:g})"
+        )

@@ -28,8 +28,8 @@ Two policies, each a frozen settings record read by :class:`~cbopt.dmp.superviso
 
       δx = Jᵀ (J Jᵀ + λ² I)⁻¹ Δp                                                   (2)
 
-  A later pass of the movement near a remembered contact is displaced the same way, so it
-  does not touch the obstacle again.
+  Once the reference has left the contact's neighbourhood and ``w`` is back to 0, the
+  movement has rejoined the DMP and the deflection ends.
 """
 
 from __future__ import annotations

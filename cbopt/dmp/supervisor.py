@@ -14,14 +14,15 @@ executions) — then advances the DMP by one tick. On a detection it runs the po
 ``"holding"``    the restored posture is held (``ẋ = ẍ = 0``) for ``hold`` seconds, then
                  the monitor is reset and the DMP plays forwards again
 ``"deflecting"`` nominal stepping with the contact-dependent offset of
-                 :class:`~cbopt.dmp.recovery.Deflection` added to the reference
+                 :class:`~cbopt.dmp.recovery.Deflection` added to the reference, until
+                 the reference has passed the contact and the offset has faded out
 ``"blocked"``    the retries are spent: back up once more, then hold for good
 ``"done"``       the DMP reached ``τ`` (its movement time ``−τ ln s / α``); it plays on,
                  unmonitored, converging onto its goal
 
 Every detection and recovery is an :class:`~cbopt.trajectory.Event` (:meth:`pop_events`):
 ``detected``, ``reversal_start``, ``reversal_end`` (with the restored state),
-``resumed``, ``deflection_start``, ``blocked``, ``completed``.
+``resumed``, ``deflection_start``, ``rejoined``, ``blocked``, ``completed``.
 """
 
 from __future__ import annotations
@@ -129,7 +130,7 @@ class Supervisor:
         self.deflections = 0
         self.detections = 0
         self.contacts: list[ContactMemory] = []
-        self._weights: list[float] = []
+        self._weight = 0.0  # w of eq. (1) of the current deflection
         self._events: list[Event] = []
         self._countdown = 0
         self._ticks = 0  # ticks since the start (event times: ticks · dt, the simulator's clock)
@@ -163,6 +164,12 @@ class Supervisor:
     def finished(self) -> bool:
         """Whether the run is over (the DMP done, or blocked and backed off)."""
         return self.mode == "done" or (self.mode == "blocked" and self._countdown <= 0)
+
+    @property
+    def compared(self) -> FloatArray:
+        """The DMP state the next tick compares the measured state with (in the nominal
+        and deflecting modes; the reference being held or retraced otherwise)."""
+        return self._current.x
 
     def desired(self, x: FloatArray) -> FloatArray:
         """``x'_t``: the DMP state ``x`` plus the nominal offset at the current phase."""
@@ -281,7 +288,7 @@ class Supervisor:
             return
         self.deflections += 1
         self.contacts.append(memory)
-        self._weights.append(0.0)
+        self._weight = 0.0
         self.monitor.reset()
         self.mode = "deflecting"
         self._emit("deflection_start", link=memory.link, force=memory.force,
@@ -289,27 +296,31 @@ class Supervisor:
         self._deflect(None, q, forces)
 
     def _deflect(self, x_measured: FloatArray | None, q: FloatArray | None, forces) -> None:
-        """Nominal stepping with the detour of every remembered contact added (eq. 2 of
-        :mod:`cbopt.dmp.recovery`); the monitor keeps watching the deflected reference."""
+        """Nominal stepping with the detour of the remembered contact added (eq. 2 of
+        :mod:`cbopt.dmp.recovery`); the monitor keeps watching the deflected reference.
+        Once the reference has left the contact's neighbourhood and the detour has faded
+        out, the movement has rejoined the DMP: back to the nominal mode."""
         policy: Deflection = self._deflection  # type: ignore[assignment]
-        current = self._current
-        if x_measured is not None and self.monitor.update(x_measured, self.desired(current.x)):
+        if x_measured is not None and self.monitor.update(
+            x_measured, self.desired(self._current.x)
+        ):
             self._detected(x_measured, q, forces)
             return
         step = self._step(self.dt)
         self._i += 1
         q_ref = policy.with_dmp_posture(q, step.x)  # type: ignore[arg-type]
-        x = step.x.copy()
+        memory = self.contacts[-1]
+        gap = float(np.linalg.norm(policy.robot.frame_position(q_ref, memory.link) - memory.point))
+        target, w = policy.target_weight(gap), self._weight
         rate = self.dt / policy.ramp
-        for i, memory in enumerate(self.contacts):
-            where = policy.robot.frame_position(q_ref, memory.link)
-            gap = float(np.linalg.norm(where - memory.point))
-            target = policy.target_weight(gap)
-            w = self._weights[i]
-            w = min(target, w + rate) if target > w else max(target, w - rate)
-            self._weights[i] = w
-            if w > 0.0:
-                x += policy.offset(q_ref, memory, w)
-        self._current = StepResult(x, step.v, step.a)
-        if self._i >= self._end and all(w == 0.0 for w in self._weights):
+        w = self._weight = min(target, w + rate) if target > w else max(target, w - rate)
+        if w > 0.0:
+            self._current = StepResult(step.x + policy.offset(q_ref, memory, w), step.v, step.a)
+        else:
+            self._current = step
+        if w == 0.0 and target == 0.0:
+            self.mode = "nominal"
+            self.monitor.reset()
+            self._emit("rejoined", link=memory.link)
+        if self._i >= self._end and w == 0.0:
             self._finish()

@@ -182,3 +182,47 @@ def plot_learning_curve(returns: np.ndarray, successes: np.ndarray, window: int 
     lines = ax.get_lines() + rate.get_lines()
     ax.legend(lines, [line.get_label() for line in lines], loc="lower right", fontsize=8)
     return fig
+
+
+#: Shading of the recovery modes in :func:`plot_recovery`.
+RECOVERY_COLORS = {"reversing": "#ff7f0e", "holding": "#ffd27f", "deflecting": "#2ca02c",
+                   "blocked": "#7f7f7f"}  # fmt: skip
+
+
+def plot_recovery(
+    panels: list[tuple[str, np.ndarray, np.ndarray, list[tuple[float, float, str]], list[Event]]],
+    joint: str,
+    *,
+    title: str | None = None,
+) -> Figure:
+    """One joint's angle against time in each panel (the report's Figure 6), with the
+    spans of the recovery modes shaded and events marked.
+
+    ``panels`` are ``(caption, t, angle, spans, events)``: ``spans`` are ``(start, end,
+    mode)`` with ``mode`` a key of :data:`RECOVERY_COLORS`; ``events`` are drawn as vertical
+    lines (dashed red for ``"obstacle_removed"``, dotted grey otherwise).
+    """
+    fig = Figure(figsize=(6.4, 2.3 * len(panels)), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(len(panels), 1, sharex=True))
+    for ax, (caption, t, angle, spans, events) in zip(axes, panels, strict=True):
+        shown = set()
+        for start, end, mode in spans:
+            label = None if mode in shown else mode
+            shown.add(mode)
+            ax.axvspan(start, end, color=RECOVERY_COLORS[mode], alpha=0.35, linewidth=0,
+                       label=label)  # fmt: skip
+        for event in events:
+            removed = event.kind == "obstacle_removed"
+            ax.axvline(event.t, color=DEMO_COLOR if removed else "0.5", linewidth=1.0,
+                       linestyle="--" if removed else ":",
+                       label="obstacle removed" if removed else None)  # fmt: skip
+        ax.plot(t, angle, color=DMP_COLOR, linewidth=1.5)
+        ax.set_title(caption, fontsize=9, loc="left")
+        ax.set_ylabel(f"{joint} [rad]")
+        ax.grid(True, linewidth=0.3, alpha=0.6)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(loc="best", fontsize=7)
+    axes[-1].set_xlabel("time [s]")
+    if title:
+        fig.suptitle(title)
+    return fig

@@ -63,11 +63,10 @@ def test_each_reversal_returns_to_the_state_k_steps_back_and_lets_go(runs):
         i = np.searchsorted(traj.t, end.t + HOLD) - 1  # the last tick of the hold
         assert np.abs(run.measured[i] - end.data["x"]).max() < 1e-3
         assert force[i] == 0.0
-    # x_{t−k}: the reference k ticks before the detection
+    # x_{t−k}: the DMP state compared k ticks before the detection, restored bit for bit
     for detected, end in zip(run.events_of("detected"), ends, strict=True):
-        # reference[i] is the DMP state after tick i, the state compared at tick i + 1
-        j = round(detected.t / DT) - 1 - K
-        np.testing.assert_allclose(run.reference[j], end.data["x"], atol=1e-9)
+        j = round(detected.t / DT) - K
+        assert np.array_equal(run.compared[j], end.data["x"])
 
 
 def test_the_retries_are_bounded_and_the_outcome_is_blocked(runs):

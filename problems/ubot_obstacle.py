@@ -1,0 +1,310 @@
+"""uBot box pick-up by DMP with an obstacle in the left arm's way: the error monitor sees the
+blocked movement and the DMP recovers (report §4.1, Figures 4–6).
+
+1. **Demonstrate and learn** as :mod:`problems.ubot_box_pickup` does (its functions): the
+   learned Control Basis program demonstrates, one 8-DOF DMP (both arms) learns the
+   re-timed motor command.
+2. **Calibrate the monitor.** The DMP runs once unobstructed; at every tick the measured
+   arm angles minus the DMP state are kept as the :class:`~cbopt.dmp.NominalOffset` (the
+   tracker lags its reference, and squeezing the box keeps the hands short of it: both are
+   expected). The monitor's desired state is the DMP state plus that offset.
+3. **Execute, monitored** (:func:`~cbopt.dmp.run_supervised`: the DMP stepped online, a
+   computed-torque tracker, the simulator; the report's test with ``k`` = 200 ticks,
+   ``ε`` = 0.1 rad on the norm, a step tolerance of 10⁻⁴ rad ≈ a 16-bit encoder's quantum):
+
+   (a) no obstacle: smooth, no detection (Figure 6a);
+   (b) the ``left_post`` between the left hand and the box, removed after the second
+       back-up: the pattern repeats twice, then the task completes (Figure 6b);
+   (c) the post never removed: three reversals, then the run ends ``"blocked"``, backed
+       off, instead of repeating for ever;
+   (d) a small ball hanging in the left hand's reach, a :class:`~cbopt.dmp.Deflection`
+       policy: the hand is moved perpendicular to the contact force, around the ball, and
+       rejoins the DMP (the ball is taken away once the box is up: it hangs where the
+       release ends).
+
+   Also unobstructed runs the calibration did not see — a heavier and a lighter box, a
+   box 1 cm further — must raise no alarm (false-alarm checks).
+
+Writes to ``out_dir``: ``figure6_left_shoulder.png`` (a, b), ``figure_recovery.png``
+(c, d), ``ubot_obstacle.html`` (meshcat, scenario b: the post shown, then removed),
+``ubot_obstacle_deflection.html`` (scenario d) and ``metrics.json``. Run
+``python -m problems.ubot_obstacle`` or ``cbopt run ubot_obstacle``.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import asdict, replace
+from pathlib import Path
+
+import numpy as np
+from matplotlib.figure import Figure
+from tqdm.auto import tqdm
+
+import robots
+from cbopt.dmp import (
+    DMP,
+    Deflection,
+    ErrorMonitor,
+    NominalOffset,
+    PhaseReversal,
+    SupervisedRun,
+    Supervisor,
+    nominal_offset,
+    run_supervised,
+)
+from cbopt.dmp.supervisor import MODES
+from cbopt.model import RobotModel
+from cbopt.sim import Simulator
+from cbopt.viz.plots import plot_recovery, save_figure
+from cbopt.viz.scene import Scene
+from cbopt.world import Obstacle, World, signed_distance
+from problems import write_metrics
+from problems._box_task import HAND_RADIUS, BoxTask, task_outcome
+from problems.ubot_box_pickup import LEARNING, fit_dmp, learn
+
+#: The report's test: k ticks (1 kHz), ε on the norm of the arm-joint error (rad), and the
+#: per-step tolerance of "non-decreasing" (rad).
+MONITOR = {"k": 200, "epsilon": 0.1, "tolerance": 1e-4}
+REVERSAL = PhaseReversal(max_retries=3, hold=0.4)
+#: Deflection geometry (m) and the links whose contact forces it reads.
+DEFLECTION = {"detour": 0.05, "retreat": 0.02, "radius": 0.03, "fade": 0.03}
+LINKS = ("left_hand", "left_forearm", "right_hand", "right_forearm")
+#: Scenario (d): a ball of radius 5 mm in the left hand's reach, taken away at 3 s.
+BALL = Obstacle.sphere("ball", 0.005, (0.304, 0.18, 0.328), remove_at=3.0)
+#: Within this clearance (m) the hand touches the ball (the contact solver holds a resting
+#: contact a few µm apart).
+TOUCH = 1e-4
+#: Scenario (b): the post goes halfway through the hold after the second back-up.
+REMOVE_AFTER = 2
+JOINT = "left_shoulder_roll"
+CHECKS = {"box 1.8 kg": {"box_mass": 1.8}, "box 1.0 kg": {"box_mass": 1.0},
+          "box 1 cm further": {"box_x": 0.31}}  # fmt: skip
+QUICK_CHECKS = ("box 1.8 kg",)
+
+
+# ---------------------------------------------------------------------- stages
+def demonstrate(robot: RobotModel, quick: bool, progress: bool) -> tuple[DMP, dict]:
+    """The CB program learned and run in the simulator, and the DMP fitted to it."""
+    settings = replace(LEARNING, episodes=LEARNING.episodes // 2) if quick else LEARNING
+    actions, learning, _ = learn(settings, progress)
+    world = World.ubot_box_task()
+    demo = BoxTask(robot, world).program(actions).run(Simulator(robot, world))
+    dmp, _, saved = fit_dmp(robot, demo)
+    info = {"program": list(actions), "greedy_success": learning["greedy_success"],
+            "cb_duration": demo.trajectory.duration, "tau": dmp.tau,
+            "seconds_saved_by_retiming": saved}  # fmt: skip
+    return dmp, info
+
+
+def monitor() -> ErrorMonitor:
+    return ErrorMonitor(MONITOR["k"], MONITOR["epsilon"], tolerance=MONITOR["tolerance"])
+
+
+def execute(
+    robot: RobotModel,
+    dmp: DMP,
+    world: World,
+    recovery: PhaseReversal | Deflection | None,
+    nominal: NominalOffset | None,
+) -> SupervisedRun:
+    """One monitored DMP execution on a fresh simulator of ``world``."""
+    sim = Simulator(robot, world)
+    supervisor = Supervisor(dmp, monitor(), recovery, dt=sim.dt, nominal=nominal)
+    return run_supervised(supervisor, sim, joints="arms")
+
+
+def calibrate(robot: RobotModel, dmp: DMP) -> tuple[NominalOffset, SupervisedRun]:
+    """The nominal offset of an unobstructed execution (detections only logged)."""
+    run = execute(robot, dmp, World.ubot_box_task(), None, None)
+    return nominal_offset(run, run.trajectory.t[1] - run.trajectory.t[0]), run
+
+
+def deflection(robot: RobotModel) -> Deflection:
+    return Deflection(robot, "arms", links=LINKS, **DEFLECTION)
+
+
+# ---------------------------------------------------------------------- measures
+def hand_clearance(robot: RobotModel, run: SupervisedRun, obstacle: Obstacle) -> np.ndarray:
+    """Signed distance (m) of the left ball hand to ``obstacle`` at every sample (coal)."""
+    positions = [robot.frame_position(q, "left_hand") for q in run.trajectory.q]
+    return np.array(
+        [signed_distance(Obstacle.sphere("hand", HAND_RADIUS, p), obstacle) for p in positions]
+    )
+
+
+def spans(run: SupervisedRun) -> list[tuple[float, float, str]]:
+    """``(start, end, mode)`` of every stretch the supervisor spent recovering."""
+    t, mode = run.trajectory.t, run.mode
+    edges = np.flatnonzero(np.diff(mode)) + 1
+    starts, ends = np.concatenate([[0], edges]), np.concatenate([edges, [mode.size]])
+    recovering = ("reversing", "holding", "deflecting", "blocked")
+    return [
+        (float(t[a]), float(t[b - 1]), MODES[mode[a]])
+        for a, b in zip(starts, ends, strict=True)
+        if MODES[mode[a]] in recovering
+    ]
+
+
+def summary(robot: RobotModel, run: SupervisedRun, world: World) -> dict:
+    """What a run did: outcome, counts, the task's outcome, every supervisor event, and per
+    reversal the state error and the left-hand force at the end of its hold."""
+    traj = run.trajectory
+    task = task_outcome(traj, world)
+    force = np.linalg.norm(traj.contact_forces["left_hand"], axis=1)
+    dt = traj.t[1] - traj.t[0]
+    out = {
+        "outcome": run.outcome,
+        "reversals": run.reversals,
+        "deflections": run.deflections,
+        "detections": run.detections,
+        "task": asdict(task),
+        "task_success": task.success,
+        "duration": traj.duration,
+        "events": [[round(e.t, 4), e.kind] for e in run.events],
+    }
+    reversals = []
+    for end in run.events_of("reversal_end"):
+        i = min(round((end.t + REVERSAL.hold) / dt) - 1, traj.n_steps - 1)
+        reversals.append({
+            "t": end.t,
+            "state_error": float(np.abs(run.measured[i] - end.data["x"]).max()),
+            "left_hand_force": float(force[i]),
+        })  # fmt: skip
+    out["reversal_checks"] = reversals
+    return out
+
+
+def first_contact_and_detection(run: SupervisedRun, obstacle: Obstacle, robot) -> dict:
+    """When the left hand first touched ``obstacle`` and when the monitor first fired."""
+    clearance = hand_clearance(robot, run, obstacle)
+    t = run.trajectory.t
+    touching = np.flatnonzero(clearance <= 0.0)
+    detected = run.events_of("detected")
+    out = {"first_contact": float(t[touching[0]]) if touching.size else None,
+           "first_detection": detected[0].t if detected else None}  # fmt: skip
+    if touching.size and detected:
+        out["delay_steps"] = round((detected[0].t - out["first_contact"]) / (t[1] - t[0]))
+    return out
+
+
+def ball_contacts(robot: RobotModel, run: SupervisedRun) -> dict:
+    """Scenario (d): the stretches of contact between the left hand and :data:`BALL` while
+    it is there (clearance within :data:`TOUCH`), and the least clearance after the first
+    stretch ended."""
+    clearance = hand_clearance(robot, run, BALL)
+    t = run.trajectory.t
+    present = t < BALL.remove_at
+    touching = (clearance <= TOUCH) & present
+    edges = np.diff(touching.astype(np.int8))
+    starts = np.flatnonzero(edges == 1) + 1
+    ends = np.flatnonzero(edges == -1) + 1
+    if touching[0]:
+        starts = np.concatenate([[0], starts])
+    if not starts.size:
+        return {"contacts": []}
+    first_end = ends[0] if ends.size else t.size
+    after = clearance[first_end:][present[first_end:]]
+    return {
+        "contacts": [[float(t[a]), float(t[min(b, t.size - 1)])] for a, b in
+                     zip(starts, np.concatenate([ends, [t.size]])[: starts.size], strict=True)],
+        "min_clearance_after_first_contact": float(after.min()) if after.size else None,
+        "max_clearance_after_first_contact": float(after.max()) if after.size else None,
+    }  # fmt: skip
+
+
+# ---------------------------------------------------------------------- the problem
+def run(out_dir: Path, *, quick: bool = False, progress: bool = True) -> dict:
+    """The whole problem (module docstring); ``quick`` learns with half the episodes and
+    runs one false-alarm check."""
+    out_dir = Path(out_dir)
+    stages = tqdm(total=5, desc="ubot_obstacle", disable=not progress)
+    robot = robots.load("ubot")
+    dmp, metrics = demonstrate(robot, quick, progress)
+    metrics = {
+        "demonstration": metrics,
+        "monitor": dict(MONITOR),
+        "reversal": {"max_retries": REVERSAL.max_retries, "hold": REVERSAL.hold},
+        "deflection": DEFLECTION,
+    }
+    stages.update()
+
+    nominal, calibration = calibrate(robot, dmp)
+    # what the same test reports against the bare DMP state (the squeeze looks blocked)
+    metrics["calibration"] = {"detections_without_nominal_offset": calibration.detections}
+    checks = {}
+    for name in QUICK_CHECKS if quick else CHECKS:
+        world = World.ubot_box_task(**CHECKS[name])
+        check = execute(robot, dmp, world, REVERSAL, nominal)
+        checks[name] = {"detections": check.detections, "outcome": check.outcome,
+                        "task_success": task_outcome(check.trajectory, world).success}  # fmt: skip
+    metrics["false_alarm_checks"] = checks
+    stages.update()
+
+    post = World.ubot_box_task(obstacle=True)
+    worlds = {"a": World.ubot_box_task(), "c": post}
+    runs = {key: execute(robot, dmp, worlds[key], REVERSAL, nominal) for key in ("a", "c")}
+    # (b): the same post, removed halfway through the hold after the second back-up
+    ends = runs["c"].events_of("reversal_end")
+    remove_at = ends[REMOVE_AFTER - 1].t + REVERSAL.hold / 2
+    worlds["b"] = World.ubot_box_task(obstacle=True, obstacle_remove_at=remove_at)
+    runs["b"] = execute(robot, dmp, worlds["b"], REVERSAL, nominal)
+    worlds["d"] = World.ubot_box_task().with_obstacles([BALL])
+    runs["d"] = execute(robot, dmp, worlds["d"], deflection(robot), nominal)
+    stages.update()
+
+    scenarios = {key: summary(robot, runs[key], worlds[key]) for key in "abcd"}
+    scenarios["b"]["obstacle_removed_at"] = remove_at
+    scenarios["c"].update(first_contact_and_detection(runs["c"], post.obstacle("left_post"),
+                                                      robot))  # fmt: skip
+    scenarios["d"].update(ball_contacts(robot, runs["d"]))
+    metrics["scenarios"] = scenarios
+    stages.update()
+
+    for name, fig in make_figures(robot, runs).items():
+        save_figure(fig, out_dir / f"{name}.png")
+    for key, name, title in (("b", "ubot_obstacle", "uBot: post removed after two back-ups"),
+                             ("d", "ubot_obstacle_deflection", "uBot: deflection")):  # fmt: skip
+        with Scene(robot, world=worlds[key]) as scene:
+            scene.animate(runs[key].trajectory)
+            scene.save_html(out_dir / f"{name}.html", title=title)
+    stages.update()
+    stages.close()
+    write_metrics(out_dir, metrics)
+    return metrics
+
+
+def make_figures(robot: RobotModel, runs: dict[str, SupervisedRun]) -> dict[str, Figure]:
+    """Figure 6 (a, b) and the escalation / deflection figure (c, d), by file name."""
+    col = robot.groups["arms"].index(JOINT)
+    captions = {"a": "(a) no obstacle", "b": "(b) post removed after the second back-up",
+                "c": "(c) post never removed: 3 retries, then blocked",
+                "d": "(d) deflection around a ball"}  # fmt: skip
+
+    def panel(key: str):
+        run = runs[key]
+        events = run.events_of("obstacle_removed", "detected")
+        return captions[key], run.trajectory.t, run.measured[:, col], spans(run), events
+
+    label = JOINT.replace("_", " ")
+    title = "Figure 6 — left shoulder, without and with an obstacle"
+    return {
+        "figure6_left_shoulder": plot_recovery([panel("a"), panel("b")], label, title=title),
+        "figure_recovery": plot_recovery([panel("c"), panel("d")], label,
+                                         title="Escalation and deflection"),
+    }  # fmt: skip
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", type=Path, default=Path("out/ubot_obstacle"))
+    parser.add_argument("--quick", action="store_true")
+    args = parser.parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+    metrics = run(args.out, quick=args.quick)
+    print({key: (s["outcome"], s["reversals"], s["deflections"], s["task_success"])
+           for key, s in metrics["scenarios"].items()})  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
