@@ -71,7 +71,7 @@ REVERSAL = PhaseReversal(max_retries=3, hold=0.4)
 DEFLECTION = {"detour": 0.05, "retreat": 0.02, "radius": 0.03, "fade": 0.03}
 LINKS = ("left_hand", "left_forearm", "right_hand", "right_forearm")
 #: Scenario (d): a ball of radius 5 mm in the left hand's reach, taken away at 3 s.
-BALL = Obstacle.sphere("ball", 0.005, (0.304, 0.18, 0.328), remove_at=3.0)
+BALL = Obstacle.sphere("ball", 0.005, (0.32, 0.18, 0.272), remove_at=3.0)
 #: Within this clearance (m) the hand touches the ball (the contact solver holds a resting
 #: contact a few µm apart).
 TOUCH = 1e-4
