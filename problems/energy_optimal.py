@@ -15,8 +15,12 @@ limits:
    computed-torque tracker (:func:`problems.arm_reach.execute`).
 2. **uBot right arm in the box task.** The learned program's demonstration and its
    8-DOF DMP (:mod:`problems.ubot_box_pickup`); subgoals pre-grasp, grasp, lifted, placed,
-   released and the convergences in between; the right arm's four DOF are optimised (the
-   other joints hold their posture in the dynamics model; the carried box is not in it).
+   released and the convergences in between, and — as the optimiser knows neither the box
+   nor the table — the grip's whole course (``holding k``) and a ±0.1 rad tube around the
+   learned movement (``tube k``); their positions are the learned DMP's own at those
+   moments (:func:`problems._box_subgoals.demonstration_subgoals`). The right arm's four
+   DOF are optimised (the other joints hold their posture in the dynamics model; the
+   carried box is not in it).
    The DMP with the optimised right arm is executed in the simulator as the pick-up
    problem executes its DMP (``tracking ◁ joint limits``) and must still complete the
    task (:func:`problems._box_task.task_outcome`); run again with its subgoals enforced
@@ -289,7 +293,7 @@ def measure(arm: Case, ubot: UbotCase) -> dict:
     """The problem's metrics (energies in N²·m²·s, angles in rad, times in s)."""
     metrics = {"two_link": _optimisation(arm), "ubot_arm": _optimisation(ubot.case)}
     metrics["two_link"]["simulated"] = executed_errors(arm, arm.after.q)
-    free = tuple(sg for sg in ubot.case.subgoals if sg.predicate is None)
+    free = tuple(sg for sg in ubot.case.subgoals if sg.predicate is None and not _minor(sg))
     report = ubot.enforcement
     metrics["ubot_arm"].update(
         simulated_reference=executed_errors(ubot.case, ubot.reference_after),
@@ -311,7 +315,7 @@ def measure(arm: Case, ubot: UbotCase) -> dict:
 def case_figure(case: Case, title: str) -> Figure:
     """Per DOF, the joint angle (left) and its torque (right) of the learned (blue) and
     the optimised (green) DMP on the optimisation grid; each subgoal a black bar of its
-    tolerance (the uBot's grip-holding and tube subgoals small grey ones)."""
+    tolerance (the uBot's grip-holding subgoals small grey ones, its tube a grey band)."""
     r = case.result
     n = case.dmp.n_dof
     fig = Figure(figsize=(10.0, 2.0 + 1.9 * n), layout="constrained")
@@ -325,7 +329,15 @@ def case_figure(case: Case, title: str) -> Figure:
         ):
             ax.plot(traj.t, traj.x[:, j], color=colour, linewidth=1.5, label=name)
             tx.plot(traj.t, tau[:, torque_of[label]], color=colour, linewidth=1.3, label=name)
+        tube_of = [sg for sg in case.subgoals if sg.name.startswith("tube")]
+        if tube_of:
+            at = np.array([sg.time for sg in tube_of])
+            q, tol = (np.array([getattr(sg, f)[j] for sg in tube_of]) for f in ("q", "tol"))
+            ax.fill_between(at, q - tol, q + tol, color="0.9", zorder=0,
+                            label="tube around the learned DMP")  # fmt: skip
         for sg in case.subgoals:
+            if sg.name.startswith("tube"):
+                continue
             holding = _minor(sg)
             ax.errorbar(sg.time, sg.q[j], yerr=sg.tol[j], fmt="." if holding else "o",
                         color="0.6" if holding else "black", markersize=2 if holding else 4,
