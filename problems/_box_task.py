@@ -48,9 +48,10 @@ from cbopt.world import World
 SQUEEZE_FORCE = 25.0
 LIFT = 0.15
 #: The hands grip the box through its centre of mass: gravity has no torque about the grasp
-#: line, so the soft-finger grip (:mod:`cbopt.sim.torsion`) holds it level with the hands
-#: for any torsional friction (gripped 3 cm higher, a grip below γ ≈ 7 mm slips back and
-#: sets the box down tilted).
+#: line, so the soft-finger grip (:mod:`cbopt.sim.torsion`) turns the box with the hands
+#: and sets it down flat whatever its torsional friction (measured for γ = 3–16 mm; with
+#: point contacts, γ = 0, nothing holds it from spinning). Gripped 3 cm higher, a grip
+#: below γ ≈ 7 mm slips back and sets the box down tilted.
 GRASP_HEIGHT = 0.0
 CLEARANCE = 0.03
 OPEN_CLEARANCE = 0.06
