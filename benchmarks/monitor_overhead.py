@@ -3,7 +3,7 @@
 
 An 8-DOF DMP with 100 Gaussians (the size of the uBot box pick-up's) steps at 1 kHz:
 
-- ``bare``: ``dmp.step(dt)`` alone;
+- ``bare``: the DMP's online step alone (the same call the supervisor makes);
 - ``monitored``: :meth:`Supervisor.tick` in its nominal mode — the DMP step, the report's
   test (:class:`ErrorMonitor`, norm) against the desired state, the mode logic — without
   and with the nominal offset lookup;
@@ -40,7 +40,7 @@ def fitted_dmp() -> DMP:
 def bare(dmp: DMP):
     def run() -> None:
         dmp.reset()
-        step = dmp.step
+        step = dmp._online().step  # the call the supervisor makes (DMP.step adds one frame)
         for _ in range(TICKS):
             step(DT)
 

@@ -81,6 +81,7 @@ class ErrorMonitor:
         if mode not in MODES:
             raise InputError(f"mode must be one of {MODES}, got {mode!r}")
         self.mode = mode
+        self._per_dof = mode == "per_dof"
         if n_dof is not None and (
             isinstance(n_dof, bool) or not isinstance(n_dof, int | np.integer) or n_dof < 1
         ):
@@ -154,12 +155,12 @@ class ErrorMonitor:
         ``"norm"`` path is written out in one frame: it runs every control tick."""
         if not (d.__class__ is _ndarray and d.dtype is _F64 and d.shape == self._shape):
             d = self._checked(d, d)[0]
-        if self.mode != "norm":
+        if self._per_dof:
             return self._update_per_dof(d)
         e = _sqrt(d.dot(d))
         if not _isfinite(e):
             raise NonFiniteError(f"x and x_desired must be finite, got the difference {d}")
-        self._run = self._run + 1 if e >= self._previous else 0  # type: ignore[operator]
+        run = self._run = self._run + 1 if e >= self._previous else 0  # type: ignore[operator]
         self._previous = e - self.tolerance
         ring = self._ring
         ring.append(e)  # type: ignore[union-attr]
@@ -167,8 +168,8 @@ class ErrorMonitor:
             self.detected = False
             return False
         rise = self.increase = e - ring[0]  # type: ignore[index]  # e_t − e_{t−k}
-        self.detected = self._run >= self.k and rise > self.epsilon  # type: ignore[operator]
-        return self.detected
+        detected = self.detected = run >= self.k and rise > self.epsilon
+        return detected
 
     def _checked(self, x: ArrayLike, x_desired: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """The slow path of :meth:`update`: convert, check the shapes, allocate on the

@@ -135,9 +135,12 @@ class Supervisor:
         self._countdown = 0
         self._ticks = 0  # ticks since the start (event times: ticks · dt, the simulator's clock)
         self._i = 0  # movement time in ticks: +1 forwards, −1 backwards (t_m = i dt)
-        self._offsets = () if nominal is None else nominal.per_tick(self.dt)
-        self._last_offset = len(self._offsets) - 1
         self._end = round(self._tau / self.dt)  # the tick at which t_m = τ
+        # the offsets per movement tick, the last repeated up to the end (nominal mode never
+        # looks further; the "done" mode is not monitored)
+        self._offsets = () if nominal is None else nominal.per_tick(self.dt)
+        if self._offsets:
+            self._offsets += (self._offsets[-1],) * max(self._end + 1 - len(self._offsets), 0)
         self._deflection = recovery if isinstance(recovery, Deflection) else (
             recovery.then if isinstance(recovery, PhaseReversal) else None
         )  # fmt: skip
@@ -178,8 +181,7 @@ class Supervisor:
         return x + self._offset()
 
     def _offset(self) -> FloatArray:
-        i = self._i
-        return self._offsets[i if i <= self._last_offset else self._last_offset]
+        return self._offsets[min(self._i, len(self._offsets) - 1)]
 
     def pop_events(self) -> list[Event]:
         """The detections and recoveries since the last call."""
@@ -202,14 +204,13 @@ class Supervisor:
         mode = self.mode
         if mode == "nominal":
             d = x_measured - self._current.x  # x − x' (the offset below, if any)
-            i = self._i
-            if self._last_offset >= 0:
-                d -= self._offsets[i if i <= self._last_offset else self._last_offset]
+            if self._offsets:
+                d -= self._offsets[self._i]
             if self._update(d):
                 self._detected(x_measured, q, forces)
             else:
                 self._current = self._step(self.dt)
-                self._i = i = i + 1
+                i = self._i = self._i + 1
                 if i >= self._end:
                     self._finish()
         elif mode == "deflecting":
@@ -297,7 +298,8 @@ class Supervisor:
 
     def _deflect(self, x_measured: FloatArray | None, q: FloatArray | None, forces) -> None:
         """Nominal stepping with the detour of the remembered contact added (eq. 2 of
-        :mod:`cbopt.dmp.recovery`); the monitor keeps watching the deflected reference.
+        :mod:`cbopt.dmp.recovery`); the monitor keeps watching the deflected reference
+        (afresh whenever the detour has moved: the robot lags a moving detour).
         Once the reference has left the contact's neighbourhood and the detour has faded
         out, the movement has rejoined the DMP: back to the nominal mode."""
         policy: Deflection = self._deflection  # type: ignore[assignment]
@@ -313,6 +315,8 @@ class Supervisor:
         gap = float(np.linalg.norm(policy.robot.frame_position(q_ref, memory.link) - memory.point))
         target, w = policy.target_weight(gap), self._weight
         rate = self.dt / policy.ramp
+        if target != w:  # the detour moves: the robot lags it, so the errors start afresh
+            self.monitor.reset()
         w = self._weight = min(target, w + rate) if target > w else max(target, w - rate)
         if w > 0.0:
             self._current = StepResult(step.x + policy.offset(q_ref, memory, w), step.v, step.a)

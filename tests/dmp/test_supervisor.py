@@ -108,3 +108,34 @@ def test_bad_supervisor_inputs(fitted):
         PhaseReversal(max_retries=-1)
     with pytest.raises(InputError, match="uniform"):
         NominalOffset([0.0, 0.1, 0.3], np.zeros((3, 7)))
+
+
+def test_past_the_retries_a_reversal_escalates_to_a_deflection(ubot):
+    """A kinematic uBot plant: the left shoulder roll cannot pass a wall, and the left hand
+    feels a push back while it presses (the deflection reads it)."""
+    from cbopt.dmp import DMP, Deflection
+
+    iq = ubot.q_indices("arms")
+    t = np.linspace(0.0, 1.0, 101)
+    start = ubot.q0[iq]
+    x = start + np.outer(t, np.full(8, -0.3))  # every arm joint by −0.3 rad
+    dmp = DMP(8, n_basis=10).fit(t, x)
+    policy = PhaseReversal(max_retries=1, hold=0.02, then=Deflection(ubot, "arms"))
+    sup = Supervisor(dmp, ErrorMonitor(20, 0.003), policy, dt=DT)  # 0.3 rad/s: 6 mrad in k
+    wall = start[1] - 0.1
+    q, state = ubot.q0.copy(), start.copy()
+    for _ in range(3000):
+        blocked = state[1] <= wall
+        forces = {"left_hand": np.array([0.0, 6.0, 0.0]) if blocked else np.zeros(3),
+                  "right_hand": np.zeros(3)}  # fmt: skip
+        q[iq] = state
+        ref = sup.tick(state, q, forces)
+        state = ref.x.copy()
+        state[1] = max(state[1], wall)
+        if sup.mode == "deflecting" or sup.finished:
+            break
+    kinds = [e.kind for e in sup.pop_events()]
+    assert kinds[:4] == ["detected", "reversal_start", "reversal_end", "resumed"]
+    assert kinds[4:6] == ["detected", "deflection_start"]
+    assert sup.reversals == 1 and sup.deflections == 1 and sup.mode == "deflecting"
+    assert sup.contacts[0].link == "left_hand" and sup.contacts[0].normal[1] == 1.0
