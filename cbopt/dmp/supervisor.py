@@ -241,6 +241,8 @@ class Supervisor:
             self.monitor.reset()
             self._current = self._step(self.dt)
             self._i += 1
+            if self._i >= self._end:
+                self._finish()
         else:
             self._block()
 
@@ -326,5 +328,5 @@ class Supervisor:
             self.mode = "nominal"
             self.monitor.reset()
             self._emit("rejoined", link=memory.link)
-        if self._i >= self._end and w == 0.0:
+        if self._i >= self._end and w == 0.0:  # the nominal mode runs only before τ
             self._finish()
