@@ -7,9 +7,11 @@ figures, meshcat HTML and ``metrics.json`` into ``out_dir`` and returns the metr
 
 from __future__ import annotations
 
+import argparse
 import importlib
 import json
 import pkgutil
+from collections.abc import Callable
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -37,6 +39,22 @@ def run(name: str, out_dir: str | Path, **options: Any) -> dict:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     return module.run(out_dir, **options)
+
+
+def command_line(
+    name: str, run_problem: Callable[..., dict], doc: str | None, argv: list[str] | None
+) -> dict:
+    """``python -m problems.NAME [--out DIR] [--quick]``: parse the arguments, run the problem
+    into ``DIR`` (``out/NAME`` by default, as ``cbopt run NAME`` writes it) and return its
+    metrics. ``doc`` is the module docstring; its first paragraph describes the command."""
+    parser = argparse.ArgumentParser(
+        prog=f"python -m problems.{name}", description=(doc or name).split("\n\n")[0]
+    )
+    parser.add_argument("--out", type=Path, default=Path("out") / name, help="report folder")
+    parser.add_argument("--quick", action="store_true", help="small settings (for tests)")
+    args = parser.parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+    return run_problem(args.out, quick=args.quick)
 
 
 def write_metrics(out_dir: Path, metrics: dict) -> Path:

@@ -26,7 +26,6 @@ execution) and ``metrics.json``. Run with ``python -m problems.arm_reach`` or
 
 from __future__ import annotations
 
-import argparse
 from dataclasses import dataclass
 from pathlib import Path
 from typing import NamedTuple
@@ -46,7 +45,7 @@ from cbopt.sim import JointTracker, SimTrajectory, Simulator
 from cbopt.trajectory import Trajectory
 from cbopt.viz.plots import DEMO_COLOR, DMP_COLOR, plot_joint_trajectories, save_figure
 from cbopt.viz.scene import Scene
-from problems import write_metrics
+from problems import command_line, write_metrics
 
 ROBOT = "two_link_arm"
 JOINTS = ("shoulder", "elbow")
@@ -376,11 +375,7 @@ def run(out_dir: Path, *, quick: bool = False, progress: bool = True) -> dict:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--out", type=Path, default=Path("out/arm_reach"))
-    parser.add_argument("--quick", action="store_true", help="small settings (for tests)")
-    args = parser.parse_args(argv)
-    run(args.out, quick=args.quick)
+    command_line("arm_reach", run, __doc__, argv)
 
 
 if __name__ == "__main__":

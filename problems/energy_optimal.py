@@ -38,7 +38,6 @@ or ``cbopt run energy_optimal`` (``--quick``: coarser grids, half the learning).
 
 from __future__ import annotations
 
-import argparse
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import NamedTuple
@@ -57,7 +56,7 @@ from cbopt.sim import SimTrajectory, Simulator
 from cbopt.viz.plots import DMP_COLOR, save_figure
 from cbopt.viz.scene import Scene
 from cbopt.world import World
-from problems import arm_reach, ubot_box_pickup, write_metrics
+from problems import arm_reach, command_line, ubot_box_pickup, write_metrics
 from problems._box_subgoals import DETECTION, HOLDING, demonstration_subgoals, execute_enforced
 from problems._box_task import BoxTask, task_outcome
 
@@ -423,11 +422,7 @@ def run(out_dir: Path, *, quick: bool = False, progress: bool = True) -> dict:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--out", type=Path, default=Path("out/energy_optimal"))
-    parser.add_argument("--quick", action="store_true", help="small settings (for tests)")
-    args = parser.parse_args(argv)
-    run(args.out, quick=args.quick)
+    command_line("energy_optimal", run, __doc__, argv)
 
 
 if __name__ == "__main__":

@@ -5,13 +5,12 @@ Run with ``python -m problems.robot_gallery`` or ``cbopt run robot_gallery``.
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
 import robots
 from cbopt.viz.plots import plot_robot, save_figure
 from cbopt.viz.scene import Scene
-from problems import write_metrics
+from problems import command_line, write_metrics
 
 
 def run(out_dir: Path, *, quick: bool = False, progress: bool = True) -> dict:
@@ -37,11 +36,7 @@ def run(out_dir: Path, *, quick: bool = False, progress: bool = True) -> dict:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--out", type=Path, default=Path("out/robot_gallery"))
-    args = parser.parse_args(argv)
-    args.out.mkdir(parents=True, exist_ok=True)
-    run(args.out)
+    command_line("robot_gallery", run, __doc__, argv)
 
 
 if __name__ == "__main__":

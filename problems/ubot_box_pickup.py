@@ -24,7 +24,6 @@ DMP execution) and ``metrics.json``. Run ``python -m problems.ubot_box_pickup`` 
 
 from __future__ import annotations
 
-import argparse
 from collections.abc import Callable
 from dataclasses import asdict, replace
 from pathlib import Path
@@ -50,7 +49,7 @@ from cbopt.viz.plots import (
 )
 from cbopt.viz.scene import Scene
 from cbopt.world import World
-from problems import write_metrics
+from problems import command_line, write_metrics
 from problems._box_learning import SimulatorEnvironment, TableEnvironment, load_table
 from problems._box_task import DMP_DRIVER, BoxTask, task_outcome, tracking_step
 
@@ -305,12 +304,7 @@ def _scene(out_dir, robot, world, demo, dmp_run) -> None:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--out", type=Path, default=Path("out/ubot_box_pickup"))
-    parser.add_argument("--quick", action="store_true")
-    args = parser.parse_args(argv)
-    args.out.mkdir(parents=True, exist_ok=True)
-    metrics = run(args.out, quick=args.quick)
+    metrics = command_line("ubot_box_pickup", run, __doc__, argv)
     print({k: metrics[k].get("success") for k in metrics if isinstance(metrics[k], dict)})
 
 

@@ -33,7 +33,6 @@ Writes to ``out_dir``: ``figure6_left_shoulder.png`` (a, b), ``figure_recovery.p
 
 from __future__ import annotations
 
-import argparse
 from dataclasses import asdict, replace
 from pathlib import Path
 
@@ -59,7 +58,7 @@ from cbopt.sim import Simulator
 from cbopt.viz.plots import plot_recovery, save_figure
 from cbopt.viz.scene import Scene
 from cbopt.world import Obstacle, World, signed_distance
-from problems import write_metrics
+from problems import command_line, write_metrics
 from problems._box_task import HAND_RADIUS, BoxTask, task_outcome
 from problems.ubot_box_pickup import LEARNING, fit_dmp, learn
 
@@ -296,12 +295,7 @@ def make_figures(robot: RobotModel, runs: dict[str, SupervisedRun]) -> dict[str,
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--out", type=Path, default=Path("out/ubot_obstacle"))
-    parser.add_argument("--quick", action="store_true")
-    args = parser.parse_args(argv)
-    args.out.mkdir(parents=True, exist_ok=True)
-    metrics = run(args.out, quick=args.quick)
+    metrics = command_line("ubot_obstacle", run, __doc__, argv)
     print({key: (s["outcome"], s["reversals"], s["deflections"], s["task_success"])
            for key, s in metrics["scenarios"].items()})  # fmt: skip
 

@@ -6,6 +6,8 @@ import json
 import subprocess
 import sys
 
+import pytest
+
 import problems
 from cbopt import cli
 
@@ -48,3 +50,12 @@ def test_every_problem_has_run_and_main():
     for name in problems.available():
         module = problems.load(name)
         assert callable(module.run) and callable(module.main)
+
+
+def test_a_problem_script_takes_the_same_options_as_cbopt_run(tmp_path, capsys):
+    # `python -m problems.NAME --out DIR` writes into DIR itself
+    problems.load("robot_gallery").main(["--out", str(tmp_path / "gallery")])
+    assert (tmp_path / "gallery" / "metrics.json").is_file()
+    with pytest.raises(SystemExit):
+        problems.load("robot_gallery").main(["--help"])
+    assert "python -m problems.robot_gallery" in capsys.readouterr().out
