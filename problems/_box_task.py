@@ -8,8 +8,8 @@ bound to the sensors when the action starts (:meth:`BoxTask.action`):
   at the grasp height (``FramePosition`` per hand, one level), home posture below;
 - ``squeeze``: the two-hand squeeze towards ``SQUEEZE_FORCE`` N at the top, the hands'
   x–z positions held where they are below it, posture below that;
-- ``lift``: the squeeze on top, the hands' x–z positions raised until the box is ``LIFT``
-  above its resting height, posture;
+- ``lift``: the squeeze on top, the hands' x–z positions raised to ``LIFT`` above the
+  grasp height of the box at rest (where the lift predicate looks for them), posture;
 - ``place``: the squeeze on top, the hands lowered until the box rests, posture;
 - ``release``: both hands out to ``OPEN_CLEARANCE`` beside the faces, posture below;
 - distractors: ``raise_hands`` (hands high above the box, no grasp), ``look`` (the head
@@ -152,21 +152,27 @@ class BoxTask:
         )
         return ProgramStep(name, composite, TIMEOUT, until=until)
 
-    def _carry(self, name: str, q: np.ndarray, dz: float) -> tuple[cb.FramePosition, ...]:
-        """The hands' x–z targets ``dz`` above where they are at ``q`` (carrying)."""
+    def _carry(
+        self, name: str, q: np.ndarray, dz: float = 0.0, z: float | None = None
+    ) -> tuple[cb.FramePosition, ...]:
+        """The hands' x–z targets (carrying): where they are at ``q``, ``dz`` higher, or
+        at the height ``z`` when it is given."""
         options = {"axes": "xz", "gain": CARRY_GAIN, "convergence": CONVERGENCE}
+        targets = [self.robot.frame_position(q, f"{side}_hand") for side in ("left", "right")]
+        for target in targets:
+            target[2] = target[2] + dz if z is None else z
         return tuple(
-            cb.FramePosition(self.robot, f"{side}_hand",
-                             self.robot.frame_position(q, f"{side}_hand") + [0.0, 0.0, dz],
-                             f"{side}_arm", name=f"{name}_{side}", **options)
-            for side in ("left", "right")
+            cb.FramePosition(self.robot, f"{side}_hand", target, f"{side}_arm",
+                             name=f"{name}_{side}", **options)
+            for side, target in zip(("left", "right"), targets, strict=True)
         )  # fmt: skip
 
     def bound(self, name: str, box: BoxGeometry, q: np.ndarray) -> ProgramStep:
         """The program step of one action of :data:`ACTIONS` for the box at ``box`` and
         the robot at ``q`` (both read from the sensors when the action starts). Lifting
         and placing move the hands from where they are by what the box pose sensor says is
-        left: up to ``LIFT`` above the box's resting height, down until it rests."""
+        left: the hands up to ``LIFT`` above the resting box's grasp height (the lift
+        predicate's target, wherever the box sits in the grip), down until the box rests."""
         hands = self._hands
         grip = (self._squeeze(),) if self.at_box(box, q) else ()
         builders: dict[str, Callable[[], ProgramStep]] = {
@@ -178,7 +184,9 @@ class BoxTask:
                 if grip
                 else self._undefined("squeeze", q)
             ),
-            "lift": lambda: self._step("lift", *grip, self._carry("lifted", q, LIFT - box.rise)),
+            "lift": lambda: self._step(
+                "lift", *grip, self._carry("lifted", q, z=box.hands(0.0, LIFT)[0][2])
+            ),
             "place": lambda: (
                 self._step("place", *grip, self._carry("placed", q, -box.rise))
                 if box.rise > LIFTED / 2

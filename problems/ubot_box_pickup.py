@@ -53,8 +53,11 @@ from problems import command_line, write_metrics
 from problems._box_learning import SimulatorEnvironment, TableEnvironment, load_table
 from problems._box_task import DMP_DRIVER, BoxTask, task_outcome, tracking_step
 
-#: Q-learning on the cached transition model.
-LEARNING = QLearningSettings(episodes=400, alpha=0.5, gamma=0.95, epsilon=0.5,
+#: Q-learning on the cached transition model. Its transitions are deterministic, so each
+#: update takes the whole one-step target (α = 1): with α = 0.5 an action tried once less
+#: than a near-equal one (after ``place``: ``release`` 16.6 against ``reach`` 16.3, both
+#: let go) could still lose, and some seeds ended the program with ``reach``.
+LEARNING = QLearningSettings(episodes=400, alpha=1.0, gamma=0.95, epsilon=0.5,
                              epsilon_decay=0.99, max_actions=12, seed=0)  # fmt: skip
 EVALUATIONS = 20
 #: Live evaluations of the learned policy in the simulator, the box moved by up to ±1 cm.
