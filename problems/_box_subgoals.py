@@ -30,7 +30,7 @@ from cbopt.model import RobotModel
 from cbopt.sim import SimTrajectory, Simulator
 from cbopt.world import World
 from problems._box_task import DRIVER, FREE_FORCE, LIFTED, RESTING, SQUEEZE_FORCE
-from problems.ubot_box_pickup import arm_columns, retime
+from problems.ubot_box_pickup import retime
 
 HANDS = ("left_hand", "right_hand")
 GRIP = 0.8  # of SQUEEZE_FORCE: the hands grip the box
@@ -54,15 +54,13 @@ def demonstration_subgoals(
     reproduction that completes the task, which differs from the demonstration by its
     fitting error: both arms' grip stays the one the DMP executes)."""
     _, clock = retime(robot, demo)
-    traj = demo.trajectory
-    x = demo.reference[:, arm_columns(robot)]
+    x = None
     if dmp is not None:
         own = dmp.rollout()
-        on_clock = clock(traj.t)
+        on_clock = clock(demo.trajectory.t)
         x = np.column_stack([np.interp(on_clock, own.t, own.x[:, j]) for j in range(dmp.n_dof)])
-    return detect_subgoals(traj.t, x, demo.controller_events(),
-                           contacts=ContactRecord.of(traj, HANDS), time_map=clock,
-                           settings=settings)  # fmt: skip
+    return demo.subgoals(robot, "arms", hands=HANDS, time_map=clock, settings=settings,
+                         positions=x)  # fmt: skip
 
 
 def run_subgoals(run: SimTrajectory, settings: DetectionSettings = DETECTION) -> set[str]:

@@ -28,12 +28,15 @@ from dataclasses import dataclass, replace
 from typing import NamedTuple
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from cbopt.cb.composite import Composite
 from cbopt.cb.controllers import Controller
 from cbopt.cb.convergence import Status
 from cbopt.cb.hierarchical_qp import HierarchicalQP
 from cbopt.checks import FloatArray, as_array, positive
+from cbopt.dmp.detection import ContactRecord, DetectionSettings, detect_subgoals
+from cbopt.dmp.subgoals import Subgoal
 from cbopt.errors import InputError, SimulationError
 from cbopt.model import RobotModel
 from cbopt.sim import JointTracker, Sensors, SimTrajectory, Simulator
@@ -177,6 +180,34 @@ class Demonstration:
         if step not in self.steps:
             raise InputError(f"no step {step!r}; the program's steps are {list(self.steps)}")
         return np.flatnonzero(self.step_index == self.steps.index(step))
+
+    def subgoals(
+        self,
+        robot: RobotModel,
+        joints: str | Sequence[str] = "all",
+        *,
+        hands: Sequence[str] = (),
+        time_map: Callable[[FloatArray], ArrayLike] | None = None,
+        settings: DetectionSettings | None = None,
+        positions: ArrayLike | None = None,
+    ) -> tuple[Subgoal, ...]:
+        """The subgoals a reproduction of this demonstration must keep
+        (:func:`cbopt.dmp.detection.detect_subgoals`): each controller's convergence and,
+        with ``hands`` (frames whose contact forces were recorded), the contact changes
+        pre-grasp, grasp, lifted, placed, released. Their positions are the motor command
+        (:attr:`reference`) of ``joints`` (a group, a joint or a list, one-DOF joints: the
+        DOF a DMP learns from this demonstration), their times on the DMP's clock through
+        ``time_map`` (default: the demonstration's, from its start); ``positions``
+        ``(n_samples, n_dof)`` replaces the motor command (e.g. a learned DMP's own
+        positions at the same moments)."""
+        columns = robot.q_indices(joints)
+        if len(robot.joints_of(joints)) != columns.size:
+            raise InputError(f"subgoals are joint positions of one-DOF joints; {joints!r} has more")
+        contacts = ContactRecord.of(self.trajectory, hands) if hands else None
+        x = self.reference[:, columns] if positions is None else positions
+        return detect_subgoals(self.trajectory.t, x,
+                               self.controller_events(), contacts=contacts,
+                               time_map=time_map, settings=settings)  # fmt: skip
 
     def step_spans(self) -> dict[str, tuple[float, float]]:
         """``step → (start, end)`` times (s) of the steps that ran."""

@@ -159,3 +159,21 @@ def test_a_deferred_step_binds_its_targets_when_it_starts(arm):
     assert made_at == [pytest.approx(converged["first"])]  # bound once, when it started
     tip = arm.frame_position(demo.trajectory.q[-1], "tip")
     assert np.allclose(tip[[0, 2]], [0.5, 0.7], atol=5e-3)
+
+
+def test_a_demonstration_names_its_subgoals(arm, ubot):
+    first, second = _reach(arm, (0.6, 0.6), "first"), _reach(arm, (0.3, 1.5), "second")
+    program = ControlProgram(arm, [("first", first, 3.0), ("second", second, 3.0)],
+                             settings=DriverSettings(settle=0.3))  # fmt: skip
+    demo = program.run(Simulator(arm, dt=1e-3))
+    converged = {e.source: e.t for e in demo.controller_events() if e.kind == "converged"}
+    subgoals = demo.subgoals(arm, "arm")
+    # each step's convergence, at its time and at the motor command then
+    assert [sg.name for sg in subgoals] == ["first converged", "second converged"]
+    t, columns = demo.trajectory.t, arm.q_indices("arm")
+    for sg, step in zip(subgoals, ("first", "second"), strict=True):
+        assert sg.time == pytest.approx(converged[step] - t[0], abs=2e-3)
+        k = int(np.searchsorted(t, converged[step]))
+        assert np.allclose(sg.q, demo.reference[k, columns], atol=1e-3)
+    with pytest.raises(InputError, match="one-DOF"):
+        demo.subgoals(ubot, "all")  # the wheels are continuous: two q per joint
