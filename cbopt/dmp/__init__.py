@@ -74,6 +74,7 @@ primitives: learning attractor models for motor behaviors. Neural Computation 25
 import importlib
 from typing import Any
 
+from cbopt.dmp.detection import ContactRecord, DetectionSettings, detect_subgoals
 from cbopt.dmp.dmp import DMP, AffineRollout, DMPTrajectory, FitInfo, StepResult
 from cbopt.dmp.fitting import GDSettings
 from cbopt.dmp.history import DMPState
@@ -87,17 +88,25 @@ _LAZY = {
     **dict.fromkeys(("Deflection", "PhaseReversal"), "recovery"),
     **dict.fromkeys(("NominalOffset", "Supervisor"), "supervisor"),
     **dict.fromkeys(("SupervisedRun", "nominal_offset", "run_supervised"), "execution"),
+    **dict.fromkeys(
+        ("EnforcementReport", "EnforcementSettings", "SubgoalEnforcer", "SubgoalTracking"),
+        "enforce",
+    ),
 }
 
 __all__ = [
     "DMP",
     "AffineRollout",
+    "ContactRecord",
     "DMPState",
     "DMPTrajectory",
     "Deflection",
+    "DetectionSettings",
     "EnergyResult",
     "EnergySettings",
     "EnergyStatus",
+    "EnforcementReport",
+    "EnforcementSettings",
     "ErrorMonitor",
     "FitInfo",
     "GDSettings",
@@ -105,10 +114,13 @@ __all__ = [
     "PhaseReversal",
     "StepResult",
     "Subgoal",
+    "SubgoalEnforcer",
+    "SubgoalTracking",
     "SupervisedRun",
     "Supervisor",
     "TrimResult",
     "compress_slow",
+    "detect_subgoals",
     "nominal_offset",
     "optimize_energy",
     "run_supervised",
@@ -117,8 +129,8 @@ __all__ = [
 
 
 def __getattr__(name: str) -> Any:
-    """The names of :mod:`cbopt.dmp.optimize` (CasADi) and of the recovery modules (the
-    robot model, the simulator), imported on first use."""
+    """The names of :mod:`cbopt.dmp.optimize` (CasADi) and of the recovery and subgoal
+    enforcement modules (the robot model, the simulator), imported on first use."""
     if name in _LAZY:
         return getattr(importlib.import_module(f"cbopt.dmp.{_LAZY[name]}"), name)
     raise AttributeError(f"module 'cbopt.dmp' has no attribute {name!r}")
