@@ -25,13 +25,13 @@ from cbopt.trajectory import Event
 
 @dataclass(frozen=True, eq=False)
 class SupervisedRun:
-    """A monitored execution: the simulator's ``trajectory``; per sample (tick) the measured
-    state of the DMP's joints ``(n, n_dof)``, the DMP state it was ``compared`` with and the
-    ``desired`` state (that plus the nominal offset), the ``reference``
-    the tracker followed ``(n, n_dof)``, the desired state the monitor compared with
-    ``(n, n_dof)``, the DMP's phase ``s`` ``(n,)`` and the supervisor's ``mode`` (index into
-    :data:`~cbopt.dmp.supervisor.MODES`, ``(n,)``); the ``outcome`` (``"completed"``,
-    ``"blocked"`` or ``"running"`` when ``max_duration`` ran out) and the counts."""
+    """A monitored execution: the simulator's ``trajectory``; per sample (tick), each
+    ``(n, n_dof)``, the ``measured`` state of the DMP's joints, the DMP state it was
+    ``compared`` with, the ``desired`` state the monitor tested against (that plus the
+    nominal offset) and the ``reference`` the tracker followed; the DMP's phase ``s``
+    ``(n,)`` and the supervisor's ``mode`` (index into :data:`~cbopt.dmp.supervisor.MODES`,
+    ``(n,)``); the ``outcome`` (``"completed"``, ``"blocked"`` or ``"running"`` when
+    ``max_duration`` ran out) and the counts."""
 
     trajectory: SimTrajectory
     measured: FloatArray
