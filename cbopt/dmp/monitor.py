@@ -101,20 +101,21 @@ class ErrorMonitor:
         """``"per_dof"`` mode: which DOF passed the test at the last update."""
         self.detected = False
         """Whether the last update detected a blocked movement."""
-        self._ring: deque | None = None  # the last k + 1 errors, newest last
-        if self._n_dof is not None:
-            self._allocate(self._n_dof)
+        self._ring: deque = deque(maxlen=self.k + 1)  # the last k + 1 errors, newest last
+        self._reset_counters(self._n_dof or 0)
 
-    def _allocate(self, n_dof: int) -> None:
-        self._n_dof, self._shape = n_dof, (n_dof,)
-        if self.mode == "norm":
-            self._ring = deque(maxlen=self.k + 1)
-            self._run: int | NDArray[np.int64] = 0
-            self._previous: float | FloatArray = math.inf
+    def _reset_counters(self, n_dof: int) -> None:
+        """The run length of non-decreasing errors and the last error (less ``δ``): per DOF
+        in ``"per_dof"`` mode (sized again by the first update when ``n_dof`` is unset)."""
+        if self._per_dof:
+            self._run: int | NDArray[np.int64] = np.zeros(n_dof, dtype=np.int64)
+            self._previous: float | FloatArray = np.full(n_dof, np.inf)
         else:
-            self._ring = deque(maxlen=self.k + 1)
-            self._run = np.zeros(n_dof, dtype=np.int64)
-            self._previous = np.full(n_dof, np.inf)
+            self._run, self._previous = 0, math.inf
+
+    def _set_size(self, n_dof: int) -> None:
+        self._n_dof, self._shape = n_dof, (n_dof,)
+        self._reset_counters(n_dof)
 
     @property
     def n_dof(self) -> int | None:
@@ -151,15 +152,21 @@ class ErrorMonitor:
 
     def update_difference(self, d: FloatArray) -> bool:
         """:meth:`update` with the difference ``d = x − x'`` ``(n_dof,)`` already formed
-        (a caller that builds the desired state from parts saves a vector operation). The
-        ``"norm"`` path is written out in one frame: it runs every control tick."""
+        (a caller that builds the desired state from parts saves a vector operation)."""
         if not (d.__class__ is _ndarray and d.dtype is _F64 and d.shape == self._shape):
             d = self._checked(d, d)[0]
         if self._per_dof:
             return self._update_per_dof(d)
-        e = _sqrt(d.dot(d))
+        return self.update_norm(_sqrt(d.dot(d)))
+
+    def update_norm(self, e: float) -> bool:
+        """``"norm"`` mode: the test on an error ``e = ‖x − x'‖`` already measured (a
+        caller that formed the difference itself skips the array checks: the tick's hot
+        path)."""
+        if self._per_dof:
+            raise InputError("update_norm is the norm mode's test; per_dof needs the difference")
         if not _isfinite(e):
-            raise NonFiniteError(f"x and x_desired must be finite, got the difference {d}")
+            raise NonFiniteError(f"the error ‖x − x'‖ must be finite (finite x, x'), got {e}")
         run = self._run = self._run + 1 if e >= self._previous else 0  # type: ignore[operator]
         self._previous = e - self.tolerance
         ring = self._ring
@@ -184,8 +191,8 @@ class ErrorMonitor:
             raise ShapeError(f"x and x_desired must have shape {self._shape}, got {x.shape}")
         if x.size < 1:
             raise ShapeError("x must hold at least one DOF, got shape (0,)")
-        if self._ring is None:
-            self._allocate(x.size)
+        if self._shape is None:
+            self._set_size(x.size)
         return x, x_desired
 
     def _update_per_dof(self, d: FloatArray) -> bool:

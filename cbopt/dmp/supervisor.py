@@ -28,6 +28,7 @@ Every detection and recovery is an :class:`~cbopt.trajectory.Event` (:meth:`pop_
 from __future__ import annotations
 
 from collections.abc import Mapping
+from math import sqrt as _sqrt
 from typing import Any
 
 import numpy as np
@@ -118,7 +119,10 @@ class Supervisor:
         reset.setdefault("history_length", max(2 * monitor.k + 2, 1000))
         start = dmp.reset(**reset)
         self._step = dmp._online().step  # the online run's own step: one call less per tick
-        self._update = monitor.update_difference
+        # the norm test takes ‖x − x'‖ straight (the difference is formed here, so its
+        # shape and type need no checking per tick)
+        self._norm = monitor.mode == "norm"
+        self._update = monitor.update_norm if self._norm else monitor.update_difference
         self._tau = positive(reset.get("tau") or dmp.tau, "tau")
         self._alpha = dmp.alpha
         self._n = dmp.n_dof
@@ -206,7 +210,7 @@ class Supervisor:
             d = x_measured - self._current.x  # x − x' (the offset below, if any)
             if self._offsets:
                 d -= self._offsets[self._i]
-            if self._update(d):
+            if self._update(_sqrt(d.dot(d)) if self._norm else d):
                 self._detected(x_measured, q, forces)
             else:
                 self._current = self._step(self.dt)

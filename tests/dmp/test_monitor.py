@@ -129,3 +129,19 @@ def test_bad_states_raise_clear_errors(mode):
     assert issubclass(NonFiniteError, CBOptError)
     with pytest.raises(ShapeError, match=r"must have shape \(4,\)"):
         ErrorMonitor(3, 0.1, mode=mode, n_dof=4).update(np.zeros(3), np.zeros(3))
+
+
+def test_update_norm_is_the_norm_test_on_a_measured_error():
+    rng = np.random.default_rng(3)
+    e = np.concatenate([np.full(6, 0.1), np.linspace(0.1, 0.3, 10), [0.2, 0.25, 0.3]])
+    u = rng.normal(size=(e.size, 3))
+    d = e[:, None] * u / np.linalg.norm(u, axis=1, keepdims=True)  # any direction, norm e
+    by_state, by_error = ErrorMonitor(5, 0.05), ErrorMonitor(5, 0.05)
+    hits = [by_state.update(x, np.zeros(3)) for x in d]
+    assert hits == [by_error.update_norm(float(np.linalg.norm(x))) for x in d]
+    assert any(hits) and not all(hits)
+    assert np.allclose(by_state.errors, by_error.errors)
+    with pytest.raises(NonFiniteError):
+        by_error.update_norm(float("nan"))
+    with pytest.raises(InputError, match="per_dof"):
+        ErrorMonitor(5, 0.05, mode="per_dof").update_norm(0.1)
