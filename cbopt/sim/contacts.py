@@ -144,7 +144,7 @@ class ContactSettings:
             raise InputError(f"baumgarte must be in (0, 1], got {self.baumgarte}")
         positive(self.robot_friction, "robot_friction", allow_zero=True)
         positive(self.max_push_out, "max_push_out")
-        for name in ("max_patch_points", "curved_samples", "max_iterations"):
+        for name in ("max_patch_points", "curved_samples", "max_iterations", "torsion_passes"):
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
                 raise InputError(f"{name} must be a positive integer, got {value!r}")
@@ -153,10 +153,6 @@ class ContactSettings:
         positive(self.tolerance, "tolerance")
         positive(self.overlap_tolerance, "overlap_tolerance")
         positive(self.torsional_friction, "torsional_friction", allow_zero=True)
-        if not isinstance(self.torsion_passes, int) or self.torsion_passes < 1:
-            raise InputError(
-                f"torsion_passes must be a positive integer, got {self.torsion_passes!r}"
-            )
         positive(self.sleep_speed, "sleep_speed")
         positive(self.sleep_time, "sleep_time")
 
