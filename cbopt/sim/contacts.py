@@ -339,7 +339,7 @@ class ContactDynamics:
         v_next = v_free + minv @ (J.T @ impulses)
         self._torques = np.zeros(len(pairs))
         if self._balls.size:
-            impulses, v_next = self._soft_fingers(chol, J, g, minv, v_free, impulses)
+            impulses, v_next = self._soft_fingers(chol, J, g, minv, v_free, impulses, v_next)
         self._layout, self._impulses = layout, impulses
         world = np.matmul(frames_array, impulses.reshape(-1, 3, 1)).reshape(-1, 3)
         self.link_forces = _frozen(self._link_selection @ world)  # N: impulses / dt
@@ -361,10 +361,13 @@ class ContactDynamics:
             raise SimulationError("the contact solver returned non-finite impulses")
         return impulses
 
-    def _soft_fingers(self, chol, J, g, minv, v_free, impulses) -> tuple[FloatArray, FloatArray]:
+    def _soft_fingers(
+        self, chol, J, g, minv, v_free, impulses, v_coulomb
+    ) -> tuple[FloatArray, FloatArray]:
         """Step 4 (module docstring): torsional impulses ``x`` at the ball contacts,
         alternated with the Coulomb step ``torsion_passes`` times (the Coulomb step sees
-        the last ``x``; the torsion bound the last normal impulses). Returns ``λ`` and
+        the last ``x``; the torsion bound the last normal impulses), from the first
+        Coulomb step's ``λ`` and ``v_coulomb = v_free + M⁻¹ Jᵀ λ``. Returns ``λ`` and
         ``v⁺``."""
         balls = self._balls
         joints = [(self._pairs[k].joint1, self._pairs[k].joint2) for k in balls]
@@ -375,7 +378,7 @@ class ContactDynamics:
         for k in range(self.settings.torsion_passes):
             if k:
                 impulses = self._coulomb(chol, g + JMT @ x, impulses)
-            v_coulomb = v_free + minv @ (J.T @ impulses)
+                v_coulomb = v_free + minv @ (J.T @ impulses)
             x = self._torsion.impulses(G, T @ v_coulomb, impulses[2::3][balls])
         self._torques[balls] = x / self._dt
         return impulses, v_coulomb + MT @ x
