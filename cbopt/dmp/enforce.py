@@ -34,7 +34,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike
 
-from cbopt.checks import FloatArray, positive
+from cbopt.checks import FloatArray, as_vector, positive
 from cbopt.dmp.dmp import DMP
 from cbopt.dmp.online import StepResult
 from cbopt.dmp.subgoals import Subgoal, SubgoalCheck
@@ -218,9 +218,7 @@ class SubgoalEnforcer:
         ``(n_dof,)`` are the measured positions of the DMP's DOF and ``sensors`` what the
         predicates read (default: the reference itself, no sensors)."""
         dt = positive(dt, "dt")
-        measured = self.reference.x if x is None else np.asarray(x, dtype=np.float64)
-        if measured.shape != (self._dmp.n_dof,):
-            raise ShapeError(f"x must have shape ({self._dmp.n_dof},), got {measured.shape}")
+        measured = self.reference.x if x is None else as_vector(x, "x", self._dmp.n_dof)
         if self._hold is not None and self._judge(measured, sensors, dt):
             self.reference = self._held(dt)
         else:

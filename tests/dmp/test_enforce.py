@@ -9,7 +9,7 @@ import pytest
 from cbopt.dmp import DMP
 from cbopt.dmp.enforce import EnforcementSettings, SubgoalEnforcer
 from cbopt.dmp.subgoals import Subgoal
-from cbopt.errors import CBOptError, InputError, ShapeError
+from cbopt.errors import CBOptError, InputError, NonFiniteError, ShapeError
 
 DT = 1e-3
 
@@ -99,6 +99,7 @@ def test_a_predicate_and_dwell(dmp):
         (lambda d: SubgoalEnforcer(d, [], "fast"), InputError, "EnforcementSettings"),
         (lambda d: SubgoalEnforcer(d, []).step(-1.0), InputError, "dt"),
         (lambda d: SubgoalEnforcer(d, []).step(DT, [0.0]), ShapeError, "(2,)"),
+        (lambda d: SubgoalEnforcer(d, []).step(DT, [np.nan, 0.0]), NonFiniteError, "finite"),
         (lambda d: EnforcementSettings(max_wait=0.0), InputError, "max_wait"),
         (lambda d: EnforcementSettings(max_wait=1.0, dwell=2.0), InputError, "dwell"),
         (lambda d: Subgoal(0.5, [0.0], 0.1, predicate=3), InputError, "callable"),
