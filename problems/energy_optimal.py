@@ -246,20 +246,20 @@ def _at(t: np.ndarray, q: np.ndarray, time: float, columns: np.ndarray) -> np.nd
     return np.array([np.interp(time, t - t[0], q[:, c]) for c in columns])
 
 
-def executed_errors(case: Case, q: np.ndarray, subgoals: tuple[Subgoal, ...] = ()) -> dict:
+def executed_errors(case: Case, q: np.ndarray, subgoals: tuple[Subgoal, ...] | None = None) -> dict:
     """How far joint positions ``q`` ``(n, nq)`` at the samples of the optimised DMP's
-    execution pass outside the box of each of ``subgoals`` (default all), end from the
-    goal and go beyond the joint limits (rad); the worst subgoal named, and the
-    execution's torque-saturation events counted."""
+    execution pass outside the box of each of ``subgoals`` (default all the case's), end
+    from the goal and go beyond the joint limits (rad); the worst subgoal named (``None``
+    and 0 for no subgoals), and the execution's torque-saturation events counted."""
     t = case.after.t
     errors = {sg.name: sg.violation(_at(t, q, sg.time, case.columns))
-              for sg in subgoals or case.subgoals}  # fmt: skip
-    worst = max(errors, key=errors.get)
+              for sg in (case.subgoals if subgoals is None else subgoals)}  # fmt: skip
+    worst = max(errors, key=errors.get, default=None)
     end = _at(t, q, case.result.trajectory.t[-1], case.columns)
     joints = case.result.joints
     x = q[:, case.columns]
     beyond = np.maximum(joints.lower - x, x - joints.upper).max()
-    return {"subgoals": errors[worst], "worst_subgoal": worst,
+    return {"subgoals": errors.get(worst, 0.0), "worst_subgoal": worst,
             "goal": float(np.abs(end - case.result.dmp.goal).max()),
             "joint_limits": float(max(beyond, 0.0)),
             "saturation_events": len(case.after.events_of("saturation"))}  # fmt: skip
