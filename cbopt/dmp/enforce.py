@@ -158,7 +158,6 @@ class SubgoalEnforcer:
         self._events: list[Event] = []
         self._fresh: list[Event] = []
         self.reference = StepResult(state.x.copy(), state.v.copy(), np.zeros(dmp.n_dof))
-        self._x = state.x.copy()
 
     def _checked(self, subgoals: Sequence[Subgoal]) -> tuple[Subgoal, ...]:
         named = []
