@@ -24,8 +24,9 @@ whose KKT conditions are the stick/slip law: the spin after the step, ``σ = w +
 zero where ``|x_k| < γ λ_n,k`` (stick) and ``x_k σ_k ≤ 0`` where ``|x_k| = γ λ_n,k``
 (slip: the torque opposes the spin, maximal dissipation). Then ``v⁺ ← v⁺ + M⁻¹ Tᵀ x``;
 ``x_k / dt`` is the torque the first body exerts on the second about ``n_k``. (2) is a
-box-constrained QP with a positive definite ``G``, solved by DAQP (dual active set: the
-solution is exact to round-off, no iteration tolerance).
+box-constrained QP with a positive semi-definite ``G`` (definite but for the cases of
+:class:`TorsionSolverSettings`), solved by DAQP (dual active set: the solution is exact to
+round-off, no iteration tolerance).
 
 The torsion is a second projection alternated with the Coulomb one (staggered projections:
 Kaufman, Sueda, James and Pai 2008), ``torsion_passes`` times: Coulomb (the torsional
