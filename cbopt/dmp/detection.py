@@ -61,9 +61,10 @@ class DetectionSettings:
     - ``hold_spacing``: while the hands hold the box, from the grasp to the release, also
       a ``holding k`` subgoal every this many seconds of the DMP's clock (0: none) — in
       contact the motor command carries the grip, so its whole course is a subgoal;
-    - ``check_fraction``: the run-time predicates ask for this fraction of the force and
-      the lift (and allow the resting height divided by it): the demonstration only just
-      crossed each threshold at its subgoal, a reproduction need not cross it as far.
+    - ``check_fraction``: the run-time predicates ask for this fraction of ``grasp_force``
+      and of ``lift`` (and allow ``resting`` divided by it; the touch and release
+      predicates keep ``contact_force``): the demonstration only just crossed each
+      threshold at its subgoal, a reproduction need not cross it as far.
     """
 
     tol: float = 0.02
