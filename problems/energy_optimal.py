@@ -47,10 +47,12 @@ from matplotlib.figure import Figure
 from tqdm.auto import tqdm
 
 import robots
+from cbopt.checks import positive
 from cbopt.dmp import DMP, Subgoal
 from cbopt.dmp.detection import detect_subgoals
 from cbopt.dmp.enforce import EnforcementReport, EnforcementSettings
 from cbopt.dmp.optimize import EnergyResult, EnergySettings, optimize_energy
+from cbopt.errors import InputError
 from cbopt.model import RobotModel
 from cbopt.sim import SimTrajectory, Simulator
 from cbopt.viz.plots import DMP_COLOR, save_figure
@@ -99,6 +101,17 @@ class Settings:
     table, and without the tube its free reach swings the arm down into them."""
     quick_learning: bool = False
     """Learn the box program with half the episodes."""
+
+    def __post_init__(self) -> None:
+        if len(self.via) != 2 or not np.isfinite(self.via).all():
+            raise InputError(f"via is a finite tip position (x, z) in m, got {self.via}")
+        positive(self.arm_dt, "arm_dt")
+        positive(self.ubot_dt, "ubot_dt")
+        if len(self.tube) != 2:
+            raise InputError(f"tube is (spacing, tol), got {self.tube}")
+        positive(self.tube[0], "tube spacing")
+        if not self.tube[1] >= 0.0:
+            raise InputError(f"tube tol must be ≥ 0 rad (inf: no tube), got {self.tube[1]!r}")
 
 
 #: Small settings for tests: coarser grids and steps, fewer Gaussians on the arm.

@@ -5,10 +5,13 @@ re-simulated (1e-3 rad), and the optimised uBot DMP still completes the box task
 from __future__ import annotations
 
 import json
+import re
 
 import pytest
 
 from cbopt import cli
+from cbopt.errors import InputError
+from problems.energy_optimal import Settings
 
 GRID = 1e-6
 SIMULATED = 1e-3
@@ -68,3 +71,19 @@ def test_ubot_arm_keeps_the_box_task(report):
     enforced = m["enforced"]  # the optimised DMP with its subgoals enforced
     assert {"grasp", "lifted"} <= set(enforced["reached"])
     assert enforced["outcome"]["placed_while_held"] and enforced["outcome"]["released"]
+
+
+@pytest.mark.parametrize(
+    ("changes", "words"),
+    [
+        ({"via": (0.9,)}, "via"),
+        ({"ubot_dt": 0.0}, "ubot_dt"),
+        ({"arm_dt": -1e-3}, "arm_dt"),
+        ({"tube": (0.0, 0.1)}, "tube spacing"),
+        ({"tube": (0.1, float("nan"))}, "tube tol"),
+        ({"tube": (0.1,)}, "(spacing, tol)"),
+    ],
+)
+def test_bad_settings(changes, words):
+    with pytest.raises(InputError, match=re.escape(words)):
+        Settings(**changes)
