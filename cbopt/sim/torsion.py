@@ -51,7 +51,7 @@ import numpy as np
 import pinocchio as pin
 
 from cbopt.checks import FloatArray, positive
-from cbopt.errors import SimulationError
+from cbopt.errors import InputError, SimulationError
 
 _WORLD = pin.ReferenceFrame.WORLD
 
@@ -73,6 +73,16 @@ class TorsionSolverSettings:
     eps_prox: float = 1e-6
     eta_prox: float = 1e-12
 
+    def __post_init__(self) -> None:
+        for name in ("primal_tol", "dual_tol", "eta_prox"):
+            positive(getattr(self, name), f"TorsionSolverSettings.{name}")
+        positive(self.eps_prox, "TorsionSolverSettings.eps_prox", allow_zero=True)
+        if not isinstance(self.iter_limit, int) or self.iter_limit < 1:
+            raise InputError(
+                f"TorsionSolverSettings.iter_limit must be a positive integer, "
+                f"got {self.iter_limit!r}"
+            )
+
 
 class TorsionalFriction:
     """Soft-finger torsional friction (module docstring, (1)–(2)) at the ball contacts of
@@ -88,7 +98,11 @@ class TorsionalFriction:
 
     def __init__(self, coefficient: float, settings: TorsionSolverSettings | None = None) -> None:
         self.coefficient = positive(coefficient, "coefficient")
-        self.settings = settings or TorsionSolverSettings()
+        self.settings = TorsionSolverSettings() if settings is None else settings
+        if not isinstance(self.settings, TorsionSolverSettings):
+            raise InputError(
+                f"settings must be TorsionSolverSettings, got {type(self.settings).__name__}"
+            )
 
     def rows(
         self, model: pin.Model, data: pin.Data, joints: list[tuple[int, int]], normals: FloatArray

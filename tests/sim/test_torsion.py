@@ -11,7 +11,7 @@ import pytest
 from cbopt.errors import InputError
 from cbopt.sim import ContactSettings, Simulator
 from cbopt.sim.scripted import box_task_script
-from cbopt.sim.torsion import TorsionalFriction
+from cbopt.sim.torsion import TorsionalFriction, TorsionSolverSettings
 from cbopt.world import World
 
 HANDS = ("left_hand", "right_hand")
@@ -69,6 +69,14 @@ def test_torsional_friction_is_validated():
         ContactSettings(torsional_friction=-1e-3)
     with pytest.raises(InputError, match="torsion_passes"):
         ContactSettings(torsion_passes=0)
+    with pytest.raises(InputError, match="coefficient"):
+        TorsionalFriction(0.0)
+    with pytest.raises(InputError, match="iter_limit"):
+        TorsionSolverSettings(iter_limit=0)
+    with pytest.raises(InputError, match="primal_tol"):
+        TorsionSolverSettings(primal_tol=-1.0)
+    with pytest.raises(InputError, match="TorsionSolverSettings"):
+        TorsionalFriction(0.01, {"iter_limit": 10})
 
 
 def _carry(ubot, gamma, grasp_height):
