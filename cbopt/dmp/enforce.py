@@ -38,7 +38,7 @@ from cbopt.checks import FloatArray, as_vector, positive
 from cbopt.dmp.dmp import DMP
 from cbopt.dmp.online import StepResult
 from cbopt.dmp.subgoals import Subgoal, SubgoalCheck
-from cbopt.errors import InputError, ShapeError
+from cbopt.errors import InputError, ShapeError, UnknownNameError
 from cbopt.model import RobotModel
 from cbopt.sim import JointTracker
 from cbopt.trajectory import Event
@@ -105,7 +105,7 @@ class EnforcementReport:
         for o in self.outcomes:
             if o.name == name:
                 return o
-        raise InputError(f"no outcome for subgoal {name!r}; have {[o.name for o in self.outcomes]}")
+        raise UnknownNameError("subgoal outcome", name, [o.name for o in self.outcomes])
 
 
 class _Hold(NamedTuple):

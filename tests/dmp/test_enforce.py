@@ -9,7 +9,7 @@ import pytest
 from cbopt.dmp import DMP
 from cbopt.dmp.enforce import EnforcementSettings, SubgoalEnforcer
 from cbopt.dmp.subgoals import Subgoal
-from cbopt.errors import CBOptError, InputError, NonFiniteError, ShapeError
+from cbopt.errors import CBOptError, InputError, NonFiniteError, ShapeError, UnknownNameError
 
 DT = 1e-3
 
@@ -69,6 +69,8 @@ def test_the_wait_is_bounded_and_a_timeout_reported(dmp):
     assert all(o.wait == pytest.approx(0.25, abs=2 * DT) for o in report.outcomes)
     assert report.total_wait == pytest.approx(0.5, abs=4 * DT)
     assert report.outcome("b").arrived == pytest.approx(0.6 + 0.25, abs=2 * DT)
+    with pytest.raises(UnknownNameError, match="expected one of: a, b"):
+        report.outcome("c")
     assert [e.kind for e in report.events].count("subgoal_timeout") == 2
     assert enforcer.finished  # the movement ran on after each timeout
 
