@@ -59,10 +59,9 @@ def test_ubot_arm_keeps_the_box_task(report):
     assert {"pre-grasp", "grasp", "lifted", "placed", "released"} <= set(m["subgoals"])
     assert m["n_holding_subgoals"] > 10 and m["n_tube_subgoals"] > 10  # grip course, tube
     # the joint reference the simulated robot tracked passes every subgoal and ends at the
-    # goal: to 1e-3 rad but for the lag of the tracking composite (gain 20/s) behind the
-    # DMP in the fast lift, ~1.2e-3 rad (the measured arm differs by the squeeze in contact)
+    # goal (the measured arm differs from it by the squeeze while in contact)
     ref = m["simulated_reference"]
-    assert ref["subgoals"] <= 2 * SIMULATED and ref["goal"] <= SIMULATED
+    assert ref["subgoals"] <= SIMULATED and ref["goal"] <= SIMULATED
     assert ref["joint_limits"] <= SIMULATED
     assert m["outcome_before"]["success"]
     after = m["outcome_after"]
