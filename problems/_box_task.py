@@ -330,7 +330,8 @@ def tracking_step(
                        until=(tracking,))  # fmt: skip
 
 
-#: How a DMP is executed: the tracking composite reads the reference state, solved at every
-#: simulator step (1 kHz; the CB programs solve every 5 ms): held for 5 ms, the joint
-#: reference trailed the DMP by up to 1.2e-3 rad in the fast lift, at 1 ms by 2.3e-4 rad.
-DMP_DRIVER = DriverSettings(control_period=1, kp=900.0, settle=0.3, feedback="reference")
+#: How a DMP is executed: the tracking composite reads the reference state, solved every
+#: 2 ms (the CB programs solve every 5 ms). The joint reference trails the DMP by about the
+#: control period times its speed: up to 1.2e-3 rad in the fast lift at 5 ms, 4.4e-4 at 2 ms,
+#: 2.3e-4 at 1 ms, for 2.5, 3.0 and 4.0 s of wall time per execution (measured).
+DMP_DRIVER = DriverSettings(control_period=2, kp=900.0, settle=0.3, feedback="reference")
