@@ -4,12 +4,10 @@ re-simulated (1e-3 rad), and the optimised uBot DMP still completes the box task
 
 from __future__ import annotations
 
-import json
 import re
 
 import pytest
 
-from cbopt import cli
 from cbopt.errors import InputError
 from problems.energy_optimal import Settings
 
@@ -18,11 +16,8 @@ SIMULATED = 1e-3
 
 
 @pytest.fixture(scope="module")
-def report(tmp_path_factory):
-    out = tmp_path_factory.mktemp("out")
-    assert cli.main(["run", "energy_optimal", "--out", str(out), "--quick"]) == 0
-    folder = out / "energy_optimal"
-    return folder, json.loads((folder / "metrics.json").read_text())
+def report(quick_report):
+    return quick_report("run", "energy_optimal")
 
 
 def test_the_report_is_written(report):

@@ -10,7 +10,6 @@ import pytest
 from matplotlib.colors import to_hex
 
 import robots
-from cbopt import cli
 from cbopt.cb.learning import greedy_run, q_learning
 from problems import ubot_box_pickup
 from problems._box_learning import (
@@ -23,12 +22,9 @@ from problems._box_task import LIFTED, PLACED
 
 
 @pytest.fixture(scope="module")
-def report(tmp_path_factory):
+def report(quick_report):
     """`cbopt demo --quick`, as `make demo` runs it (small settings)."""
-    out = tmp_path_factory.mktemp("out")
-    assert cli.main(["demo", "--out", str(out), "--quick"]) == 0
-    report = out / "ubot_box_pickup"
-    return report, json.loads((report / "metrics.json").read_text())
+    return quick_report("demo")
 
 
 def test_the_learned_program_completes_the_box_task(report):

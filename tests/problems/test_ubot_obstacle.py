@@ -3,11 +3,8 @@ end: `cbopt run ubot_obstacle --quick` once for the module."""
 
 from __future__ import annotations
 
-import json
-
 import pytest
 
-from cbopt import cli
 from problems import ubot_obstacle as problem
 
 K = problem.MONITOR["k"]
@@ -15,11 +12,8 @@ RETRIES = problem.REVERSAL.max_retries
 
 
 @pytest.fixture(scope="module")
-def report(tmp_path_factory):
-    out = tmp_path_factory.mktemp("out")
-    assert cli.main(["run", "ubot_obstacle", "--out", str(out), "--quick"]) == 0
-    folder = out / "ubot_obstacle"
-    return folder, json.loads((folder / "metrics.json").read_text())
+def report(quick_report):
+    return quick_report("run", "ubot_obstacle")
 
 
 def kinds(scenario: dict, *wanted: str) -> list[str]:
