@@ -87,12 +87,13 @@ class Case:
 def run_cbopt(case: Case) -> Result:
     t, x = case.t, case.x
     dmp = DMP(case.n_dof, N_BASIS).fit(t, x)
+    runs = [dmp.start()]  # the online run being timed
     goal_roll = dmp.rollout(goal=case.goal, duration=3 * dmp.tau)
     slow = dmp.rollout(tau=TAU_SCALE * dmp.tau)
     return Result(
         fit=best_time(lambda: DMP(case.n_dof, N_BASIS).fit(t, x), number=20),
         rollout=best_time(dmp.rollout, number=20),
-        step=per_step(dmp.reset, lambda: dmp.step(case.dt)),
+        step=per_step(lambda: runs.__setitem__(0, dmp.start()), lambda: runs[0].step(case.dt)),
         rmse=rmse(dmp.rollout().x, x),
         goal_error=float(np.abs(goal_roll.x[-1] - case.goal).max()),
         tau_rmse=rmse(slow.x, case.stretched(slow.t)),

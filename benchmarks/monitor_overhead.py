@@ -39,8 +39,7 @@ def fitted_dmp() -> DMP:
 
 def bare(dmp: DMP):
     def run() -> None:
-        dmp.reset()
-        step = dmp._online().step  # the call the supervisor makes (DMP.step adds one frame)
+        step = dmp.start().step  # the call the supervisor makes
         for _ in range(TICKS):
             step(DT)
 

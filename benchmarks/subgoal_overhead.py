@@ -2,7 +2,7 @@
 
 An 8-DOF DMP with 100 Gaussians (the size of the uBot box pick-up's) steps at 1 kHz:
 
-- ``bare``: ``dmp.step(dt)`` alone;
+- ``bare``: ``run.step(dt)`` of a ``DMPRun`` alone;
 - ``enforced``: :meth:`SubgoalEnforcer.step` with 8 subgoals on the DMP's own path (each
   arrival is a partial step, one predicate check and a release: the phase never waits);
 - ``holding``: a tick while the phase is held at a subgoal that is never reached (the
@@ -46,9 +46,9 @@ def main() -> None:
                for k in range(1, 9)]  # fmt: skip
 
     def bare() -> None:
-        dmp.reset()
+        run = dmp.start()
         for _ in range(TICKS):
-            dmp.step(DT)
+            run.step(DT)
 
     def enforced() -> None:
         enforcer = SubgoalEnforcer(dmp, on_path)
@@ -66,7 +66,7 @@ def main() -> None:
     t_bare = best_time(bare, number=1, repeat=7) / TICKS
     rows = [(f"{name} tick", best_time(fn, number=1, repeat=7) / TICKS, t_bare)
             for name, fn in (("enforced", enforced), ("holding", holding))]  # fmt: skip
-    report(rows, ours="enforcer", peer="dmp.step")
+    report(rows, ours="enforcer", peer="run.step")
 
     t = np.arange(12001) * DT
     x = np.tile(np.sin(t)[:, None], (1, N_DOF))

@@ -2,16 +2,19 @@
 
 1. **CB demonstration.** A :class:`~cbopt.cb.program.ControlProgram` of one step, ``reach``:
    the tip :class:`~cbopt.cb.FramePosition` in the x–z plane subject to the
-   :class:`~cbopt.cb.JointLimits` potential (``reach ◁ joint_limits``), run in the simulator
-   (each control tick the HQP's velocity command is integrated into a joint reference that
-   a computed-torque tracker follows) until its convergence predicate is 1.
+   :class:`~cbopt.cb.JointLimits` potential (``reach ◁ joint_limits``,
+   :func:`cbopt.tasks.reach.reach_program`), run in the simulator (each control tick the
+   HQP's velocity command is integrated into a joint reference that a computed-torque
+   tracker follows, :func:`cbopt.execution.run_program`) until its convergence predicate
+   is 1.
 2. **DMP demonstration.** The recorded arm joints ``q(t)`` (with ``v`` and ``a``), the
    quiescent tail of the exponential approach cut off (:func:`~cbopt.dmp.trim_quiescent`).
 3. **DMP.** Fitted by least squares, then rolled out from the demonstration's start ``x0``
    to its goal ``g`` — the CB's final posture — as in the report: "the DMPs are set to the
    same initial and goal positions, so as to recreate the same movement".
-4. **DMP execution.** The rollout is tracked in the simulator by a
-   :class:`~cbopt.sim.JointTracker`, so the DMP's motion is also a simulated one.
+4. **DMP execution.** The rollout is tracked in the simulator by the computed-torque
+   tracker (:func:`cbopt.execution.follow` of a :class:`~cbopt.execution.TimedReference`),
+   so the DMP's motion is also a simulated one.
 
 Joint limits: the HQP always keeps its hard joint bounds (position and velocity) above
 every level; the :class:`~cbopt.cb.JointLimits` level adds the Control Basis' own
@@ -36,12 +39,14 @@ from matplotlib.figure import Figure
 
 import robots
 from cbopt import cb
-from cbopt.cb.program import ControlProgram, Demonstration, DriverSettings, ProgramStep
+from cbopt.cb.program import Demonstration, DriverSettings
 from cbopt.checks import positive
 from cbopt.dmp import DMP, DMPTrajectory, TrimResult, trim_quiescent
 from cbopt.errors import InputError
+from cbopt.execution import TimedReference, follow, run_program
 from cbopt.model import RobotModel
-from cbopt.sim import JointTracker, SimTrajectory, Simulator
+from cbopt.sim import SimTrajectory, Simulator
+from cbopt.tasks.reach import ReachSettings, reach_program
 from cbopt.trajectory import Trajectory
 from cbopt.viz.plots import DEMO_COLOR, DMP_COLOR, plot_joint_trajectories, save_figure
 from cbopt.viz.scene import Scene
@@ -88,6 +93,13 @@ class Settings:
     """Joint-space distance to the goal (rad) counted as arrived, for settling times."""
     fps: float = 30.0
     """Frames per second of the meshcat animation."""
+
+    @property
+    def reach(self) -> ReachSettings:
+        """The reach's settings (in the arm's x–z plane)."""
+        return ReachSettings(gain=self.reach_gain, limit_margin=self.limit_margin,
+                             convergence=self.convergence, timeout=self.timeout,
+                             axes="xz")  # fmt: skip
 
     def __post_init__(self) -> None:
         if len(self.target) != 2 or not np.isfinite(self.target).all():
@@ -143,19 +155,6 @@ def check_reachable(target: tuple[float, float]) -> None:
         )
 
 
-def reach_step(
-    robot: RobotModel, settings: Settings, target: tuple[float, float], name: str = "reach"
-) -> ProgramStep:
-    """The program step ``reach ◁ joint_limits``: the tip to ``target`` ``(x, z)`` (m)."""
-    check_reachable(target)
-    goal = np.array([target[0], 0.0, target[1]])
-    reach = cb.FramePosition(robot, "tip", goal, tau="arm", axes="xz",
-                             gain=settings.reach_gain, convergence=settings.convergence,
-                             name=name)  # fmt: skip
-    limits = cb.JointLimits(robot, tau="arm", margin=settings.limit_margin)
-    return ProgramStep(name, reach.subject_to(limits), settings.timeout, until=(reach,))
-
-
 def demonstrate(
     robot: RobotModel,
     settings: Settings,
@@ -163,13 +162,20 @@ def demonstrate(
     via: tuple[tuple[float, float], ...] = (),
     progress: bool = False,
 ) -> Demonstration:
-    """Run the CB program ``reach ◁ joint_limits`` from the home posture and record it
-    (first through the tip positions ``via``, each a step ``via 1``, ``via 2`` … run to
-    convergence)."""
-    steps = [reach_step(robot, settings, p, f"via {i + 1}") for i, p in enumerate(via)]
-    steps.append(reach_step(robot, settings, settings.target))
-    program = ControlProgram(robot, steps, settings=DriverSettings(kp=settings.tracker_kp))
-    return program.run(Simulator(robot, dt=settings.dt), progress=progress)
+    """Run the CB program ``reach ◁ joint_limits`` (:func:`cbopt.tasks.reach.reach_program`:
+    the tip in the x–z plane) from the home posture and record it, first through the tip
+    positions ``via`` (each a step ``via 1``, ``via 2`` … run to convergence)."""
+    for point in (*via, settings.target):
+        check_reachable(point)
+    program = reach_program(robot, "tip", _world(settings.target), via=[_world(p) for p in via],
+                            tau="arm", settings=settings.reach,
+                            driver=DriverSettings(kp=settings.tracker_kp))  # fmt: skip
+    return run_program(program, Simulator(robot, dt=settings.dt), progress=progress)
+
+
+def _world(point: tuple[float, float]) -> np.ndarray:
+    """A tip position ``(x, z)`` of the arm's plane as a world position (m)."""
+    return np.array([point[0], 0.0, point[1]])
 
 
 def learn(demonstration: Demonstration, settings: Settings) -> tuple[TrimResult, DMP]:
@@ -185,10 +191,10 @@ def execute(
     robot: RobotModel, rollout: Trajectory, settings: Settings, *, progress: bool = False
 ) -> SimTrajectory:
     """Track ``rollout`` (from its first posture, at rest) in the simulator."""
-    reference = cb.SampledReference(rollout.t, rollout.q, rollout.v, rollout.a)
-    tracker = JointTracker(robot, kp=settings.tracker_kp, reference=reference)
     sim = Simulator(robot, dt=settings.dt, q0=rollout.q[0])
-    return sim.run(tracker, rollout.duration + settings.dt, progress=progress)
+    run = follow(sim, TimedReference(rollout), kp=settings.tracker_kp,
+                 max_duration=rollout.duration + settings.dt, progress=progress)  # fmt: skip
+    return run.trajectory
 
 
 def solve(settings: Settings | None = None, *, progress: bool = False) -> ArmReach:

@@ -9,22 +9,24 @@ CasADi SQP) under every subgoal, the goal at rest, and the joint, velocity and t
 limits:
 
 1. **Two-link arm.** The CB program ``via 1`` then ``reach`` (each ``reach ◁ joint_limits``,
-   :func:`problems.arm_reach.demonstrate`) swings the tip through a via point to the
-   target; the DMP learns the recorded joints (:func:`problems.arm_reach.learn`); the via
-   point's convergence is the subgoal. Both DMPs are executed in the simulator by the
-   computed-torque tracker (:func:`problems.arm_reach.execute`).
+   :func:`cbopt.tasks.reach.reach_program`, as ``arm_reach`` runs it) swings the tip
+   through a via point to the target; the DMP learns the recorded joints, their quiescent
+   tail cut; the via point's convergence is the subgoal. Both DMPs are executed in the
+   simulator by the computed-torque tracker (:func:`cbopt.execution.follow`).
 2. **uBot right arm in the box task.** The learned program's demonstration and its
-   8-DOF DMP (:mod:`problems.ubot_box_pickup`); subgoals pre-grasp, grasp, lifted, placed,
-   released and the convergences in between, and — as the optimiser knows neither the box
-   nor the table — the grip's whole course (``holding k``) and a ±0.1 rad tube around the
-   learned movement (``tube k``); their positions are the learned DMP's own at those
-   moments (:func:`problems._box_subgoals.demonstration_subgoals`). The right arm's four
-   DOF are optimised (the other joints hold their posture in the dynamics model; the
-   carried box is not in it).
-   The DMP with the optimised right arm is executed in the simulator as the pick-up
-   problem executes its DMP (``tracking ◁ joint limits``) and must still complete the
-   task (:func:`problems._box_task.task_outcome`); run again with its subgoals enforced
-   (:mod:`cbopt.dmp.enforce`), the phase waits at each subgoal until its predicate holds.
+   8-DOF DMP (as ``ubot_box_pickup`` learns them); subgoals pre-grasp, grasp, lifted,
+   placed, released and the convergences in between, and — as the optimiser knows neither
+   the box nor the table — the grip's whole course (``holding k``) and a ±0.1 rad tube
+   around the learned movement (``tube k``, :func:`cbopt.dmp.subgoals.tube`); their
+   positions are the learned DMP's own at those moments
+   (:func:`cbopt.execution.demonstration_subgoals`). The right arm's four DOF are optimised
+   (the other joints hold their posture in the dynamics model; the carried box is not in
+   it). The DMP with the optimised right arm is executed in the simulator as the pick-up
+   problem executes its DMP (``tracking ◁ joint limits``,
+   :func:`cbopt.execution.execute_trajectory`) and must still complete the task
+   (:func:`cbopt.tasks.box.task_outcome`); run again with its subgoals enforced
+   (:func:`cbopt.execution.run_enforced`), the phase waits at each subgoal until its
+   predicate holds.
 
 Both optimised DMPs are executed on their optimisation grid (the reference's samples are
 the grid's, interpolated linearly between them by the tracker).
@@ -47,22 +49,40 @@ from matplotlib.figure import Figure
 from tqdm.auto import tqdm
 
 import robots
+from cbopt import cb
+from cbopt.cb.learning import TableEnvironment, TransitionTable, learn_program
+from cbopt.cb.program import DriverSettings
 from cbopt.checks import positive
-from cbopt.dmp import DMP, Subgoal
+from cbopt.dmp import DMP, Subgoal, trim_quiescent
 from cbopt.dmp.detection import detect_subgoals
-from cbopt.dmp.enforce import EnforcementReport, EnforcementSettings
+from cbopt.dmp.enforce import EnforcementReport, EnforcementSettings, SubgoalEnforcer
 from cbopt.dmp.optimize import EnergyResult, EnergySettings, optimize_energy
+from cbopt.dmp.subgoals import tube
 from cbopt.errors import InputError
+from cbopt.execution import (
+    TimedReference,
+    demonstration_subgoals,
+    execute_trajectory,
+    follow,
+    retime,
+    run_enforced,
+    run_program,
+)
 from cbopt.model import RobotModel
 from cbopt.sim import SimTrajectory, Simulator
+from cbopt.tasks import box
+from cbopt.tasks.reach import ReachSettings, reach_program
+from cbopt.trajectory import Trajectory
 from cbopt.viz.plots import DMP_COLOR, save_figure
 from cbopt.viz.scene import Scene
 from cbopt.world import World
-from problems import arm_reach, command_line, ubot_box_pickup, write_metrics
-from problems._box_subgoals import DETECTION, HOLDING, demonstration_subgoals, execute_enforced
-from problems._box_task import BoxTask, task_outcome
+from problems import command_line, write_metrics
 
 BEFORE, AFTER = DMP_COLOR, "#2ca02c"  # learned DMP blue, optimised green
+#: The box task's transition model (Q-learning on it with the task's settings), and the
+#: uBot DMP's Gaussians per joint (as ubot_box_pickup learns them).
+TABLE = Path(__file__).resolve().parent / "data" / "ubot_box_transitions.json"
+N_BASIS = 100
 
 
 #: The optimisers' settings. On the two-link arm a trust weight of 3e-2 (the default is
@@ -70,6 +90,13 @@ BEFORE, AFTER = DMP_COLOR, "#2ca02c"  # learned DMP blue, optimised green
 #: less energy; 1e-4 cuts 83 % by swinging the arm to and fro like a pendulum, up to 1.7
 #: rad from the learned path). The uBot arm keeps the default and its tube (``tube``).
 ARM_ENERGY = EnergySettings(trust_weight=3e-2, progress=False)
+#: The two-link arm's reaches (the tip in its x–z plane): at 1.5/s the first command stays
+#: within the elbow's 20 N·m; the reach converges once its potential is flat to 5e-8 of its
+#: start over 20 control ticks (a tip error of about 1 mm).
+ARM_REACH = ReachSettings(gain=1.5, limit_margin=0.05, axes="xz",
+                          convergence=cb.ConvergenceSettings(window=20, tolerance=5e-8,
+                                                             floor=1e-6))  # fmt: skip
+ARM_JOINTS = ("shoulder", "elbow")
 UBOT_ENERGY = EnergySettings(progress=False)
 ENFORCEMENT = EnforcementSettings()
 
@@ -78,10 +105,21 @@ ENFORCEMENT = EnforcementSettings()
 class Settings:
     """The problem's parameters (SI units)."""
 
+    target: tuple[float, float] = (0.55, 1.65)
+    """The two-link arm's tip goal ``(x, z)`` in its vertical plane (m)."""
     via: tuple[float, float] = (0.9, 0.95)
     """The two-link arm's via point, tip ``(x, z)`` (m), between home and the target."""
-    reach: arm_reach.Settings = arm_reach.DEFAULT
-    """The two-link arm's CB program, DMP and simulation."""
+    reach: ReachSettings = ARM_REACH
+    """The two-link arm's reaches (:data:`ARM_REACH`)."""
+    sim_dt: float = 1e-3
+    """Simulator step of the two-link arm's demonstration and executions (s)."""
+    tracker_kp: float = 900.0
+    """Joint-tracker stiffness of the two-link arm (1/s²)."""
+    trim_speed: float = 1e-2
+    """The two-link demonstration's quiescent tail is cut where every joint moves slower
+    than this (rad/s)."""
+    n_basis: int = 50
+    """Gaussians per joint of the two-link arm's DMP."""
     arm_dt: float = 5e-3
     """Optimisation grid of the two-link arm (s)."""
     ubot_dt: float = 0.02
@@ -92,7 +130,7 @@ class Settings:
     ubot_energy: EnergySettings = UBOT_ENERGY
     enforcement: EnforcementSettings = ENFORCEMENT
     holding: bool = True
-    """Keep the grip's whole course as subgoals (:data:`problems._box_subgoals.HOLDING`):
+    """Keep the grip's whole course as subgoals (:data:`cbopt.tasks.box.HOLDING`):
     the optimiser does not know the box, and in contact the motor command carries the
     squeeze."""
     tube: tuple[float, float] = (0.1, 0.1)
@@ -103,8 +141,14 @@ class Settings:
     """Learn the box program with half the episodes."""
 
     def __post_init__(self) -> None:
-        if len(self.via) != 2 or not np.isfinite(self.via).all():
-            raise InputError(f"via is a finite tip position (x, z) in m, got {self.via}")
+        for name in ("target", "via"):
+            point = getattr(self, name)
+            if len(point) != 2 or not np.isfinite(point).all():
+                raise InputError(f"{name} is a finite tip position (x, z) in m, got {point}")
+        for name in ("sim_dt", "tracker_kp", "trim_speed"):
+            positive(getattr(self, name), name)
+        if int(self.n_basis) != self.n_basis or self.n_basis < 2:
+            raise InputError(f"n_basis must be an integer ≥ 2, got {self.n_basis!r}")
         positive(self.arm_dt, "arm_dt")
         positive(self.ubot_dt, "ubot_dt")
         if len(self.tube) != 2:
@@ -115,7 +159,7 @@ class Settings:
 
 
 #: Small settings for tests: coarser grids and steps, fewer Gaussians on the arm.
-QUICK = Settings(reach=arm_reach.QUICK, arm_dt=0.01, ubot_dt=0.025, quick_learning=True)
+QUICK = Settings(sim_dt=2e-3, n_basis=30, arm_dt=0.01, ubot_dt=0.025, quick_learning=True)
 
 
 class Case(NamedTuple):
@@ -135,44 +179,39 @@ class Case(NamedTuple):
 
 
 # ---------------------------------------------------------------------- two-link arm
+def _tip(point: tuple[float, float]) -> np.ndarray:
+    return np.array([point[0], 0.0, point[1]])
+
+
+def _execute(robot: RobotModel, rollout: Trajectory, settings: Settings) -> SimTrajectory:
+    """Track ``rollout`` (from its first posture, at rest) in the simulator."""
+    sim = Simulator(robot, dt=settings.sim_dt, q0=rollout.q[0])
+    run = follow(sim, TimedReference(rollout), kp=settings.tracker_kp,
+                 max_duration=rollout.duration + settings.sim_dt)  # fmt: skip
+    return run.trajectory
+
+
 def two_link(settings: Settings) -> Case:
     """The two-link arm case (module docstring, 1)."""
-    robot = robots.load(arm_reach.ROBOT)
-    reach = settings.reach
-    demo = arm_reach.demonstrate(robot, reach, via=(settings.via,))
-    cut, dmp = arm_reach.learn(demo, reach)
+    robot = robots.load("two_link_arm")
+    program = reach_program(robot, "tip", _tip(settings.target), via=[_tip(settings.via)],
+                            tau="arm", settings=settings.reach,
+                            driver=DriverSettings(kp=settings.tracker_kp))  # fmt: skip
+    demo = run_program(program, Simulator(robot, dt=settings.sim_dt))
     traj = demo.trajectory
+    cut = trim_quiescent(traj.t, traj.q, v=traj.v, speed_tol=settings.trim_speed)
+    dmp = DMP(traj.n_dof, settings.n_basis).fit(cut.t, cut.x, xd=traj.v[cut.index],
+                                                xdd=traj.a[cut.index])  # fmt: skip
     subgoals = detect_subgoals(traj.t, traj.q, demo.controller_events(),
                                time_map=lambda t: cut.map_time(t) - cut.t[0])  # fmt: skip
     result = optimize_energy(dmp, robot, subgoals, dt=settings.arm_dt, settings=settings.arm_energy)
-    before = arm_reach.execute(robot, result.trajectory_before, reach)
-    after = arm_reach.execute(robot, result.trajectory, reach)
-    columns = robot.q_indices(arm_reach.JOINTS)
-    return Case("two_link", robot, dmp, subgoals, result, before, after, columns,
-                arm_reach.JOINTS)  # fmt: skip
+    before = _execute(robot, result.trajectory_before, settings)
+    after = _execute(robot, result.trajectory, settings)
+    columns = robot.q_indices(ARM_JOINTS)
+    return Case("two_link", robot, dmp, subgoals, result, before, after, columns, ARM_JOINTS)
 
 
 # ---------------------------------------------------------------------- uBot arm
-def select_dof(dmp: DMP, index: np.ndarray) -> DMP:
-    """The DMP of some of ``dmp``'s DOF (each DOF of a DMP is learned on its own, so this
-    is the DMP those DOF would have learned alone)."""
-    data = dmp.to_dict()
-    for key in ("weights", "x0", "goal", "v0"):
-        data[key] = np.asarray(data[key])[index].tolist()
-    data["n_dof"] = len(index)
-    return DMP.from_dict(data)
-
-
-def merge_dof(dmp: DMP, index: np.ndarray, part: DMP) -> DMP:
-    """``dmp`` with the weights of DOF ``index`` replaced by ``part``'s (same start, goal
-    and ``τ``), and ``part``'s step."""
-    data = dmp.to_dict()
-    weights = np.asarray(data["weights"])
-    weights[index] = part.weights
-    data.update(weights=weights.tolist(), dt=part.dt)
-    return DMP.from_dict(data)
-
-
 class UbotCase(NamedTuple):
     """The uBot case: the optimisation :class:`Case` over one arm, both arms' DMPs before
     and after, the box world, the demonstrated subgoals (both arms, the demonstration's
@@ -195,34 +234,39 @@ class UbotCase(NamedTuple):
 
 def ubot_arm(settings: Settings, *, progress: bool = False) -> UbotCase:
     """The uBot case (module docstring, 2)."""
-    learning = ubot_box_pickup.LEARNING
+    learning = box.LEARNING
     if settings.quick_learning:
         learning = replace(learning, episodes=learning.episodes // 2)
-    actions, _, _ = ubot_box_pickup.learn(learning, progress)
+    table = TransitionTable.from_json(TABLE.read_text(), predicates=box.PREDICATES,
+                                      actions=box.ACTIONS)  # fmt: skip
+    actions, _, _ = learn_program(TableEnvironment(table), learning, progress=progress)
     robot = robots.load("ubot")
     world = World.ubot_box_task()
-    task = BoxTask(robot, world)
-    demo = task.program(actions).run(Simulator(robot, world))
-    dmp, _, _ = ubot_box_pickup.fit_dmp(robot, demo)
-    detection = HOLDING if settings.holding else DETECTION
-    subgoals = demonstration_subgoals(robot, demo, detection, dmp=dmp)
-    demonstrated = demonstration_subgoals(robot, demo)
+    demo = run_program(box.BoxTask(robot, world).program(actions), Simulator(robot, world))
+    shown = retime(demo, robot, "arms")
+    dmp = DMP(shown.trajectory.n_dof, n_basis=N_BASIS).fit(shown.trajectory)
+    detection = box.HOLDING if settings.holding else box.DETECTION
+    found = {"hands": box.HANDS, "time_map": shown.clock}
+    subgoals = demonstration_subgoals(demo, robot, "arms", settings=detection, dmp=dmp, **found)
+    demonstrated = demonstration_subgoals(demo, robot, "arms", settings=box.DETECTION, **found)
     arms = robot.groups["arms"]
     index = np.array([arms.index(j) for j in robot.groups[settings.ubot_arm]])
-    arm = select_dof(dmp, index)
+    arm = dmp.select_dof(index)
     arm_subgoals = tuple(sg.select(index) for sg in subgoals) + tube(arm, *settings.tube)
     result = optimize_energy(arm, robot, arm_subgoals, joints=settings.ubot_arm,
                              dt=settings.ubot_dt, settings=settings.ubot_energy)  # fmt: skip
-    before = _with_step(dmp, result.dt)
-    after = merge_dof(dmp, index, result.dmp)
+    before = dmp.copy(dt=result.dt)
+    after = dmp.replace_dof(index, result.dmp).copy(dt=result.dt)
     runs, outcomes = {}, {}
     for name, both in (("before", before), ("after", after)):
-        run = ubot_box_pickup.execute(task, Simulator(robot, world), both.rollout())
+        run = execute_trajectory(Simulator(robot, world), both.rollout(), "arms",
+                                 convergence=box.CONVERGENCE, name="dmp")  # fmt: skip
         runs[name] = run
-        outcome = task_outcome(run.trajectory, world)
+        outcome = box.task_outcome(run.trajectory, world)
         outcomes[name] = {**asdict(outcome), "completed": outcome.completed,
                           "success": outcome.success}  # fmt: skip
-    enforced = execute_enforced(robot, world, after, demonstrated, settings=settings.enforcement)
+    enforcer = SubgoalEnforcer(after, demonstrated, settings.enforcement)
+    enforced = run_enforced(enforcer, Simulator(robot, world), joints="arms", kp=box.DRIVER.kp)
     columns = robot.q_indices(settings.ubot_arm)
     labels = tuple(robot.groups[settings.ubot_arm])
     case = Case("ubot_arm", robot, arm, arm_subgoals, result, runs["before"].trajectory,
@@ -231,26 +275,9 @@ def ubot_arm(settings: Settings, *, progress: bool = False) -> UbotCase:
                     runs["after"].reference, enforced.trajectory, enforced.report)  # fmt: skip
 
 
-def tube(dmp: DMP, spacing: float, tol: float) -> tuple[Subgoal, ...]:
-    """Subgoals ``tube 1``, ``tube 2`` … every ``spacing`` s of the learned movement, within
-    ``tol`` of it (none if ``tol`` is infinite)."""
-    if not np.isfinite(tol):
-        return ()
-    own = dmp.rollout()
-    times = np.arange(spacing, dmp.tau - spacing / 2, spacing)
-    return tuple(Subgoal(t, [np.interp(t, own.t, own.x[:, j]) for j in range(dmp.n_dof)], tol,
-                         f"tube {k + 1}") for k, t in enumerate(times))  # fmt: skip
-
-
 def _minor(sg: Subgoal) -> bool:
     """A subgoal of the grip's course or of the tube (drawn small, counted apart)."""
     return sg.name.startswith(("holding", "tube"))
-
-
-def _with_step(dmp: DMP, dt: float) -> DMP:
-    data = dmp.to_dict()
-    data["dt"] = dt
-    return DMP.from_dict(data)
 
 
 # ---------------------------------------------------------------------- measures
@@ -317,7 +344,7 @@ def measure(arm: Case, ubot: UbotCase) -> dict:
             "timed_out": list(report.timed_out),
             "total_wait_s": report.total_wait,
             "waits_s": {o.name: o.wait for o in report.outcomes if o.wait > 0},
-            "outcome": asdict(task_outcome(ubot.enforced, ubot.world)),
+            "outcome": asdict(box.task_outcome(ubot.enforced, ubot.world)),
         },
     )
     return metrics

@@ -1,14 +1,14 @@
 """uBot box pick-up by DMP with an obstacle in the left arm's way: the error monitor sees the
 blocked movement and the DMP recovers (report §4.1, Figures 4–6).
 
-1. **Demonstrate and learn** as :mod:`problems.ubot_box_pickup` does (its functions): the
-   learned Control Basis program demonstrates, one 8-DOF DMP (both arms) learns the
-   re-timed motor command.
+1. **Demonstrate and learn** as ``ubot_box_pickup`` does: Q-learning on the recorded
+   transition model picks the Control Basis program, which demonstrates; one 8-DOF DMP
+   (both arms) learns the re-timed motor command.
 2. **Calibrate the monitor.** The DMP runs once unobstructed; at every tick the measured
    arm angles minus the DMP state are kept as the :class:`~cbopt.dmp.NominalOffset` (the
    tracker lags its reference, and squeezing the box keeps the hands short of it: both are
    expected). The monitor's desired state is the DMP state plus that offset.
-3. **Execute, monitored** (:func:`~cbopt.dmp.run_supervised`: the DMP stepped online, a
+3. **Execute, monitored** (:func:`~cbopt.execution.run_supervised`: the DMP stepped online, a
    computed-torque tracker, the simulator; the report's test with ``k`` = 200 ticks,
    ``ε`` = 0.1 rad on the norm, a step tolerance of 10⁻⁴ rad ≈ a 16-bit encoder's quantum):
 
@@ -41,26 +41,23 @@ from matplotlib.figure import Figure
 from tqdm.auto import tqdm
 
 import robots
-from cbopt.dmp import (
-    DMP,
-    Deflection,
-    ErrorMonitor,
-    NominalOffset,
-    PhaseReversal,
-    SupervisedRun,
-    Supervisor,
-    nominal_offset,
-    run_supervised,
-)
+from cbopt.cb.learning import TableEnvironment, TransitionTable, learn_program
+from cbopt.dmp import DMP, Deflection, ErrorMonitor, NominalOffset, PhaseReversal, Supervisor
 from cbopt.dmp.supervisor import MODES
+from cbopt.execution import SupervisedRun, nominal_offset, retime, run_program, run_supervised
 from cbopt.model import RobotModel
 from cbopt.sim import Simulator
+from cbopt.tasks import box
 from cbopt.viz.plots import plot_recovery, save_figure
 from cbopt.viz.scene import Scene
 from cbopt.world import Obstacle, World, signed_distance
 from problems import command_line, write_metrics
-from problems._box_task import HAND_RADIUS, BoxTask, task_outcome
-from problems.ubot_box_pickup import LEARNING, fit_dmp, learn
+
+#: The box task's transition model (Q-learning on it with the task's settings; quick runs
+#: take half the episodes), and the DMP's Gaussians per joint.
+TABLE = Path(__file__).resolve().parent / "data" / "ubot_box_transitions.json"
+N_BASIS = 100
+HAND_RADIUS = 0.04  # m, the uBot's ball hands
 
 #: The report's test: k ticks (1 kHz), ε on the norm of the arm-joint error (rad), and the
 #: per-step tolerance of "non-decreasing" (rad).
@@ -85,14 +82,17 @@ QUICK_CHECKS = ("box 1.8 kg",)
 # ---------------------------------------------------------------------- stages
 def demonstrate(robot: RobotModel, quick: bool, progress: bool) -> tuple[DMP, dict]:
     """The CB program learned and run in the simulator, and the DMP fitted to it."""
-    settings = replace(LEARNING, episodes=LEARNING.episodes // 2) if quick else LEARNING
-    actions, learning, _ = learn(settings, progress)
+    table = TransitionTable.from_json(TABLE.read_text(), predicates=box.PREDICATES,
+                                      actions=box.ACTIONS)  # fmt: skip
+    settings = replace(box.LEARNING, episodes=box.LEARNING.episodes // (2 if quick else 1))
+    actions, success, _ = learn_program(TableEnvironment(table), settings, progress=progress)
     world = World.ubot_box_task()
-    demo = BoxTask(robot, world).program(actions).run(Simulator(robot, world))
-    dmp, _, saved = fit_dmp(robot, demo)
-    info = {"program": list(actions), "greedy_success": learning["greedy_success"],
+    demo = run_program(box.BoxTask(robot, world).program(actions), Simulator(robot, world))
+    shown = retime(demo, robot, "arms")
+    dmp = DMP(shown.trajectory.n_dof, n_basis=N_BASIS).fit(shown.trajectory)
+    info = {"program": list(actions), "greedy_success": success,
             "cb_duration": demo.trajectory.duration, "tau": dmp.tau,
-            "seconds_saved_by_retiming": saved}  # fmt: skip
+            "seconds_saved_by_retiming": shown.saved}  # fmt: skip
     return dmp, info
 
 
@@ -149,7 +149,7 @@ def summary(robot: RobotModel, run: SupervisedRun, world: World) -> dict:
     """What a run did: outcome, counts, the task's outcome, every supervisor event, and per
     reversal the state error and the left-hand force at the end of its hold."""
     traj = run.trajectory
-    task = task_outcome(traj, world)
+    task = box.task_outcome(traj, world)
     force = np.linalg.norm(traj.contact_forces["left_hand"], axis=1)
     dt = traj.t[1] - traj.t[0]
     out = {
@@ -235,8 +235,9 @@ def run(out_dir: Path, *, quick: bool = False, progress: bool = True) -> dict:
     for name in QUICK_CHECKS if quick else CHECKS:
         world = World.ubot_box_task(**CHECKS[name])
         check = execute(robot, dmp, world, REVERSAL, nominal)
+        success = box.task_outcome(check.trajectory, world).success
         checks[name] = {"detections": check.detections, "outcome": check.outcome,
-                        "task_success": task_outcome(check.trajectory, world).success}  # fmt: skip
+                        "task_success": success}  # fmt: skip
     metrics["false_alarm_checks"] = checks
     stages.update()
 

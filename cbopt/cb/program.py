@@ -1,24 +1,27 @@
 """Control programs: composite controllers run in sequence, each until it has converged.
 
 A :class:`ControlProgram` is the Control Basis' unit of behaviour: a list of
-:class:`ProgramStep` s, each a composite controller (``φ2 ◁ φ1 …``) and a timeout. It runs
-on the simulator through :class:`ProgramDriver`, a controller ``(t, sensors) → τ``:
+:class:`ProgramStep` s, each a composite controller (``φ2 ◁ φ1 …``) and a timeout. Its
+:class:`ProgramReference` turns it into a joint reference, tick after tick:
 
 - every control period the current step's composite is solved by the
   :class:`~cbopt.cb.HierarchicalQP` at the *measured* state, giving a joint velocity
   command ``v_c``;
-- the command is integrated into a joint reference, ``q_r ← q_r ⊕ v_c Δt``, that a
-  computed-torque :class:`~cbopt.sim.JointTracker` follows with ``v_r = v_c``. Where a
-  hand is blocked — by the box it squeezes — the reference runs ahead of the measured
-  posture and the tracking error turns into contact force: the squeeze controller's
-  admittance closes the loop on the measured force;
+- the command is integrated into a joint reference, ``q_r ← q_r ⊕ v_c Δt``, with
+  ``v_r = v_c``, which a computed-torque tracker follows
+  (:func:`cbopt.execution.run_program` runs it in the simulator). Where a hand is
+  blocked — by the box it squeezes — the reference runs ahead of the measured posture and
+  the tracking error turns into contact force: the squeeze controller's admittance closes
+  the loop on the measured force;
 - the step ends when every controller of its composite reports the predicate value 1
   (:mod:`cbopt.cb.convergence`), and the next step starts from there; a step that has not
   converged after its timeout fails the program.
 
-:meth:`ControlProgram.run` records a :class:`Demonstration`: the simulated trajectory, the
-controller events (``start``, ``converged``, ``timeout`` — the candidate subgoals of a
-movement) and which step produced each sample.
+A run records a :class:`Demonstration`: the simulated trajectory, the controller events
+(``start``, ``converged``, ``timeout`` — the candidate subgoals of a movement), the motor
+command and which step produced each sample. :func:`tracking_step` is the one-step program
+that follows a recorded joint trajectory under the joint-limit level (how a DMP's rollout
+is executed with the Control Basis' protection, :data:`REFERENCE_DRIVER`).
 """
 
 from __future__ import annotations
@@ -28,19 +31,16 @@ from dataclasses import dataclass, replace
 from typing import NamedTuple
 
 import numpy as np
-from numpy.typing import ArrayLike
 
-from cbopt.cb.composite import Composite
-from cbopt.cb.controllers import Controller
-from cbopt.cb.convergence import Status
+from cbopt.cb.composite import Composite, stack
+from cbopt.cb.controllers import Controller, JointLimits, SampledReference, TrajectoryTracking
+from cbopt.cb.convergence import ConvergenceSettings, Status
 from cbopt.cb.hierarchical_qp import HierarchicalQP
 from cbopt.checks import FloatArray, as_array, positive
-from cbopt.dmp.detection import ContactRecord, DetectionSettings, detect_subgoals
-from cbopt.dmp.subgoals import Subgoal
 from cbopt.errors import InputError, SimulationError
 from cbopt.model import RobotModel
-from cbopt.sim import JointTracker, Sensors, SimTrajectory, Simulator
-from cbopt.trajectory import Event
+from cbopt.sim import Sensors, SimTrajectory
+from cbopt.trajectory import Event, Trajectory
 
 #: ``Demonstration.step_index`` of the samples recorded after the program ended.
 AFTER_PROGRAM = -1
@@ -181,34 +181,6 @@ class Demonstration:
             raise InputError(f"no step {step!r}; the program's steps are {list(self.steps)}")
         return np.flatnonzero(self.step_index == self.steps.index(step))
 
-    def subgoals(
-        self,
-        robot: RobotModel,
-        joints: str | Sequence[str] = "all",
-        *,
-        hands: Sequence[str] = (),
-        time_map: Callable[[FloatArray], ArrayLike] | None = None,
-        settings: DetectionSettings | None = None,
-        positions: ArrayLike | None = None,
-    ) -> tuple[Subgoal, ...]:
-        """The subgoals a reproduction of this demonstration must keep
-        (:func:`cbopt.dmp.detection.detect_subgoals`): each controller's convergence and,
-        with ``hands`` (frames whose contact forces were recorded), the contact changes
-        pre-grasp, grasp, lifted, placed, released. Their positions are the motor command
-        (:attr:`reference`) of ``joints`` (a group, a joint or a list, one-DOF joints: the
-        DOF a DMP learns from this demonstration), their times on the DMP's clock through
-        ``time_map`` (default: the demonstration's, from its start); ``positions``
-        ``(n_samples, n_dof)`` replaces the motor command (e.g. a learned DMP's own
-        positions at the same moments)."""
-        columns = robot.q_indices(joints)
-        if len(robot.joints_of(joints)) != columns.size:
-            raise InputError(f"subgoals are joint positions of one-DOF joints; {joints!r} has more")
-        contacts = ContactRecord.of(self.trajectory, hands) if hands else None
-        x = self.reference[:, columns] if positions is None else positions
-        return detect_subgoals(self.trajectory.t, x,
-                               self.controller_events(), contacts=contacts,
-                               time_map=time_map, settings=settings)  # fmt: skip
-
     def step_spans(self) -> dict[str, tuple[float, float]]:
         """``step → (start, end)`` times (s) of the steps that ran."""
         t = self.trajectory.t
@@ -229,17 +201,21 @@ class _Reference(NamedTuple):
     contact_forces: Mapping[str, FloatArray]
 
 
-class ProgramDriver:
-    """The controller ``(t, sensors) → τ`` that runs a program (module docstring).
+class ProgramReference:
+    """The joint reference of a running program, one simulator tick at a time (module
+    docstring): a reference source of :mod:`cbopt.execution`, called with the time and the
+    sensors, returning ``(q_r (nq,), v_r (nv,), a_r (nv,))`` over every joint.
 
-    Its events (``pop_events``) are logged by :meth:`Simulator.run`; :attr:`finished` turns
-    true ``settle`` seconds after the last step converged or at once on a timeout.
+    :attr:`finished` turns true when the last step has converged (the run then settles for
+    ``settings.settle`` s holding the last reference); :attr:`failure` says why a step
+    timed out (the run ends at once). Its events (``pop_events``: ``start``, ``converged``,
+    ``timeout``, ``completed``) go to the simulator's log; :attr:`reference_log` holds the
+    motor command ``q_r`` at the start of each tick and :attr:`step_log` the step index.
     """
 
     def __init__(self, program: ControlProgram, dt: float, q_ref: FloatArray) -> None:
         self.program = program
         self.dt = positive(dt, "dt")
-        s = program.settings
         robot = program.robot
         self.hqp = HierarchicalQP(robot, program.hqp_settings)
         for step in program.steps:  # fresh predicates: nothing carried over from a past run
@@ -248,9 +224,9 @@ class ProgramDriver:
                     controller.stop()
         self.current: ProgramStep | None = None
         self.q_ref = robot.check_q(q_ref, "q_ref").copy()
-        self.tracker = JointTracker(robot, kp=s.kp, hold=self.q_ref)
         self.reference_log: list[FloatArray] = []
         self.v_cmd = np.zeros(robot.nv)
+        self._zero = np.zeros(robot.nv)
         self.step = 0
         self.step_start = 0.0
         self.tick = 0
@@ -259,27 +235,23 @@ class ProgramDriver:
         self.step_log: list[int] = []
         self._events: list[Event] = []
         self._started = False
-        self._now = 0.0
 
     @property
     def finished(self) -> bool:
-        """Whether the run is over (completed and settled, or failed)."""
-        return self.failure is not None or (
-            self.ended_at is not None and self._now >= self.ended_at + self.program.settings.settle
-        )
+        """Whether every step has converged."""
+        return self.ended_at is not None
 
     @property
     def completed(self) -> bool:
-        """Whether every step converged."""
+        """Whether every step converged (and none failed)."""
         return self.ended_at is not None and self.failure is None
 
     def _emit(self, t: float, kind: str, source: str, **data: object) -> None:
         self._events.append(Event(float(t), kind, source, {"program": True, **data}))
 
     def pop_events(self) -> list[Event]:
-        """The program's events since the last call, and its tracker's saturation events
-        (the tracker clips at the effort limits before the simulator sees the torque)."""
-        events, self._events = self._events + self.tracker.pop_events(), []
+        """The program's events since the last call."""
+        events, self._events = self._events, []
         return events
 
     def _start(self, t: float, sensors: Sensors) -> None:
@@ -298,6 +270,7 @@ class ProgramDriver:
             self._started = True
             self._start(t, sensors)
         step = self.current
+        assert step is not None
         settings = self.program.settings
         control_dt = self.dt * settings.control_period
         raw = sensors
@@ -321,8 +294,7 @@ class ProgramDriver:
             self._emit(t, "timeout", step.name, step=self.step, predicates=states)
             self.v_cmd = np.zeros_like(self.v_cmd)
 
-    def __call__(self, t: float, sensors: Sensors) -> FloatArray:
-        self._now = t
+    def __call__(self, t: float, sensors: Sensors) -> tuple[FloatArray, FloatArray, FloatArray]:
         running = self.ended_at is None and self.failure is None
         if running and self.tick % self.program.settings.control_period == 0:
             self._control(t, sensors)
@@ -332,18 +304,17 @@ class ProgramDriver:
         self.reference_log.append(self.q_ref)
         if running:
             self.q_ref = self.program.robot.integrate(self.q_ref, self.v_cmd * self.dt)
-            self.tracker.set_reference(self.q_ref, self.v_cmd)
-        else:  # hold the last reference
-            self.tracker.set_reference(self.q_ref)
-        return self.tracker(t, sensors)
+            return self.q_ref, self.v_cmd, self._zero
+        return self.q_ref, self._zero, self._zero  # hold the last reference
 
 
 class ControlProgram:
-    """A sequence of composite controllers (module docstring).
+    """A sequence of composite controllers (module docstring); run it in the simulator
+    with :func:`cbopt.execution.run_program`.
 
     >>> program = ControlProgram(ubot, [("reach", posture.subject_to(reach)),
     ...                                 ("squeeze", hold.subject_to(squeeze))])
-    >>> demo = program.run(sim)
+    >>> demo = run_program(program, sim)
     """
 
     def __init__(
@@ -381,40 +352,45 @@ class ControlProgram:
         """The longest a run can take: every timeout plus the settling time (s)."""
         return sum(s.timeout for s in self.steps) + self.settings.settle + 1.0
 
-    def run(
-        self,
-        sim: Simulator,
-        *,
-        q_ref: FloatArray | None = None,
-        raise_on_timeout: bool = True,
-        progress: bool = False,
-    ) -> Demonstration:
-        """Run the program on ``sim`` from its current state and record the demonstration.
 
-        The joint reference starts at ``q_ref`` (default: the measured posture ``sim.q``);
-        to continue a run that holds something, pass the previous run's
-        :attr:`Demonstration.final_reference`.
+#: How a recorded reference is executed by :func:`tracking_step`: the tracking composite
+#: reads the reference state (a kinematic loop that shapes a safe joint reference; the
+#: tracker turns its offset from the measured posture into force), solved every 2 ms. The
+#: joint reference then trails a fast movement by about the control period times its
+#: speed: on the uBot's box-task DMP up to 4.4e-4 rad at 2 ms (1.2e-3 at 5 ms, 2.3e-4 at
+#: 1 ms, for 3.0, 2.5 and 4.0 s of wall time per execution, measured).
+REFERENCE_DRIVER = DriverSettings(control_period=2, kp=900.0, settle=0.3, feedback="reference")
 
-        A step that times out raises :class:`ProgramTimeoutError` (with ``raise_on_timeout``)
-        or ends the run with ``Demonstration.completed`` false and the reason in
-        ``failure``.
-        """
-        if sim.robot is not self.robot:
-            raise InputError(
-                f"the simulator's robot is {sim.robot.name!r}, the program's {self.robot.name!r}"
-            )
-        driver = ProgramDriver(self, sim.dt, sim.q if q_ref is None else q_ref)
-        trajectory = sim.run(
-            driver, self.max_duration(), until=lambda: driver.finished, progress=progress
-        )
-        demo = Demonstration(
-            trajectory=trajectory,
-            steps=self.names,
-            step_index=np.asarray(driver.step_log[: trajectory.n_steps]),
-            reference=np.array(driver.reference_log[: trajectory.n_steps]),
-            completed=driver.completed,
-            failure=driver.failure,
-        )
-        if driver.failure is not None and raise_on_timeout:
-            raise ProgramTimeoutError(driver.failure)
-        return demo
+
+def tracking_step(
+    robot: RobotModel,
+    joints: str | Sequence[str],
+    reference: Trajectory,
+    *,
+    t0: float = 0.0,
+    gain: float = 20.0,
+    limit_margin: float = 0.02,
+    limit_gain: float = 5.0,
+    settle_speed: float = 1e-3,
+    convergence: ConvergenceSettings | None = None,
+    slack: float = 2.0,
+    name: str = "tracking",
+) -> ProgramStep:
+    """A program step that follows ``reference`` — the angles of ``joints`` (one column
+    per joint coordinate, time from 0), started at simulator time ``t0`` — with the
+    :class:`~cbopt.cb.TrajectoryTracking` controller (gain ``gain``, 1/s) under the
+    :class:`~cbopt.cb.JointLimits` level (``margin`` and gain): ``tracking ◁ joint limits``,
+    so the executed reference keeps out of the joints' limit margins even where the
+    reference does not. The step converges once the reference has stopped (slower than
+    ``settle_speed``) and the tracking potential has settled (``convergence``); it times
+    out ``slack`` s after the reference's end. Run it with :data:`REFERENCE_DRIVER`."""
+    if not isinstance(reference, Trajectory):
+        raise InputError(f"reference must be a Trajectory, got {type(reference).__name__}")
+    t0 = float(t0)
+    sampled = SampledReference(reference.t - reference.t[0] + t0, reference.q, reference.v,
+                               reference.a)  # fmt: skip
+    tracking = TrajectoryTracking(robot, joints, sampled, gain=gain, settle_speed=settle_speed,
+                                  convergence=convergence, name=name)  # fmt: skip
+    limits = JointLimits(robot, joints, margin=limit_margin, gain=limit_gain)
+    return ProgramStep(name, stack(limits, tracking), reference.duration + positive(slack, "slack"),
+                       until=(tracking,))  # fmt: skip

@@ -2,7 +2,8 @@ r"""Dynamic Movement Primitives in the form of Pastor et al. (2009).
 
 A DMP learns one demonstrated movement and reproduces it at a new start, a new goal and a new
 time scale, offline (:meth:`DMP.rollout`) or online, one control tick at a time, with a phase
-that can be read, set, slowed and run backwards (:meth:`DMP.step`).
+that can be read, set, slowed and run backwards (:meth:`DMP.start` returns such a run, a
+:class:`~cbopt.dmp.online.DMPRun`; the DMP itself stays a description).
 
 Notation (used by every module of this package)
 -----------------------------------------------
@@ -46,6 +47,7 @@ with ``f_target = (τ v̇ + D v)/K − (g − x) + (g − x0) s = (τ² ẍ + D 
 Modules: :mod:`~cbopt.dmp.basis` (canonical system, Gaussian basis),
 :mod:`~cbopt.dmp.integrate` (exact discretisation of the spring–damper),
 :mod:`~cbopt.dmp.fitting` (targets, least squares, gradient descent),
+:mod:`~cbopt.dmp.online` (:class:`DMPRun`, one online run: phase forwards, held, backwards),
 :mod:`~cbopt.dmp.history` (the online state record and its bounded history),
 :mod:`~cbopt.dmp.trim` (cutting the quiescent segments out of a demonstration, and
 playing its slow convergence tails faster),
@@ -56,10 +58,13 @@ until its predicate holds), :mod:`~cbopt.dmp.optimize` (energy-optimal weights u
 goal and limit constraints, with :mod:`~cbopt.dmp.energy_problem` and
 :mod:`~cbopt.dmp.energy_nlp`; imported on first use, as it loads CasADi),
 :mod:`~cbopt.dmp.monitor` (the report's blocked-movement test),
-:mod:`~cbopt.dmp.recovery` (phase reversal, deflection around the contact),
-:mod:`~cbopt.dmp.supervisor` (a monitored, recoverable online run) and
-:mod:`~cbopt.dmp.execution` (that run in the simulator; these three are imported on first
-use, as they load the robot model and the simulator).
+:mod:`~cbopt.dmp.recovery` (phase reversal, deflection around the contact) and
+:mod:`~cbopt.dmp.supervisor` (a monitored, recoverable online run; these two are imported
+on first use, as a deflection reads the robot model).
+
+This package is mathematics on arrays: it imports neither the simulator nor the Control
+Basis. :mod:`cbopt.execution` runs DMPs in the simulator (a plain, a supervised and an
+enforced run) and joins them with Control Basis demonstrations.
 
 References
 ----------
@@ -75,10 +80,11 @@ import importlib
 from typing import Any
 
 from cbopt.dmp.detection import ContactRecord, DetectionSettings, detect_subgoals
-from cbopt.dmp.dmp import DMP, AffineRollout, DMPTrajectory, FitInfo, StepResult
+from cbopt.dmp.dmp import DMP, AffineRollout, DMPTrajectory, FitInfo
 from cbopt.dmp.fitting import GDSettings
 from cbopt.dmp.history import DMPState
 from cbopt.dmp.monitor import ErrorMonitor
+from cbopt.dmp.online import DMPRun, StepResult
 from cbopt.dmp.subgoals import Subgoal
 from cbopt.dmp.trim import TrimResult, compress_slow, trim_quiescent
 
@@ -87,17 +93,14 @@ _LAZY = {
     **dict.fromkeys(_OPTIMIZE, "optimize"),
     **dict.fromkeys(("Deflection", "PhaseReversal"), "recovery"),
     **dict.fromkeys(("NominalOffset", "Supervisor"), "supervisor"),
-    **dict.fromkeys(("SupervisedRun", "nominal_offset", "run_supervised"), "execution"),
-    **dict.fromkeys(
-        ("EnforcementReport", "EnforcementSettings", "SubgoalEnforcer", "SubgoalTracking"),
-        "enforce",
-    ),
+    **dict.fromkeys(("EnforcementReport", "EnforcementSettings", "SubgoalEnforcer"), "enforce"),
 }
 
 __all__ = [
     "DMP",
     "AffineRollout",
     "ContactRecord",
+    "DMPRun",
     "DMPState",
     "DMPTrajectory",
     "Deflection",
@@ -115,15 +118,11 @@ __all__ = [
     "StepResult",
     "Subgoal",
     "SubgoalEnforcer",
-    "SubgoalTracking",
-    "SupervisedRun",
     "Supervisor",
     "TrimResult",
     "compress_slow",
     "detect_subgoals",
-    "nominal_offset",
     "optimize_energy",
-    "run_supervised",
     "trim_quiescent",
 ]
 

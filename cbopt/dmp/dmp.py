@@ -19,9 +19,9 @@ from cbopt.dmp.fitting import (
     solve_gd,
     solve_lstsq,
 )
-from cbopt.dmp.history import DEFAULT_HISTORY_LENGTH, DMPState
+from cbopt.dmp.history import DEFAULT_HISTORY_LENGTH
 from cbopt.dmp.integrate import discretise, integrate
-from cbopt.dmp.online import OnlineRun, StepResult
+from cbopt.dmp.online import DMPRun
 from cbopt.errors import InputError, UnknownNameError
 from cbopt.trajectory import Trajectory
 
@@ -120,7 +120,7 @@ class DMP:
     - ``overlap = e⁻²`` (:data:`DEFAULT_OVERLAP`).
 
     Learn with :meth:`fit`, generate with :meth:`rollout` (whole motion) or
-    :meth:`reset` + :meth:`step` (online), save with :meth:`to_dict`.
+    :meth:`start` (an online :class:`~cbopt.dmp.online.DMPRun`), save with :meth:`to_dict`.
     """
 
     def __init__(
@@ -147,7 +147,6 @@ class DMP:
         self._v0: FloatArray | None = None
         self._dt: float | None = None
         self.fit_info: FitInfo | None = None
-        self._run: OnlineRun | None = None
 
     # ----------------------------------------------------------------- parameters
     @property
@@ -216,7 +215,8 @@ class DMP:
 
     @property
     def dt(self) -> float | None:
-        """Median sampling step of the learned demonstration (s)."""
+        """Sampling step (s): the learned demonstration's median step, the default step of
+        :meth:`rollout` at the demonstration's ``τ``."""
         return self._dt
 
     @property
@@ -420,7 +420,7 @@ class DMP:
         return AffineRollout(t, s, sx, sv, sa, ox, ov, oa)
 
     # ----------------------------------------------------------------- online
-    def reset(
+    def start(
         self,
         x0: ArrayLike | None = None,
         goal: ArrayLike | None = None,
@@ -428,16 +428,19 @@ class DMP:
         *,
         v0: ArrayLike | None = None,
         history_length: int = DEFAULT_HISTORY_LENGTH,
-    ) -> DMPState:
-        """Start an online run at ``x0`` towards ``goal`` with time scale ``tau`` (defaults
-        as in :meth:`rollout`), phase ``s = 1`` and clock ``t = 0``; returns that state.
+    ) -> DMPRun:
+        """A new online run (:class:`~cbopt.dmp.online.DMPRun`) from ``x0`` towards
+        ``goal`` with time scale ``tau`` (defaults as in :meth:`rollout`), at phase
+        ``s = 1`` and clock ``t = 0``.
 
-        The run copies the current weights. It keeps the last ``history_length`` states
-        (default 1000, :data:`~cbopt.dmp.history.DEFAULT_HISTORY_LENGTH`), the current one
-        included, for :meth:`state_at` and :meth:`restore`.
+        The run copies the current weights: any number of runs may be going at once, and
+        none is affected by a later change of this DMP. It keeps the last
+        ``history_length`` states (default 1000,
+        :data:`~cbopt.dmp.history.DEFAULT_HISTORY_LENGTH`), the current one included, for
+        :meth:`DMPRun.state_at` and :meth:`DMPRun.restore`.
         """
         run = self._request(x0, goal, tau, v0)
-        self._run = OnlineRun(
+        return DMPRun(
             self._basis,
             self._weights,
             K=self._K,
@@ -449,64 +452,92 @@ class DMP:
             v0=run.v0,
             history_length=history_length,
         )
-        return self._run.history.state(0)
 
-    def _online(self) -> OnlineRun:
-        if self._run is None:
-            raise InputError("this DMP has no online run: call reset(...) first")
-        return self._run
+    # ----------------------------------------------------------------- copies and parts
+    def copy(
+        self,
+        *,
+        weights: ArrayLike | None = None,
+        x0: ArrayLike | None = None,
+        goal: ArrayLike | None = None,
+        tau: float | None = None,
+        v0: ArrayLike | None = None,
+        dt: float | None = None,
+    ) -> DMP:
+        """An independent copy, with any of its learned quantities replaced: the weights
+        ``(n_dof, n_basis)``, the movement's start ``x0``, ``goal``, ``tau``, initial
+        velocity ``v0`` and sampling step ``dt`` (e.g. the optimised movement of
+        :func:`~cbopt.dmp.optimize.optimize_energy`, or the step of its grid). A copy
+        whose weights or movement changed no longer has the fit's :attr:`fit_info`."""
+        new = DMP.__new__(DMP)
+        new.__dict__.update(self.__dict__)
+        for name in ("_weights", "_x0", "_goal", "_v0"):
+            value = getattr(self, name)
+            setattr(new, name, None if value is None else value.copy())
+        if weights is not None:
+            new.weights = weights
+        if x0 is not None or goal is not None or tau is not None or v0 is not None:
+            if not self.is_fitted and (x0 is None or goal is None or tau is None):
+                raise InputError("a DMP that has not learned needs x0, goal and tau together")
+            new._x0 = self._x0 if x0 is None else as_vector(x0, "x0", self._n_dof).copy()
+            new._goal = self._goal if goal is None else as_vector(goal, "goal", self._n_dof).copy()
+            new._tau = self._tau if tau is None else positive(tau, "tau")
+            zero = np.zeros(self._n_dof)
+            new._v0 = (self._v0 if self._v0 is not None else zero) if v0 is None else (
+                as_vector(v0, "v0", self._n_dof).copy()
+            )  # fmt: skip
+        if dt is not None:
+            new._dt = positive(dt, "dt")
+        if weights is not None or x0 is not None or goal is not None or tau is not None:
+            new.fit_info = None
+        return new
 
-    def step(self, dt: float, rate: float = 1.0) -> StepResult:
-        """Advance the online run by ``dt`` seconds at phase rate ``rate`` and return
-        ``(x, v, a)`` (:class:`StepResult`; derivatives with respect to wall time).
+    def _dof_index(self, index: ArrayLike) -> np.ndarray:
+        idx = np.asarray(index)
+        if idx.ndim != 1 or idx.size == 0 or not np.issubdtype(idx.dtype, np.integer):
+            raise InputError(f"index must be a non-empty vector of DOF indices, got {index!r}")
+        if idx.min() < 0 or idx.max() >= self._n_dof or np.unique(idx).size != idx.size:
+            raise InputError(
+                f"index {idx.tolist()} must hold distinct DOF indices in [0, {self._n_dof - 1}]"
+            )
+        return idx
 
-        ``rate = 1`` plays the movement, ``0 ≤ rate < 1`` slows or holds it and
-        ``rate < 0`` runs it backwards: the phase grows and ``x`` retraces its path, so
-        ``k`` steps at ``−1`` followed by ``k`` at ``+1`` return to the same state (up to
-        rounding; :meth:`restore` returns exactly). Exact integration over ``rate · dt``
-        (:mod:`cbopt.dmp.online`); each new step length costs one matrix exponential, a
-        fixed one is cached.
-        """
-        return self._online().step(dt, rate)
+    def select_dof(self, index: ArrayLike) -> DMP:
+        """The DMP of some of this DMP's DOF (``index`` into ``0 … n_dof − 1``, in the
+        order given). Each DOF of a DMP is learned on its own (the phase is shared), so this
+        is the DMP those DOF would have learned alone."""
+        idx = self._dof_index(index)
+        part = self.copy()
+        part._n_dof = int(idx.size)
+        part._weights = self._weights[idx].copy()
+        for name in ("_x0", "_goal", "_v0"):
+            value = getattr(self, name)
+            setattr(part, name, None if value is None else value[idx].copy())
+        part.fit_info = None
+        return part
 
-    @property
-    def s(self) -> float:
-        """Phase of the online run. Setting it moves the run to that phase (``x`` and
-        ``ẋ`` stay, the forcing term continues from the new phase) and records the new
-        state in the history; any finite ``s > 0`` (``s > 1`` lies before the start)."""
-        return self._online().s
-
-    @s.setter
-    def s(self, value: float) -> None:
-        self._online().s = value
-
-    @property
-    def state(self) -> DMPState:
-        """The current state ``(t, s, x, ẋ)`` of the online run."""
-        return self._online().history.state(0)
-
-    @property
-    def history(self) -> tuple[DMPState, ...]:
-        """The kept states of the online run, oldest first; the last is :attr:`state`."""
-        return self._online().history.states()
-
-    @property
-    def history_length(self) -> int:
-        """The most states the online run keeps."""
-        return self._online().history.capacity
-
-    def state_at(self, k: int) -> DMPState:
-        """The state ``k`` steps (a phase change counts as one) before the
-        current one; ``0 ≤ k < len(history)``."""
-        return self._online().history.state(k)
-
-    def restore(self, k: int) -> DMPState:
-        """Return the online run exactly (bit for bit) to its state ``k`` steps ago and
-        forget the ``k`` newer states; returns the restored state. Stepping on from it
-        repeats the original steps exactly."""
-        run = self._online()
-        run.restore(k)
-        return run.history.state(0)
+    def replace_dof(self, index: ArrayLike, part: DMP) -> DMP:
+        """A copy of this DMP whose DOF ``index`` take the weights of ``part`` (a DMP of
+        ``len(index)`` DOF with the same basis, ``K``, ``D``, ``α`` and, when both are
+        fitted, the same ``τ``): e.g. one arm's weights re-optimised, put back into the
+        two-arm movement. Start, goal and the sampling step stay this DMP's."""
+        idx = self._dof_index(index)
+        if not isinstance(part, DMP) or part.n_dof != idx.size:
+            raise InputError(f"part must be a DMP of {idx.size} DOF, got {part!r}")
+        same = (
+            part.n_basis == self.n_basis
+            and np.array_equal(part.basis.centres, self._basis.centres)
+            and np.array_equal(part.basis.widths, self._basis.widths)
+            and (part.K, part.D, part.alpha) == (self._K, self._D, self._alpha)
+        )
+        if not same or (part.tau is not None and self._tau is not None and part.tau != self._tau):
+            raise InputError(
+                "part must share this DMP's basis, K, D, alpha and tau to replace its DOF"
+            )
+        merged = self.copy()
+        merged._weights[idx] = part._weights
+        merged.fit_info = None
+        return merged
 
     # ----------------------------------------------------------------- persistence
     def to_dict(self) -> dict[str, Any]:

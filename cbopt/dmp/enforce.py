@@ -2,7 +2,7 @@ r"""Subgoal enforcement: hold the DMP's phase at each subgoal until its predicat
 
 A DMP run to completion may miss a subgoal — a small error in its goal and the hands close
 beside the box — and carry on as if it had not. :class:`SubgoalEnforcer` runs the DMP
-online (:meth:`cbopt.dmp.DMP.step`, notation :mod:`cbopt.dmp`) and, at the movement time
+online (:meth:`cbopt.dmp.DMPRun.step`, notation :mod:`cbopt.dmp`) and, at the movement time
 ``t_i`` of each :class:`~cbopt.dmp.subgoals.Subgoal` (a partial step lands on it exactly),
 holds the phase (rate 0) while it checks the subgoal's predicate every tick. While held,
 the commanded reference ``r = x + c`` is pulled towards the subgoal's positions ``q_i`` by
@@ -19,9 +19,9 @@ its goal. Without a miss the correction stays near zero and the run is the DMP's
 Each subgoal's outcome — reached or timed out, when the phase arrived and how long it
 waited, how far the reference still was from the box — is a :class:`SubgoalOutcome` in the
 :class:`EnforcementReport`, with the matching :class:`~cbopt.trajectory.Event` s
-(``subgoal_hold``, ``subgoal_reached``, ``subgoal_timeout``). :class:`SubgoalTracking` is
-the enforcer as a simulator controller ``(t, sensors) → τ``: a computed-torque
-:class:`~cbopt.sim.JointTracker` follows the reference and the predicates read the sensors.
+(``subgoal_hold``, ``subgoal_reached``, ``subgoal_timeout``). The enforcer is pure
+mathematics on arrays; :mod:`cbopt.execution.enforcement` runs it in the simulator (a
+computed-torque tracker follows the reference, the predicates read the sensors).
 """
 
 from __future__ import annotations
@@ -39,8 +39,6 @@ from cbopt.dmp.dmp import DMP
 from cbopt.dmp.online import StepResult
 from cbopt.dmp.subgoals import Subgoal, SubgoalCheck
 from cbopt.errors import InputError, ShapeError, UnknownNameError
-from cbopt.model import RobotModel
-from cbopt.sim import JointTracker
 from cbopt.trajectory import Event
 
 #: Subgoals closer than this to the current movement time are arrived at (s).
@@ -118,11 +116,12 @@ class _Hold(NamedTuple):
 class SubgoalEnforcer:
     """Runs ``dmp`` online and enforces ``subgoals`` (module docstring).
 
-    The DMP is copied (its own online run is untouched); ``x0``, ``goal``, ``tau`` choose
-    the movement as for :meth:`DMP.reset`. Every subgoal must have the DMP's ``n_dof``
-    and a time within ``[0, τ]``; unnamed ones are called ``subgoal 1`` … After each
-    :meth:`step` the commanded reference is :attr:`reference` (a
-    :class:`~cbopt.dmp.online.StepResult`: ``x``, ``v``, ``a`` with respect to wall time).
+    The enforcer steps its own online run of ``dmp`` (:meth:`DMP.start`; the DMP is not
+    changed); ``x0``, ``goal``, ``tau`` choose the movement as for :meth:`DMP.start`.
+    Every subgoal must have the DMP's ``n_dof`` and a time within ``[0, τ]``; unnamed
+    ones are called ``subgoal 1`` … After each :meth:`step` the commanded reference is
+    :attr:`reference` (a :class:`~cbopt.dmp.online.StepResult`: ``x``, ``v``, ``a`` with
+    respect to wall time).
     """
 
     def __init__(
@@ -142,8 +141,8 @@ class SubgoalEnforcer:
             raise InputError(
                 f"settings must be EnforcementSettings, got {type(self.settings).__name__}"
             )
-        self._dmp = DMP.from_dict(dmp.to_dict())
-        state = self._dmp.reset(x0, goal, tau)
+        self._run = dmp.start(x0, goal, tau)
+        state = self._run.state
         self.tau = float(tau if tau is not None else dmp.tau)
         self.subgoals = self._checked(subgoals)
         self._decay = dmp.alpha / self.tau
@@ -164,9 +163,9 @@ class SubgoalEnforcer:
         for i, sg in enumerate(subgoals):
             if not isinstance(sg, Subgoal):
                 raise InputError(f"subgoal {i + 1} must be a Subgoal, got {type(sg).__name__}")
-            if sg.n_dof != self._dmp.n_dof:
+            if sg.n_dof != self._run.n_dof:
                 raise ShapeError(
-                    f"subgoal {sg.name or i + 1!r} has {sg.n_dof} DOF, the DMP {self._dmp.n_dof}"
+                    f"subgoal {sg.name or i + 1!r} has {sg.n_dof} DOF, the DMP {self._run.n_dof}"
                 )
             if sg.time > self.tau + _ARRIVAL:
                 raise InputError(
@@ -217,7 +216,7 @@ class SubgoalEnforcer:
         ``(n_dof,)`` are the measured positions of the DMP's DOF and ``sensors`` what the
         predicates read (default: the reference itself, no sensors)."""
         dt = positive(dt, "dt")
-        measured = self.reference.x if x is None else as_vector(x, "x", self._dmp.n_dof)
+        measured = self.reference.x if x is None else as_vector(x, "x", self._run.n_dof)
         if self._hold is not None and self._judge(measured, sensors, dt):
             self.reference = self._held(dt)
         else:
@@ -243,13 +242,13 @@ class SubgoalEnforcer:
         self._emit("subgoal_reached" if reached else "subgoal_timeout", sg,
                    wait=hold.wait, error=error)  # fmt: skip
         self._hold = None
-        self._c_last, self._s_last = self._c.copy(), self._dmp.s
+        self._c_last, self._s_last = self._c.copy(), self._run.s
         return False
 
     def _held(self, dt: float) -> StepResult:
         """One tick at rate 0 with the correction pulled towards the subgoal."""
         sg = self.subgoals[self._hold.index]  # type: ignore[union-attr]
-        x = self._dmp.step(dt, 0.0).x
+        x = self._run.step(dt, 0.0).x
         gap = sg.q - x - self._c
         delta = -math.expm1(-self.settings.gain * dt) * gap
         self._c = self._c + delta
@@ -263,11 +262,11 @@ class SubgoalEnforcer:
             t_sg = self.subgoals[self._next].time
             if self._t_move + dt >= t_sg - _ARRIVAL:
                 rate, arrive = max(t_sg - self._t_move, 0.0) / dt, self._next
-        out = self._dmp.step(dt, rate)
+        out = self._run.step(dt, rate)
         self._t_move += rate * dt
         v = out.v
         if self._c_last is not None and self._next >= len(self.subgoals):
-            fade = self._dmp.s / self._s_last
+            fade = self._run.s / self._s_last
             self._c = self._c_last * fade
             v = v - self._decay * rate * self._c
         if arrive is not None:
@@ -275,55 +274,3 @@ class SubgoalEnforcer:
             self._hold = _Hold(arrive, self._t + dt, 0.0, 0.0)
             self._emit("subgoal_hold", self.subgoals[arrive])
         return StepResult(out.x + self._c, v, out.a)
-
-
-class SubgoalTracking:
-    """A simulator controller ``(t, sensors) → τ``: a :class:`~cbopt.sim.JointTracker`
-    (gain ``kp``, the other joints held at ``hold``) follows the :class:`SubgoalEnforcer`'s
-    reference on ``joints``, whose measured positions and the sensors feed the predicates.
-    The reference at the first call is the DMP's start; every later call steps the
-    enforcer by ``dt`` (the simulator's step). ``finished`` turns true once the movement
-    has ended and ``settle`` seconds have passed."""
-
-    def __init__(
-        self,
-        robot: RobotModel,
-        joints: str | Sequence[str],
-        enforcer: SubgoalEnforcer,
-        dt: float,
-        *,
-        kp: float = 900.0,
-        hold: ArrayLike | None = None,
-        settle: float = 0.3,
-    ) -> None:
-        self.enforcer = enforcer
-        self.dt = positive(dt, "dt")
-        self.settle = positive(settle, "settle", allow_zero=True)
-        self.tracker = JointTracker(robot, kp=kp, joints=joints, hold=hold)
-        self._iq = robot.q_indices(joints)
-        if self._iq.size != enforcer.reference.x.size:
-            raise ShapeError(
-                f"joints {joints!r} have {self._iq.size} coordinates, the DMP "
-                f"{enforcer.reference.x.size} DOF"
-            )
-        self._started = False
-        self._ended: float | None = None
-        self._now = 0.0
-
-    @property
-    def finished(self) -> bool:
-        return self._ended is not None and self._now >= self._ended + self.settle
-
-    def __call__(self, t: float, sensors: Any) -> FloatArray:
-        self._now = t
-        if self._started:
-            self.enforcer.step(self.dt, np.asarray(sensors.q)[self._iq], sensors)
-        self._started = True
-        if self._ended is None and self.enforcer.finished:
-            self._ended = t
-        ref = self.enforcer.reference
-        self.tracker.set_reference(ref.x, ref.v, ref.a)
-        return self.tracker(t, sensors)
-
-    def pop_events(self) -> list[Event]:
-        return self.enforcer.pop_events() + self.tracker.pop_events()

@@ -24,7 +24,7 @@ DEFAULT_HISTORY_LENGTH = 1000
 class DMPState(NamedTuple):
     """The DMP at one instant of an online run.
 
-    ``t`` is the run's clock (s since :meth:`~cbopt.dmp.DMP.reset`, the sum of the step
+    ``t`` is the run's clock (s since :meth:`~cbopt.dmp.DMP.start`, the sum of the step
     lengths), ``s`` the phase, ``x`` the position and ``v`` the velocity ``ẋ`` along the
     movement (rad/s at phase rate 1), both of shape ``(n_dof,)`` and read-only (the
     history shares them).
@@ -41,7 +41,7 @@ class History:
 
     Each entry is ``(t, s, xva, parity)``: ``xva`` is the read-only ``(3, n_dof)`` stack of
     ``x``, ``ẋ`` and ``ẍ`` a step produced (kept by reference, never copied) and ``parity``
-    the run's internal buffer layout at that state, which :meth:`cbopt.dmp.online.OnlineRun.restore`
+    the run's internal buffer layout at that state, which :meth:`cbopt.dmp.online.DMPRun.restore`
     needs to continue bit for bit.
     """
 

@@ -1,6 +1,10 @@
 """One online run of a DMP: control-rate steps with a phase that can be read, set, slowed,
 stopped and run backwards (notation: :mod:`cbopt.dmp`).
 
+A :class:`DMPRun` is started by :meth:`cbopt.dmp.DMP.start`; it copies the DMP's weights,
+so the DMP stays a description that any number of runs can use at once, and a run is
+never affected by later changes of the DMP (a refit, new weights).
+
 The run integrates the DMP in its own time ``t_s`` (the movement's clock, ``s = e^{−α t_s/τ}``).
 A step of wall time ``dt`` at phase rate ``ρ`` advances ``t_s`` by ``h = ρ dt`` with the exact
 discretisation of :mod:`cbopt.dmp.integrate`: ``ρ = 1`` plays the movement, ``0 < ρ < 1``
@@ -18,7 +22,7 @@ import numpy as np
 
 from cbopt.checks import FloatArray
 from cbopt.dmp.basis import Basis
-from cbopt.dmp.history import History
+from cbopt.dmp.history import DMPState, History
 from cbopt.dmp.integrate import Discretisation, discretise
 from cbopt.errors import InputError
 
@@ -39,11 +43,14 @@ class StepResult(NamedTuple):
     a: FloatArray
 
 
-class OnlineRun:
-    """The mutable state of one run started by :meth:`cbopt.dmp.DMP.reset`.
+class DMPRun:
+    """One online run of a DMP, started by :meth:`cbopt.dmp.DMP.start`: its own phase,
+    state, clock and history.
 
     It copies the weights, start, goal and time scale it was started with; the last
-    ``history_length`` states are kept in :attr:`history`.
+    ``history_length`` states are kept (:attr:`states`, :meth:`state_at`) and any of them
+    can be returned to bit for bit (:meth:`restore`). :attr:`rate` is the phase rate a
+    :meth:`step` uses when it is given none (1: play the movement).
 
     Per step the work is three small products and four vector operations: the features
     ``φ(s)`` (:meth:`Basis.features_into`: a product, ``exp``, a sum and a scaling),
@@ -70,6 +77,8 @@ class OnlineRun:
         n_dof, n_basis = weights.shape
         self._basis = basis
         self._K, self._D, self._tau = K, D, tau
+        self._x0, self._goal = x0.copy(), goal.copy()
+        self._rate = 1.0
         self._decay = alpha / tau
         # u(s) = [w | x0 − g | g] @ [φ(s), s, 1]
         self._w_aug = np.hstack([weights, (x0 - goal)[:, None], goal[:, None]])
@@ -82,7 +91,7 @@ class OnlineRun:
         self._rows = tuple(self._buf)  # row views, so the hot path indexes no arrays
         self._state = self._buf[:2]
         self._discs: dict[float, Discretisation] = {}
-        self.history = History(history_length)
+        self._history = History(history_length)
         self._load(0.0, 1.0, x0, v0, 0)
         self._record()
 
@@ -106,11 +115,45 @@ class OnlineRun:
         k, d = self._K / self._tau**2, self._D / self._tau
         xva = np.stack([buf[0], buf[1], k * (buf[2 + self._parity] - buf[0]) - d * buf[1]])
         xva.flags.writeable = False
-        self.history.push((self._t, self._s, xva, self._parity))
+        self._history.push((self._t, self._s, xva, self._parity))
+
+    # ------------------------------------------------------------------ reading
+    @property
+    def n_dof(self) -> int:
+        """Number of DOF."""
+        return int(self._buf.shape[1])
+
+    @property
+    def x0(self) -> FloatArray:
+        """The start of this run's movement (a copy)."""
+        return self._x0.copy()
+
+    @property
+    def goal(self) -> FloatArray:
+        """The goal of this run's movement (a copy)."""
+        return self._goal.copy()
+
+    @property
+    def tau(self) -> float:
+        """The time scale of this run (s)."""
+        return self._tau
+
+    @property
+    def alpha(self) -> float:
+        """The phase's decay rate ``α`` (``τ ṡ = −α s``)."""
+        return self._decay * self._tau
+
+    @property
+    def movement_time(self) -> float:
+        """The movement's own clock ``t_m = −τ ln s / α`` (s): ``τ`` at ``s = e^{−α}``; it
+        runs back while the phase runs backwards."""
+        return -math.log(self._s) / self._decay
 
     @property
     def s(self) -> float:
-        """The phase."""
+        """The phase. Setting it moves the run to that phase (``x`` and ``ẋ`` stay, the
+        forcing term continues from the new phase) and records the new state in the
+        history; any finite ``s > 0`` (``s > 1`` lies before the start)."""
         return self._s
 
     @s.setter
@@ -123,15 +166,60 @@ class OnlineRun:
         self._record()
 
     @property
+    def rate(self) -> float:
+        """The phase rate ``ρ`` of a :meth:`step` that is given none (1 plays the movement,
+        0 holds it, −1 runs it backwards; see the module docstring)."""
+        return self._rate
+
+    @rate.setter
+    def rate(self, value: float) -> None:
+        value = float(value)
+        if not math.isfinite(value):
+            raise InputError(f"rate must be finite, got {value!r}")
+        self._rate = value
+
+    @property
     def t(self) -> float:
-        """Wall time since the reset (the sum of the step lengths)."""
+        """Wall time since the start (the sum of the step lengths)."""
         return self._t
 
-    def step(self, dt: float, rate: float = 1.0) -> StepResult:
-        """Advance by ``dt`` seconds of wall time at phase rate ``rate``."""
+    @property
+    def state(self) -> DMPState:
+        """The current state ``(t, s, x, ẋ)``."""
+        return self._history.state(0)
+
+    @property
+    def states(self) -> tuple[DMPState, ...]:
+        """The kept states, oldest first; the last is :attr:`state`."""
+        return self._history.states()
+
+    @property
+    def history_length(self) -> int:
+        """The most states the run keeps."""
+        return self._history.capacity
+
+    def state_at(self, k: int) -> DMPState:
+        """The state ``k`` steps (a phase change counts as one) before the current one;
+        ``0 ≤ k < len(states)``."""
+        return self._history.state(k)
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, dt: float, rate: float | None = None) -> StepResult:
+        """Advance by ``dt`` seconds of wall time at phase rate ``rate`` (default
+        :attr:`rate`) and return ``(x, v, a)`` with respect to wall time.
+
+        ``rate = 1`` plays the movement, ``0 ≤ rate < 1`` slows or holds it and
+        ``rate < 0`` runs it backwards: the phase grows and ``x`` retraces its path, so
+        ``k`` steps at ``−1`` followed by ``k`` at ``+1`` return to the same state (up to
+        rounding; :meth:`restore` returns exactly). Exact integration over ``rate · dt``
+        (:mod:`cbopt.dmp.integrate`); each new step length costs one matrix exponential,
+        the last :data:`_MAX_STEP_LENGTHS` are cached.
+        """
         if not (dt > 0.0 and math.isfinite(dt)):
             raise InputError(f"dt must be finite and > 0, got {dt!r}")
-        if not math.isfinite(rate):
+        if rate is None:
+            rate = self._rate
+        elif not math.isfinite(rate):
             raise InputError(f"rate must be finite, got {rate!r}")
         h = rate * dt
         disc = self._discs.get(h)
@@ -147,13 +235,22 @@ class OnlineRun:
         xva.flags.writeable = False
         self._s, self._parity = s, 1 - parity
         self._t += dt
-        self.history.push((self._t, s, xva, 1 - parity))
+        self._history.push((self._t, s, xva, 1 - parity))
         if rate == 1.0:
             return _new_tuple(StepResult, (xva[0], xva[1], xva[2]))
         return StepResult(xva[0], rate * xva[1], (rate * rate) * xva[2])
 
-    def restore(self, k: int) -> None:
-        """Return exactly to the state ``k`` steps back, forgetting the ``k`` newer ones."""
-        self.history.drop(k)
-        t, s, xva, parity = self.history.entry(0)
+    def restore(self, k: int) -> DMPState:
+        """Return exactly (bit for bit) to the state ``k`` steps back, forgetting the ``k``
+        newer ones; returns the restored state. Stepping on from it repeats the original
+        steps exactly."""
+        self._history.drop(k)
+        t, s, xva, parity = self._history.entry(0)
         self._load(t, s, xva[0], xva[1], parity)
+        return self._history.state(0)
+
+    def __repr__(self) -> str:
+        return (
+            f"DMPRun(n_dof={self.n_dof}, tau={self._tau:g}, t={self._t:g}, s={self._s:g}, "
+            f"rate={self._rate:g})"
+        )

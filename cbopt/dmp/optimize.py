@@ -353,16 +353,8 @@ def _solve(problem: EnergyProblem, settings: EnergySettings) -> tuple[FloatArray
 def _optimised_dmp(problem: EnergyProblem, weights: FloatArray) -> DMP:
     """A copy of the problem's DMP with ``weights`` (``(n_basis, n_dof)``) whose learned
     movement is the optimised one (start, goal, ``τ``, initial velocity, step)."""
-    data = problem.dmp.to_dict()
-    data.update(
-        weights=weights.T.tolist(),
-        x0=problem.x0.tolist(),
-        goal=problem.goal.tolist(),
-        tau=problem.tau,
-        v0=problem.v0.tolist(),
-        dt=problem.dt,
-    )
-    return DMP.from_dict(data)
+    return problem.dmp.copy(weights=weights.T, x0=problem.x0, goal=problem.goal,
+                            tau=problem.tau, v0=problem.v0, dt=problem.dt)  # fmt: skip
 
 
 def _result(

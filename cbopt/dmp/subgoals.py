@@ -14,13 +14,16 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from cbopt.checks import FloatArray, as_array
+from cbopt.checks import FloatArray, as_array, positive
 from cbopt.errors import InputError, ShapeError
+
+if TYPE_CHECKING:
+    from cbopt.dmp.dmp import DMP
 
 
 class SubgoalCheck(NamedTuple):
@@ -114,3 +117,21 @@ class Subgoal:
     def __repr__(self) -> str:
         label = f", name={self.name!r}" if self.name else ""
         return f"Subgoal(time={self.time:g}, q={self.q.tolist()}, tol={self.tol.tolist()}{label})"
+
+
+def tube(dmp: DMP, spacing: float, tol: float, *, name: str = "tube") -> tuple[Subgoal, ...]:
+    """Subgoals ``tube 1``, ``tube 2`` … every ``spacing`` s of ``dmp``'s own movement
+    (its default rollout), each within ``tol`` rad of it: a tube that keeps a changed
+    movement (re-optimised weights, say) within ``tol`` of the learned one at those
+    moments. The start and the last ``spacing / 2`` before ``τ`` get none (the start and
+    the goal are the DMP's own); an infinite ``tol`` gives no subgoals."""
+    if dmp.tau is None:
+        raise InputError("tube() needs a DMP that has learned a movement")
+    spacing = positive(spacing, "tube spacing")
+    if tol == math.inf:
+        return ()
+    tol = positive(tol, "tube tol", allow_zero=True)
+    own = dmp.rollout()
+    times = np.arange(spacing, dmp.tau - spacing / 2, spacing)
+    x = np.column_stack([np.interp(times, own.t, own.x[:, j]) for j in range(dmp.n_dof)])
+    return tuple(Subgoal(t, x[k], tol, f"{name} {k + 1}") for k, t in enumerate(times))

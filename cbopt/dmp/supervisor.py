@@ -87,8 +87,9 @@ class Supervisor:
 
     ``dt`` is the control tick (s); ``recovery`` a :class:`PhaseReversal`, a
     :class:`Deflection`, or ``None`` (detections are only logged); ``nominal`` an optional
-    :class:`NominalOffset`; ``reset`` keyword arguments of :meth:`DMP.reset` (``x0``,
-    ``goal``, ``tau``, ``v0``). The DMP's history is made long enough for a reversal.
+    :class:`NominalOffset`; ``reset`` keyword arguments of :meth:`DMP.start` (``x0``,
+    ``goal``, ``tau``, ``v0``). The supervisor's own online run of the DMP is :attr:`run`
+    (its history long enough for a reversal); the DMP itself is not changed.
     """
 
     def __init__(
@@ -117,8 +118,9 @@ class Supervisor:
         self.dt = positive(dt, "dt")
         reset = dict(reset or {})
         reset.setdefault("history_length", max(2 * monitor.k + 2, 1000))
-        start = dmp.reset(**reset)
-        self._step = dmp._online().step  # the online run's own step: one call less per tick
+        self.run = dmp.start(**reset)
+        start = self.run.state
+        self._step = self.run.step
         # the norm test takes ‖x − x'‖ straight (the difference is formed here, so its
         # shape and type need no checking per tick)
         self._norm = monitor.mode == "norm"
@@ -253,7 +255,7 @@ class Supervisor:
     def _start_reversal(self) -> None:
         self.reversals += 1
         self.mode, self._countdown = "reversing", self.monitor.k
-        self._emit("reversal_start", retry=self.reversals, from_phase=self.dmp.s)
+        self._emit("reversal_start", retry=self.reversals, from_phase=self.run.s)
         self._recovering()
 
     def _block(self) -> None:
@@ -272,7 +274,7 @@ class Supervisor:
                 self._countdown -= 1
                 return
             k = self.monitor.k
-            state = self.dmp.restore(2 * k)  # the logged state of tick i (= t − k)
+            state = self.run.restore(2 * k)  # the logged state of tick i (= t − k)
             self._current = StepResult(state.x, self._zero, self._zero)
             self._emit("reversal_end", phase=state.s, x=state.x.tolist())
             hold = self.recovery.hold if isinstance(self.recovery, PhaseReversal) else 0.0
@@ -283,7 +285,7 @@ class Supervisor:
         if self.mode == "holding" and self._countdown <= 0:
             self.monitor.reset()
             self.mode = "nominal"
-            self._emit("resumed", phase=self.dmp.s)
+            self._emit("resumed", phase=self.run.s)
 
     # ------------------------------------------------------------------ deflection
     def _start_deflection(self, q: FloatArray | None, forces) -> None:

@@ -5,7 +5,8 @@
   ``ADMMConstraintSolver`` (true Coulomb friction); obstacles appear and disappear on a
   schedule or by a call; :meth:`Simulator.run` records a :class:`SimTrajectory`.
 - :class:`Sensors`: what a controller ``(t, sensors) -> τ`` reads.
-- :class:`JointTracker`: computed-torque joint tracking, saturated at the effort limits.
+- :class:`JointTracker`: computed-torque joint tracking (the simulator's actuators limit
+  its torques, :class:`EffortSaturation`: the one place torques are limited).
 - :class:`ContactSettings`: the contact model's and the solver's settings.
 
 Modelling notes: every contact (robot–table, robot–box, robot–obstacle, robot–floor,

@@ -1,14 +1,16 @@
-"""Computed-torque joint tracking, saturated at the effort limits.
+"""Computed-torque joint tracking.
 
 For a reference ``(q_r, v_r, a_r)`` the commanded acceleration and torque are
 
     a* = a_r + K_p (q_r ⊖ q) + K_d (v_r − v)
     τ  = M(q) a* + C(q, v) v + g(q)            (one RNEA call)
 
-then each τ_i is clipped to ±effort_limit_i. Clipped joints are reported in
-:attr:`JointTracker.last` and as ``"saturation"`` / ``"saturation_end"`` events (see
-:meth:`JointTracker.pop_events`). With ``joints`` only those joints follow the reference;
-every other joint is held at its ``hold`` posture with the same law (``v_r = a_r = 0``).
+The tracker commands τ as the law gives it: the effort limits are the actuators' job, in
+one place (:class:`~cbopt.sim.actuators.EffortSaturation`, applied by the simulator to
+every torque it is given), which clips and reports every saturation
+(``SimTrajectory.saturated``, ``"saturation"`` events). With ``joints`` only those joints
+follow the reference; every other joint is held at its ``hold`` posture with the same law
+(``v_r = a_r = 0``).
 """
 
 from __future__ import annotations
@@ -23,26 +25,23 @@ from numpy.typing import ArrayLike
 from cbopt.checks import FloatArray, as_vector, positive
 from cbopt.errors import InputError
 from cbopt.model import RobotModel
-from cbopt.sim.actuators import EffortSaturation
-from cbopt.trajectory import Event
 
 #: A time-varying reference: ``t -> (q_r, v_r, a_r)`` over the tracked joints.
 ReferenceFunction = Callable[[float], tuple[ArrayLike, ArrayLike, ArrayLike]]
 
 
 class TrackerInfo(NamedTuple):
-    """The last command: ``tau_command`` before the limits, ``tau`` after, the ``saturated``
-    mask ``(nv,)``, and the tracking error ``q_r ⊖ q`` over all joints ``(nv,)``."""
+    """The last command: the time ``t`` (s), the commanded torque ``tau`` ``(nv,)`` (before
+    the actuators' limits) and the tracking error ``q_r ⊖ q`` over all joints ``(nv,)``."""
 
     t: float
-    tau_command: FloatArray
     tau: FloatArray
-    saturated: np.ndarray
     error: FloatArray
 
 
 class JointTracker:
-    """A controller ``(t, sensors) -> τ`` tracking a joint reference by computed torque.
+    """A controller ``(t, sensors) -> τ`` tracking a joint reference by computed torque
+    (module docstring; the simulator's actuators limit the torque it commands).
 
     Parameters
     ----------
@@ -61,8 +60,6 @@ class JointTracker:
     reference
         A constant posture (over the tracked joints' ``q`` coordinates), a function
         ``t -> (q_r, v_r, a_r)``, or ``None`` to hold the current ``hold`` posture.
-    saturate
-        Clip at the effort limits (joints with limit 0 or ∞ are unlimited).
     """
 
     def __init__(
@@ -76,7 +73,6 @@ class JointTracker:
         hold_kp: float | None = None,
         hold_kd: float | None = None,
         reference: ArrayLike | ReferenceFunction | None = None,
-        saturate: bool = True,
     ) -> None:
         self.robot = robot
         self._model, self._data = robot.model, robot.model.createData()
@@ -99,7 +95,6 @@ class JointTracker:
         self._kd_full = np.full(robot.nv, self.hold_kd)
         self._kp_full[self._iv], self._kd_full[self._iv] = self.kp, self.kd
         self._all = self._iv.size == robot.nv and self._iq.size == robot.nq
-        self.saturation = EffortSaturation(robot, "JointTracker", enabled=saturate)
         self.last: TrackerInfo | None = None
         self._function: ReferenceFunction | None = None
         self.set_reference(self.hold[self._iq] if reference is None else reference)
@@ -164,11 +159,6 @@ class JointTracker:
         q_r, v_r, a_r = self.reference(t)
         error = pin.difference(self._model, q, q_r)
         a_star = a_r + self._kp_full * error + self._kd_full * (v_r - v)
-        command = pin.rnea(self._model, self._data, q, v, a_star)
-        tau = self.saturation(t, command)
-        self.last = TrackerInfo(float(t), command, tau, self.saturation.saturated, error)
+        tau = pin.rnea(self._model, self._data, q, v, a_star)
+        self.last = TrackerInfo(float(t), tau, error)
         return tau
-
-    def pop_events(self) -> list[Event]:
-        """The saturation events since the last call (the simulator's ``run`` logs them)."""
-        return self.saturation.pop_events()

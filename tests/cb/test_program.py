@@ -15,6 +15,7 @@ from cbopt.cb.program import (
     ProgramTimeoutError,
 )
 from cbopt.errors import InputError
+from cbopt.execution import run_program
 from cbopt.sim import Simulator
 from cbopt.world import World
 
@@ -32,7 +33,7 @@ def test_two_steps_run_in_order_and_are_recorded(arm):
     program = ControlProgram(arm, [("first", first, 3.0), ("second", second, 3.0)],
                              settings=DriverSettings(settle=0.1))  # fmt: skip
     sim = Simulator(arm, dt=1e-3)
-    demo = program.run(sim)
+    demo = run_program(program, sim)
     assert demo.completed and demo.failure is None
     kinds = [(e.kind, e.source) for e in demo.controller_events()]
     assert kinds == [("start", "first"), ("converged", "first"), ("start", "second"),
@@ -59,9 +60,9 @@ def test_a_blocked_step_times_out(arm):
     goal = _reach(arm, (1.0, 1.2), "through the sphere")
     program = ControlProgram(arm, [("blocked", goal, 1.5)])
     with pytest.raises(ProgramTimeoutError, match=r"'blocked' did not converge within 1\.5 s"):
-        program.run(sim)
+        run_program(program, sim)
     sim.reset()
-    demo = program.run(sim, raise_on_timeout=False)
+    demo = run_program(program, sim, raise_on_timeout=False)
     assert not demo.completed and "blocked" in demo.failure
     assert [e.kind for e in demo.controller_events()] == ["start", "timeout"]
     assert demo.trajectory.duration == pytest.approx(1.5, abs=0.02)
@@ -93,14 +94,14 @@ def test_bad_programs(arm, ubot):
         DriverSettings(control_period=0)
     program = ControlProgram(arm, [("a", reach)])
     with pytest.raises(InputError, match="simulator's robot"):
-        program.run(Simulator(ubot))
+        run_program(program, Simulator(ubot))
 
 
 def test_reference_is_recorded_and_can_be_continued(arm):
     reach = _reach(arm, (0.6, 0.6), "reach")
     program = ControlProgram(arm, [("reach", reach, 3.0)], settings=DriverSettings(settle=0.05))
     sim = Simulator(arm, dt=1e-3)
-    demo = program.run(sim)
+    demo = run_program(program, sim)
     ref, q = demo.reference, demo.trajectory.q
     assert ref.shape == q.shape
     # free motion: the tracker lags at most ~ v_max / ω_n (ω_n = √kp = 30 rad/s), and
@@ -111,14 +112,18 @@ def test_reference_is_recorded_and_can_be_continued(arm):
     assert np.allclose(demo.final_reference, ref[-1])
     # a second program starts from the held reference: no jump in the command
     back = _reach(arm, (0.3, 1.5), "back")
-    second = ControlProgram(arm, [("back", back, 3.0)]).run(sim, q_ref=demo.final_reference)
+    second = run_program(
+        ControlProgram(arm, [("back", back, 3.0)]), sim, q_ref=demo.final_reference
+    )
     assert np.allclose(second.reference[0], demo.final_reference, atol=1e-6)
 
 
 def test_reference_feedback_shapes_the_reference_exactly(arm):
     reach = _reach(arm, (0.6, 0.6), "reach")
     settings = DriverSettings(feedback="reference", settle=0.05)
-    demo = ControlProgram(arm, [("reach", reach, 3.0)], settings=settings).run(Simulator(arm))
+    demo = run_program(
+        ControlProgram(arm, [("reach", reach, 3.0)], settings=settings), Simulator(arm)
+    )
     tip = arm.frame_position(demo.final_reference, "tip")
     assert np.allclose(tip[[0, 2]], [0.6, 0.6], atol=3e-3)  # the reference itself converged
     with pytest.raises(InputError, match="feedback"):
@@ -127,14 +132,17 @@ def test_reference_feedback_shapes_the_reference_exactly(arm):
 
 def test_tracker_saturation_is_reported(arm):
     # a fast reach asks the elbow for more torque than its 20 N·m at the start: the
-    # driver's tracker clips it, and the demonstration says so
+    # simulator's actuators clip it, and the demonstration says so (events and mask)
     reach = cb.FramePosition(arm, "tip", [0.55, 0.0, 1.65], tau="arm", axes="xz", gain=3.0,
                              convergence=CONV)  # fmt: skip
-    demo = ControlProgram(arm, [("reach", reach, 4.0)]).run(Simulator(arm, dt=1e-3))
-    saturation = demo.trajectory.events_of("saturation")
-    assert saturation and saturation[0].source == "JointTracker" and saturation[0].t < 0.1
-    assert demo.trajectory.events_of("saturation_end")
-    assert np.isclose(np.abs(demo.trajectory.tau).max(axis=0), arm.effort_limit).any()
+    demo = run_program(ControlProgram(arm, [("reach", reach, 4.0)]), Simulator(arm, dt=1e-3))
+    traj = demo.trajectory
+    saturation = traj.events_of("saturation")
+    assert saturation and saturation[0].source == "actuators" and saturation[0].t < 0.1
+    assert traj.events_of("saturation_end")
+    np.testing.assert_array_equal(traj.saturated, np.isclose(np.abs(traj.tau), arm.effort_limit,
+                                                             rtol=0, atol=1e-12))  # fmt: skip
+    assert traj.saturated.any()
 
 
 def test_a_deferred_step_binds_its_targets_when_it_starts(arm):
@@ -153,27 +161,9 @@ def test_a_deferred_step_binds_its_targets_when_it_starts(arm):
         arm, [("first", first, 3.0), DeferredStep("relative", reach_from_here, 2.0)],
         settings=DriverSettings(settle=0.05),
     )  # fmt: skip
-    demo = program.run(Simulator(arm, dt=1e-3))
+    demo = run_program(program, Simulator(arm, dt=1e-3))
     assert demo.completed and demo.steps == ("first", "relative")
     converged = {e.source: e.t for e in demo.controller_events() if e.kind == "converged"}
     assert made_at == [pytest.approx(converged["first"])]  # bound once, when it started
     tip = arm.frame_position(demo.trajectory.q[-1], "tip")
     assert np.allclose(tip[[0, 2]], [0.5, 0.7], atol=5e-3)
-
-
-def test_a_demonstration_names_its_subgoals(arm, ubot):
-    first, second = _reach(arm, (0.6, 0.6), "first"), _reach(arm, (0.3, 1.5), "second")
-    program = ControlProgram(arm, [("first", first, 3.0), ("second", second, 3.0)],
-                             settings=DriverSettings(settle=0.3))  # fmt: skip
-    demo = program.run(Simulator(arm, dt=1e-3))
-    converged = {e.source: e.t for e in demo.controller_events() if e.kind == "converged"}
-    subgoals = demo.subgoals(arm, "arm")
-    # each step's convergence, at its time and at the motor command then
-    assert [sg.name for sg in subgoals] == ["first converged", "second converged"]
-    t, columns = demo.trajectory.t, arm.q_indices("arm")
-    for sg, step in zip(subgoals, ("first", "second"), strict=True):
-        assert sg.time == pytest.approx(converged[step] - t[0], abs=2e-3)
-        k = int(np.searchsorted(t, converged[step]))
-        assert np.allclose(sg.q, demo.reference[k, columns], atol=1e-3)
-    with pytest.raises(InputError, match="one-DOF"):
-        demo.subgoals(ubot, "all")  # the wheels are continuous: two q per joint

@@ -58,10 +58,9 @@ def test_round_trip_through_json_is_bit_for_bit(fitted):
     )
     for name in ("t", "x", "v", "a", "s"):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
-    fitted.reset()
-    back.reset()
+    mine, theirs = fitted.start(), back.start()
     for _ in range(10):
-        np.testing.assert_array_equal(fitted.step(1e-3).x, back.step(1e-3).x)
+        np.testing.assert_array_equal(mine.step(1e-3).x, theirs.step(1e-3).x)
 
 
 def test_unfitted_dmps_round_trip_and_run_from_explicit_arguments():

@@ -61,7 +61,7 @@ def test_shape_mismatches(data):
     with pytest.raises(ShapeError, match=r"goal must have shape \(7,\), got \(3,\)"):
         dmp.rollout(goal=np.zeros(3))
     with pytest.raises(ShapeError, match="x0 must have shape"):
-        dmp.reset(x0=np.zeros(8))
+        dmp.start(x0=np.zeros(8))
     with pytest.raises(ShapeError, match=r"weights must have shape \(7, 50\)"):
         dmp.weights = np.zeros((50, 7))
 
@@ -74,7 +74,7 @@ def test_non_positive_time_scale(data, tau):
     with pytest.raises(InputError, match="tau must be finite and > 0"):
         dmp.affine_rollout(tau=tau)
     with pytest.raises(InputError, match="tau must be finite and > 0"):
-        dmp.reset(tau=tau)
+        dmp.start(tau=tau)
 
 
 def test_other_arguments(data):

@@ -95,8 +95,8 @@ def test_rolling_the_optimised_dmp_out_again_keeps_every_constraint(arm_result):
     again = DMP.from_dict(dmp.to_dict()).rollout()
     np.testing.assert_allclose(again.x, arm_result.trajectory.x, rtol=0, atol=1e-12)
     np.testing.assert_allclose(arm_result.rollout().x, again.x, rtol=0, atol=1e-12)
-    dmp.reset()
-    online = np.array([dmp.step(DT).x for _ in range(again.n_steps - 1)])
+    run = dmp.start()
+    online = np.array([run.step(DT).x for _ in range(again.n_steps - 1)])
     np.testing.assert_allclose(online, again.x[1:], rtol=0, atol=1e-9)
     _check_constraints(case, arm_result, again, atol=1e-6)
     # another step changes the motion by the integrator's interpolation error only

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cbopt.dmp.subgoals import Subgoal
+from cbopt.dmp import DMP
+from cbopt.dmp.subgoals import Subgoal, tube
 from cbopt.errors import CBOptError, InputError, NonFiniteError, ShapeError
 
 
@@ -52,3 +53,20 @@ def test_bad_input(args, error, words):
 def test_name_must_be_a_string():
     with pytest.raises(InputError, match="name must be a string"):
         Subgoal(0.5, [0.0], 0.1, name=3)
+
+
+def test_a_tube_follows_the_dmps_own_movement(fitted):
+    sgs = tube(fitted, 0.1, 0.05)
+    own = fitted.rollout()
+    assert [sg.name for sg in sgs] == [f"tube {k}" for k in range(1, 10)]
+    for sg in sgs:
+        k = int(np.argmin(np.abs(own.t - sg.time)))
+        assert sg.violation(own.x[k]) <= 1e-3 and np.all(sg.tol == 0.05)
+    assert tube(fitted, 0.1, float("inf")) == ()
+    for bad in (float("nan"), -0.1):
+        with pytest.raises(InputError, match="tube tol"):
+            tube(fitted, 0.1, bad)
+    with pytest.raises(InputError, match="tube spacing"):
+        tube(fitted, 0.0, 0.1)
+    with pytest.raises(InputError, match="learned a movement"):
+        tube(DMP(2), 0.1, 0.1)

@@ -16,7 +16,7 @@ DT = 1e-3
 
 def drive(sup: Supervisor, wall: float | None, n: int = 4000):
     """Tick ``sup`` with the plant; returns the references and measured states."""
-    x = sup.dmp.state.x.copy()
+    x = sup.run.state.x.copy()
     refs, measured = [], []
     for _ in range(n):
         measured.append(x.copy())
@@ -48,10 +48,10 @@ def test_a_reversal_retraces_the_path_and_restores_the_logged_state(fitted):
     k = 20
     sup = Supervisor(fitted, ErrorMonitor(k, 0.01), PhaseReversal(max_retries=1, hold=0.05),
                      dt=DT)  # fmt: skip
-    x = sup.dmp.state.x.copy()
+    x = sup.run.state.x.copy()
     wall, logged = wall_of(fitted), []
     while sup.mode == "nominal":
-        logged.append(sup.dmp.state)
+        logged.append(sup.run.state)
         ref = sup.tick(x)
         x = ref.x.copy()
         x[0] = min(x[0], wall)
@@ -64,7 +64,7 @@ def test_a_reversal_retraces_the_path_and_restores_the_logged_state(fitted):
     assert sup.mode == "reversing"
     sup.tick(x)  # the restore
     assert sup.mode == "holding"
-    state = sup.dmp.state
+    state = sup.run.state
     assert state.s == target.s and np.array_equal(state.x, target.x)  # bit for bit
     assert np.array_equal(state.v, target.v)
     kinds = [e.kind for e in sup.pop_events()]

@@ -10,15 +10,23 @@ import pytest
 from matplotlib.colors import to_hex
 
 import robots
-from cbopt.cb.learning import greedy_run, q_learning
+from cbopt.cb.learning import Outcome, TableEnvironment, TransitionTable, explore, learn_program
+from cbopt.errors import InputError, UnknownNameError
+from cbopt.execution.environment import SimulatorEnvironment
+from cbopt.tasks import box
+from cbopt.tasks.box.task import LIFTED, PLACED
+from cbopt.world import World
 from problems import ubot_box_pickup
-from problems._box_learning import (
-    SimulatorEnvironment,
-    TableEnvironment,
-    TransitionTable,
-    load_table,
-)
-from problems._box_task import LIFTED, PLACED
+
+
+def load_table() -> TransitionTable:
+    return TransitionTable.from_json(ubot_box_pickup.TABLE.read_text(),
+                                     predicates=box.PREDICATES, actions=box.ACTIONS)  # fmt: skip
+
+
+def live(robot) -> SimulatorEnvironment:
+    return SimulatorEnvironment(robot, box.BoxEpisodes(robot), lambda rng: World.ubot_box_task(),
+                                driver=box.DRIVER)  # fmt: skip
 
 
 @pytest.fixture(scope="module")
@@ -117,10 +125,9 @@ def test_figures_have_the_reports_panels_and_colours():
 def test_the_transition_table_matches_the_simulator():
     """The cached model is the simulator's: replay the learned path live and compare."""
     table = load_table()
-    learned = q_learning(TableEnvironment(table), ubot_box_pickup.LEARNING, progress=False)
-    actions, success = greedy_run(TableEnvironment(table), learned, np.random.default_rng(0), 12)
+    actions, success, _ = learn_program(TableEnvironment(table), box.LEARNING, progress=False)
     assert success
-    env = SimulatorEnvironment(robots.load("ubot"))
+    env = live(robots.load("ubot"))
     state = env.reset(np.random.default_rng(0))
     assert state == table.start
     for action in actions:
@@ -136,7 +143,29 @@ def test_table_round_trip_and_unknown_pairs():
     table = load_table()
     again = TransitionTable.from_json(table.to_json())
     assert again.outcomes == table.outcomes and again.start == table.start
-    env = TableEnvironment(TransitionTable(table.start, {}))
+    assert again.predicates == box.PREDICATES and again.actions == box.ACTIONS
+    env = TableEnvironment(TransitionTable(table.start, box.PREDICATES, box.ACTIONS))
     env.reset(np.random.default_rng(0))
     step = env.step("reach")
     assert step.done and not step.info["success"] and step.info["unknown"]
+    with pytest.raises(InputError, match="recorded for predicates"):
+        TransitionTable.from_json(table.to_json(), predicates=box.PREDICATES[:-1])
+    with pytest.raises(InputError, match="not a transition table"):
+        TransitionTable.from_json('{"start": "0"}')
+    with pytest.raises(InputError, match="one symbol per predicate"):
+        TransitionTable(("0",), box.PREDICATES, box.ACTIONS)
+    with pytest.raises(UnknownNameError, match="unknown action 'rech'"):
+        table.record(table.start, "rech", Outcome(table.start, 0.0, False, False, 0.1))
+
+
+def test_exploring_one_level_records_every_action_from_the_start():
+    """explore() with max_depth=1 simulates each action once from the start: the recorded
+    outcomes are those of the committed table (the simulator is deterministic)."""
+    table = load_table()
+    env = live(robots.load("ubot"))
+    first = explore(env, box.PREDICATES, max_depth=1, progress=False)
+    assert first.start == table.start and len(first) == len(box.ACTIONS)
+    for (state, action), outcome in first.outcomes.items():
+        assert outcome.next_state == table.outcomes[(state, action)].next_state, action
+        assert outcome.duration == pytest.approx(table.outcomes[(state, action)].duration,
+                                                 abs=2e-3)  # fmt: skip

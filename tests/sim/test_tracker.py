@@ -52,18 +52,28 @@ def test_waypoint_reference_is_smooth_and_rests_at_the_waypoints(arm):
 
 
 def test_saturation_is_reported_and_respected(arm):
+    """The tracker commands the law's torque; the simulator's actuators clip it — the one
+    place torques are limited — and the record says where: ``saturated`` is true exactly
+    where the applied torque is at its limit, and the events mark each start and end."""
     tracker = JointTracker(arm, kp=400.0, reference=[1.0, -1.0])
-    traj = Simulator(arm, World(floor=None), effort_limits=False).run(tracker, 1.5)
+    traj = Simulator(arm, World(floor=None)).run(tracker, 1.5)
     limit = arm.effort_limit
     assert np.all(np.abs(traj.tau) <= limit + 1e-12)
-    assert not traj.saturated.any()  # the simulator's own actuators never clipped
+    at_limit = np.isclose(np.abs(traj.tau), limit, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(traj.saturated, at_limit)
+    assert traj.saturated[0].all() and not traj.saturated[-1].any()
     kinds = [(e.kind, e.source) for e in traj.events]
-    assert ("saturation", "JointTracker") in kinds and ("saturation_end", "JointTracker") in kinds
+    assert ("saturation", "actuators") in kinds and ("saturation_end", "actuators") in kinds
     first = traj.events_of("saturation")[0]
     assert first.t == 0.0 and first.data["joints"] == ["elbow", "shoulder"]
     assert np.abs(traj.q[-1] - [1.0, -1.0]).max() < 1e-3  # still gets there, more slowly
     info = tracker.last
-    assert not info.saturated.any() and np.array_equal(info.tau, info.tau_command)
+    assert np.abs(info.tau).max() < limit.max() and info.t == traj.t[-1]
+    # without limits the same law commands more than the actuators could give
+    free = Simulator(arm, World(floor=None), effort_limits=False).run(
+        JointTracker(arm, kp=400.0, reference=[1.0, -1.0]), 0.01
+    )
+    assert (np.abs(free.tau[0]) > limit).all() and not free.saturated.any() and not free.events
 
 
 def test_simulator_actuators_saturate_too(arm):

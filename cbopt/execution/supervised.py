@@ -1,12 +1,15 @@
-"""A monitored DMP executed in the simulator: DMP (online) → :class:`Supervisor` (error
-monitor + recovery) → :class:`~cbopt.sim.JointTracker` → :class:`~cbopt.sim.Simulator`.
+"""A monitored DMP executed in the simulator: DMP (online) →
+:class:`~cbopt.dmp.supervisor.Supervisor` (error monitor + recovery) → the reference
+follower of :mod:`cbopt.execution.tracking` → :class:`~cbopt.sim.Simulator`.
 
-Every simulator step is one control tick: the supervisor reads the measured angles of the
-DMP's joints (and, for a deflection, the configuration and the contact forces), returns the
-reference ``(x, ẋ, ẍ)``, and the computed-torque tracker follows it (the other joints are
-held at their posture). The run ends ``settle`` seconds after the supervisor finished
-(the DMP reached ``τ``, or the run is blocked) or at ``max_duration``. This module joins
-``dmp`` and ``sim`` (the design's direction: ``dmp`` may use ``sim``, never ``cb``).
+Every simulator step is one control tick: :class:`SupervisedReference` hands the supervisor
+the measured angles of the DMP's joints (and, for a deflection, the configuration and the
+contact forces) and returns its reference ``(x, ẋ, ẍ)``, which the computed-torque tracker
+follows (the other joints are held at their posture). The supervisor compares the measured
+state at tick ``k`` with the DMP's state there and then advances it, so the reference a
+tick returns is the DMP one tick ahead: the state the step that follows should reach.
+:func:`run_supervised` ends the run ``settle`` seconds after the supervisor finished (the
+DMP reached ``τ``, or the run is blocked) or at ``max_duration``.
 """
 
 from __future__ import annotations
@@ -17,9 +20,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from cbopt.checks import FloatArray, positive
+from cbopt.dmp.online import StepResult
 from cbopt.dmp.supervisor import MODES, NominalOffset, Supervisor
 from cbopt.errors import InputError
-from cbopt.sim import JointTracker, Sensors, SimTrajectory, Simulator
+from cbopt.execution.tracking import follow
+from cbopt.model import RobotModel
+from cbopt.sim import Sensors, SimTrajectory, Simulator
 from cbopt.trajectory import Event
 
 
@@ -72,35 +78,38 @@ def nominal_offset(run: SupervisedRun, dt: float) -> NominalOffset:
     return NominalOffset(np.arange(n) * positive(dt, "dt"), run.measured - run.compared)
 
 
-class SupervisedController:
-    """The controller ``(t, sensors) → τ`` of a supervised run (module docstring)."""
+class SupervisedReference:
+    """The reference source of a supervised run (module docstring): per tick the
+    supervisor's reference for ``joints`` (the DMP's DOF, in order), and a log of what
+    it compared (:attr:`log`: measured, compared, desired, reference, phase, mode)."""
 
-    def __init__(self, supervisor: Supervisor, tracker: JointTracker, settle: float) -> None:
-        self.supervisor, self.tracker = supervisor, tracker
-        robot = tracker.robot
-        self._iq = robot.q_indices(tracker.joints)
+    def __init__(
+        self, supervisor: Supervisor, robot: RobotModel, joints: str | Sequence[str]
+    ) -> None:
+        if not isinstance(supervisor, Supervisor):
+            raise InputError(f"supervisor must be a Supervisor, got {type(supervisor).__name__}")
+        self.supervisor = supervisor
+        self._iq = robot.q_indices(joints)
         if self._iq.size != supervisor.dmp.n_dof:
             raise InputError(
-                f"the tracker drives {self._iq.size} coordinates ({tracker.joints}), the DMP "
-                f"has {supervisor.dmp.n_dof} DOF"
+                f"{joints!r} have {self._iq.size} coordinates, the DMP has "
+                f"{supervisor.dmp.n_dof} DOF"
             )
         self._wants_contacts = supervisor.needs_contacts
-        self._settle = positive(settle, "settle", allow_zero=True)
-        self.ended_at: float | None = None
-        self._now = 0.0
         self.log: list[tuple[FloatArray, FloatArray, FloatArray, FloatArray, float, int]] = []
         self._modes = {m: i for i, m in enumerate(MODES)}
+        self.failure: str | None = None
 
     @property
     def finished(self) -> bool:
-        return self.ended_at is not None and self._now >= self.ended_at + self._settle
+        """Whether the supervisor has finished (the DMP done, or blocked and backed off)."""
+        return self.supervisor.finished
 
     def pop_events(self) -> list[Event]:
         return self.supervisor.pop_events()
 
-    def __call__(self, t: float, sensors: Sensors) -> FloatArray:
+    def __call__(self, t: float, sensors: Sensors) -> StepResult:
         sup = self.supervisor
-        self._now = t
         x = sensors.q[self._iq]
         compared = sup.compared
         desired = sup.desired(compared)
@@ -108,11 +117,8 @@ class SupervisedController:
             ref = sup.tick(x, sensors.q, sensors.contact_forces)
         else:
             ref = sup.tick(x)
-        if self.ended_at is None and sup.finished:
-            self.ended_at = t
-        self.log.append((x, compared, desired, ref.x, sup.dmp.s, self._modes[sup.mode]))
-        self.tracker.set_reference(ref.x, ref.v, ref.a)
-        return self.tracker(t, sensors)
+        self.log.append((x, compared, desired, ref.x, sup.run.s, self._modes[sup.mode]))
+        return ref
 
 
 def run_supervised(
@@ -125,20 +131,21 @@ def run_supervised(
     max_duration: float | None = None,
     progress: bool = False,
 ) -> SupervisedRun:
-    """Execute ``supervisor``'s DMP on ``sim`` (its tick must equal ``sim.dt``), tracking
-    ``joints`` (the DMP's DOF, in order) with a :class:`~cbopt.sim.JointTracker` of
-    stiffness ``kp`` and holding every other joint where it starts. ``max_duration``
-    defaults to three times ``τ`` plus ``settle``."""
+    """Execute ``supervisor``'s DMP on ``sim`` (its tick must equal ``sim.dt``), following
+    ``joints`` (the DMP's DOF, in order) with the computed-torque tracker of stiffness
+    ``kp`` (:func:`~cbopt.execution.tracking.follow`) and holding every other joint where it
+    starts. ``max_duration`` defaults to three times ``τ`` plus ``settle``."""
     if abs(supervisor.dt - sim.dt) > 1e-12:
         raise InputError(
             f"the supervisor ticks every {supervisor.dt} s, the simulator every {sim.dt} s"
         )
-    tracker = JointTracker(sim.robot, kp=kp, joints=joints, hold=sim.q)
-    controller = SupervisedController(supervisor, tracker, settle)
+    source = SupervisedReference(supervisor, sim.robot, joints)
     limit = 3.0 * supervisor.tau + settle if max_duration is None else max_duration
-    trajectory = sim.run(controller, limit, until=lambda: controller.finished, progress=progress)
+    run = follow(sim, source, joints=joints, kp=kp, settle=settle, max_duration=limit,
+                 progress=progress)  # fmt: skip
+    trajectory = run.trajectory
     n = trajectory.n_steps
-    measured, compared, desired, reference, s, mode = zip(*controller.log[:n], strict=True)
+    measured, compared, desired, reference, s, mode = zip(*source.log[:n], strict=True)
     return SupervisedRun(
         trajectory=trajectory,
         measured=np.array(measured),

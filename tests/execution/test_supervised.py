@@ -7,8 +7,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cbopt.dmp import DMP, ErrorMonitor, PhaseReversal, Supervisor, run_supervised
+from cbopt.dmp import DMP, ErrorMonitor, PhaseReversal, Supervisor
 from cbopt.errors import InputError
+from cbopt.execution import run_supervised
 from cbopt.sim import Simulator
 from cbopt.world import World
 

@@ -7,25 +7,42 @@ import numpy as np
 import pytest
 
 import robots
-from cbopt.dmp import DMP
+from cbopt.dmp import DMP, SubgoalEnforcer
 from cbopt.dmp.detection import BoxHeld, HandsPress
+from cbopt.execution import (
+    achieved_subgoals,
+    demonstration_subgoals,
+    retime,
+    run_enforced,
+    run_program,
+)
 from cbopt.sim import Simulator
+from cbopt.tasks import box as task
 from cbopt.trajectory import Trajectory
 from cbopt.world import World
-from problems._box_subgoals import demonstration_subgoals, execute_enforced, run_subgoals
-from problems._box_task import LIFTED, BoxTask
-from problems.ubot_box_pickup import retime
 
 #: The reach-and-grasp DMP's goal with both shoulder pitches this much higher (rad).
 PITCH_ERROR = 0.5
+
+
+def run_subgoals(run) -> set[str]:
+    return achieved_subgoals(run, task.HANDS, task.DETECTION)
+
+
+def execute_enforced(robot, world, dmp, subgoals, goal=None):
+    enforcer = SubgoalEnforcer(dmp, subgoals, goal=goal)
+    return run_enforced(enforcer, Simulator(robot, world), joints="arms")
 
 
 @pytest.fixture(scope="module")
 def box():
     robot = robots.load("ubot")
     world = World.ubot_box_task()
-    demo = BoxTask(robot, world).program().run(Simulator(robot, world))
-    return robot, world, demo, demonstration_subgoals(robot, demo)
+    demo = run_program(task.BoxTask(robot, world).program(), Simulator(robot, world))
+    clock = retime(demo, robot, "arms").clock
+    found = demonstration_subgoals(demo, robot, "arms", hands=task.HANDS, time_map=clock,
+                                   settings=task.DETECTION)  # fmt: skip
+    return robot, world, demo, found
 
 
 @pytest.fixture(scope="module")
@@ -33,7 +50,7 @@ def grasp_dmp(box):
     """A DMP of the demonstration's first part: reach, touch and grip, up to the squeeze's
     convergence; and its subgoals (those before its end)."""
     robot, _, demo, subgoals = box
-    shown, _ = retime(robot, demo)
+    shown = retime(demo, robot, "arms").trajectory
     end = next(sg.time for sg in subgoals if sg.name == "squeeze converged")
     k = int(np.searchsorted(shown.t, end))
     dmp = DMP(shown.n_dof, n_basis=40).fit(Trajectory.from_positions(shown.t[:k], shown.q[:k]))
@@ -47,12 +64,12 @@ def test_detection_finds_the_grasp_and_the_lift(box):
     assert names.index("pre-grasp") < names.index("grasp") < names.index("lifted")
     assert names.index("lifted") < names.index("placed") < names.index("released")
     times = [sg.time for sg in subgoals]
-    assert times == sorted(times) and times[0] > 0 and times[-1] < retime(robot, demo)[0].t[-1]
+    shown = retime(demo, robot, "arms").trajectory
+    assert times == sorted(times) and times[0] > 0 and times[-1] < shown.t[-1]
     grasp, lifted = (next(sg for sg in subgoals if sg.name == n) for n in ("grasp", "lifted"))
     assert isinstance(grasp.predicate, HandsPress) and isinstance(lifted.predicate, BoxHeld)
-    assert lifted.predicate.low == pytest.approx(world.box.pose.translation[2] + LIFTED / 2)
+    assert lifted.predicate.low == pytest.approx(world.box.pose.translation[2] + task.LIFTED / 2)
     # the subgoal's q is the motor command the DMP learned, at the subgoal's time
-    shown, _ = retime(robot, demo)
     at = [np.interp(grasp.time, shown.t, shown.q[:, j]) for j in range(shown.n_dof)]
     np.testing.assert_allclose(grasp.q, at, atol=5e-3)
     # the demonstration itself achieves what was detected in it

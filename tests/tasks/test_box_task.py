@@ -8,17 +8,11 @@ import pinocchio as pin
 import pytest
 
 import robots
+from cbopt.errors import UnknownNameError
 from cbopt.sim.scripted import solve_positions
+from cbopt.tasks.box import ACTIONS, BoxGeometry, BoxTask, CarryMemory
+from cbopt.tasks.box.task import GRASP_HEIGHT, HAND_RADIUS, LIFTED
 from cbopt.world import World
-from problems._box_task import (
-    ACTIONS,
-    GRASP_HEIGHT,
-    HAND_RADIUS,
-    LIFTED,
-    BoxGeometry,
-    BoxTask,
-    CarryMemory,
-)
 
 
 def test_targets_follow_the_box_pose_sensor():
@@ -58,7 +52,7 @@ def test_actions_are_bound_when_they_start():
     for name in ACTIONS:
         step = task.action(name)
         assert step.name == name and step.timeout > 0
-    with pytest.raises(KeyError, match="unknown box-task action"):
+    with pytest.raises(UnknownNameError, match="unknown box-task action 'juggle'"):
         task.action("juggle")
     box = BoxGeometry.of(task.world)
     left, right = box.hands(0.0)

@@ -1,4 +1,4 @@
-"""The uBot box task shared by the box problems: controllers, actions, outcome, state.
+"""The two-hand box task's Control Basis primitives and actions (report §4).
 
 The task (report §4): pick the box up with both ball hands, lift it, put it back down and
 let go. The Control Basis primitives, all driving the arms (τ = ``arms``); every target is
@@ -24,9 +24,10 @@ squeeze, release ◁ posture: each name is the controller that defines the actio
 composites above list, top first, what actually has priority (a squeeze must keep its
 force while the lift moves the hands, so the squeeze is the higher level).
 
-The task succeeds (:func:`task_outcome`) when the box was lifted ≥ 0.1 m while held, put
-back down while still held (a drop does not count), is within 2 cm of where it started,
-and both hands have let go. The learner's state is in :mod:`problems._box_learning`.
+The task succeeds (:func:`~cbopt.tasks.box.outcome.task_outcome`) when the box was lifted
+≥ 0.1 m while held, put back down while still held (a drop does not count), is within 2 cm
+of where it started, and both hands have let go. The learner's state is in
+:mod:`cbopt.tasks.box.learning`.
 """
 
 from __future__ import annotations
@@ -39,9 +40,8 @@ import pinocchio as pin
 
 from cbopt import cb
 from cbopt.cb.program import ControlProgram, DeferredStep, DriverSettings, ProgramStep
+from cbopt.errors import UnknownNameError
 from cbopt.model import RobotModel
-from cbopt.sim import SimTrajectory
-from cbopt.trajectory import Trajectory
 from cbopt.world import World
 
 #: Task geometry and force (m, N).
@@ -198,7 +198,7 @@ class BoxTask:
             "home": lambda: ProgramStep("home", self._posture(), TIMEOUT),
         }
         if name not in builders:
-            raise KeyError(f"unknown box-task action {name!r}; expected one of {ACTIONS}")
+            raise UnknownNameError("box-task action", name, ACTIONS)
         return builders[name]()
 
     def at_box(self, box: BoxGeometry, q: np.ndarray) -> bool:
@@ -226,7 +226,7 @@ class BoxTask:
     def action(self, name: str) -> DeferredStep:
         """One action of :data:`ACTIONS`, bound to the box pose sensor when it starts."""
         if name not in ACTIONS:
-            raise KeyError(f"unknown box-task action {name!r}; expected one of {ACTIONS}")
+            raise UnknownNameError("box-task action", name, ACTIONS)
         return DeferredStep(
             name,
             lambda sensors: self.bound(
@@ -245,93 +245,3 @@ class BoxTask:
     def program(self, actions: tuple[str, ...] = TASK_ACTIONS) -> ControlProgram:
         """A control program running ``actions`` in order."""
         return ControlProgram(self.robot, [self.action(a) for a in actions], settings=DRIVER)
-
-
-# ---------------------------------------------------------------------- outcome
-@dataclass(frozen=True)
-class TaskOutcome:
-    """What a run achieved (heights and distances in m)."""
-
-    max_lift: float
-    lifted_while_held: bool
-    placed_while_held: bool
-    final_offset: float
-    released: bool
-
-    @property
-    def completed(self) -> bool:
-        """Picked up, lifted ≥ 0.1 m, put down while held and let go — wherever it was put
-        down (a movement generalised to a new goal may put it elsewhere)."""
-        return self.lifted_while_held and self.placed_while_held and self.released
-
-    @property
-    def success(self) -> bool:
-        """:attr:`completed`, and the box is back within 2 cm of where it started."""
-        return self.completed and self.final_offset <= PLACED
-
-
-@dataclass
-class CarryMemory:
-    """Whether the box has been lifted, and then carried down to rest while held all along
-    (a drop ends a carry: the box must be lifted again). Fed run by run."""
-
-    lifted: bool = False
-    placed: bool = False
-    carried: bool = False
-
-    def update(self, rise: np.ndarray, held: np.ndarray) -> None:
-        """One run's box height above its start (m) and held flags, per sample."""
-        for k in range(rise.size):
-            if not held[k]:
-                self.carried = False
-            elif rise[k] >= LIFTED:
-                self.carried = self.lifted = True
-            elif self.carried and abs(rise[k]) <= RESTING:
-                self.placed = True
-
-
-def task_outcome(trajectory: SimTrajectory, world: World) -> TaskOutcome:
-    """Judge a recorded run (module docstring): the box's height above its start, whether
-    both hands held it from the lift until it was back down (:class:`CarryMemory`), where
-    it ended, and the final hand forces."""
-    start = world.box.pose.translation
-    box = trajectory.box_pose[:, :3]
-    rise = box[:, 2] - start[2]
-    pressing = np.stack(
-        [np.linalg.norm(trajectory.contact_forces[h], axis=1) > FREE_FORCE
-         for h in ("left_hand", "right_hand")]
-    )  # fmt: skip
-    memory = CarryMemory()
-    memory.update(rise, pressing.all(axis=0))
-    return TaskOutcome(
-        max_lift=float(rise.max()),
-        lifted_while_held=memory.lifted,
-        placed_while_held=memory.placed,
-        final_offset=float(np.linalg.norm(box[-1] - start)),
-        released=not bool(pressing[:, -1].any()),
-    )
-
-
-# ---------------------------------------------------------------------- DMP execution
-def tracking_step(
-    task: BoxTask, reference: Trajectory, t0: float, *, name: str = "dmp", slack: float = 2.0
-) -> ProgramStep:
-    """A program step that tracks ``reference`` — arm-joint angles ``(n, 8)`` over
-    ``reference.t`` (from 0), started at simulator time ``t0`` — with the trajectory-tracking
-    controller under the joint-limit level (``tracking ◁ joint limits``). Run it with
-    :data:`DMP_DRIVER` (reference feedback: the HQP shapes a safe joint reference, the
-    computed-torque tracker turns its offset from the measured posture into the squeeze)."""
-    robot = task.robot
-    sampled = cb.SampledReference(reference.t + t0, reference.q, reference.v, reference.a)
-    tracking = cb.TrajectoryTracking(robot, "arms", sampled, gain=20.0, settle_speed=1e-3,
-                                     convergence=CONVERGENCE, name=name)  # fmt: skip
-    limits = cb.JointLimits(robot, "arms", margin=0.02, gain=5.0)
-    return ProgramStep(name, cb.stack(limits, tracking), reference.duration + slack,
-                       until=(tracking,))  # fmt: skip
-
-
-#: How a DMP is executed: the tracking composite reads the reference state, solved every
-#: 2 ms (the CB programs solve every 5 ms). The joint reference trails the DMP by about the
-#: control period times its speed: up to 1.2e-3 rad in the fast lift at 5 ms, 4.4e-4 at 2 ms,
-#: 2.3e-4 at 1 ms, for 2.5, 3.0 and 4.0 s of wall time per execution (measured).
-DMP_DRIVER = DriverSettings(control_period=2, kp=900.0, settle=0.3, feedback="reference")

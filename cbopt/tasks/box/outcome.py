@@ -1,0 +1,99 @@
+"""Judging a run of the box task: lifted while held, put down while held, where it ended,
+let go (thresholds in :mod:`cbopt.tasks.box.task`)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from cbopt.sim import SimTrajectory
+from cbopt.tasks.box.task import FREE_FORCE, LIFTED, PLACED, RESTING
+from cbopt.world import World
+
+HANDS = ("left_hand", "right_hand")
+
+
+@dataclass(frozen=True)
+class TaskOutcome:
+    """What a run achieved (heights and distances in m)."""
+
+    max_lift: float
+    lifted_while_held: bool
+    placed_while_held: bool
+    final_offset: float
+    released: bool
+
+    @property
+    def completed(self) -> bool:
+        """Picked up, lifted ≥ 0.1 m, put down while held and let go — wherever it was put
+        down (a movement generalised to a new goal may put it elsewhere)."""
+        return self.lifted_while_held and self.placed_while_held and self.released
+
+    @property
+    def success(self) -> bool:
+        """:attr:`completed`, and the box is back within 2 cm of where it started."""
+        return self.completed and self.final_offset <= PLACED
+
+
+@dataclass
+class CarryMemory:
+    """Whether the box has been lifted, and then carried down to rest while held all along
+    (a drop ends a carry: the box must be lifted again). Fed run by run."""
+
+    lifted: bool = False
+    placed: bool = False
+    carried: bool = False
+
+    def update(self, rise: np.ndarray, held: np.ndarray) -> None:
+        """One run's box height above its start (m) and held flags, per sample."""
+        for k in range(rise.size):
+            if not held[k]:
+                self.carried = False
+            elif rise[k] >= LIFTED:
+                self.carried = self.lifted = True
+            elif self.carried and abs(rise[k]) <= RESTING:
+                self.placed = True
+
+
+def task_outcome(trajectory: SimTrajectory, world: World) -> TaskOutcome:
+    """Judge a recorded run (module docstring): the box's height above its start, whether
+    both hands held it from the lift until it was back down (:class:`CarryMemory`), where
+    it ended, and the final hand forces."""
+    start = world.box.pose.translation
+    box = trajectory.box_pose[:, :3]
+    rise = box[:, 2] - start[2]
+    pressing = hands_pressing(trajectory)
+    memory = CarryMemory()
+    memory.update(rise, pressing.all(axis=0))
+    return TaskOutcome(
+        max_lift=float(rise.max()),
+        lifted_while_held=memory.lifted,
+        placed_while_held=memory.placed,
+        final_offset=float(np.linalg.norm(box[-1] - start)),
+        released=not bool(pressing[:, -1].any()),
+    )
+
+
+def hands_pressing(trajectory: SimTrajectory) -> np.ndarray:
+    """Per hand, whether it presses on something at each sample (force above
+    ``FREE_FORCE``), shape ``(2, n_steps)``."""
+    return np.stack(
+        [np.linalg.norm(trajectory.contact_forces[h], axis=1) > FREE_FORCE for h in HANDS]
+    )
+
+
+def completion_time(trajectory: SimTrajectory, world: World) -> float:
+    """When the task was done: the first sample after which the box is back down (within
+    ``PLACED`` of its start), held no more, and stays so (s from the start of the run);
+    NaN if the box was never lifted ``LIFTED`` high."""
+    start = world.box.pose.translation
+    free = ~hands_pressing(trajectory).any(axis=0)
+    down = np.linalg.norm(trajectory.box_pose[:, :3] - start, axis=1) <= PLACED
+    done = free & down
+    lifted = np.flatnonzero(trajectory.box_pose[:, 2] - start[2] >= LIFTED)
+    if not lifted.size:
+        return float("nan")
+    after = np.flatnonzero(~done[lifted[-1] :])
+    k = lifted[-1] + (after[-1] + 1 if after.size else 0)
+    return float(trajectory.t[min(k, trajectory.n_steps - 1)] - trajectory.t[0])
