@@ -12,14 +12,32 @@ Project robots (URDF + metadata JSON in this package, written by ``robots/genera
   ending in ball hands ``left_hand``/``right_hand``, head pan/tilt), fixed base.
 
 Any other name is looked up in example-robot-data (``panda``, ``ur5``, ``talos`` …); such a
-robot gets the group ``all`` plus one group ``chain_<last joint>`` per unbranched chain
-segment, and
-the frames of all its bodies.
+robot gets the frames of all its bodies, the group ``all``, one group ``chain_<last joint>``
+per unbranched chain segment, and — for the families below, whose joint names say which
+limb a joint belongs to — readable groups (joints in model order):
+
+- ``panda``, ``panda_collision``: ``arm`` (``panda_joint1`` … ``panda_joint7``) and
+  ``gripper`` (``panda_finger_joint1``, ``panda_finger_joint2``).
+- ``ur3``, ``ur5``, ``ur10`` and their ``_limited`` / ``_gripper`` variants: ``arm``
+  (``shoulder_pan_joint``, ``shoulder_lift_joint``, ``elbow_joint``, ``wrist_1_joint`` …
+  ``wrist_3_joint``).
+- ``talos``, ``talos_box``, ``talos_full``, ``talos_full_box``: ``left_leg`` / ``right_leg``
+  (``leg_<side>_1_joint`` … ``_6_joint``), ``torso`` (``torso_1_joint``, ``torso_2_joint``),
+  ``left_arm`` / ``right_arm`` (``arm_<side>_1_joint`` … ``_7_joint``), ``left_gripper`` /
+  ``right_gripper`` (``gripper_<side>_joint``; in the ``_full`` models also the finger
+  joints ``gripper_<side>_…_joint``) and ``head`` (``head_1_joint``, ``head_2_joint``);
+  ``talos_legs`` has the two leg groups only. The floating base ``root_joint`` is in
+  ``all`` and in no other group.
+
+Every other robot (``talos_arm``, ``baxter``, the quadrupeds …) keeps ``all`` and the chain
+groups: a readable name is given only where the table is sure of it.
 """
 
 from __future__ import annotations
 
 import json
+import re
+from collections.abc import Sequence
 from functools import cache
 from pathlib import Path
 
@@ -30,6 +48,35 @@ from cbopt.model import RobotModel
 
 HERE = Path(__file__).resolve().parent
 PROJECT_ROBOTS = ("two_link_arm", "ubot")
+
+
+#: Readable groups of example-robot-data robots (see the module docstring): per family, the
+#: robots it covers and, per group, a regular expression that each of the group's joint
+#: names matches in full. A group gets the matching joints in model order and exists only
+#: when at least one joint matches.
+_STOCK_GROUPS: tuple[tuple[tuple[str, ...], dict[str, str]], ...] = (
+    (
+        ("panda", "panda_collision"),
+        {"arm": r"panda_joint[1-7]", "gripper": r"panda_finger_joint[12]"},
+    ),
+    (
+        tuple(f"ur{n}{v}" for n in (3, 5, 10) for v in ("", "_limited", "_gripper")),
+        {"arm": r"(shoulder_pan|shoulder_lift|elbow|wrist_[123])_joint"},
+    ),
+    (
+        ("talos", "talos_box", "talos_full", "talos_full_box", "talos_legs"),
+        {
+            "left_leg": r"leg_left_[1-6]_joint",
+            "right_leg": r"leg_right_[1-6]_joint",
+            "torso": r"torso_[12]_joint",
+            "left_arm": r"arm_left_[1-7]_joint",
+            "left_gripper": r"gripper_left(_\w+)?_joint",
+            "right_arm": r"arm_right_[1-7]_joint",
+            "right_gripper": r"gripper_right(_\w+)?_joint",
+            "head": r"head_[12]_joint",
+        },
+    ),
+)
 
 
 @cache
@@ -91,14 +138,26 @@ def _load_stock(name: str) -> RobotModel:
     q0 = getattr(wrapper, "q0", None)
     if q0 is None or np.shape(q0) != (model.nq,):
         q0 = None
+    joints = [model.names[j] for j in range(1, model.njoints) if model.joints[j].nv > 0]
     return RobotModel(
         model,
         wrapper.collision_model,
         wrapper.visual_model,
         name=name,
-        groups=_chain_segments(model),
+        groups={**_readable_groups(name, joints), **_chain_segments(model)},
         q0=q0,
     )
+
+
+def _readable_groups(name: str, joints: Sequence[str]) -> dict[str, list[str]]:
+    """The readable groups of the stock robot ``name`` whose joints (with a velocity DOF,
+    in model order) are ``joints``, from :data:`_STOCK_GROUPS` (names matched in full,
+    empty groups left out); ``{}`` for a robot of no family."""
+    for robots, patterns in _STOCK_GROUPS:
+        if name in robots:
+            groups = {g: [j for j in joints if re.fullmatch(p, j)] for g, p in patterns.items()}
+            return {g: members for g, members in groups.items() if members}
+    return {}
 
 
 def _chain_segments(model) -> dict[str, list[str]]:

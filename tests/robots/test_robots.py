@@ -136,6 +136,60 @@ def test_panda_arm_chain(panda):
     assert panda.groups["chain_panda_joint7"] == tuple(f"panda_joint{i}" for i in range(1, 8))
 
 
+def test_panda_readable_groups(panda):
+    assert panda.groups["arm"] == tuple(f"panda_joint{i}" for i in range(1, 8))
+    assert panda.groups["gripper"] == ("panda_finger_joint1", "panda_finger_joint2")
+    assert panda.q_indices("arm").tolist() == list(range(7))
+    assert set(panda.groups["arm"]) | set(panda.groups["gripper"]) == set(panda.joint_names)
+
+
+def test_ur5_readable_groups():
+    ur5 = robots.load("ur5")
+    assert ur5.groups["arm"] == (
+        "shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
+        "wrist_1_joint", "wrist_2_joint", "wrist_3_joint",
+    )  # fmt: skip
+    assert ur5.groups["arm"] == ur5.groups["chain_wrist_3_joint"] == ur5.joint_names
+    assert [g for g in ur5.groups if not g.startswith("chain_")] == ["all", "arm"]
+
+
+@pytest.fixture(scope="module")
+def talos():
+    return robots.load("talos")
+
+
+def test_talos_readable_groups(talos):
+    limbs = {
+        "left_leg": [f"leg_left_{i}_joint" for i in range(1, 7)],
+        "right_leg": [f"leg_right_{i}_joint" for i in range(1, 7)],
+        "torso": ["torso_1_joint", "torso_2_joint"],
+        "left_arm": [f"arm_left_{i}_joint" for i in range(1, 8)],
+        "left_gripper": ["gripper_left_joint"],
+        "right_arm": [f"arm_right_{i}_joint" for i in range(1, 8)],
+        "right_gripper": ["gripper_right_joint"],
+        "head": ["head_1_joint", "head_2_joint"],
+    }
+    readable = {g: list(j) for g, j in talos.groups.items() if g != "all" and "chain_" not in g}
+    assert readable == limbs
+    assert list(readable) == list(limbs)  # in the documented order
+    # the limbs share no joint and cover every joint but the floating base
+    every = [j for joints in limbs.values() for j in joints]
+    assert len(every) == len(set(every))
+    assert set(talos.joint_names) - set(every) == {"root_joint"}
+    assert talos.model.joints[talos.model.getJointId("root_joint")].shortname() == (
+        "JointModelFreeFlyer"
+    )
+    assert talos.groups["chain_leg_left_6_joint"] == talos.groups["left_leg"]  # chains kept
+
+
+def test_readable_groups_exist_only_where_their_joints_do():
+    legs = robots.load("talos_legs")  # a floating base and two legs, nothing above
+    assert {g for g in legs.groups if "chain_" not in g} == {"all", "left_leg", "right_leg"}
+    assert legs.groups["right_leg"] == tuple(f"leg_right_{i}_joint" for i in range(1, 7))
+    one_arm = robots.load("talos_arm")  # not in the table: only ``all`` and the chains
+    assert all(g == "all" or g.startswith("chain_") for g in one_arm.groups)
+
+
 def test_available_and_unknown():
     names = robots.available()
     assert names[:2] == ["two_link_arm", "ubot"]
