@@ -8,6 +8,9 @@ was expected.
 
 from __future__ import annotations
 
+import difflib
+from collections.abc import Iterable
+
 
 class CBOptError(Exception):
     """Base class of every error raised by cbopt."""
@@ -28,15 +31,42 @@ class NonFiniteError(InputError):
 class UnknownNameError(CBOptError, LookupError):
     """A name (robot, frame, joint, group, problem, back-end …) is not known.
 
-    ``str(err)`` is the plain message (``KeyError`` would quote it).
+    The message names what was asked for, suggests the closest known names (up to three,
+    by :func:`difflib.get_close_matches` on the lower-cased names, ratio ≥ 0.6) and lists
+    the known ones::
+
+        unknown group or joint of panda 'arms'; did you mean 'arm'? expected one of: all, …
+
+    ``kind``, ``name`` and ``known`` keep the parts, ``suggestions`` the close matches
+    (best first, possibly empty). ``str(err)`` is the plain message (``KeyError`` would
+    quote it).
     """
 
-    def __init__(self, kind: str, name: str, known: list[str] | tuple[str, ...]) -> None:
+    def __init__(self, kind: str, name: str, known: Iterable[str]) -> None:
         self.kind = kind
         self.name = name
         self.known = tuple(known)
+        self.suggestions = _close_matches(name, self.known)
         shown = ", ".join(self.known[:30]) + (" …" if len(self.known) > 30 else "")
-        super().__init__(f"unknown {kind} {name!r}; expected one of: {shown}")
+        hint = ""
+        if self.suggestions:
+            quoted = [repr(s) for s in self.suggestions]
+            either = quoted[0] if len(quoted) == 1 else ", ".join(quoted[:-1]) + " or " + quoted[-1]
+            hint = f" did you mean {either}?"
+        super().__init__(f"unknown {kind} {name!r};{hint} expected one of: {shown}")
+
+
+def _close_matches(name: object, known: Iterable[str], n: int = 3) -> tuple[str, ...]:
+    """The known names closest to ``name``, best first: at most ``n`` whose
+    :class:`difflib.SequenceMatcher` ratio with ``name`` is ≥ 0.6, compared lower-cased
+    (so ``'Panda'`` finds ``'panda'``). Empty when ``name`` is not a string."""
+    if not isinstance(name, str):
+        return ()
+    by_lower: dict[str, str] = {}
+    for k in known:
+        by_lower.setdefault(str(k).lower(), str(k))
+    matches = difflib.get_close_matches(name.lower(), list(by_lower), n=n, cutoff=0.6)
+    return tuple(by_lower[m] for m in matches)
 
 
 class ModelError(CBOptError, ValueError):

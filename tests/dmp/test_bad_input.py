@@ -80,7 +80,10 @@ def test_non_positive_time_scale(data, tau):
 def test_other_arguments(data):
     t, x = data
     for kwargs, pattern in (
-        ({"method": "sgd"}, "unknown fit method 'sgd'; expected one of: lstsq, gd"),
+        (
+            {"method": "sgd"},
+            r"unknown fit method 'sgd'; did you mean 'gd'\? expected one of: lstsq, gd",
+        ),
         ({"ridge": -1.0}, "ridge must be finite and ≥ 0"),
         ({"rest_tail": -0.1}, "rest_tail must be finite and ≥ 0"),
     ):
