@@ -9,7 +9,9 @@ Notation (SI units, world frame z up):
   :meth:`RobotModel.inverse_dynamics` evaluates the left side (RNEA),
   :meth:`RobotModel.forward_dynamics` solves it for ``a`` (ABA).
 - Control Basis resources: *groups* (name → joints) are the output resources τ a controller
-  may drive, *frames* are the input resources σ it may read.
+  may drive, *frames* are the input resources σ it may read. :meth:`RobotModel.select`
+  takes a group's coordinates out of ``q`` and :meth:`RobotModel.expand` puts them back
+  into a full configuration (``expand_v`` / ``select_v`` for ``v``).
 
 A ``RobotModel`` owns one ``pinocchio.Data``: it is not safe to share between threads.
 """
@@ -295,6 +297,83 @@ class RobotModel:
         """Pinocchio's index of a named frame (for callers that loop over one frame)."""
         return self._frame_id(frame)
 
+    # ------------------------------------------------------------------ parts of the robot
+    def expand(
+        self,
+        resource: str | Sequence[str],
+        q_part: ArrayLike,
+        *,
+        base: ArrayLike | None = None,
+    ) -> FloatArray:
+        """The full configuration whose coordinates of ``resource`` (a group, a joint or a
+        list of them) are ``q_part`` and whose other coordinates are those of ``base``
+        (default :attr:`q0`): ``q[q_indices(resource)] = q_part``, the inverse of
+        :meth:`select` (``select(r, expand(r, x)) = x``, ``expand(r, select(r, q), base=q)
+        = q``).
+
+        ``q_part`` is one configuration of the part, shape ``(n_part,)``, or a trajectory
+        of them, ``(n_steps, n_part)``, with ``n_part = len(q_indices(resource))``: the
+        part's ``q`` coordinates in :meth:`q_indices` order (a continuous joint gives its
+        ``(cos θ, sin θ)`` pair, a floating base its position and quaternion). Returns
+        ``(nq,)`` or ``(n_steps, nq)``. ``base`` is ``(nq,)``, or ``(n_steps, nq)`` for a
+        trajectory (each sample filled from its own row).
+
+        >>> import robots
+        >>> panda = robots.load("panda")
+        >>> panda.expand("arm", [0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8]).shape  # fingers at q0
+        (9,)
+        """
+        return self._expand(resource, q_part, base, velocity=False)
+
+    def expand_v(
+        self,
+        resource: str | Sequence[str],
+        v_part: ArrayLike,
+        *,
+        base: ArrayLike | None = None,
+    ) -> FloatArray:
+        """:meth:`expand` for velocities (or accelerations, torques): ``v[v_indices(resource)]
+        = v_part``, the other DOF from ``base`` (default zero, at rest). ``v_part`` is
+        ``(n_part,)`` or ``(n_steps, n_part)`` with ``n_part = len(v_indices(resource))``;
+        returns ``(nv,)`` or ``(n_steps, nv)``; ``base`` is ``(nv,)`` or ``(n_steps, nv)``."""
+        return self._expand(resource, v_part, base, velocity=True)
+
+    def select(self, resource: str | Sequence[str], q: ArrayLike) -> FloatArray:
+        """The coordinates of ``resource`` in a configuration: ``q[q_indices(resource)]``,
+        for ``q`` of shape ``(nq,)`` (returns ``(n_part,)``) or a trajectory ``(n_steps,
+        nq)`` (returns ``(n_steps, n_part)``); the inverse of :meth:`expand`. A copy."""
+        full = _vector_or_rows(q, "q", self.nq, "a configuration of the whole robot")
+        return full[..., self.q_indices(resource)]
+
+    def select_v(self, resource: str | Sequence[str], v: ArrayLike) -> FloatArray:
+        """:meth:`select` for velocities: ``v[v_indices(resource)]`` for ``v`` of shape
+        ``(nv,)`` or ``(n_steps, nv)``. A copy."""
+        full = _vector_or_rows(v, "v", self.nv, "a velocity of the whole robot")
+        return full[..., self.v_indices(resource)]
+
+    def _expand(
+        self,
+        resource: str | Sequence[str],
+        part: ArrayLike,
+        base: ArrayLike | None,
+        *,
+        velocity: bool,
+    ) -> FloatArray:
+        idx = self.v_indices(resource) if velocity else self.q_indices(resource)
+        n_full, coords = (self.nv, "v") if velocity else (self.nq, "q")
+        label = resource if isinstance(resource, str) else "+".join(resource)
+        what = f"the {coords} coordinates of {self.name}'s {label!r}"
+        arr = _vector_or_rows(part, f"{coords}_part", idx.size, what, whole=(f"n{coords}", n_full))
+        if base is None:
+            fill = np.zeros(n_full) if velocity else self._q0
+        elif arr.ndim == 2 and np.ndim(base) == 2:
+            fill = as_array(base, "base", (arr.shape[0], n_full))
+        else:
+            fill = as_array(base, "base", (n_full,))
+        out = np.array(np.broadcast_to(fill, (*arr.shape[:-1], n_full)), dtype=np.float64)
+        out[..., idx] = arr
+        return out
+
     # ------------------------------------------------------------------ input checks
     def check_q(self, q: ArrayLike, name: str = "q") -> FloatArray:
         """``q`` as a finite float64 vector of shape ``(nq,)``, else a clear error."""
@@ -537,6 +616,27 @@ class RobotModel:
             f"RobotModel({self.name!r}, nq={self.nq}, nv={self.nv}, "
             f"groups={list(self.groups)}, frames={len(self.frames)})"
         )
+
+
+def _vector_or_rows(
+    value: ArrayLike, name: str, width: int, what: str, *, whole: tuple[str, int] | None = None
+) -> FloatArray:
+    """``value`` as a finite float64 array of shape ``(width,)`` or ``(n_steps, width)``,
+    else a :class:`ShapeError` naming both shapes and what they hold (and, when ``value``
+    has ``whole = (name, size)`` columns, that it already covers the whole robot)."""
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{name} must be numeric array-like, got {type(value).__name__}") from exc
+    if arr.ndim not in (1, 2) or arr.shape[-1] != width:
+        hint = ""
+        if whole is not None and arr.ndim in (1, 2) and arr.shape[-1] == whole[1]:
+            hint = f": that is already the whole robot ({whole[0]} = {whole[1]}), nothing to expand"
+        raise ShapeError(
+            f"{name} must have shape ({width},) or (n_steps, {width}) ({what}), "
+            f"got {arr.shape}{hint}"
+        )
+    return as_array(arr, name, arr.shape)
 
 
 class Kinematics:

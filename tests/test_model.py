@@ -153,6 +153,87 @@ def test_resources(ubot):
     assert ubot.q_indices("wheels").tolist() == [0, 1, 2, 3]  # cos/sin pairs
 
 
+def test_expand_places_a_part_over_q0_and_select_takes_it_back(panda, rng):
+    arm = rng.uniform(-0.5, 0.5, 7)
+    q = panda.expand("arm", arm)
+    assert q.shape == (9,) and q.dtype == np.float64
+    assert np.array_equal(q[:7], arm) and np.array_equal(q[7:], panda.q0[7:])  # fingers at q0
+    assert np.array_equal(panda.select("arm", q), arm)
+    assert np.allclose(  # the same hand pose as writing the arm joints into q0 by hand
+        panda.frame_position(q, "panda_hand"),
+        panda.frame_position(np.r_[arm, panda.q0[7:]], "panda_hand"),
+    )
+    base = panda.random_configuration(rng)
+    assert np.array_equal(panda.expand("gripper", [0.01, 0.02], base=base)[:7], base[:7])
+    assert np.array_equal(panda.expand("panda_joint4", [0.3], base=base)[3], 0.3)
+
+
+def test_expand_and_select_trajectories(panda, rng):
+    arm = rng.uniform(-0.5, 0.5, (5, 7))
+    q = panda.expand("arm", arm)
+    assert q.shape == (5, 9)
+    assert np.array_equal(q[:, :7], arm) and np.all(q[:, 7:] == panda.q0[7:])
+    bases = np.array([panda.random_configuration(rng) for _ in range(5)])
+    q = panda.expand("arm", arm, base=bases)  # each sample over its own row
+    assert np.array_equal(q[:, 7:], bases[:, 7:]) and np.array_equal(q[:, :7], arm)
+    assert np.array_equal(panda.select("arm", q), arm)
+    assert panda.select("gripper", q).shape == (5, 2)
+
+
+def test_expand_and_select_are_inverse_with_continuous_joints(ubot, rng):
+    for group in ("wheels", "left_arm", ["head", "torso_yaw"], "all"):
+        q = ubot.random_configuration(rng)
+        part = ubot.select(group, q)
+        assert part.shape == (ubot.q_indices(group).size,)
+        assert np.array_equal(ubot.expand(group, part, base=q), q)
+        assert np.array_equal(ubot.select(group, ubot.expand(group, part)), part)
+    assert ubot.select("wheels", ubot.q0).shape == (4,)  # (cos θ, sin θ) per wheel
+    assert ubot.select(["torso_yaw", "head_pan"], ubot.q0).tolist() == [
+        ubot.q0[ubot.q_indices("torso_yaw")[0]],
+        ubot.q0[ubot.q_indices("head_pan")[0]],
+    ]  # in the order asked for
+
+
+def test_expand_v_fills_the_other_dof_at_rest(ubot, rng):
+    v_arm = rng.normal(size=4)
+    v = ubot.expand_v("right_arm", v_arm)
+    assert v.shape == (ubot.nv,)
+    assert np.array_equal(v[ubot.v_indices("right_arm")], v_arm)
+    others = np.setdiff1d(np.arange(ubot.nv), ubot.v_indices("right_arm"))
+    assert np.all(v[others] == 0.0)
+    assert np.array_equal(ubot.select_v("right_arm", v), v_arm)
+    wheels = ubot.expand_v("wheels", [[1.0, 2.0]] * 3, base=np.ones(ubot.nv))
+    assert wheels.shape == (3, ubot.nv) and np.all(wheels[:, :2] == [1.0, 2.0])
+    assert np.all(wheels[:, 2:] == 1.0)
+
+
+@pytest.mark.parametrize(
+    ("call", "error", "words"),
+    [
+        (lambda r: r.expand("arm", np.zeros(9)), ShapeError, "shape (7,) or (n_steps, 7)"),
+        (
+            lambda r: r.expand("arm", np.zeros(9)),
+            ShapeError,
+            "got (9,): that is already the whole robot (nq = 9)",
+        ),
+        (lambda r: r.expand("arm", np.zeros(8)), ShapeError, "got (8,)"),
+        (lambda r: r.expand("arm", np.zeros((2, 3, 7))), ShapeError, "got (2, 3, 7)"),
+        (lambda r: r.expand("arm", np.zeros(7), base=np.zeros(7)), ShapeError, "base"),
+        (lambda r: r.expand("arm", np.zeros((4, 7)), base=np.zeros((3, 9))), ShapeError, "(4, 9)"),
+        (lambda r: r.expand("arm", [0.0] * 6 + [np.nan]), NonFiniteError, "q_part"),
+        (lambda r: r.expand("arm", "abc"), InputError, "numeric"),
+        (lambda r: r.expand_v("gripper", np.zeros(3)), ShapeError, "v coordinates of panda's"),
+        (lambda r: r.select("arm", np.zeros(7)), ShapeError, "shape (9,) or (n_steps, 9)"),
+        (lambda r: r.select_v("arm", np.zeros((2, 8))), ShapeError, "got (2, 8)"),
+        (lambda r: r.expand("arms", np.zeros(7)), UnknownNameError, "did you mean 'arm'?"),
+    ],
+)
+def test_expand_and_select_reject_wrong_shapes(panda, call, error, words):
+    with pytest.raises(error) as info:
+        call(panda)
+    assert words in str(info.value)
+
+
 @pytest.mark.parametrize(
     ("call", "error", "words"),
     [
