@@ -189,6 +189,45 @@ def test_orientation_error_is_the_rotation_vector_to_the_target(panda):
     assert c.potential(q) == pytest.approx(0.5 * 0.09)
 
 
+def test_posture_on_a_group_takes_the_groups_vector(panda):
+    arm = np.array([0.3, -0.4, 0.2, -2.0, 0.1, 1.8, 0.6])
+    part = cb.Posture(panda, arm, tau="arm", gain=5.0)
+    full = cb.Posture(panda, np.r_[arm, 0.03, 0.02], tau="arm")  # the fingers do not matter
+    assert np.array_equal(part.target, panda.expand("arm", arm))  # read back as (nq,)
+    q = panda.q0
+    assert np.allclose(part.error(q), q[:7] - arm) and np.allclose(full.error(q), q[:7] - arm)
+    part.target = arm + 0.1  # the setter takes the group's vector too
+    assert np.allclose(part.error(q), q[:7] - arm - 0.1)
+    hqp = cb.HierarchicalQP(panda)  # the arm converges to the 7 angles, the fingers stay
+    for _ in range(300):
+        q = panda.integrate(q, hqp.solve(q, part, dt=0.02) * 0.02)
+    assert np.allclose(panda.select("arm", q), arm + 0.1, atol=1e-4)
+    assert np.allclose(panda.select("gripper", q), panda.select("gripper", panda.q0))
+
+
+def test_posture_target_lengths(panda, ubot):
+    with pytest.raises(ShapeError) as info:
+        cb.Posture(panda, np.zeros(8), tau="arm")
+    message = str(info.value)
+    assert "shape (7,) (the q coordinates of τ=arm) or (9,) (a configuration)" in message
+    assert message.endswith("got (8,)")
+    with pytest.raises(ShapeError, match=r"got \(2, 7\)"):
+        cb.Posture(panda, np.zeros((2, 7)), tau="arm")
+    with pytest.raises(NonFiniteError):
+        cb.Posture(panda, [0.0] * 6 + [np.inf], tau="arm")
+    with pytest.raises(InputError, match="numeric"):
+        cb.Posture(panda, "home", tau="arm")
+    with pytest.raises(ShapeError) as info:  # τ = everything: one length, one meaning
+        cb.Posture(panda, np.zeros(7))
+    assert "must have shape (9,) (a configuration), got (7,)" in str(info.value)
+    # continuous wheels: the group's q coordinates are (cos θ, sin θ) pairs, 4 for 2 wheels
+    wheels = cb.Posture(ubot, [0.0, 1.0, 1.0, 0.0], tau="wheels")  # +90° and 0°
+    q = ubot.q0
+    assert np.allclose(wheels.error(q), ubot.difference(wheels.target, q)[:2])
+    with pytest.raises(ShapeError, match=r"\(4,\) \(the q coordinates of τ=wheels\) or \(15,\)"):
+        cb.Posture(ubot, [0.5, 0.5], tau="wheels")
+
+
 def test_resources_describe_what_a_controller_reads_and_drives(ubot):
     reach = cb.FramePosition(ubot, "left_hand", [0.3, 0.2, 0.7], "left_arm")
     assert reach.sigma.frames == ("left_hand",)

@@ -8,8 +8,8 @@ from numpy.typing import ArrayLike
 from cbopt.cb.controllers.base import Controller, TargetController, selector
 from cbopt.cb.resources import Sigma
 from cbopt.cb.state import ControlState
-from cbopt.checks import FloatArray, positive
-from cbopt.errors import InputError
+from cbopt.checks import FloatArray, as_vector, is_ready, positive
+from cbopt.errors import InputError, ShapeError
 from cbopt.model import RobotModel
 
 
@@ -20,6 +20,12 @@ class Posture(TargetController):
     ``J = ∂(q ⊖ q*)/∂q`` restricted to τ's rows — the identity for revolute, prismatic and
     continuous joints (so the wheels of the uBot are compared as angles), the SE(3) log
     Jacobian for a floating base. Drift 0 (exact except for a floating base).
+
+    The target is τ's own ``q`` coordinates, shape ``(len(τ.q_indices),)`` as
+    :meth:`RobotModel.select <cbopt.model.RobotModel.select>` gives them (a Panda posture
+    on ``tau="arm"`` takes 7 angles), or a full configuration ``(nq,)`` of which only τ's
+    coordinates matter. :attr:`target` reads back the full configuration, τ's coordinates
+    over :attr:`RobotModel.q0 <cbopt.model.RobotModel.q0>`.
     """
 
     kind = "posture"
@@ -41,8 +47,27 @@ class Posture(TargetController):
         return Sigma(joints=self.tau.joints)
 
     def _check_target(self, value: object) -> FloatArray:
-        """A configuration ``(nq,)`` (only τ's joints matter)."""
-        return self.robot.check_q(value, f"{self.name} target").copy()  # type: ignore[arg-type]
+        """τ's ``q`` coordinates (placed over ``q0``) or a configuration ``(nq,)``, as a
+        full configuration; any other shape is a :class:`ShapeError` naming both."""
+        robot, name = self.robot, f"{self.name} target"
+        if is_ready(value, (robot.nq,)):
+            return value.copy()  # type: ignore[attr-defined]
+        try:
+            arr = np.asarray(value, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise InputError(
+                f"{name} must be numeric array-like, got {type(value).__name__}"
+            ) from exc
+        q_idx = list(self.tau.q_indices)
+        if arr.shape == (robot.nq,):
+            return robot.check_q(arr, name).copy()
+        if arr.shape == (len(q_idx),):
+            q = robot.q0
+            q[q_idx] = as_vector(arr, name, len(q_idx))
+            return q
+        part = f"({len(q_idx)},) (the q coordinates of {self.tau}) or "
+        expected = f"{part if len(q_idx) != robot.nq else ''}({robot.nq},) (a configuration)"
+        raise ShapeError(f"{name} must have shape {expected}, got {arr.shape}")
 
     def _error(self, state: ControlState) -> FloatArray:
         return state.kinematics.difference(self._target)[self._rows]
