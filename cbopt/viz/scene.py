@@ -18,7 +18,7 @@ from __future__ import annotations
 import base64
 import contextlib
 import html
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -29,10 +29,11 @@ import pinocchio as pin
 import umsgpack
 from meshcat.animation import Animation, AnimationFrameVisualizer
 from meshcat.servers.tree import SceneTree, find_node, walk
+from numpy.typing import ArrayLike
 from pinocchio.visualize import MeshcatVisualizer
 
 from cbopt.checks import as_array, positive
-from cbopt.errors import VisualizationError
+from cbopt.errors import ShapeError, VisualizationError
 from cbopt.model import RobotModel
 from cbopt.trajectory import Trajectory
 from cbopt.world import Floor, Obstacle, Table, World
@@ -209,15 +210,24 @@ class Scene:
         fps: float = 30.0,
         speed: float = 1.0,
         repetitions: int = 1,
+        group: str | Sequence[str] | None = None,
+        base: ArrayLike | None = None,
     ) -> int:
         """Record the trajectory as a meshcat animation, sampled at ``fps`` frames per second
         of playback (``speed`` > 1 plays faster than real time). Returns the frame count.
 
         The sample nearest each frame time is shown (no interpolation between samples, so
         continuous joints and contacts stay exactly as simulated).
+
+        ``trajectory.q`` holds full configurations ``(n_steps, nq)``, or — with ``group``
+        naming a group, a joint or a list of them — that part's ``q`` coordinates
+        ``(n_steps, n_part)`` (a 7-DOF DMP rollout of the Panda's ``"arm"``): each sample is
+        then :meth:`RobotModel.expand <cbopt.model.RobotModel.expand>`-ed, the other joints
+        at ``base`` (``(nq,)`` or ``(n_steps, nq)``, default :attr:`RobotModel.q0
+        <cbopt.model.RobotModel.q0>`). ``base`` is unused for full configurations.
         """
         fps, speed = positive(fps, "fps"), positive(speed, "speed")
-        q = as_array(trajectory.q, "trajectory.q", (trajectory.n_steps, self.robot.nq))
+        q = self._configurations(trajectory, group, base)
         t = trajectory.t
         n_frames = int(np.floor((t[-1] - t[0]) / speed * fps)) + 1
         frame_times = t[0] + np.arange(n_frames) * speed / fps
@@ -241,6 +251,34 @@ class Scene:
         self._place_world(self.viewer, trajectory, int(index[-1]))
         self.viewer.set_animation(animation, play=True, repetitions=repetitions)
         return n_frames
+
+    def _configurations(
+        self,
+        trajectory: Trajectory,
+        group: str | Sequence[str] | None,
+        base: ArrayLike | None,
+    ) -> np.ndarray:
+        """The full configurations ``(n_steps, nq)`` of a trajectory over the whole robot
+        or over ``group`` (see :meth:`animate`)."""
+        robot = self.robot
+        width = np.shape(trajectory.q)[1]
+        n_part = None if group is None else robot.q_indices(group).size  # a known name?
+        if width == n_part and width != robot.nq:
+            return robot.expand(group, trajectory.q, base=base)  # type: ignore[arg-type]
+        if width == robot.nq:
+            return as_array(trajectory.q, "trajectory.q", (trajectory.n_steps, robot.nq))
+        if group is None:
+            fits = [g for g in robot.groups if robot.q_indices(g).size == width]
+            hint = f" (groups of {width}: {', '.join(fits)})" if fits else ""
+            raise ShapeError(
+                f"trajectory.q has {width} columns but {robot.name} has nq = {robot.nq}: "
+                f"animate full configurations, or pass group= naming the part the "
+                f"trajectory covers{hint}"
+            )
+        raise ShapeError(
+            f"trajectory.q has {width} columns; expected {n_part} (the q coordinates of "
+            f"group={group!r}) or {robot.nq} (full configurations of {robot.name})"
+        )
 
     # ------------------------------------------------------------------ the world
     def _draw_world(self, world: World) -> None:

@@ -8,11 +8,12 @@ import shutil
 import subprocess
 
 import numpy as np
+import pinocchio as pin
 import pytest
 import umsgpack
 from PIL import Image
 
-from cbopt.errors import ShapeError
+from cbopt.errors import ShapeError, UnknownNameError
 from cbopt.trajectory import Trajectory
 from cbopt.viz.scene import Scene
 
@@ -72,6 +73,71 @@ def test_animation_records_every_frame(arm):
     k = 30
     i = int(np.argmin(np.abs(t - k / 25)))
     assert np.allclose(position["keys"][k]["value"], arm.frame_position(q[i], "tip"))
+
+
+def _visual_positions(scene, robot, n_frames):
+    """Per visual geometry of ``robot``: its animated world positions, ``(n_frames, 3)``."""
+    (anim,) = [c for c in _commands(scene) if c["type"] == "set_animation"]
+    out = {}
+    for item in anim["animations"]:
+        name = item["path"].rsplit("/", 1)[-1]
+        (track,) = [tr for tr in item["clip"]["tracks"] if tr["name"] == ".position"]
+        assert len(track["keys"]) == n_frames
+        out[name] = np.array([key["value"] for key in track["keys"]])
+    assert set(out) >= {g.name for g in robot.visual_model.geometryObjects}
+    return out
+
+
+def _placements(robot, q):
+    """World positions of every visual geometry at ``q`` (Pinocchio, not the scene)."""
+    data, geom_data = robot.model.createData(), robot.visual_model.createData()
+    pin.updateGeometryPlacements(robot.model, data, robot.visual_model, geom_data, q)
+    return {
+        g.name: geom_data.oMg[i].translation.copy()
+        for i, g in enumerate(robot.visual_model.geometryObjects)
+    }
+
+
+def test_an_arm_trajectory_animates_with_its_group_named(panda):
+    t = np.linspace(0.0, 1.0, 101)
+    arm = panda.select("arm", panda.q0) + np.outer(
+        np.sin(np.pi * t), [0.6, -0.4, 0.5, 0.7, 0.3, 0.5, 0.8]
+    )
+    trajectory = Trajectory.from_positions(t, arm)  # 7 columns: a DMP rollout of the arm
+    opened = panda.expand("gripper", [0.04, 0.04])
+    finger = []
+    for base, fingers in ((None, panda.q0[7:]), (opened, [0.04, 0.04])):
+        scene = Scene(panda)
+        n = scene.animate(trajectory, fps=20, group="arm", base=base)
+        assert n == 21
+        shown = _visual_positions(scene, panda, n)
+        for k in (0, 7, 10, 20):  # frame k shows sample 5 k, the fingers at the base
+            expected = _placements(panda, np.r_[arm[5 * k], fingers])
+            for name, position in expected.items():
+                assert np.allclose(shown[name][k], position, atol=1e-9), (name, k)
+        assert np.linalg.norm(shown["panda_hand_0"][10] - shown["panda_hand_0"][0]) > 0.1
+        finger.append(shown["panda_leftfinger_0"] - shown["panda_hand_0"])
+    # the left finger slides 0.039 m further out in every frame: 0.04 m (base) vs 0.001 (q0)
+    assert np.allclose(np.linalg.norm(finger[1] - finger[0], axis=1), 0.039, atol=1e-9)
+
+
+def test_a_part_trajectory_without_its_group_is_refused(panda):
+    t = np.linspace(0.0, 1.0, 11)
+    trajectory = Trajectory.from_positions(t, np.zeros((11, 7)))
+    scene = Scene(panda)
+    with pytest.raises(ShapeError) as info:
+        scene.animate(trajectory)
+    message = str(info.value)
+    assert "7 columns but panda has nq = 9" in message and "pass group=" in message
+    assert "groups of 7: arm, chain_panda_joint7" in message
+    with pytest.raises(
+        ShapeError, match=r"expected 2 \(the q coordinates of group='gripper'\) or 9"
+    ):
+        scene.animate(trajectory, group="gripper")
+    with pytest.raises(UnknownNameError, match="did you mean 'arm'"):
+        scene.animate(trajectory, group="arms")
+    full = Trajectory.from_positions(t, np.tile(panda.q0, (11, 1)))
+    assert scene.animate(full, group="arm", fps=10) == 11  # full configurations still do
 
 
 def test_live_server_is_ended(ubot):
