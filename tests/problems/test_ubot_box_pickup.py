@@ -154,7 +154,7 @@ def test_table_round_trip_and_unknown_pairs():
         TransitionTable.from_json('{"start": "0"}')
     with pytest.raises(InputError, match="one symbol per predicate"):
         TransitionTable(("0",), box.PREDICATES, box.ACTIONS)
-    with pytest.raises(UnknownNameError, match="unknown action 'rech'"):
+    with pytest.raises(UnknownNameError, match="did you mean 'reach'"):
         table.record(table.start, "rech", Outcome(table.start, 0.0, False, False, 0.1))
 
 
