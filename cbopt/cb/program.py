@@ -27,7 +27,7 @@ is executed with the Control Basis' protection, :data:`REFERENCE_DRIVER`).
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import NamedTuple
 
 import numpy as np
@@ -111,6 +111,10 @@ class DriverSettings:
     """Simulator steps per HQP solve (the command is held in between)."""
     kp: float = 900.0
     """Joint-tracker stiffness (1/s²); damping is critical, ``2√kp``."""
+    joint_kp: Mapping[str, float] = field(default_factory=dict)
+    """Stiffness of some joints instead (group or joint name → 1/s²), e.g. light fingers
+    that must squeeze: the tracker's force per unit of reference offset is ``M kp``, so a
+    15 g finger at 900/s² gives 13.5 N/m."""
     settle: float = 0.3
     """Seconds recorded after the last step converged (the robot holds its reference)."""
     feedback: str = "measured"
@@ -127,6 +131,16 @@ class DriverSettings:
         if int(self.control_period) != self.control_period or self.control_period < 1:
             raise InputError(f"control_period must be an integer ≥ 1, got {self.control_period}")
         positive(self.kp, "kp")
+        for name, value in self.joint_kp.items():
+            positive(value, f"joint_kp[{name!r}]")
+
+    def gains(self, robot: RobotModel) -> FloatArray:
+        """The tracker stiffness per velocity DOF ``(nv,)``: ``kp``, with the joints named
+        in ``joint_kp`` (in the order given) set to theirs."""
+        kp = np.full(robot.nv, float(self.kp))
+        for name, value in self.joint_kp.items():
+            kp[robot.v_indices(name)] = value
+        return kp
         positive(self.settle, "settle", allow_zero=True)
 
 

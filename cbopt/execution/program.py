@@ -58,7 +58,8 @@ def run_program(
         )
     source = ProgramReference(program, sim.dt, sim.q if q_ref is None else q_ref)
     settings = program.settings
-    run = follow(sim, source, kp=settings.kp, settle=settings.settle,
+    kp = settings.kp if not settings.joint_kp else settings.gains(program.robot)
+    run = follow(sim, source, kp=kp, settle=settings.settle,
                  max_duration=program.max_duration(), progress=progress)  # fmt: skip
     n = run.trajectory.n_steps
     demo = Demonstration(

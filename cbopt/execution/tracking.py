@@ -78,7 +78,8 @@ class ReferenceTracking:
         ``hold`` (default the robot's home posture; :func:`follow` holds them where the
         run starts).
     kp, kd
-        Tracker gains (1/s², 1/s; ``kd`` defaults to critical damping ``2√kp``).
+        Tracker gains (1/s², 1/s; scalars or one per followed DOF; ``kd`` defaults to
+        critical damping ``2√kp``).
     settle
         Seconds the run goes on, holding the last reference, after the source finished.
     """
@@ -89,8 +90,8 @@ class ReferenceTracking:
         source: ReferenceSource,
         *,
         joints: str | Sequence[str] | None = None,
-        kp: float = 900.0,
-        kd: float | None = None,
+        kp: float | ArrayLike = 900.0,
+        kd: float | ArrayLike | None = None,
         hold: ArrayLike | None = None,
         settle: float = 0.0,
     ) -> None:
@@ -146,8 +147,8 @@ def follow(
     source: ReferenceSource,
     *,
     joints: str | Sequence[str] | None = None,
-    kp: float = 900.0,
-    kd: float | None = None,
+    kp: float | ArrayLike = 900.0,
+    kd: float | ArrayLike | None = None,
     settle: float = 0.0,
     max_duration: float,
     progress: bool = False,

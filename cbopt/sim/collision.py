@@ -32,6 +32,7 @@ import numpy as np
 import pinocchio as pin
 
 from cbopt.checks import FloatArray
+from cbopt.errors import SimulationError
 from cbopt.model import RobotModel
 from cbopt.world import Floor, World
 
@@ -164,9 +165,12 @@ class CollisionScene:
         return tuple(names)
 
     def _name(self, geom_index: int, robot: RobotModel) -> str:
+        """The robot link (frame) a geometry hangs from, or the world object's name. The
+        combined model's frames are read: ``appendModel`` orders them by joint, which may
+        differ from the robot model's order, and remaps the geometries to it."""
         obj = self.geom_model.geometryObjects[geom_index]
         if geom_index < self.n_robot_geoms:
-            return robot.model.frames[obj.parentFrame].name
+            return self.model.frames[obj.parentFrame].name
         return obj.name
 
     def _friction(self, geom_index: int) -> float:
@@ -357,6 +361,8 @@ class CollisionScene:
         for pair, cr, pr in self._checked:
             if not cr.isCollision():
                 continue
+            if not _finite_contacts(cr):
+                cr, pr = self._recompute(pair)
             if pr.numContactPatches():
                 patch = pr.getContactPatch(0)
                 size = patch.size()
@@ -376,6 +382,34 @@ class CollisionScene:
             pairs += [pair] * len(new)
         return pairs, points, frames, gaps
 
+    def _recompute(self, pair: Pair) -> tuple[coal.CollisionResult, coal.ContactPatchResult]:
+        """``pair``'s contact computed afresh by coal (a new result), for a result that came
+        back non-finite; a :class:`~cbopt.errors.SimulationError` naming the pair if coal
+        still cannot give a finite contact.
+
+        Pinocchio's geometry data start coal's GJK from the guess cached at the previous
+        call (fast); a box resting exactly on a face (zero penetration) then gets a NaN
+        contact on every other call (6 of 72 small boxes resting on a table failed within
+        0.3 s, measured). A fresh call gives the finite contact; keeping the cache for
+        every other call is faster than starting every call from the default guess."""
+        gm, gd = self.geom_model, self.geom_data
+        shapes = []
+        for g in (pair.first, pair.second):
+            placement = gd.oMg[g]
+            shapes += [gm.geometryObjects[g].geometry,
+                       coal.Transform3s(placement.rotation, placement.translation)]  # fmt: skip
+        result, patches = coal.CollisionResult(), coal.ContactPatchResult()
+        coal.collide(*shapes, gd.collisionRequests[pair.index], result)
+        if result.isCollision() and _finite_contacts(result):
+            request = gd.contactPatchRequests[pair.index]
+            coal.computeContactPatch(*shapes, result, request, patches)
+            return result, patches
+        raise SimulationError(
+            f"coal gives no finite contact between {pair.names[0]!r} and {pair.names[1]!r} "
+            f"at {gd.oMg[pair.first].translation.round(6).tolist()} and "
+            f"{gd.oMg[pair.second].translation.round(6).tolist()}"
+        )
+
     def penetrations(self, q: FloatArray, only: str | None = None) -> list[tuple[str, str, float]]:
         """``(first, second, depth)`` for every active pair closer than the margin at ``q``
         (``only``: the pairs of one object); depth > 0 (m) means they interpenetrate."""
@@ -394,6 +428,15 @@ class CollisionScene:
                 depth = -min(c.penetration_depth for c in cr.getContacts())
                 out.append((pair.names[0], pair.names[1], depth))
         return out
+
+
+def _finite_contacts(result: coal.CollisionResult) -> bool:
+    """Whether every contact of a collision result has a finite position and normal."""
+    return all(
+        math.isfinite(c.penetration_depth) and abs(c.penetration_depth) < 1e100
+        and np.isfinite(c.pos).all() and np.isfinite(c.normal).all()
+        for c in result.getContacts()
+    )  # fmt: skip
 
 
 def _convexify(geom: pin.GeometryModel) -> None:

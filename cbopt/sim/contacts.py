@@ -329,9 +329,7 @@ class ContactDynamics:
         g = J @ v_free
         scale, beta, cap = 2.0 / dt, self.settings.baumgarte, -self.settings.max_push_out
         g[2::3] += [gap * scale if gap > 0.0 else max(beta * gap * scale, cap) for gap in gaps]
-        self._pairs, self._points, self._frames, self._gaps = pairs, points, frames, gaps
         frames_array = np.array(frames)
-        self._frames_array = frames_array
         self.iterations, self.converged = 0, True
         impulses = self._coulomb(chol, g, self._impulses if warm else None)
         minv = pin.computeMinverse(m, aba_data)  # M(q)⁻¹ from the last ABA: upper triangle
@@ -339,7 +337,11 @@ class ContactDynamics:
         v_next = v_free + minv @ (J.T @ impulses)
         self._torques = np.zeros(len(pairs))
         if self._balls.size:
-            impulses, v_next = self._soft_fingers(chol, J, g, minv, v_free, impulses, v_next)
+            impulses, v_next = self._soft_fingers(chol, J, g, minv, v_free, impulses, v_next,
+                                                  pairs, frames_array[:, :, 2])  # fmt: skip
+        # the step's contact record, once it has succeeded (a failed step leaves the last)
+        self._pairs, self._points, self._frames, self._gaps = pairs, points, frames, gaps
+        self._frames_array = frames_array
         self._layout, self._impulses = layout, impulses
         world = np.matmul(frames_array, impulses.reshape(-1, 3, 1)).reshape(-1, 3)
         self.link_forces = _frozen(self._link_selection @ world)  # N: impulses / dt
@@ -362,16 +364,16 @@ class ContactDynamics:
         return impulses
 
     def _soft_fingers(
-        self, chol, J, g, minv, v_free, impulses, v_coulomb
+        self, chol, J, g, minv, v_free, impulses, v_coulomb, pairs, normals
     ) -> tuple[FloatArray, FloatArray]:
         """Step 4 (module docstring): torsional impulses ``x`` at the ball contacts,
         alternated with the Coulomb step ``torsion_passes`` times (the Coulomb step sees
         the last ``x``; the torsion bound the last normal impulses), from the first
         Coulomb step's ``λ`` and ``v_coulomb = v_free + M⁻¹ Jᵀ λ``. Returns ``λ`` and
-        ``v⁺``."""
+        ``v⁺``. ``pairs`` and ``normals`` are the step's contact points' pairs and normals."""
         balls = self._balls
-        joints = [(self._pairs[k].joint1, self._pairs[k].joint2) for k in balls]
-        T = self._torsion.rows(self.model, self.data, joints, self._frames_array[balls, :, 2])
+        joints = [(pairs[k].joint1, pairs[k].joint2) for k in balls]
+        T = self._torsion.rows(self.model, self.data, joints, normals[balls])
         MT = minv @ T.T
         G, JMT = T @ MT, J @ MT
         x = np.zeros(balls.size)

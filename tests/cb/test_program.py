@@ -14,7 +14,7 @@ from cbopt.cb.program import (
     ProgramStep,
     ProgramTimeoutError,
 )
-from cbopt.errors import InputError
+from cbopt.errors import InputError, UnknownNameError
 from cbopt.execution import run_program
 from cbopt.sim import Simulator
 from cbopt.world import World
@@ -167,3 +167,22 @@ def test_a_deferred_step_binds_its_targets_when_it_starts(arm):
     assert made_at == [pytest.approx(converged["first"])]  # bound once, when it started
     tip = arm.frame_position(demo.trajectory.q[-1], "tip")
     assert np.allclose(tip[[0, 2]], [0.5, 0.7], atol=5e-3)
+
+
+def test_driver_gains_per_joint(arm):
+    settings = DriverSettings(kp=900.0, joint_kp={"elbow": 100.0})
+    np.testing.assert_array_equal(settings.gains(arm), [900.0, 100.0])
+    np.testing.assert_array_equal(DriverSettings().gains(arm), [900.0, 900.0])
+    with pytest.raises(InputError, match=r"joint_kp\['elbow'\]"):
+        DriverSettings(joint_kp={"elbow": -1.0})
+    with pytest.raises(UnknownNameError, match="did you mean 'elbow'"):
+        DriverSettings(joint_kp={"elbw": 10.0}).gains(arm)
+    # a softer elbow lags its reference more: the gains reach the tracker
+    reach = cb.FramePosition(arm, "tip", [0.55, 0.0, 1.65], tau="arm", axes="xz", gain=1.5,
+                             convergence=CONV)  # fmt: skip
+    lags = []
+    for settings in (DriverSettings(), DriverSettings(joint_kp={"elbow": 100.0})):
+        demo = run_program(ControlProgram(arm, [("reach", reach, 4.0)], settings=settings),
+                           Simulator(arm, dt=1e-3))  # fmt: skip
+        lags.append(np.abs(demo.reference[:, 1] - demo.trajectory.q[:, 1]).max())
+    assert lags[1] > 3 * lags[0]

@@ -261,3 +261,29 @@ def test_a_limp_quadruped_falls_without_gaining_energy():
     assert traj.q[-1, 2] < 0.1 and min(p.gap for p in sim.contacts()) > -5e-3
     touching = {p.second for p in sim.contacts() if p.first == "floor" and p.force[2] > 0.1}
     assert touching  # it lies on the floor
+
+
+def test_small_boxes_resting_on_a_table_give_finite_contacts(arm):
+    """A box resting exactly on a face (zero penetration): coal's GJK, started from the
+    guess cached at the previous call, gives a NaN contact on every other call (6 of 72 of
+    such worlds failed within 0.3 s); the simulator recomputes those contacts afresh and
+    every box rests, at its height."""
+    gravity = arm.inverse_dynamics(arm.q0, np.zeros(arm.nv), np.zeros(arm.nv))
+    for size, mu, x in ((0.04, 0.3, 0.45), (0.05, 0.5, 0.5), (0.06, 1.0, 0.55), (0.08, 0.5, 0.5)):
+        table = Table(height=0.15, size=(0.4, 0.6), position=(0.55, 0.0), friction=mu)
+        box = Box.on(table, (x, 0.0), size=(size,) * 3, mass=0.2, friction=mu)
+        sim = Simulator(arm, World(table=table, box=box))
+        for _ in range(300):
+            sim.step(gravity)
+        assert abs(sim.box_pose.translation[2] - (0.15 + size / 2)) < 1e-4
+        assert all(np.isfinite(c.position).all() for c in sim.contacts())
+
+
+def test_a_stock_robot_with_a_box_in_the_world(panda):
+    """appendModel orders the combined model's frames by joint (the Panda's TCP frame moves
+    before its fingers): the links are named from the combined model's frames."""
+    table = Table(height=0.15, size=(0.4, 0.6), position=(0.55, 0.0))
+    box = Box.on(table, (0.5, 0.0), size=(0.05,) * 3, mass=0.2)
+    sim = Simulator(panda, World(table=table, box=box))
+    assert {"panda_leftfinger", "panda_rightfinger", "panda_hand"} <= set(sim.link_names)
+    assert "panda_hand_tcp" not in sim.link_names
