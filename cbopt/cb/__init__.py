@@ -15,18 +15,18 @@ hierarchical QP.
 >>> q = ubot.q0
 >>> for _ in range(400):
 ...     q = ubot.integrate(q, hqp.solve(q, program, dt=0.02) * 0.02)
->>> bool(reach.potential(q) < 1e-6), str(reach.status)
+>>> bool(reach.potential(q) < 1e-6), str(hqp.status(reach))
 (True, '1')
 
 Modules: :mod:`.resources` (σ, τ, sensor snapshots), :mod:`.controllers` (the kinds),
 :mod:`.composite` (``subject_to``, :func:`stack`), :mod:`.convergence` (X / − / 0 / 1),
-:mod:`.limits` (joint bounds), :mod:`.hierarchical_qp` (:class:`HierarchicalQP`) and
+:mod:`.limits` (the QP's limits as objects), :mod:`.hierarchical_qp` (:class:`HierarchicalQP`) and
 :mod:`.hqp` (the strict lexicographic solver on plain matrices, and its back-ends).
 """
 
 from __future__ import annotations
 
-from cbopt.cb import hqp
+from cbopt.cb import hqp, limits
 from cbopt.cb.composite import Composite, stack
 from cbopt.cb.controllers import (
     CenterOfMass,
@@ -43,7 +43,6 @@ from cbopt.cb.controllers import (
 )
 from cbopt.cb.convergence import ConvergencePredicate, ConvergenceSettings, Status
 from cbopt.cb.hierarchical_qp import HierarchicalQP, HQPSettings, HQPStep
-from cbopt.cb.limits import JointBounds
 from cbopt.cb.resources import SensorLike, SensorSnapshot, Sigma, Tau
 from cbopt.cb.state import ControlState
 
@@ -59,7 +58,6 @@ __all__ = [
     "HQPSettings",
     "HQPStep",
     "HierarchicalQP",
-    "JointBounds",
     "JointLimits",
     "Posture",
     "Reference",
@@ -73,5 +71,6 @@ __all__ = [
     "Tau",
     "TrajectoryTracking",
     "hqp",
+    "limits",
     "stack",
 ]

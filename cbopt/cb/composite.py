@@ -11,7 +11,6 @@ from __future__ import annotations
 from collections.abc import Iterator, Sequence
 
 from cbopt.cb.controllers.base import Controller
-from cbopt.cb.convergence import Status
 from cbopt.errors import InputError
 
 Item = "Controller | Sequence[Controller] | Composite"  # what stack() and subject_to() take
@@ -82,11 +81,6 @@ class Composite:
     def controllers(self) -> tuple[Controller, ...]:
         """Every controller, highest priority first."""
         return self._controllers
-
-    @property
-    def statuses(self) -> tuple[Status, ...]:
-        """The convergence predicates, in :attr:`controllers` order."""
-        return tuple(c.convergence.status for c in self._controllers)
 
     def __len__(self) -> int:
         return len(self.levels)

@@ -20,6 +20,12 @@ where ``φ̇_cmd = ∇φ · q̇_cmd`` is the rate of change the commanded motion
 predicate is 1 when both hold (and the reference, if any, has settled), else 0; flat but
 not quiet is *blocked*, reported by :attr:`ConvergencePredicate.blocked`. A converged
 controller whose potential rises again (a disturbance, a moved target) returns to 0.
+
+A predicate is the state of a *run* of a controller, not of the controller: the
+:class:`~cbopt.cb.HierarchicalQP` keeps one per running controller
+(:meth:`~cbopt.cb.HierarchicalQP.status`, :meth:`~cbopt.cb.HierarchicalQP.blocked`), fed by
+:meth:`~cbopt.cb.Controller.convergence_sample` each tick; the controller carries only
+its :class:`ConvergenceSettings`.
 """
 
 from __future__ import annotations

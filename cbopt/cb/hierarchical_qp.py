@@ -3,29 +3,35 @@
 Velocity level, :meth:`HierarchicalQP.solve`::
 
     lexicographically minimise  ‖A_1 v − b_1‖², …, ‖A_K v − b_K‖², then ‖v‖²
-    subject to                 the joint position/velocity bounds (:mod:`cbopt.cb.limits`)
+    subject to                 the limits (:mod:`cbopt.cb.limits`)
 
 where level k stacks the rows ``J v = −k e − ∂e/∂t`` of the controllers at priority k
 (:mod:`cbopt.cb.controllers.base`). Acceleration level, :meth:`solve_acceleration`: the
-rows ``J a = −k²e − 2ζk ė − J̇v − ∂²e/∂t²``, bounds that keep the next velocity able to
-stop before the position limits, and (optionally) the torque limits
-``|M(q) a + h(q, v)| ≤ τ̄`` as an inequality level above every controller — least
-violation if gravity alone exceeds them. :meth:`solve_torque` returns
-``τ = M a + h`` for torque control (RNEA via :meth:`RobotModel.inverse_dynamics`).
+rows ``J a = −k²e − 2ζk ė − J̇v − ∂²e/∂t²``. :meth:`solve_torque` returns ``τ = M a + h``
+for torque control (RNEA via :meth:`RobotModel.inverse_dynamics`).
 
-The joint bounds are hard constraints above every level; each level is solved in the
-null space of the levels above (:mod:`cbopt.cb.hqp`), so a lower priority can never
-disturb a higher one. The final ``min ‖v‖²`` (or ``‖a‖²``) leaves joints that no
-controller needs at rest: a controller moves only its own τ joints. Continuous joints and
-floating bases need no special care — every controller works in the tangent space
-(``q ⊕ v dt`` is :meth:`RobotModel.integrate`).
+The limits are objects of the QP (:attr:`HierarchicalQP.limits`, by default
+:func:`~cbopt.cb.limits.default_limits`: acceleration, velocity and position bounds, and
+at the acceleration level the effort limits ``|M(q) a + h(q, v)| ≤ τ̄``); a user adds or
+removes them (:meth:`~HierarchicalQP.add_limit`, :meth:`~HierarchicalQP.remove_limit`).
+Box limits are hard bounds of every level; inequality rows are the first levels (least
+violation where they cannot hold). Each level is solved in the null space of the levels
+above (:mod:`cbopt.cb.hqp`), so a lower priority can never disturb a higher one. The final
+``min ‖v‖²`` (or ``‖a‖²``) leaves joints that no controller needs at rest: a controller
+moves only its own τ joints. Continuous joints and floating bases need no special care —
+every controller works in the tangent space (``q ⊕ v dt`` is
+:meth:`RobotModel.integrate`).
 
-After each solve the controllers' convergence predicates are updated with the command;
-controllers of the previous composite that are not in this one are stopped (``X``).
+The QP keeps the convergence predicate of every controller it runs (the run's state, not
+the controller's, :mod:`cbopt.cb.convergence`): after each solve they are updated with the
+command; the predicates of controllers that left the composite are dropped (``X``), a
+controller whose target changed starts over, and :meth:`~HierarchicalQP.restart` starts
+them all over (a program does at every step).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -33,13 +39,13 @@ from numpy.typing import ArrayLike
 
 from cbopt.cb.composite import Composite
 from cbopt.cb.controllers.base import Controller, TaskRows
-from cbopt.cb.convergence import Status
+from cbopt.cb.convergence import ConvergencePredicate, Status
 from cbopt.cb.hqp import DEFAULT_BACKEND, Equality, HQPSolution, Inequality, backends
 from cbopt.cb.hqp.cascade import LexicographicSettings, run_cascade
-from cbopt.cb.limits import JointBounds
+from cbopt.cb.limits import Box, Limit, Rows, default_limits, merge_boxes
 from cbopt.cb.state import ControlState
 from cbopt.checks import FloatArray, positive
-from cbopt.errors import InputError
+from cbopt.errors import InputError, UnknownNameError
 from cbopt.model import RobotModel
 
 
@@ -50,12 +56,14 @@ class HQPSettings:
     backend: str = DEFAULT_BACKEND
     """Level-QP back-end (see :mod:`cbopt.cb.hqp`)."""
     position_gain: float = 0.5
-    """Fraction of the distance to a position limit one step may cover (0, 1]."""
+    """Fraction of the distance to a position limit one step may cover (0, 1] (of the
+    default :class:`~cbopt.cb.limits.PositionLimit`)."""
     acceleration_limit: float = 20.0
     """``|a|`` bound and braking acceleration (rad/s², m/s²) of the acceleration level,
     for every joint unless ``HierarchicalQP(acceleration_limit=…)`` gives one per joint."""
     torque_limits: bool = True
-    """Acceleration level: keep ``|M a + h| ≤`` the model's effort limits (where finite)."""
+    """Acceleration level: keep ``|M a + h| ≤`` the model's effort limits (where finite;
+    the default :class:`~cbopt.cb.limits.EffortLimit`)."""
     solver: LexicographicSettings = field(
         default_factory=lambda: LexicographicSettings(damping=0.1, damping_threshold=0.05)
     )
@@ -70,9 +78,9 @@ class HQPSettings:
 
 @dataclass(frozen=True, eq=False)
 class HQPStep:
-    """What the last solve did: the command, the lexicographic solution (one level per
-    priority that had rows, after the torque-limit level in acceleration mode), the
-    composite and its controllers' convergence predicates after the update."""
+    """What the last solve did: the command, the lexicographic solution (the limits' rows
+    first, then one level per priority that had rows), the composite and its controllers'
+    convergence predicates after the update."""
 
     command: FloatArray
     solution: HQPSolution
@@ -87,7 +95,8 @@ class HQPStep:
 
 class HierarchicalQP:
     """Solve composites of controllers of one robot, tick after tick (see the module
-    docstring). Keeps the back-end's warm-start workspaces between ticks.
+    docstring). Keeps the back-end's warm-start workspaces and the running controllers'
+    convergence predicates between ticks.
 
     Parameters
     ----------
@@ -95,8 +104,11 @@ class HierarchicalQP:
         The robot.
     settings
         :class:`HQPSettings`.
+    limits
+        The limits, in order of precedence (:mod:`cbopt.cb.limits`); default
+        :func:`~cbopt.cb.limits.default_limits` from ``settings`` and the overrides below.
     velocity_limit, acceleration_limit
-        Per-joint overrides, ``(nv,)`` (see :class:`~cbopt.cb.limits.JointBounds`).
+        Per-joint overrides of the default limits, ``(nv,)``.
     backend_settings
         Settings dataclass of the chosen back-end.
     """
@@ -106,6 +118,7 @@ class HierarchicalQP:
         robot: RobotModel,
         settings: HQPSettings | None = None,
         *,
+        limits: Sequence[Limit] | None = None,
         velocity_limit: ArrayLike | None = None,
         acceleration_limit: ArrayLike | None = None,
         backend_settings: object = None,
@@ -115,25 +128,119 @@ class HierarchicalQP:
         self.robot = robot
         self.settings = settings or HQPSettings()
         s = self.settings
-        self.bounds = JointBounds(
-            robot,
-            velocity_limit=velocity_limit,
-            acceleration_limit=s.acceleration_limit
-            if acceleration_limit is None
-            else acceleration_limit,
-            position_gain=s.position_gain,
-        )
+        if limits is None:
+            limits = default_limits(
+                robot,
+                position_gain=s.position_gain,
+                velocity_limit=velocity_limit,
+                acceleration_limit=s.acceleration_limit
+                if acceleration_limit is None
+                else acceleration_limit,
+                effort=s.torque_limits,
+            )
+        elif velocity_limit is not None or acceleration_limit is not None:
+            raise InputError("give either limits or the overrides of the default limits")
+        self._limits: list[Limit] = []
+        for limit in limits:
+            self.add_limit(limit)
         self.backend = backends.make(s.backend, backend_settings)
         if not self.backend.handles_constraints:
             raise InputError(
                 f"the {s.backend!r} back-end cannot honour joint bounds; use "
                 f"{[b for b in backends.available() if b != s.backend]}"
             )
-        effort = robot.effort_limit
-        self._torque_rows = np.flatnonzero((effort > 0) & (effort < 1e10))
-        self._effort = effort[self._torque_rows]
         self._running: tuple[Controller, ...] = ()
+        self._predicates: dict[Controller, tuple[int, ConvergencePredicate]] = {}
         self.last: HQPStep | None = None
+
+    # ------------------------------------------------------------------ limits
+    @property
+    def limits(self) -> tuple[Limit, ...]:
+        """The limits, in order of precedence."""
+        return tuple(self._limits)
+
+    def add_limit(self, limit: Limit) -> None:
+        """Add a limit (last in precedence): from the next solve on, every level keeps it."""
+        if not isinstance(limit, Limit):
+            raise InputError(f"a limit must be a cbopt.cb.limits.Limit, got {type(limit).__name__}")
+        if limit in self._limits:
+            raise InputError(f"{limit!r} is already a limit of this QP")
+        self._limits.append(limit)
+
+    def remove_limit(self, limit: Limit | str) -> Limit:
+        """Remove a limit (the object, or by its name); returns it."""
+        for item in self._limits:
+            if item is limit or item.name == limit:
+                self._limits.remove(item)
+                return item
+        raise UnknownNameError("limit", str(limit), [item.name for item in self._limits])
+
+    def command_bounds(
+        self, sensors: object, dt: float, *, acceleration: bool = False
+    ) -> tuple[FloatArray, FloatArray]:
+        """The merged box of the limits on the command at this state, ``(lower, upper)``
+        ``(nv,)`` (the velocity ``v`` held for ``dt``, or the acceleration)."""
+        state = ControlState.of(self.robot, sensors)
+        box, _ = self._limit_constraints(state, positive(dt, "dt"), acceleration)
+        return box.lower, box.upper
+
+    def _limit_constraints(
+        self, state: ControlState, dt: float, acceleration: bool
+    ) -> tuple[Box, list[Inequality]]:
+        boxes, rows = [], []
+        for limit in self._limits:
+            c = limit.acceleration(state, dt) if acceleration else limit.velocity(state, dt)
+            if isinstance(c, Box):
+                boxes.append(c)
+            elif isinstance(c, Rows):
+                rows.append(Inequality(c.C, upper=c.upper, lower=c.lower, name=limit.name))
+            elif c is not None:
+                raise InputError(f"{limit!r} returned {type(c).__name__}, not Box, Rows or None")
+        return merge_boxes(boxes, self.robot.nv), rows
+
+    # ------------------------------------------------------------------ predicates
+    def status(self, controller: Controller) -> Status:
+        """The convergence predicate of ``controller`` in this QP's run: X (not running,
+        or its target changed since), −, 0 or 1 (:mod:`cbopt.cb.convergence`)."""
+        entry = self._predicates.get(controller)
+        if entry is None or entry[0] != controller.revision:
+            return Status.NOT_RUNNING
+        return entry[1].status
+
+    def blocked(self, controller: Controller) -> bool:
+        """Whether ``controller`` is running, its potential flat, yet still commanding change
+        (a blocked controller, :mod:`cbopt.cb.convergence`)."""
+        entry = self._predicates.get(controller)
+        return entry is not None and entry[0] == controller.revision and entry[1].blocked
+
+    @property
+    def statuses(self) -> tuple[Status, ...]:
+        """The predicates of the running composite's controllers, highest priority first."""
+        return tuple(self.status(c) for c in self._running)
+
+    def restart(self) -> None:
+        """Start every convergence predicate over (all ``X`` until the next solve)."""
+        self._predicates.clear()
+
+    def _observe(
+        self, state: ControlState, used: list[tuple[Controller, TaskRows | None]],
+        velocity: FloatArray, dt: float,
+    ) -> None:  # fmt: skip
+        predicates = self._predicates
+        for controller, rows in used:
+            entry = predicates.get(controller)
+            if entry is None or entry[0] != controller.revision:
+                entry = predicates[controller] = (
+                    controller.revision,
+                    ConvergencePredicate(controller.convergence),
+                )
+            if rows is None:
+                entry[1].undefined()
+            else:
+                potential, decrease, settled = controller.convergence_sample(
+                    state, rows, velocity, dt
+                )
+                entry[1].update(potential, decrease, settled=settled)
 
     # ------------------------------------------------------------------ public
     def solve(self, sensors: object, composite: Composite | Controller, dt: float) -> FloatArray:
@@ -168,19 +275,14 @@ class HierarchicalQP:
             )
         state = ControlState.of(self.robot, sensors)
         levels, used = self._levels(state, composite, acceleration)
-        if acceleration:
-            lower, upper = self.bounds.acceleration(state.q, state.v, dt)
-            if self.settings.torque_limits and self._torque_rows.size:
-                levels.insert(0, self._torque_level(state))
-        else:
-            lower, upper = self.bounds.velocity(state.q, dt)
-        solution = run_cascade(levels, lower, upper, self.backend, self.settings.solver)
+        box, rows = self._limit_constraints(state, dt, acceleration)
+        solution = run_cascade([*rows, *levels], box.lower, box.upper, self.backend,
+                               self.settings.solver)  # fmt: skip
         command = solution.x
         velocity = state.v + dt * command if acceleration else command
-        for controller, rows in used:
-            controller.observe(state, rows, velocity, dt)
-        self._stop_dropped(composite)
-        self.last = HQPStep(command, solution, composite, composite.statuses)
+        self._drop_left(composite)
+        self._observe(state, used, velocity, dt)
+        self.last = HQPStep(command, solution, composite, self.statuses)
         return command
 
     def _levels(
@@ -207,19 +309,13 @@ class HierarchicalQP:
                 levels.append(Equality.trusted(A, np.concatenate([r.b for r in rows])))
         return levels, used
 
-    def _torque_level(self, state: ControlState) -> Inequality:
-        """``−τ̄ − h ≤ M a ≤ τ̄ − h`` on the joints with finite effort limits."""
-        i = self._torque_rows
-        M = self.robot.mass_matrix(state.q)[i]
-        h = self.robot.nonlinear_effects(state.q, state.v)[i]
-        return Inequality(M, upper=self._effort - h, lower=-self._effort - h, name="torque limits")
-
-    def _stop_dropped(self, composite: Composite) -> None:
+    def _drop_left(self, composite: Composite) -> None:
+        """Forget the predicates of the controllers that left the running composite."""
         now = composite.controllers
         if now is self._running:
             return
-        kept = {id(c) for c in now}
+        kept = set(now)
         for controller in self._running:
-            if id(controller) not in kept:
-                controller.stop()
+            if controller not in kept:
+                self._predicates.pop(controller, None)
         self._running = now

@@ -231,11 +231,7 @@ class ProgramReference:
         self.program = program
         self.dt = positive(dt, "dt")
         robot = program.robot
-        self.hqp = HierarchicalQP(robot, program.hqp_settings)
-        for step in program.steps:  # fresh predicates: nothing carried over from a past run
-            if isinstance(step, ProgramStep):
-                for controller in step.composite.controllers:
-                    controller.stop()
+        self.hqp = HierarchicalQP(robot, program.hqp_settings)  # fresh predicates
         self.current: ProgramStep | None = None
         self.q_ref = robot.check_q(q_ref, "q_ref").copy()
         self.reference_log: list[FloatArray] = []
@@ -276,6 +272,7 @@ class ProgramReference:
             else planned
         )
         self.step_start = t
+        self.hqp.restart()  # each step's predicates start over, whoever ran before
         self._emit(t, "start", planned.name, step=self.step)
 
     def _control(self, t: float, sensors: Sensors) -> None:
@@ -291,7 +288,7 @@ class ProgramReference:
         if settings.feedback == "reference":
             sensors = _Reference(t, self.q_ref, self.v_cmd, sensors.contact_forces)
         self.v_cmd = self.hqp.solve(sensors, step.composite, control_dt)
-        if all(c.status is Status.CONVERGED for c in step.until):
+        if all(self.hqp.status(c) is Status.CONVERGED for c in step.until):
             self._emit(t, "converged", step.name, step=self.step, duration=t - self.step_start)
             self.step += 1
             if self.step == len(steps):
@@ -301,11 +298,15 @@ class ProgramReference:
                 return
             self._start(t, raw)
         elif t - self.step_start > step.timeout:
-            states = {c.name: str(c.status) for c in step.composite.controllers}
+            controllers = step.composite.controllers
+            states = {c.name: str(self.hqp.status(c)) for c in controllers}
+            blocked = [c.name for c in controllers if self.hqp.blocked(c)]
             self.failure = (
-                f"step {step.name!r} did not converge within {step.timeout} s (predicates {states})"
+                f"step {step.name!r} did not converge within {step.timeout} s (predicates "
+                f"{states}" + (f"; blocked: {', '.join(blocked)}" if blocked else "") + ")"
             )
-            self._emit(t, "timeout", step.name, step=self.step, predicates=states)
+            self._emit(t, "timeout", step.name, step=self.step, predicates=states,
+                       blocked=blocked)  # fmt: skip
             self.v_cmd = np.zeros_like(self.v_cmd)
 
     def __call__(self, t: float, sensors: Sensors) -> tuple[FloatArray, FloatArray, FloatArray]:

@@ -180,6 +180,12 @@ class Supervisor:
         and deflecting modes; the reference being held or retraced otherwise)."""
         return self._current.x
 
+    @property
+    def reference(self) -> StepResult:
+        """The reference ``(x, ẋ, ẍ)`` for now: the state the next tick compares with (the
+        DMP's, or the one being held or retraced), with its velocity and acceleration."""
+        return self._current
+
     def desired(self, x: FloatArray) -> FloatArray:
         """``x'_t``: the DMP state ``x`` plus the nominal offset at the current phase."""
         if self.nominal is None:

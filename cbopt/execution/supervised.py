@@ -5,11 +5,11 @@ follower of :mod:`cbopt.execution.tracking` → :class:`~cbopt.sim.Simulator`.
 Every simulator step is one control tick: :class:`SupervisedReference` hands the supervisor
 the measured angles of the DMP's joints (and, for a deflection, the configuration and the
 contact forces) and returns its reference ``(x, ẋ, ẍ)``, which the computed-torque tracker
-follows (the other joints are held at their posture). The supervisor compares the measured
-state at tick ``k`` with the DMP's state there and then advances it, so the reference a
-tick returns is the DMP one tick ahead: the state the step that follows should reach.
-:func:`run_supervised` ends the run ``settle`` seconds after the supervisor finished (the
-DMP reached ``τ``, or the run is blocked) or at ``max_duration``.
+follows (the other joints are held at their posture). At tick ``k`` the reference is the
+state the supervisor compares the measured one with — the DMP at movement tick ``k`` in the
+nominal mode, as every DMP source of :mod:`cbopt.execution` gives it — and the tick then
+advances the supervisor. :func:`run_supervised` ends the run ``settle`` seconds after the
+supervisor finished (the DMP reached ``τ``, or the run is blocked) or at ``max_duration``.
 """
 
 from __future__ import annotations
@@ -111,13 +111,14 @@ class SupervisedReference:
     def __call__(self, t: float, sensors: Sensors) -> StepResult:
         sup = self.supervisor
         x = sensors.q[self._iq]
-        compared = sup.compared
-        desired = sup.desired(compared)
+        ref = sup.reference
+        desired = sup.desired(ref.x)
+        phase, mode = sup.run.s, self._modes[sup.mode]
         if self._wants_contacts:
-            ref = sup.tick(x, sensors.q, sensors.contact_forces)
+            sup.tick(x, sensors.q, sensors.contact_forces)
         else:
-            ref = sup.tick(x)
-        self.log.append((x, compared, desired, ref.x, sup.run.s, self._modes[sup.mode]))
+            sup.tick(x)
+        self.log.append((x, ref.x, desired, ref.x, phase, mode))
         return ref
 
 

@@ -104,10 +104,13 @@ def test_controller_without_target_reads_undefined_in_a_composite():
     posture = cb.Posture(ubot)
     hqp = cb.HierarchicalQP(ubot)
     hqp.solve(ubot.q0, posture.subject_to(reach), 0.01)
-    assert str(reach.status) == "−" and str(posture.status) == "0"
+    assert str(hqp.status(reach)) == "−" and str(hqp.status(posture)) == "0"
     reach.target = [0.3, 0.2, 0.7]
-    assert str(reach.status) == "X"  # a new target restarts the predicate
+    assert str(hqp.status(reach)) == "X"  # a new target restarts the predicate
     hqp.solve(ubot.q0, posture.subject_to(reach), 0.01)
-    assert str(reach.status) == "0"
+    assert str(hqp.status(reach)) == "0"
+    assert [str(s) for s in hqp.statuses] == ["0", "0"]
     hqp.solve(ubot.q0, posture, 0.01)  # dropped from the running composite
-    assert str(reach.status) == "X"
+    assert str(hqp.status(reach)) == "X"
+    hqp.restart()
+    assert str(hqp.status(posture)) == "X"

@@ -64,7 +64,7 @@ def test_two_hundred_configurations_with_active_bounds(
         sol = hqp.last.solution
         assert sol.ok, (case, sol.level_status)
         assert sol.bound_violation <= 1e-9
-        lower, upper = hqp.bounds.velocity(q, 0.01)
+        lower, upper = hqp.command_bounds(q, 0.01)
         active += bool(np.any(np.isclose(v, lower, atol=1e-9) | np.isclose(v, upper, atol=1e-9)))
         assert np.all(np.abs(v) <= vmax + 1e-9)
         for k in range(1, len(levels)):
@@ -111,12 +111,12 @@ def test_ubot_both_hands_reach_subject_to_posture_and_posture_cannot_disturb_the
         for s in ("left", "right"):
             J = ubot.frame_jacobian(q, f"{s}_hand")[:3]
             disturbance = max(disturbance, float(np.abs(J @ (v - v_hands)).max()))
-        trace.append(str(hands[0].status))
+        trace.append(str(hqp.status(hands[0])))
         q = ubot.integrate(q, v * 0.02)
     for s in ("left", "right"):
         assert np.linalg.norm(ubot.frame_position(q, f"{s}_hand") - targets[s]) < 1e-4
     assert disturbance <= 1e-9  # the posture moved nothing the hands can see
-    assert [str(h.status) for h in hands] == ["1", "1"]
+    assert [str(hqp.status(h)) for h in hands] == ["1", "1"]
     assert "".join(trace).count("01") == 1 and "10" not in "".join(trace)
     assert posture.potential(q) > 0.0  # the posture did what it could in the null space
 
@@ -175,7 +175,7 @@ def test_convergence_predicate_in_closed_loop(arm):
     q, trace = arm.q0.copy(), []
     for _ in range(300):
         q = arm.integrate(q, hqp.solve(q, reach, 0.01) * 0.01)
-        trace.append(str(reach.status))
+        trace.append(str(hqp.status(reach)))
     text = "".join(trace)
     assert text.startswith("0") and text.endswith("1")
     assert text.count("01") == 1 and "10" not in text  # 0 → 1 exactly once
@@ -184,8 +184,8 @@ def test_convergence_predicate_in_closed_loop(arm):
     trace = []
     for _ in range(300):
         hqp.solve(stuck, blocked, 0.01)
-        trace.append(str(blocked.status))
-    assert set(trace) == {"0"} and blocked.convergence.blocked
+        trace.append(str(hqp.status(blocked)))
+    assert set(trace) == {"0"} and hqp.blocked(blocked)
     assert blocked.potential(stuck) > 1e-3  # high and flat
 
 
@@ -203,7 +203,7 @@ def test_near_the_stretched_singularity_velocities_stay_bounded_and_smooth(arm):
         vs = np.array(vs)
         assert np.isfinite(vs).all() and np.all(np.abs(vs) <= vmax + 1e-12)
         assert np.abs(np.diff(vs, axis=0)).max() < 0.5  # no bang-bang between the limits
-        assert str(reach.status) == "1" and not reach.convergence.blocked
+        assert str(hqp.status(reach)) == "1" and not hqp.blocked(reach)
         stretched = np.linalg.norm(arm.frame_position(q, "tip") - [0, 0, 1.2])
         assert stretched == pytest.approx(1.1, abs=1e-3)  # reaches as far as it can
 
@@ -266,14 +266,14 @@ def test_torque_control_through_forward_dynamics(ubot, ubot_reach):
         assert np.all(q[q_idx] >= ubot.lower[q_idx] - 1e-9)
     for s in ("left", "right"):
         assert np.linalg.norm(ubot.frame_position(q, f"{s}_hand") - targets[s]) < 1e-3
-    assert [str(h.status) for h in hands] == ["1", "1"]
+    assert [str(hqp.status(h)) for h in hands] == ["1", "1"]
 
 
 def test_acceleration_bounds_brake_before_a_limit(arm):
-    bounds = cb.JointBounds(arm, acceleration_limit=10.0)
+    hqp = cb.HierarchicalQP(arm, acceleration_limit=10.0)
     q = arm.upper - np.array([0.05, 1.0])
     v = np.array([3.0, 0.0])  # 3 rad/s towards a limit 5 cm away: must brake now
-    lo, hi = bounds.acceleration(q, v, 0.01)
+    lo, hi = hqp.command_bounds(cb.SensorSnapshot(0.0, q, v), 0.01, acceleration=True)
     assert hi[0] == pytest.approx(-10.0) and lo[0] == pytest.approx(-10.0)
     assert lo[1] < 0 < hi[1]
 
@@ -295,7 +295,7 @@ def test_squeeze_settles_on_the_target_force_against_a_spring_box(ubot):
         sensors = cb.SensorSnapshot.at(ubot, q, t=0.01 * i, contact_forces=forces)
         q = ubot.integrate(q, hqp.solve(sensors, composite, 0.01) * 0.01)
     assert squeeze.squeeze_force(sensors) == pytest.approx(20.0, abs=0.01)
-    assert str(squeeze.status) == "1"
+    assert str(hqp.status(squeeze)) == "1"
 
 
 def test_tracking_follows_a_sampled_reference_then_converges(arm):
@@ -308,13 +308,13 @@ def test_tracking_follows_a_sampled_reference_then_converges(arm):
         sensors = cb.SensorSnapshot.at(arm, q, t=0.01 * i)
         q = arm.integrate(q, hqp.solve(sensors, tracker, 0.01) * 0.01)
         errors.append(np.abs(q - tracker.reference(0.01 * (i + 1))[0]).max())
-        trace.append(str(tracker.status))
+        trace.append(str(hqp.status(tracker)))
     assert max(errors) < 0.01 and errors[-1] < 1e-6
     assert "1" not in "".join(trace[:200])  # never "converged" while the reference moves
     assert trace[-1] == "1"
     tracker.reference = None
     hqp.solve(arm.q0, tracker, 0.01)
-    assert str(tracker.status) == "−"
+    assert str(hqp.status(tracker)) == "−"
 
 
 # ---------------------------------------------------------------------- bad input

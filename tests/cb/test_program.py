@@ -66,7 +66,8 @@ def test_a_blocked_step_times_out(arm):
     assert not demo.completed and "blocked" in demo.failure
     assert [e.kind for e in demo.controller_events()] == ["start", "timeout"]
     assert demo.trajectory.duration == pytest.approx(1.5, abs=0.02)
-    assert goal.convergence.blocked  # flat potential while still commanding motion
+    (timeout,) = demo.trajectory.events_of("timeout")
+    assert timeout.data["blocked"] == [goal.name]  # flat potential, still commanding motion
 
 
 def test_until_names_the_goal_controllers(arm):

@@ -13,7 +13,14 @@ into one level of the hierarchical QP (as pink's ``Task`` turns them into an obj
   critically damped (``ζ = 1``) second-order law ``ë = −k² e − 2ζk ė``.
 
 The gradient of the potential is ``∂φ/∂q = Jᵀ e``; the velocity law is its Gauss–Newton
-descent. Each controller carries its convergence predicate (:mod:`cbopt.cb.convergence`).
+descent.
+
+A controller is a description — its potential, error and Jacobian, its resources, its
+gains — and holds no run state: the convergence predicate (:mod:`cbopt.cb.convergence`)
+of a running controller belongs to the run that drives it (the
+:class:`~cbopt.cb.HierarchicalQP`, which a program restarts at every step), so one
+controller object can sit in several composites, or in several runs at once.
+:meth:`Controller.convergence_sample` is what one tick tells such a predicate.
 """
 
 from __future__ import annotations
@@ -24,7 +31,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, NamedTuple
 
 import numpy as np
 
-from cbopt.cb.convergence import ConvergencePredicate, ConvergenceSettings, Status
+from cbopt.cb.convergence import ConvergenceSettings
 from cbopt.cb.resources import Sigma, Tau
 from cbopt.cb.state import ControlState
 from cbopt.checks import FloatArray, positive
@@ -83,7 +90,7 @@ class Controller(ABC):
     name
         Name in messages and in a composite's text; defaults to ``kind(frame…)``.
     convergence
-        Settings of the convergence predicate.
+        Settings of the convergence predicate a run keeps for it (:attr:`convergence`).
     """
 
     kind: ClassVar[str]
@@ -108,7 +115,12 @@ class Controller(ABC):
         self.gain = positive(gain, "gain")
         self.damping_ratio = positive(damping_ratio, "damping_ratio", allow_zero=True)
         self.name = name or self._default_name()
-        self.convergence = ConvergencePredicate(convergence)
+        if convergence is not None and not isinstance(convergence, ConvergenceSettings):
+            raise InputError(
+                f"convergence must be ConvergenceSettings, got {type(convergence).__name__}"
+            )
+        self.convergence = convergence or ConvergenceSettings()
+        self._revision = 0
         self._mask = None if self.tau.size == robot.nv else self.tau.mask  # None: all joints
         self._memo: tuple[ControlState, object] | None = None
 
@@ -219,33 +231,30 @@ class Controller(ABC):
 
     # ------------------------------------------------------------------ convergence
     @property
-    def status(self) -> Status:
-        """The convergence predicate: X, −, 0 or 1."""
-        return self.convergence.status
+    def revision(self) -> int:
+        """Counts the changes of the controller's reference (a new target, a new reference
+        function): a run's predicate of this controller starts over when it changes."""
+        return self._revision
 
-    def observe(
-        self, state: ControlState, rows: TaskRows | None, velocity: FloatArray, dt: float
-    ) -> Status:
-        """Feed the predicate one tick: the rows this tick (``None`` without reference)
-        and the joint velocity the command leads to over ``dt``."""
-        if rows is None:
-            return self.convergence.undefined()
+    def convergence_sample(
+        self, state: ControlState, rows: TaskRows, velocity: FloatArray, dt: float
+    ) -> tuple[float, float, bool]:
+        """What one tick tells the convergence predicate: the potential ``φ = ½‖e‖²`` of
+        ``rows``, the decrease ``Δt·(−φ̇_cmd)`` the commanded joint ``velocity`` predicts
+        over ``dt`` (``φ̇ = eᵀ ė = eᵀ (J v + ∂e/∂t)``), and whether the reference has
+        settled (a fixed target always has)."""
         e = rows.error
-        rate = (rows.A @ velocity) @ e  # φ̇ = eᵀ ė = eᵀ (J v + ∂e/∂t)
+        rate = (rows.A @ velocity) @ e
         if rows.error_rate_offset is None:
-            return self.convergence.update(0.5 * float(e @ e), -dt * float(rate))
+            return 0.5 * float(e @ e), -dt * float(rate), True
         rate += rows.error_rate_offset @ e
-        settled = self._settled(state)
-        return self.convergence.update(0.5 * float(e @ e), -dt * float(rate), settled=settled)
-
-    def stop(self) -> None:
-        """Mark the controller as not running (predicate ``X``)."""
-        self.convergence.stop()
+        return 0.5 * float(e @ e), -dt * float(rate), self._settled(state)
 
     def _restart(self) -> None:
-        """A new target: the predicate starts over (running controllers come back 0)."""
+        """A new target or reference: cached values are stale and the predicate a run keeps
+        for this controller starts over (running controllers come back 0)."""
         self._memo = None
-        self.convergence.stop()
+        self._revision += 1
 
     # ------------------------------------------------------------------ composition
     def subject_to(self, other: Controller | Composite) -> Composite:

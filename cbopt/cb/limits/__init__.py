@@ -1,0 +1,31 @@
+"""Limits of the hierarchical QP: objects added to it, kept above every level.
+
+:mod:`~cbopt.cb.limits.base` defines the protocol (:class:`Limit`: per tick a
+:class:`Box` on the command or :class:`Rows` of inequalities, at the velocity and/or the
+acceleration level) and how boxes are merged; :mod:`~cbopt.cb.limits.joints` the robot's
+own: :class:`PositionLimit`, :class:`VelocityLimit`, :class:`AccelerationLimit`,
+:class:`EffortLimit` and :func:`default_limits`. A user's limit (a minimum height of a
+frame, a keep-out plane …) subclasses :class:`Limit` and is added with
+:meth:`cbopt.cb.HierarchicalQP.add_limit`.
+"""
+
+from cbopt.cb.limits.base import Box, Limit, Rows, merge_boxes
+from cbopt.cb.limits.joints import (
+    AccelerationLimit,
+    EffortLimit,
+    PositionLimit,
+    VelocityLimit,
+    default_limits,
+)
+
+__all__ = [
+    "AccelerationLimit",
+    "Box",
+    "EffortLimit",
+    "Limit",
+    "PositionLimit",
+    "Rows",
+    "VelocityLimit",
+    "default_limits",
+    "merge_boxes",
+]
