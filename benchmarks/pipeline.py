@@ -1,59 +1,160 @@
-"""Wall time of each stage of the uBot box pick-up pipeline, and DMP / CB execution time.
+"""Wall time of each stage of the pipelines, and how the execution layer changed them.
 
-Stages: Q-learning on the cached transition model, the CB demonstration in the simulator,
-the DMP fit, the DMP execution in the simulator. The ratio of interest is the simulated
-completion time of the task by the DMP over that of the CB program (the DMP does not wait
-for each convergence), and the same for wall time. Run: ``python benchmarks/pipeline.py``.
+Stages of the uBot box pick-up: Q-learning on the recorded transition model, the CB
+demonstration in the simulator, the DMP fit (and rollout), the DMP execution in the
+simulator; then the simulated completion times of the task by the DMP and by the CB program
+(the DMP does not wait for each convergence). ``--compare REV`` (default: the last commit
+before :mod:`cbopt.execution`, when this is a git checkout that has it) runs the same uBot
+stages, interleaved and repeated, in this tree and in a temporary worktree of ``REV``
+(each side its own process, BLAS pinned to one thread on both), and prints the median CPU
+time of each stage (``time.process_time``: what another process on this shared machine
+takes from a stage's wall time does not count) and the ratio this/REV — no stage may be
+more than 5 % slower. The baseline's stages are :data:`BASELINE_STAGES`, the same work
+written on that revision's API.
+
+Run: ``python benchmarks/pipeline.py [--compare REV] [--repeat N]``; ``--stages`` prints one
+run's stage times as JSON (what ``--compare`` reads from each side).
 """
 
 from __future__ import annotations
 
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
+ROOT = Path(__file__).resolve().parent.parent
+#: The last commit before the execution layer (cbopt.execution) and the library/problem move.
+BASELINE = "ab53258"
+STAGES = (
+    "learning (Q-learning on the model)",
+    "CB demonstration (simulated)",
+    "DMP fit + rollout",
+    "DMP execution (simulated)",
+)
+#: The uBot stages on the API of :data:`BASELINE` (run in its worktree, printing JSON).
+BASELINE_STAGES = """
+import json, time
 import robots
-from cbopt.dmp import DMP
-from cbopt.execution import execute_trajectory, retime, run_program
 from cbopt.sim import Simulator
-from cbopt.tasks import box
 from cbopt.world import World
 from problems import ubot_box_pickup as pipeline
+from problems._box_task import BoxTask
+
+robot, world = robots.load("ubot"), World.ubot_box_task()
+cpu = {}
+start = time.process_time()
+actions, _, _ = pipeline.learn(pipeline.LEARNING, progress=False)
+cpu[STAGES[0]] = time.process_time() - start
+start = time.process_time()
+demo = BoxTask(robot, world).program(actions).run(Simulator(robot, world))
+cpu[STAGES[1]] = time.process_time() - start
+start = time.process_time()
+dmp, _, _ = pipeline.fit_dmp(robot, demo)
+rollout = dmp.rollout(dt=1e-3)
+cpu[STAGES[2]] = time.process_time() - start
+start = time.process_time()
+pipeline.execute(BoxTask(robot, world), Simulator(robot, world), rollout)
+cpu[STAGES[3]] = time.process_time() - start
+print(json.dumps(cpu))
+"""
+#: One thread for BLAS on both sides of a comparison.
+THREADS = {v: "1" for v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
 
 
-def main() -> None:
-    robot = robots.load("ubot")
-    world = World.ubot_box_task()
-    task = box.BoxTask(robot, world)
-    stamps = {}
+def ubot_stages(clock=time.perf_counter) -> dict[str, float]:
+    """The uBot pipeline's stages on this tree (seconds of ``clock``), plus the simulated
+    completion times of the task."""
+    import robots
+    from cbopt.dmp import DMP
+    from cbopt.execution import execute_trajectory, retime, run_program
+    from cbopt.sim import Simulator
+    from cbopt.tasks import box
+    from cbopt.world import World
+    from problems import ubot_box_pickup as pipeline
 
-    start = time.perf_counter()
+    robot, world = robots.load("ubot"), World.ubot_box_task()
+    stamps: dict[str, float] = {}
+    start = clock()
     actions, _, _ = pipeline.learn(box.LEARNING, progress=False)
-    stamps["learning (Q-learning on the model)"] = time.perf_counter() - start
-
-    start = time.perf_counter()
-    demo = run_program(task.program(actions), Simulator(robot, world))
-    stamps["CB demonstration (simulated)"] = time.perf_counter() - start
-
-    start = time.perf_counter()
+    stamps[STAGES[0]] = clock() - start
+    start = clock()
+    demo = run_program(box.BoxTask(robot, world).program(actions), Simulator(robot, world))
+    stamps[STAGES[1]] = clock() - start
+    start = clock()
     shown = retime(demo, robot, "arms").trajectory
-    dmp = DMP(shown.n_dof, n_basis=pipeline.N_BASIS).fit(shown)
-    rollout = dmp.rollout(dt=1e-3)
-    stamps["DMP fit + rollout"] = time.perf_counter() - start
+    rollout = DMP(shown.n_dof, n_basis=pipeline.N_BASIS).fit(shown).rollout(dt=1e-3)
+    stamps[STAGES[2]] = clock() - start
+    start = clock()
+    run = execute_trajectory(Simulator(robot, world), rollout, "arms",
+                             convergence=box.CONVERGENCE)  # fmt: skip
+    stamps[STAGES[3]] = clock() - start
+    stamps["completion CB (simulated s)"] = box.completion_time(demo.trajectory, world)
+    stamps["completion DMP (simulated s)"] = box.completion_time(run.trajectory, world)
+    return stamps
 
-    start = time.perf_counter()
-    run = execute_trajectory(Simulator(robot, world), rollout, "arms", convergence=box.CONVERGENCE)
-    stamps["DMP execution (simulated)"] = time.perf_counter() - start
 
+def _side(tree: Path, code: list[str]) -> dict[str, float]:
+    """One run of the stages in ``tree`` (a subprocess importing that tree's code)."""
+    env = {**os.environ, **THREADS, "PYTHONPATH": str(tree)}
+    out = subprocess.run([sys.executable, *code], cwd=tree, env=env, check=True,
+                         capture_output=True, text=True).stdout  # fmt: skip
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def compare(revision: str, repeat: int) -> None:
+    """Interleaved runs of this tree and of ``revision``; medians and ratios per stage."""
+    with tempfile.TemporaryDirectory() as tmp:
+        old = Path(tmp) / "old"
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(old),
+                        revision], check=True, capture_output=True)  # fmt: skip
+        try:
+            runs: dict[str, list[dict[str, float]]] = {"this": [], revision: []}
+            this = [str(ROOT / "benchmarks" / "pipeline.py"), "--stages"]
+            baseline = ["-c", f"STAGES = {STAGES!r}\n{BASELINE_STAGES}"]
+            for _ in range(repeat):
+                runs["this"].append(_side(ROOT, this))
+                runs[revision].append(_side(old, baseline))
+        finally:
+            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(old)],
+                           check=False, capture_output=True)  # fmt: skip
+    width = max(len(s) for s in STAGES)
+    print(f"uBot stages, CPU s, medians of {repeat} interleaved runs: this tree vs {revision}")
+    print(f"{'stage':<{width}}  {'this':>8}  {revision:>8}  ratio")
+    for stage in STAGES:
+        new = statistics.median(r[stage] for r in runs["this"])
+        before = statistics.median(r[stage] for r in runs[revision])
+        flag = "" if new <= 1.05 * before else "  SLOWER by more than 5 %"
+        print(f"{stage:<{width}}  {new:8.3f}  {before:8.3f}  {new / before:5.2f}×{flag}")
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--stages", action="store_true", help="one run's stages as JSON")
+    parser.add_argument("--compare", default=BASELINE, help="the revision to compare with")
+    parser.add_argument("--repeat", type=int, default=3, help="interleaved runs per side")
+    args = parser.parse_args(argv)
+    if args.stages:
+        print(json.dumps(ubot_stages(time.process_time)))
+        return
+    stamps = ubot_stages()
     width = max(len(k) for k in stamps)
+    print("uBot box pick-up, one run:")
     for stage, seconds in stamps.items():
-        print(f"{stage:<{width}}  {seconds:8.3f} s")
-    cb_time = box.completion_time(demo.trajectory, world)
-    dmp_time = box.completion_time(run.trajectory, world)
-    print(
-        f"task completion (simulated time): CB {cb_time:.2f} s, DMP {dmp_time:.2f} s, "
-        f"ratio DMP/CB {dmp_time / cb_time:.2f}×"
-    )
-    wall = stamps["DMP execution (simulated)"] / stamps["CB demonstration (simulated)"]
-    print(f"execution wall time ratio DMP/CB {wall:.2f}×")
+        print(f"  {stage:<{width}}  {seconds:8.3f}")
+    ratio = stamps["completion DMP (simulated s)"] / stamps["completion CB (simulated s)"]
+    print(f"  task completion, simulated time: DMP/CB {ratio:.2f}×")
+    known = subprocess.run(["git", "-C", str(ROOT), "cat-file", "-e", f"{args.compare}^{{commit}}"],
+                           capture_output=True).returncode == 0  # fmt: skip
+    if known:
+        compare(args.compare, args.repeat)
+    else:
+        print(f"(no comparison: {args.compare} is not a commit of this checkout)")
 
 
 if __name__ == "__main__":
