@@ -138,6 +138,8 @@ class SimSnapshot(NamedTuple):
     present: Mapping[str, bool]
     pending: tuple[tuple[float, str, bool], ...]
     rng_state: Mapping[str, Any]
+    link_forces: FloatArray
+    """The contact forces the sensors read (the last step's), ``(n_links, 3)`` N."""
 
 
 class Simulator:
@@ -276,8 +278,9 @@ class Simulator:
 
     def snapshot(self) -> SimSnapshot:
         """The whole simulation state — time, robot and box, obstacle presence and
-        schedule, noise generator — to come back to with :meth:`restore` (e.g. to try
-        several actions from one situation). The event log is not part of it."""
+        schedule, noise generator, the contact forces the sensors read — to come back to
+        with :meth:`restore` (e.g. to try several actions from one situation). The event
+        log is not part of it."""
         return SimSnapshot(
             k=self._k,
             q=self._q.copy(),
@@ -287,12 +290,14 @@ class Simulator:
             present={name: self._dyn.is_present(name) for name in self._obstacle_names},
             pending=tuple(self._pending),
             rng_state=self._rng.bit_generator.state,
+            link_forces=self._dyn.link_forces.copy(),
         )
 
     def restore(self, snapshot: SimSnapshot) -> None:
         """Go back to a :meth:`snapshot` of this simulator. The contact solver restarts
         cold (no warm start), so the continuation matches the original run to the
-        solver's tolerance rather than bit for bit."""
+        solver's tolerance rather than bit for bit; the sensors read the snapshot's contact
+        forces until the next step."""
         if not isinstance(snapshot, SimSnapshot) or snapshot.q.shape != self._q.shape:
             raise InputError("restore() takes a snapshot() of this simulator")
         self._k = snapshot.k
@@ -309,6 +314,9 @@ class Simulator:
         self._outside_any = bool(self._outside.any())
         self._saturation.reset()
         self._dyn.clear()
+        forces = snapshot.link_forces.copy()
+        forces.flags.writeable = False
+        self._dyn.link_forces = forces
 
     @property
     def t(self) -> float:

@@ -54,3 +54,26 @@ def test_snapshot_and_restore_come_back_to_a_situation(ubot):
 
     with pytest.raises(InputError, match="snapshot"):
         Simulator(ubot).restore(snap)
+
+
+def test_a_restored_snapshot_reads_the_contact_forces_it_was_taken_with(arm):
+    """A controller resumed from a snapshot must see the situation it was saved in: the
+    arm pressed against the sphere reads the same contact force after restore() as before
+    (not the zeros of a cleared contact set), and the first step goes on from there."""
+    from cbopt.world import World
+
+    sim = Simulator(arm, World.two_link_arm_obstacle(), dt=1e-3)
+    tracker = JointTracker(arm)
+    tracker.set_reference(np.array([-0.6, 0.6]))  # the lower link is blocked by the sphere
+    sim.run(tracker, 0.8)
+    pressed = np.array(sim.sensors().contact_forces["lower_link"])
+    assert np.linalg.norm(pressed) > 10.0
+    snap = sim.snapshot()
+    sim.run(tracker, 0.05)
+    sim.restore(snap)
+    assert np.array_equal(sim.sensors().contact_forces["lower_link"], pressed)
+    sim.run(tracker, 0.01)
+    assert np.linalg.norm(sim.sensors().contact_forces["lower_link"]) > 10.0
+    fresh = Simulator(arm, World.two_link_arm_obstacle(), dt=1e-3)
+    fresh.restore(fresh.snapshot())
+    assert not np.any(fresh.sensors().contact_forces["lower_link"])
