@@ -131,6 +131,7 @@ class DriverSettings:
         if int(self.control_period) != self.control_period or self.control_period < 1:
             raise InputError(f"control_period must be an integer ≥ 1, got {self.control_period}")
         positive(self.kp, "kp")
+        positive(self.settle, "settle", allow_zero=True)
         for name, value in self.joint_kp.items():
             positive(value, f"joint_kp[{name!r}]")
 
@@ -141,7 +142,6 @@ class DriverSettings:
         for name, value in self.joint_kp.items():
             kp[robot.v_indices(name)] = value
         return kp
-        positive(self.settle, "settle", allow_zero=True)
 
 
 @dataclass(frozen=True, eq=False)

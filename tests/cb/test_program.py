@@ -92,6 +92,8 @@ def test_bad_programs(arm, ubot):
         ProgramStep("a", reach, timeout=0.0)
     with pytest.raises(InputError, match="control_period"):
         DriverSettings(control_period=0)
+    with pytest.raises(InputError, match="settle"):
+        DriverSettings(settle=-0.1)
     program = ControlProgram(arm, [("a", reach)])
     with pytest.raises(InputError, match="simulator's robot"):
         run_program(program, Simulator(ubot))
