@@ -18,6 +18,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from cbopt.checks import FloatArray, positive
 from cbopt.dmp.online import StepResult
@@ -126,14 +127,15 @@ def run_supervised(
     sim: Simulator,
     *,
     joints: str | Sequence[str],
-    kp: float = 900.0,
+    kp: float | ArrayLike = 900.0,
     settle: float = 0.5,
     max_duration: float | None = None,
     progress: bool = False,
 ) -> SupervisedRun:
     """Execute ``supervisor``'s DMP on ``sim`` (its tick must equal ``sim.dt``), following
     ``joints`` (the DMP's DOF, in order) with the computed-torque tracker of stiffness
-    ``kp`` (:func:`~cbopt.execution.tracking.follow`) and holding every other joint where it
+    ``kp`` (1/s², a scalar or one per DOF of ``joints``, e.g. stiffer light fingers;
+    :func:`~cbopt.execution.tracking.follow`) and holding every other joint where it
     starts. ``max_duration`` defaults to three times ``τ`` plus ``settle``."""
     if abs(supervisor.dt - sim.dt) > 1e-12:
         raise InputError(

@@ -91,3 +91,16 @@ def test_bad_execution_inputs(arm, swing):
                        joints="shoulder")  # fmt: skip
     with pytest.raises(InputError, match="unknown mode"):
         supervised(arm, swing, World()).samples_in("backwards")
+
+
+def test_the_tracker_stiffness_may_be_given_per_joint(arm, swing):
+    """Per-DOF gains reach the tracker (light fingers need a stiffer one than the arm): a
+    soft elbow lags its reference more than a stiff one."""
+    lags = []
+    for kp in ([900.0, 900.0], [900.0, 100.0]):
+        sim = Simulator(arm)
+        sup = Supervisor(swing, ErrorMonitor(K, 10.0), None, dt=sim.dt)
+        run = run_supervised(sup, sim, joints="arm", kp=np.array(kp))
+        assert run.outcome == "completed"
+        lags.append(np.abs(run.measured[:, 1] - run.reference[:, 1]).max())
+    assert lags[1] > 2 * lags[0]
