@@ -130,7 +130,7 @@ DMP_COLOR = "#1f5fbf"  # … and the DMP blue
 
 def plot_joint_trajectories(
     curves: list[tuple[str, Trajectory, str]],
-    columns: list[tuple[int, str]],
+    columns: list[tuple[int, str] | tuple[int, str, str]],
     *,
     title: str | None = None,
     events: list[Event] | None = None,
@@ -139,13 +139,15 @@ def plot_joint_trajectories(
     """Joint angle against time, one panel per joint column, one line per trajectory.
 
     ``curves`` are ``(label, trajectory, colour)``; ``columns`` are ``(index into q,
-    joint label)``. With ``normalise_time`` the abscissa is t / duration (so movements run
-    at different speeds can be compared by shape). ``events`` are drawn as thin vertical
-    lines labelled with their source (e.g. controller convergence).
+    joint label)`` or ``(index into q, joint label, unit)`` (default ``"rad"``; ``"m"``
+    for a prismatic joint such as a gripper finger). With ``normalise_time`` the abscissa
+    is t / duration (so movements run at different speeds can be compared by shape).
+    ``events`` are drawn as thin vertical lines labelled with their source (e.g.
+    controller convergence).
     """
     fig = Figure(figsize=(6.4, 2.6 * len(columns)), layout="constrained")
     axes = np.atleast_1d(fig.subplots(len(columns), 1, sharex=True))
-    for ax, (col, joint) in zip(axes, columns, strict=True):
+    for ax, (col, joint, *unit) in zip(axes, columns, strict=True):
         for label, traj, color in curves:
             t = traj.t - traj.t[0]
             if normalise_time:
@@ -153,7 +155,7 @@ def plot_joint_trajectories(
             ax.plot(t, traj.q[:, col], color=color, label=label, linewidth=1.6)
         for event in events or []:
             ax.axvline(event.t, color="0.6", linewidth=0.6, linestyle=":")
-        ax.set_ylabel(f"{joint} [rad]")
+        ax.set_ylabel(f"{joint} [{unit[0] if unit else 'rad'}]")
         ax.grid(True, linewidth=0.3, alpha=0.6)
     axes[0].legend(loc="best", fontsize=8)
     axes[-1].set_xlabel("normalised time t / T" if normalise_time else "time [s]")

@@ -52,6 +52,11 @@ def test_joint_trajectory_plot_draws_each_curve_per_joint():
     # time normalisation maps both movements onto [0, 1]
     assert all(np.isclose(line.get_xdata()[-1], 1.0) for line in lines)
     assert np.allclose(lines[0].get_ydata(), demo.q[:, 0])
+    # a prismatic joint (a gripper finger) is labelled in metres
+    fig = plot_joint_trajectories(
+        [("demo", demo, DEMO_COLOR)], [(0, "shoulder"), (1, "finger", "m")]
+    )
+    assert [ax.get_ylabel() for ax in fig.axes] == ["shoulder [rad]", "finger [m]"]
 
 
 def test_learning_curve_plot_shows_the_trailing_success_rate():
