@@ -3,14 +3,17 @@
 Stages of the uBot box pick-up: Q-learning on the recorded transition model, the CB
 demonstration in the simulator, the DMP fit (and rollout), the DMP execution in the
 simulator; then the simulated completion times of the task by the DMP and by the CB program
-(the DMP does not wait for each convergence). ``--compare REV`` (default: the last commit
-before :mod:`cbopt.execution`, when this is a git checkout that has it) runs the same uBot
-stages, interleaved and repeated, in this tree and in a temporary worktree of ``REV``
-(each side its own process, BLAS pinned to one thread on both), and prints the median CPU
-time of each stage (``time.process_time``: what another process on this shared machine
-takes from a stage's wall time does not count) and the ratio this/REV — no stage may be
-more than 5 % slower. The baseline's stages are :data:`BASELINE_STAGES`, the same work
-written on that revision's API.
+(the DMP does not wait for each convergence). The Panda pick-and-place's stages beside
+them: Q-learning, the CB demonstration, the DMP fit, its execution and a monitored run
+with an obstacle in the reach's way (detected, reversed, blocked).
+
+``--compare REV`` (default: the last commit before :mod:`cbopt.execution`, when this is a
+git checkout that has it) runs the same uBot stages, interleaved and repeated, in this
+tree and in a temporary worktree of ``REV`` (each side its own process, BLAS pinned to
+one thread on both), and prints the median CPU time of each stage
+(``time.process_time``: what another process on this shared machine takes from a stage's
+wall time does not count) and the ratio this/REV — no stage may be more than 5 % slower.
+The baseline's stages are :data:`BASELINE_STAGES`, the same work on that revision's API.
 
 Run: ``python benchmarks/pipeline.py [--compare REV] [--repeat N]``; ``--stages`` prints one
 run's stage times as JSON (what ``--compare`` reads from each side).
@@ -99,6 +102,46 @@ def ubot_stages(clock=time.perf_counter) -> dict[str, float]:
     return stamps
 
 
+def panda_stages(clock=time.perf_counter) -> dict[str, float]:
+    """The Panda pipeline's stages (seconds of ``clock``) and simulated durations."""
+    import robots
+    from cbopt.cb.learning import TableEnvironment, learn_program
+    from cbopt.dmp import DMP, ErrorMonitor, Supervisor
+    from cbopt.execution import DMPReference, follow, retime, run_program, run_supervised
+    from cbopt.sim import Simulator
+    from cbopt.tasks import panda
+    from problems import panda_pick_place as script
+
+    robot, world = robots.load("panda"), panda.pick_place_world()
+    gains = panda.DRIVER.gains(robot)
+    stamps: dict[str, float] = {}
+    start = clock()
+    actions, _, _ = learn_program(TableEnvironment(script.load_table()), panda.LEARNING,
+                                  progress=False)  # fmt: skip
+    stamps["learning (Q-learning on the model)"] = clock() - start
+    start = clock()
+    demo = run_program(panda.PickPlace(robot, world).program(actions), Simulator(robot, world))
+    stamps["CB demonstration (simulated)"] = clock() - start
+    start = clock()
+    shown = retime(demo, robot, "all").trajectory
+    dmp = DMP(robot.nq, n_basis=script.N_BASIS).fit(shown)
+    stamps["DMP fit"] = clock() - start
+    start = clock()
+    run = follow(Simulator(robot, world), DMPReference(dmp.start(), script.DT), kp=gains,
+                 settle=0.5, max_duration=dmp.tau + 1.0)  # fmt: skip
+    stamps["DMP execution (simulated)"] = clock() - start
+    start = clock()
+    monitor = ErrorMonitor(200, 0.1, tolerance=1e-4)
+    supervisor = Supervisor(dmp, monitor, script.REVERSAL, dt=script.DT)
+    blocked = run_supervised(supervisor, Simulator(robot, world.with_obstacles([script.BALL])),
+                             joints="all", kp=gains)  # fmt: skip
+    stamps["monitored run, ball in the way (simulated)"] = clock() - start
+    stamps["CB demonstration (simulated s)"] = demo.trajectory.duration
+    stamps["DMP execution (simulated s)"] = run.trajectory.duration
+    stamps["monitored run (simulated s)"] = blocked.trajectory.duration
+    return stamps
+
+
 def _side(tree: Path, code: list[str]) -> dict[str, float]:
     """One run of the stages in ``tree`` (a subprocess importing that tree's code)."""
     env = {**os.environ, **THREADS, "PYTHONPATH": str(tree)}
@@ -149,6 +192,11 @@ def main(argv: list[str] | None = None) -> None:
         print(f"  {stage:<{width}}  {seconds:8.3f}")
     ratio = stamps["completion DMP (simulated s)"] / stamps["completion CB (simulated s)"]
     print(f"  task completion, simulated time: DMP/CB {ratio:.2f}×")
+    stamps = panda_stages()
+    width = max(len(k) for k in stamps)
+    print("Panda pick-and-place, one run:")
+    for stage, seconds in stamps.items():
+        print(f"  {stage:<{width}}  {seconds:8.3f}")
     known = subprocess.run(["git", "-C", str(ROOT), "cat-file", "-e", f"{args.compare}^{{commit}}"],
                            capture_output=True).returncode == 0  # fmt: skip
     if known:
