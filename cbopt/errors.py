@@ -28,6 +28,17 @@ class NonFiniteError(InputError):
     """An array holds NaN or infinite values where finite numbers are required."""
 
 
+class LimitError(InputError):
+    """A position (a target, a posture, an initial state, a goal) lies outside a joint's
+    limits. ``violations`` holds ``(joint, value, lower, upper)`` for every such joint."""
+
+    def __init__(
+        self, message: str, violations: tuple[tuple[str, float, float, float], ...] = ()
+    ) -> None:
+        super().__init__(message)
+        self.violations = violations
+
+
 class UnknownNameError(CBOptError, LookupError):
     """A name (robot, frame, joint, group, problem, back-end …) is not known.
 

@@ -27,7 +27,7 @@ import pinocchio as pin
 from numpy.typing import ArrayLike
 
 from cbopt.checks import FloatArray, as_array, is_ready, positive
-from cbopt.errors import InputError, ModelError, ShapeError, UnknownNameError
+from cbopt.errors import InputError, LimitError, ModelError, ShapeError, UnknownNameError
 
 _WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -297,6 +297,13 @@ class RobotModel:
         """Pinocchio's index of a named frame (for callers that loop over one frame)."""
         return self._frame_id(frame)
 
+    def frame_joints(self, frame: str) -> tuple[str, ...]:
+        """The joints (with velocity DOF) that move ``frame``: those on the path from the
+        root to the joint it is attached to, in model order."""
+        parent = self.model.frames[self._frame_id(frame)].parentJoint
+        ids = {int(j) for j in self.model.supports[parent]}
+        return tuple(n for n, j in self._joint_ids.items() if j in ids)
+
     # ------------------------------------------------------------------ parts of the robot
     def expand(
         self,
@@ -386,6 +393,64 @@ class RobotModel:
         if is_ready(v, self._v_shape):
             return v  # type: ignore[return-value]
         return as_array(v, name, self._v_shape)
+
+    def _limit_coordinates(
+        self, joints: str | Sequence[str] | None
+    ) -> tuple[np.ndarray, list[str]]:
+        """Indices into ``q`` of the bounded coordinates (of ``joints``, default all) and
+        their joints' names."""
+        q_idx, _ = self.bounded_coordinates()
+        names = [j for j in self.joint_names for _ in self.q_indices(j)]
+        owner = dict(zip(range(self.nq), names, strict=True))
+        if joints is not None:
+            wanted = set(self.q_indices(joints).tolist())
+            q_idx = np.array([i for i in q_idx if i in wanted], dtype=int)
+        return q_idx, [owner[int(i)] for i in q_idx]
+
+    def check_limits(
+        self,
+        q: ArrayLike,
+        name: str = "q",
+        *,
+        joints: str | Sequence[str] | None = None,
+        tolerance: float = 1e-9,
+    ) -> FloatArray:
+        """``q`` ``(nq,)`` (checked as by :meth:`check_q`) if every bounded coordinate (of
+        ``joints``, default all) is within its position limits (± ``tolerance``), else a
+        :class:`~cbopt.errors.LimitError` naming each joint, its value and its limits — and
+        saying so when the values look like degrees (outside the limits as radians, inside
+        them once converted)."""
+        q = self.check_q(q, name)
+        idx, owners = self._limit_coordinates(joints)
+        lo, hi = self.model.lowerPositionLimit[idx], self.model.upperPositionLimit[idx]
+        values = q[idx]
+        out = np.flatnonzero((values < lo - tolerance) | (values > hi + tolerance))
+        if not out.size:
+            return q
+        violations = tuple((owners[k], float(values[k]), float(lo[k]), float(hi[k])) for k in out)
+        shown = "; ".join(f"{j} = {v:.6g} outside [{a:.6g}, {b:.6g}]" for j, v, a, b in violations)
+        radians = np.deg2rad(values[out])
+        degrees = np.all((radians >= lo[out]) & (radians <= hi[out]))
+        hint = (
+            " — these look like degrees (converted to radians they are within the limits); "
+            "angles are in radians"
+            if degrees
+            else ""
+        )
+        raise LimitError(f"{name}: {shown}{hint}", violations)
+
+    def clip_to_limits(
+        self, q: ArrayLike, name: str = "q", *, joints: str | Sequence[str] | None = None
+    ) -> tuple[FloatArray, tuple[str, ...]]:
+        """``q`` with every bounded coordinate (of ``joints``) clipped into its limits, and
+        the names of the joints that were clipped (for the caller to report)."""
+        q = self.check_q(q, name).copy()
+        idx, owners = self._limit_coordinates(joints)
+        lo, hi = self.model.lowerPositionLimit[idx], self.model.upperPositionLimit[idx]
+        clipped = np.clip(q[idx], lo, hi)
+        moved = np.flatnonzero(clipped != q[idx])
+        q[idx] = clipped
+        return q, tuple(dict.fromkeys(owners[k] for k in moved))
 
     # ------------------------------------------------------------------ kinematics
     def frame_placement(self, q: ArrayLike, frame: str) -> pin.SE3:

@@ -16,7 +16,10 @@ generalises (report §4, Figures 2 and 3).
    controller under the joint-limit level (:func:`cbopt.execution.execute_trajectory`);
    it must complete the same task, faster and smoother than the demonstration.
 5. **Generalise.** Goal +5° (both upper-arm yaws) and time scaled ×0.5 and ×2: the task
-   still completes and the joint trajectories keep their shape.
+   still completes and the joint trajectories keep their shape. Every rollout is kept
+   within the arms' joint-speed limits (3 rad/s) by slowing its phase where a limit binds
+   (:mod:`cbopt.dmp.limits`, ``time_scaling="local"``: the same path, played slower
+   there); the metrics give each variant's peak speed against the limit.
 
 Writes to ``out_dir``: ``figure2_box_dmp.png`` (right shoulder and right elbow,
 demonstration red, DMP blue), ``figure3a_goal_offset.png``, ``figure3b_time_scaling.png``,
@@ -42,7 +45,7 @@ from cbopt.cb.learning import (
     evaluate,
     learn_program,
 )
-from cbopt.dmp import DMP
+from cbopt.dmp import DMP, DMPTrajectory, MotionLimits
 from cbopt.execution import execute_trajectory, retime, run_program
 from cbopt.execution.environment import SimulatorEnvironment
 from cbopt.model import RobotModel
@@ -114,6 +117,13 @@ def profile_correlation(a: Trajectory, b: Trajectory, n: int = 400) -> float:
     return float(np.corrcoef(profile(a), profile(b))[0, 1])
 
 
+def path_deviation(kept: DMPTrajectory, free: DMPTrajectory) -> float:
+    """The largest distance (rad) of a limit-kept rollout from the unconstrained one at the
+    same phase: slowing the phase changes when, not where, the joints go."""
+    return float(max(np.abs(kept.x[:, j] - np.interp(-kept.s, -free.s, free.x[:, j])).max()
+                     for j in range(kept.n_dof)))  # fmt: skip
+
+
 def arms_of(robot: RobotModel, traj: Trajectory) -> Trajectory:
     """The arm joints of a robot trajectory, time from its start."""
     q, v = robot.q_indices("arms"), robot.v_indices("arms")
@@ -163,9 +173,14 @@ def run(out_dir: Path, *, quick: bool = False, progress: bool = True) -> dict:
 
     goal = dmp.goal.copy()
     goal[[robot.groups["arms"].index(j) for j in GOAL_JOINTS]] += GOAL_OFFSET
-    variants = {"dmp": rollout, "goal+5deg": dmp.rollout(goal=goal, dt=dt)}
+    # every variant within the arms' limits: the phase slowed where a speed bound binds
+    limits = MotionLimits.of(robot, "arms")
+    within = {"dt": dt, "limits": limits, "time_scaling": "local"}
+    requests: dict[str, dict] = {"dmp": {}, "goal+5deg": {"goal": goal}}
     for scale in TIME_SCALES:
-        variants[f"time x{scale:g}"] = dmp.rollout(tau=dmp.tau * scale, dt=dt)
+        requests[f"time x{scale:g}"] = {"tau": dmp.tau * scale}
+    variants = {name: dmp.rollout(**asked, **within) for name, asked in requests.items()}
+    free = {name: dmp.rollout(**asked, dt=dt) for name, asked in requests.items()}
     runs = {name: execute_trajectory(Simulator(robot, world), reference, "arms",
                                      convergence=box.CONVERGENCE, name="dmp")
             for name, reference in variants.items()}  # fmt: skip
@@ -185,6 +200,14 @@ def run(out_dir: Path, *, quick: bool = False, progress: bool = True) -> dict:
             "shape_correlation_to_dmp": profile_correlation(variants["dmp"], reference),
             "shape_correlation_to_demo": profile_correlation(trimmed, reference),
             "reference_error_max": float(np.abs(commanded - reference.q[:n]).max()),
+            "time_scale": reference.time_scale,
+            "path_deviation_rad": path_deviation(reference, free[name]),
+            "limit_violations": len(reference.violations),
+            "peak_speed_over_limit": float((np.abs(reference.v) / limits.velocity).max()),
+            "peak_speed_rad_s": dict(
+                zip(limits.names, np.abs(reference.v).max(axis=0).tolist(), strict=True)
+            ),
+            "speed_limit_rad_s": dict(zip(limits.names, limits.velocity.tolist(), strict=True)),
         }
     own = metrics["executions"]["dmp"]
     metrics["dmp"]["completion_time_ratio"] = (

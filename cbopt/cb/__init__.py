@@ -42,7 +42,7 @@ from cbopt.cb.controllers import (
     TrajectoryTracking,
 )
 from cbopt.cb.convergence import ConvergencePredicate, ConvergenceSettings, Status
-from cbopt.cb.hierarchical_qp import HierarchicalQP, HQPSettings, HQPStep
+from cbopt.cb.hierarchical_qp import ControllerReport, HierarchicalQP, HQPSettings, HQPStep
 from cbopt.cb.resources import SensorLike, SensorSnapshot, Sigma, Tau
 from cbopt.cb.state import ControlState
 
@@ -51,6 +51,7 @@ __all__ = [
     "Composite",
     "ControlState",
     "Controller",
+    "ControllerReport",
     "ConvergencePredicate",
     "ConvergenceSettings",
     "FrameOrientation",

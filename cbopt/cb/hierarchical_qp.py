@@ -33,6 +33,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -74,6 +75,45 @@ class HQPSettings:
     settles smoothly on the closest reachable point; well-conditioned levels (the uBot's
     and Panda's reaching tasks in normal postures, posture levels) stay exact. Strictness
     is unaffected (see :class:`~cbopt.cb.hqp.LexicographicSettings`)."""
+
+
+class ControllerReport(NamedTuple):
+    """One controller in a run of the QP, after the last solve: its convergence predicate
+    ``status``; its ``potential`` ``φ = ½‖e‖²`` and ``residual`` (``‖e‖`` in the task's
+    units: m, rad, N …; both ``None`` while it has no reference); its goal ``tolerance``;
+    whether it is ``reached`` (residual within the tolerance) and ``blocked`` (flat but
+    still commanding). Converged and reached differ: a controller converges at the
+    closest point the limits and the levels above allow, which may be away from its
+    goal."""
+
+    name: str
+    status: Status
+    potential: float | None
+    residual: float | None
+    tolerance: float
+    reached: bool
+    blocked: bool
+
+    @property
+    def converged(self) -> bool:
+        """Whether the predicate is 1."""
+        return self.status is Status.CONVERGED
+
+    @property
+    def stalled(self) -> bool:
+        """Converged away from its goal (residual beyond the tolerance)."""
+        return self.converged and not self.reached
+
+
+class _Run:
+    """A controller's predicate in one run of the QP, with what the last tick measured."""
+
+    __slots__ = ("potential", "predicate", "residual", "revision")
+
+    def __init__(self, revision: int, predicate: ConvergencePredicate) -> None:
+        self.revision, self.predicate = revision, predicate
+        self.potential: float | None = None
+        self.residual: float | None = None
 
 
 @dataclass(frozen=True, eq=False)
@@ -150,7 +190,7 @@ class HierarchicalQP:
                 f"{[b for b in backends.available() if b != s.backend]}"
             )
         self._running: tuple[Controller, ...] = ()
-        self._predicates: dict[Controller, tuple[int, ConvergencePredicate]] = {}
+        self._predicates: dict[Controller, _Run] = {}
         self.last: HQPStep | None = None
 
     # ------------------------------------------------------------------ limits
@@ -199,24 +239,43 @@ class HierarchicalQP:
         return merge_boxes(boxes, self.robot.nv), rows
 
     # ------------------------------------------------------------------ predicates
+    def _entry(self, controller: Controller) -> _Run | None:
+        run = self._predicates.get(controller)
+        return run if run is not None and run.revision == controller.revision else None
+
     def status(self, controller: Controller) -> Status:
         """The convergence predicate of ``controller`` in this QP's run: X (not running,
         or its target changed since), −, 0 or 1 (:mod:`cbopt.cb.convergence`)."""
-        entry = self._predicates.get(controller)
-        if entry is None or entry[0] != controller.revision:
-            return Status.NOT_RUNNING
-        return entry[1].status
+        run = self._entry(controller)
+        return Status.NOT_RUNNING if run is None else run.predicate.status
 
     def blocked(self, controller: Controller) -> bool:
-        """Whether ``controller`` is running, its potential flat, yet still commanding change
-        (a blocked controller, :mod:`cbopt.cb.convergence`)."""
-        entry = self._predicates.get(controller)
-        return entry is not None and entry[0] == controller.revision and entry[1].blocked
+        """Whether ``controller`` is *blocked*: running, its potential flat for the
+        predicate's window, yet its command still asking for change (a hand pressed on an
+        obstacle; :mod:`cbopt.cb.convergence`). A blocked controller never converges."""
+        run = self._entry(controller)
+        return run is not None and run.predicate.blocked
+
+    def report(self, controller: Controller) -> ControllerReport:
+        """What ``controller`` achieved in this run so far (:class:`ControllerReport`)."""
+        run = self._entry(controller)
+        if run is None:
+            return ControllerReport(controller.name, Status.NOT_RUNNING, None, None,
+                                    controller.tolerance, False, False)  # fmt: skip
+        reached = run.residual is not None and run.residual <= controller.tolerance
+        return ControllerReport(controller.name, run.predicate.status, run.potential,
+                                run.residual, controller.tolerance, reached,
+                                run.predicate.blocked)  # fmt: skip
 
     @property
     def statuses(self) -> tuple[Status, ...]:
         """The predicates of the running composite's controllers, highest priority first."""
         return tuple(self.status(c) for c in self._running)
+
+    @property
+    def reports(self) -> tuple[ControllerReport, ...]:
+        """The reports of the running composite's controllers, highest priority first."""
+        return tuple(self.report(c) for c in self._running)
 
     def restart(self) -> None:
         """Start every convergence predicate over (all ``X`` until the next solve)."""
@@ -228,19 +287,20 @@ class HierarchicalQP:
     ) -> None:  # fmt: skip
         predicates = self._predicates
         for controller, rows in used:
-            entry = predicates.get(controller)
-            if entry is None or entry[0] != controller.revision:
-                entry = predicates[controller] = (
-                    controller.revision,
-                    ConvergencePredicate(controller.convergence),
+            run = predicates.get(controller)
+            if run is None or run.revision != controller.revision:
+                run = predicates[controller] = _Run(
+                    controller.revision, ConvergencePredicate(controller.convergence)
                 )
             if rows is None:
-                entry[1].undefined()
+                run.predicate.undefined()
+                run.potential = run.residual = None
             else:
                 potential, decrease, settled = controller.convergence_sample(
                     state, rows, velocity, dt
                 )
-                entry[1].update(potential, decrease, settled=settled)
+                run.predicate.update(potential, decrease, settled=settled)
+                run.potential, run.residual = potential, controller.residual_of(rows.error)
 
     # ------------------------------------------------------------------ public
     def solve(self, sensors: object, composite: Composite | Controller, dt: float) -> FloatArray:

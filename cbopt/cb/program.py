@@ -35,7 +35,7 @@ import numpy as np
 from cbopt.cb.composite import Composite, stack
 from cbopt.cb.controllers import Controller, JointLimits, SampledReference, TrajectoryTracking
 from cbopt.cb.convergence import ConvergenceSettings, Status
-from cbopt.cb.hierarchical_qp import HierarchicalQP
+from cbopt.cb.hierarchical_qp import ControllerReport, HierarchicalQP
 from cbopt.checks import FloatArray, as_array, positive
 from cbopt.errors import InputError, SimulationError
 from cbopt.model import RobotModel
@@ -46,8 +46,22 @@ from cbopt.trajectory import Event, Trajectory
 AFTER_PROGRAM = -1
 
 
-class ProgramTimeoutError(SimulationError):
+class ProgramFailure(SimulationError):
+    """A program did not complete: a step timed out, or converged away from its goal."""
+
+
+class ProgramTimeoutError(ProgramFailure):
     """A program step did not converge within its timeout."""
+
+
+class ProgramStalledError(ProgramFailure):
+    """A program step converged (its controllers stopped asking for motion) with a goal
+    controller away from its goal: at the closest point the limits and the levels above
+    let it come to, not at the goal (residuals in the message)."""
+
+
+#: How a program run ended (:attr:`Demonstration.outcome`).
+OUTCOMES = ("completed", "stalled", "timeout")
 
 
 @dataclass(frozen=True)
@@ -151,18 +165,28 @@ class Demonstration:
     ``step_index[k]`` is the index into ``steps`` of the step that produced sample ``k``
     (:data:`AFTER_PROGRAM` once the program ended); ``reference[k]`` is the joint
     reference ``q_r`` ``(nq,)`` the tracker followed at sample ``k`` — the motor command,
-    which differs from the measured ``trajectory.q`` where a hand presses on something;
-    ``completed`` says whether every step converged, else ``failure`` says why not.
+    which differs from the measured ``trajectory.q`` where a hand presses on something.
+    ``outcome`` is ``"completed"`` (every step converged with its goal controllers reached),
+    ``"stalled"`` (a step converged with a goal controller away from its goal) or
+    ``"timeout"`` (a step did not converge in time), and ``failure`` says why in words;
+    ``reports`` holds, per step that ended, its controllers'
+    :class:`~cbopt.cb.hierarchical_qp.ControllerReport` at its end (residuals, reached,
+    blocked).
     """
 
     trajectory: SimTrajectory
     steps: tuple[str, ...]
     step_index: np.ndarray
     reference: FloatArray
-    completed: bool
+    outcome: str
     failure: str | None = None
+    reports: Mapping[str, tuple[ControllerReport, ...]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        if self.outcome not in OUTCOMES:
+            raise InputError(f"outcome must be one of {OUTCOMES}, got {self.outcome!r}")
+        if (self.outcome == "completed") != (self.failure is None):
+            raise InputError("a completed demonstration has no failure, a failed one has one")
         n = self.trajectory.n_steps
         index = np.asarray(self.step_index, dtype=int)
         if index.shape != (n,):
@@ -172,6 +196,11 @@ class Demonstration:
         object.__setattr__(self, "step_index", index)
         reference = as_array(self.reference, "reference", (n, self.trajectory.q.shape[1]))
         object.__setattr__(self, "reference", reference)
+
+    @property
+    def completed(self) -> bool:
+        """Whether every step converged with its goal controllers reached."""
+        return self.outcome == "completed"
 
     @property
     def final_reference(self) -> FloatArray:
@@ -185,8 +214,9 @@ class Demonstration:
         return self.trajectory.events
 
     def controller_events(self) -> list[Event]:
-        """The program's own events: ``start``, ``converged``, ``timeout``, ``completed``."""
-        kinds = {"start", "converged", "timeout", "completed"}
+        """The program's own events: ``start``, ``converged``, ``stalled``, ``timeout``,
+        ``completed``."""
+        kinds = {"start", "converged", "stalled", "timeout", "completed"}
         return [e for e in self.events if e.kind in kinds and e.data.get("program")]
 
     def samples_of(self, step: str) -> np.ndarray:
@@ -220,11 +250,15 @@ class ProgramReference:
     docstring): a reference source of :mod:`cbopt.execution`, called with the time and the
     sensors, returning ``(q_r (nq,), v_r (nv,), a_r (nv,))`` over every joint.
 
-    :attr:`finished` turns true when the last step has converged (the run then settles for
-    ``settings.settle`` s holding the last reference); :attr:`failure` says why a step
-    timed out (the run ends at once). Its events (``pop_events``: ``start``, ``converged``,
-    ``timeout``, ``completed``) go to the simulator's log; :attr:`reference_log` holds the
-    motor command ``q_r`` at the start of each tick and :attr:`step_log` the step index.
+    :attr:`finished` turns true when the last step has converged with its goal
+    controllers reached, or a step has converged away from its goal (:attr:`stall` says
+    which, with the residuals) — the run then settles for ``settings.settle`` s holding
+    the last reference; :attr:`failure` says why a step timed out (the run ends at once).
+    Its events (``pop_events``: ``start``, ``converged``, ``stalled``, ``timeout``,
+    ``completed``; convergence and stall events carry the goal controllers' residuals) go
+    to the simulator's log; :attr:`reference_log` holds the motor command ``q_r`` at the
+    start of each tick, :attr:`step_log` the step index and :attr:`reports` each ended
+    step's controller reports.
     """
 
     def __init__(self, program: ControlProgram, dt: float, q_ref: FloatArray) -> None:
@@ -241,20 +275,31 @@ class ProgramReference:
         self.step_start = 0.0
         self.tick = 0
         self.failure: str | None = None
+        self.stall: str | None = None
         self.ended_at: float | None = None
         self.step_log: list[int] = []
+        self.reports: dict[str, tuple[ControllerReport, ...]] = {}
         self._events: list[Event] = []
         self._started = False
 
     @property
     def finished(self) -> bool:
-        """Whether every step has converged."""
+        """Whether the program has ended converged (completed, or stalled)."""
         return self.ended_at is not None
 
     @property
+    def outcome(self) -> str:
+        """``"completed"``, ``"stalled"``, ``"timeout"``, or ``"running"``."""
+        if self.failure is not None:
+            return "timeout"
+        if self.ended_at is None:
+            return "running"
+        return "stalled" if self.stall is not None else "completed"
+
+    @property
     def completed(self) -> bool:
-        """Whether every step converged (and none failed)."""
-        return self.ended_at is not None and self.failure is None
+        """Whether every step converged with its goal controllers reached."""
+        return self.outcome == "completed"
 
     def _emit(self, t: float, kind: str, source: str, **data: object) -> None:
         self._events.append(Event(float(t), kind, source, {"program": True, **data}))
@@ -287,9 +332,25 @@ class ProgramReference:
         raw = sensors
         if settings.feedback == "reference":
             sensors = _Reference(t, self.q_ref, self.v_cmd, sensors.contact_forces)
-        self.v_cmd = self.hqp.solve(sensors, step.composite, control_dt)
-        if all(self.hqp.status(c) is Status.CONVERGED for c in step.until):
-            self._emit(t, "converged", step.name, step=self.step, duration=t - self.step_start)
+        hqp = self.hqp
+        self.v_cmd = hqp.solve(sensors, step.composite, control_dt)
+        if all(hqp.status(c) is Status.CONVERGED for c in step.until):
+            self.reports[step.name] = tuple(hqp.report(c) for c in step.composite.controllers)
+            goals = [hqp.report(c) for c in step.until]
+            residuals = {r.name: r.residual for r in goals}
+            away = [r for r in goals if not r.reached]
+            if away:
+                self.stall = f"step {step.name!r} converged away from its goal: " + "; ".join(
+                    f"{r.name} residual {r.residual:.4g} > tolerance {r.tolerance:.4g}"
+                    for r in away
+                )
+                self.ended_at = t
+                self.v_cmd = np.zeros_like(self.v_cmd)
+                self._emit(t, "stalled", step.name, step=self.step, residuals=residuals,
+                           away=[r.name for r in away])  # fmt: skip
+                return
+            self._emit(t, "converged", step.name, step=self.step, duration=t - self.step_start,
+                       residuals=residuals)  # fmt: skip
             self.step += 1
             if self.step == len(steps):
                 self.ended_at = t
@@ -299,8 +360,9 @@ class ProgramReference:
             self._start(t, raw)
         elif t - self.step_start > step.timeout:
             controllers = step.composite.controllers
-            states = {c.name: str(self.hqp.status(c)) for c in controllers}
-            blocked = [c.name for c in controllers if self.hqp.blocked(c)]
+            self.reports[step.name] = tuple(hqp.report(c) for c in controllers)
+            states = {c.name: str(hqp.status(c)) for c in controllers}
+            blocked = [c.name for c in controllers if hqp.blocked(c)]
             self.failure = (
                 f"step {step.name!r} did not converge within {step.timeout} s (predicates "
                 f"{states}" + (f"; blocked: {', '.join(blocked)}" if blocked else "") + ")"

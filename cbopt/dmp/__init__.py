@@ -49,8 +49,9 @@ Modules: :mod:`~cbopt.dmp.basis` (canonical system, Gaussian basis),
 :mod:`~cbopt.dmp.fitting` (targets, least squares, gradient descent),
 :mod:`~cbopt.dmp.online` (:class:`DMPRun`, one online run: phase forwards, held, backwards),
 :mod:`~cbopt.dmp.history` (the online state record and its bounded history),
-:mod:`~cbopt.dmp.trim` (cutting the quiescent segments out of a demonstration, and
-playing its slow convergence tails faster),
+:mod:`~cbopt.dmp.limits` (a movement's position, speed and acceleration bounds, its
+violations, and slowing it to keep them), :mod:`~cbopt.dmp.trim` (cutting the quiescent
+segments out of a demonstration, and playing its slow convergence tails faster),
 :mod:`~cbopt.dmp.dmp` (the :class:`DMP` itself), :mod:`~cbopt.dmp.subgoals` (the
 :class:`Subgoal` record), :mod:`~cbopt.dmp.detection` (subgoals found in a demonstration's
 events and contact changes), :mod:`~cbopt.dmp.enforce` (the phase held at each subgoal
@@ -83,6 +84,7 @@ from cbopt.dmp.detection import ContactRecord, DetectionSettings, detect_subgoal
 from cbopt.dmp.dmp import DMP, AffineRollout, DMPTrajectory, FitInfo
 from cbopt.dmp.fitting import GDSettings
 from cbopt.dmp.history import DMPState
+from cbopt.dmp.limits import LimitViolation, MotionLimits
 from cbopt.dmp.monitor import ErrorMonitor
 from cbopt.dmp.online import DMPRun, StepResult
 from cbopt.dmp.subgoals import Subgoal
@@ -113,6 +115,8 @@ __all__ = [
     "ErrorMonitor",
     "FitInfo",
     "GDSettings",
+    "LimitViolation",
+    "MotionLimits",
     "NominalOffset",
     "PhaseReversal",
     "StepResult",

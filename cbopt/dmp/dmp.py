@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -21,6 +21,7 @@ from cbopt.dmp.fitting import (
 )
 from cbopt.dmp.history import DEFAULT_HISTORY_LENGTH
 from cbopt.dmp.integrate import discretise, integrate
+from cbopt.dmp.limits import TIME_SCALINGS, LimitViolation, MotionLimits, retime_locally
 from cbopt.dmp.online import DMPRun
 from cbopt.errors import InputError, UnknownNameError
 from cbopt.trajectory import Trajectory
@@ -44,13 +45,21 @@ _FORMAT = "cbopt.dmp.DMP/1"
 @dataclass(frozen=True, eq=False, kw_only=True)
 class DMPTrajectory(Trajectory):
     """A DMP rollout: a :class:`~cbopt.trajectory.Trajectory` (``t``, ``q ≡ x``,
-    ``v ≡ ẋ``, ``a ≡ ẍ``) with the phase ``s`` at every sample, shape ``(n_steps,)``."""
+    ``v ≡ ẋ``, ``a ≡ ẍ``) with the phase ``s`` at every sample, shape ``(n_steps,)``.
+
+    A rollout given limits (:meth:`DMP.rollout`) also says how it was slowed —
+    ``time_scale``, its duration over the unconstrained one's (1 for none) — and
+    ``violations``, every stretch still beyond a bound
+    (:class:`~cbopt.dmp.limits.LimitViolation`; empty without limits)."""
 
     s: FloatArray
+    time_scale: float = 1.0
+    violations: tuple[LimitViolation, ...] = ()
 
     def __post_init__(self) -> None:
         super().__post_init__()
         object.__setattr__(self, "s", as_array(self.s, "s", (self.t.size,)))
+        object.__setattr__(self, "violations", tuple(self.violations))
 
 
 @dataclass(frozen=True, eq=False)
@@ -377,13 +386,70 @@ class DMP:
         duration: float | None = None,
         *,
         v0: ArrayLike | None = None,
+        limits: MotionLimits | None = None,
+        time_scaling: str = "none",
+        max_rate_change: float | None = None,
     ) -> DMPTrajectory:
         """The whole movement from ``x0`` to ``goal`` with time scale ``tau`` on the uniform
         grid ``t = 0, dt, …`` up to ``duration`` (default ``τ``; longer shows the DMP
         settling at the goal). Defaults come from the demonstration; ``dt`` defaults to
         the demonstration's step scaled to ``tau``. Integrated exactly
-        (:mod:`cbopt.dmp.integrate`)."""
+        (:mod:`cbopt.dmp.integrate`).
+
+        With ``limits`` (:class:`~cbopt.dmp.limits.MotionLimits`, e.g.
+        ``MotionLimits.of(robot, joints)``) the start and the goal must lie within the
+        position limits (else :class:`~cbopt.errors.LimitError`), and the rollout reports
+        every stretch beyond a bound (``violations``); ``time_scaling`` (module
+        :mod:`cbopt.dmp.limits`) slows it to stay within the speed and acceleration
+        bounds: ``"uniform"`` (``τ`` stretched; ``duration`` is then of the stretched
+        movement, default its ``τ``), ``"local"`` (the phase slowed only where a bound
+        binds, its rate changing by at most ``max_rate_change`` per second of the
+        movement's clock; default ``min(4/τ, ½ min ā/v̄)``) or ``"none"``."""
+        if time_scaling not in TIME_SCALINGS:
+            raise UnknownNameError("time scaling", str(time_scaling), TIME_SCALINGS)
         run = self._request(x0, goal, tau, v0)
+        if limits is None:
+            if time_scaling != "none":
+                raise InputError(f"time_scaling={time_scaling!r} needs limits")
+            return self._rollout(run, dt, duration)
+        if not isinstance(limits, MotionLimits) or limits.n_dof != self._n_dof:
+            raise InputError(f"limits must be MotionLimits of {self._n_dof} DOF, got {limits!r}")
+        limits.check_positions(run.x0, "x0")
+        limits.check_positions(run.goal, "goal")
+        nominal = self._rollout(run, dt, duration)
+        if time_scaling == "uniform":
+            scale = 1.0
+            for _ in range(3):  # the stretched grid samples the peaks elsewhere: re-check
+                factor = limits.uniform_scale(nominal)
+                if factor <= 1.0 + 1e-12:
+                    break
+                scale *= factor * (1.0 + 1e-6)
+                stretched = run._replace(tau=run.tau * scale, v0=run.v0 / scale)
+                nominal = self._rollout(stretched, dt, None if duration is None
+                                        else duration * scale)  # fmt: skip
+            traj = nominal
+        elif time_scaling == "local":
+            step = float(nominal.t[1] - nominal.t[0]) if nominal.n_steps > 1 else run.tau
+            change = max_rate_change
+            if change is None:
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    ratio = np.nanmin(limits.acceleration / limits.velocity)
+                change = min(4.0 / run.tau, 0.5 * float(ratio))
+            change = positive(change, "max_rate_change")
+            rate = limits.phase_rate(nominal, change) * (1.0 - 5e-3)  # margin for sampling
+            rate[rate >= 1.0 - 5e-3] = 1.0  # where nothing binds, the movement's own pace
+            if (rate == 1.0).all():
+                traj, scale = nominal, 1.0
+            else:
+                t, t_m, x, v, a = retime_locally(nominal, rate, step)
+                traj = DMPTrajectory(t, x, v, a, s=phase(t_m, run.tau, self._alpha))
+                scale = float(t[-1] / nominal.t[-1]) if nominal.t[-1] > 0 else 1.0
+        else:
+            traj, scale = nominal, 1.0
+        return replace(traj, time_scale=scale, violations=limits.violations(traj))
+
+    def _rollout(self, run: _Run, dt: float | None, duration: float | None) -> DMPTrajectory:
+        """The rollout of one validated request (:meth:`rollout`)."""
         t, dt = self._grid(run.tau, dt, duration)
         s = phase(t, run.tau, self._alpha)
         u = self._basis.design(s) @ self._weights.T
@@ -428,6 +494,7 @@ class DMP:
         *,
         v0: ArrayLike | None = None,
         history_length: int = DEFAULT_HISTORY_LENGTH,
+        limits: MotionLimits | None = None,
     ) -> DMPRun:
         """A new online run (:class:`~cbopt.dmp.online.DMPRun`) from ``x0`` towards
         ``goal`` with time scale ``tau`` (defaults as in :meth:`rollout`), at phase
@@ -437,9 +504,18 @@ class DMP:
         none is affected by a later change of this DMP. It keeps the last
         ``history_length`` states (default 1000,
         :data:`~cbopt.dmp.history.DEFAULT_HISTORY_LENGTH`), the current one included, for
-        :meth:`DMPRun.state_at` and :meth:`DMPRun.restore`.
+        :meth:`DMPRun.state_at` and :meth:`DMPRun.restore`. With ``limits`` the start and
+        the goal must lie within the position limits, and every step's phase rate is capped
+        to keep the speed and acceleration bounds (:class:`~cbopt.dmp.online.DMPRun`).
         """
         run = self._request(x0, goal, tau, v0)
+        if limits is not None:
+            if not isinstance(limits, MotionLimits) or limits.n_dof != self._n_dof:
+                raise InputError(
+                    f"limits must be MotionLimits of {self._n_dof} DOF, got {limits!r}"
+                )
+            limits.check_positions(run.x0, "x0")
+            limits.check_positions(run.goal, "goal")
         return DMPRun(
             self._basis,
             self._weights,
@@ -451,6 +527,7 @@ class DMP:
             tau=run.tau,
             v0=run.v0,
             history_length=history_length,
+            limits=limits,
         )
 
     # ----------------------------------------------------------------- copies and parts

@@ -24,6 +24,7 @@ from cbopt.checks import FloatArray
 from cbopt.dmp.basis import Basis
 from cbopt.dmp.history import DMPState, History
 from cbopt.dmp.integrate import Discretisation, discretise
+from cbopt.dmp.limits import MotionLimits
 from cbopt.errors import InputError
 
 _new_tuple = tuple.__new__  # builds a StepResult without NamedTuple.__new__'s Python frame
@@ -50,7 +51,10 @@ class DMPRun:
     It copies the weights, start, goal and time scale it was started with; the last
     ``history_length`` states are kept (:attr:`states`, :meth:`state_at`) and any of them
     can be returned to bit for bit (:meth:`restore`). :attr:`rate` is the phase rate a
-    :meth:`step` uses when it is given none (1: play the movement).
+    :meth:`step` uses when it is given none (1: play the movement). With :attr:`limits`
+    (:class:`~cbopt.dmp.limits.MotionLimits`) every step's rate is capped so that the
+    wall-time velocity ``ρ ẋ`` and acceleration ``ρ² ẍ`` at the current state stay within
+    the bounds (the phase slows where they bind; the path is the movement's own).
 
     Per step the work is three small products and four vector operations: the features
     ``φ(s)`` (:meth:`Basis.features_into`: a product, ``exp``, a sum and a scaling),
@@ -73,8 +77,10 @@ class DMPRun:
         tau: float,
         v0: FloatArray,
         history_length: int,
+        limits: MotionLimits | None = None,
     ) -> None:
         n_dof, n_basis = weights.shape
+        self.limits = limits
         self._basis = basis
         self._K, self._D, self._tau = K, D, tau
         self._x0, self._goal = x0.copy(), goal.copy()
@@ -221,6 +227,8 @@ class DMPRun:
             rate = self._rate
         elif not math.isfinite(rate):
             raise InputError(f"rate must be finite, got {rate!r}")
+        if self.limits is not None and rate != 0.0:
+            rate = self._limited(rate, dt)
         h = rate * dt
         disc = self._discs.get(h)
         if disc is None:
@@ -239,6 +247,23 @@ class DMPRun:
         if rate == 1.0:
             return _new_tuple(StepResult, (xva[0], xva[1], xva[2]))
         return StepResult(xva[0], rate * xva[1], (rate * rate) * xva[2])
+
+    def _limited(self, rate: float, dt: float) -> float:
+        """``rate`` lowered (keeping its sign) so that over the step the wall-time velocity
+        ``ρ ẋ`` and acceleration ``ρ² ẍ`` stay within :attr:`limits`; the speed bound is
+        applied to ``|ẋ| + |ẍ| |ρ| dt`` (where the step may take it), refined once."""
+        limits = self.limits
+        assert limits is not None
+        buf = self._buf
+        v = np.abs(buf[1])
+        acc = np.abs((self._K / self._tau**2) * (buf[2 + self._parity] - buf[0])
+                     - (self._D / self._tau) * buf[1])  # fmt: skip
+        cap = abs(rate)
+        with np.errstate(divide="ignore"):
+            cap = min(cap, float(np.sqrt(np.min(limits.acceleration / acc))))
+            for _ in range(2):
+                cap = min(cap, float(np.min(limits.velocity / (v + acc * cap * dt))))
+        return rate if abs(rate) <= cap else math.copysign(cap, rate)
 
     def restore(self, k: int) -> DMPState:
         """Return exactly (bit for bit) to the state ``k`` steps back, forgetting the ``k``

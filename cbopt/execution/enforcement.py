@@ -18,6 +18,7 @@ import numpy as np
 
 from cbopt.checks import positive
 from cbopt.dmp.enforce import EnforcementReport, SubgoalEnforcer
+from cbopt.dmp.limits import MotionLimits
 from cbopt.dmp.online import StepResult
 from cbopt.errors import InputError, ShapeError
 from cbopt.execution.tracking import follow
@@ -86,8 +87,13 @@ def run_enforced(
     """Execute ``enforcer``'s DMP on ``sim`` from its current state, following ``joints``
     with the computed-torque tracker of stiffness ``kp`` and holding the others where they
     start, until the movement has ended and ``settle`` s have passed. ``max_duration``
-    defaults to ``τ`` plus the longest wait at every subgoal plus 2 s."""
+    defaults to ``τ`` plus the longest wait at every subgoal plus 2 s. Every subgoal's
+    positions must lie within the joints' limits (a
+    :class:`~cbopt.errors.LimitError` names the subgoal, the joint and its limits)."""
     source = EnforcedReference(enforcer, sim.robot, joints, sim.dt)
+    limits = MotionLimits.of(sim.robot, joints)
+    for k, subgoal in enumerate(enforcer.subgoals):
+        limits.check_positions(subgoal.q, f"subgoal {subgoal.name or k + 1!r}")
     if max_duration is None:
         waits = enforcer.settings.max_wait * len(enforcer.subgoals)
         max_duration = enforcer.tau + waits + 2.0

@@ -127,6 +127,6 @@ class SimulatorEnvironment:
         sim = self._sim()
         step = self.task.step_of(action, sim.sensors())
         program = ControlProgram(self.robot, [step], settings=self.driver)
-        demo = run_program(program, sim, q_ref=self.q_ref, raise_on_timeout=False)
+        demo = run_program(program, sim, q_ref=self.q_ref, raise_on_failure=False)
         self.q_ref = demo.final_reference
         return self.task.judge(action, step, demo, sim)

@@ -23,6 +23,7 @@ from cbopt.cb.program import (
     Demonstration,
     DriverSettings,
     ProgramReference,
+    ProgramStalledError,
     ProgramTimeoutError,
     tracking_step,
 )
@@ -37,16 +38,19 @@ def run_program(
     sim: Simulator,
     *,
     q_ref: ArrayLike | None = None,
-    raise_on_timeout: bool = True,
+    raise_on_failure: bool = True,
     progress: bool = False,
 ) -> Demonstration:
     """Run ``program`` on ``sim`` from its current state and record the demonstration.
 
     The joint reference starts at ``q_ref`` (default: the measured posture ``sim.q``); to
     continue a run that holds something, pass the previous run's
-    :attr:`~cbopt.cb.program.Demonstration.final_reference`. A step that times out raises
-    :class:`~cbopt.cb.program.ProgramTimeoutError` (with ``raise_on_timeout``) or ends the
-    run with ``Demonstration.completed`` false and the reason in ``failure``.
+    :attr:`~cbopt.cb.program.Demonstration.final_reference`. A step that times out, or
+    converges with a goal controller away from its goal, raises
+    :class:`~cbopt.cb.program.ProgramTimeoutError` or
+    :class:`~cbopt.cb.program.ProgramStalledError` (with ``raise_on_failure``), or ends
+    the run with ``Demonstration.outcome`` ``"timeout"`` / ``"stalled"`` and the reason in
+    ``failure``.
     """
     if not isinstance(program, ControlProgram):
         raise InputError(f"program must be a ControlProgram, got {type(program).__name__}")
@@ -67,11 +71,17 @@ def run_program(
         steps=program.names,
         step_index=np.asarray(source.step_log[:n]),
         reference=np.array(source.reference_log[:n]),
-        completed=source.completed,
-        failure=source.failure,
-    )
-    if source.failure is not None and raise_on_timeout:
-        raise ProgramTimeoutError(source.failure)
+        outcome=source.outcome if source.outcome != "running" else "timeout",
+        failure=source.failure or source.stall or (
+            None if source.finished else f"the run ended after {run.trajectory.duration:g} s, "
+            "before the program did"
+        ),
+        reports=dict(source.reports),
+    )  # fmt: skip
+    if raise_on_failure and demo.outcome == "timeout":
+        raise ProgramTimeoutError(demo.failure)
+    if raise_on_failure and demo.outcome == "stalled":
+        raise ProgramStalledError(demo.failure)
     return demo
 
 
@@ -90,8 +100,8 @@ def execute_trajectory(
     :func:`~cbopt.cb.program.tracking_step` (``options``: its gains, margin, settling
     speed and slack) run with ``driver`` (default :data:`~cbopt.cb.program.REFERENCE_DRIVER`:
     the tracking composite shapes a safe joint reference that the tracker follows). A step
-    that does not converge ends the run with ``completed`` false, not an error."""
+    that does not converge ends the run with ``outcome`` ``"timeout"``, not an error."""
     step = tracking_step(sim.robot, joints, reference, t0=sim.t, convergence=convergence,
                          name=name, **options)  # fmt: skip
     program = ControlProgram(sim.robot, [step], settings=driver)
-    return run_program(program, sim, raise_on_timeout=False)
+    return run_program(program, sim, raise_on_failure=False)

@@ -156,7 +156,9 @@ class Simulator:
     seed
         Seed of the sensor-noise generator (``numpy.random.default_rng``).
     q0, v0
-        Initial robot state; defaults to ``model.q0`` and rest.
+        Initial robot state; defaults to ``model.q0`` and rest. ``q0`` must lie within the
+        joints' position limits (:class:`~cbopt.errors.LimitError` otherwise: the joints
+        are not stopped at their limits, a start beyond one is no state to simulate).
     contact
         :class:`~cbopt.sim.contacts.ContactSettings`.
     noise
@@ -228,7 +230,7 @@ class Simulator:
         )
         for obstacle in self.world.obstacles:
             self._dyn.set_present(obstacle.name, obstacle.present_at(0.0))
-        q = self.robot.q0 if q0 is None else self.robot.check_q(q0, "q0")
+        q = self.robot.check_limits(self.robot.q0 if q0 is None else q0, "q0")
         v = np.zeros(self._nv) if v0 is None else self.robot.check_v(v0, "v0")
         box = self.world.box
         self._q = np.concatenate([q, pin.SE3ToXYZQUAT(box.pose)]) if box else q.copy()
@@ -253,7 +255,7 @@ class Simulator:
         box_velocity: ArrayLike | None = None,
     ) -> None:
         """Place the robot (and the box) in a new state at the current time."""
-        q = self.robot.check_q(q)
+        q = self.robot.check_limits(q)
         v = np.zeros(self._nv) if v is None else self.robot.check_v(v)
         qf, vf = self._q.copy(), self._v.copy()
         qf[: self._nq], vf[: self._nv] = q, v

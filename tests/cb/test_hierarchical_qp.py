@@ -220,9 +220,15 @@ def test_exact_least_squares_chatters_at_the_singularity_without_damping(arm):
 
 
 # ---------------------------------------------------------------------- limits
-def test_position_limits_hold_against_a_posture_beyond_them(panda):
-    beyond = panda.upper + 0.5
-    posture = cb.Posture(panda, np.clip(beyond, None, None), gain=20)
+def _beyond(robot, q_target):
+    """A controller pulling every joint to ``q_target``, which may lie beyond the limits (a
+    posture target there is refused: a tracked reference may leave them)."""
+    zero = np.zeros(robot.nv)
+    return cb.TrajectoryTracking(robot, "all", lambda t: (q_target, zero), gain=20)
+
+
+def test_position_limits_hold_against_a_reference_beyond_them(panda):
+    posture = _beyond(panda, panda.upper + 0.5)
     hqp = cb.HierarchicalQP(panda)
     q = panda.q0.copy()
     for _ in range(200):
@@ -242,7 +248,7 @@ def test_joint_limit_potential_keeps_joints_out_of_the_margin(panda):
 def test_a_joint_outside_its_range_is_driven_back(arm):
     hqp = cb.HierarchicalQP(arm)
     q = arm.upper + np.array([0.2, 0.0])
-    v = hqp.solve(q, cb.Posture(arm, arm.upper + 1.0), 0.01)
+    v = hqp.solve(q, _beyond(arm, arm.upper + 1.0), 0.01)
     assert v[0] == pytest.approx(-arm.velocity_limit[0])
 
 

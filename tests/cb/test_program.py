@@ -62,7 +62,7 @@ def test_a_blocked_step_times_out(arm):
     with pytest.raises(ProgramTimeoutError, match=r"'blocked' did not converge within 1\.5 s"):
         run_program(program, sim)
     sim.reset()
-    demo = run_program(program, sim, raise_on_timeout=False)
+    demo = run_program(program, sim, raise_on_failure=False)
     assert not demo.completed and "blocked" in demo.failure
     assert [e.kind for e in demo.controller_events()] == ["start", "timeout"]
     assert demo.trajectory.duration == pytest.approx(1.5, abs=0.02)

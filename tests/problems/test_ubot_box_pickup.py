@@ -80,8 +80,26 @@ def test_generalised_movements_complete(report, variant):
 
 @pytest.mark.parametrize("variant", ["goal+5deg", "time x0.5", "time x2"])
 def test_generalised_movements_keep_their_shape(report, variant):
+    """The joints go where the unconstrained generalisation goes (to 1e-2 rad at every
+    phase); unless the limits slowed it, also with its speed profile."""
     _, m = report
-    assert m["executions"][variant]["shape_correlation_to_dmp"] >= 0.95
+    run = m["executions"][variant]
+    assert run["path_deviation_rad"] <= 1e-2
+    if run["time_scale"] == 1.0:
+        assert run["shape_correlation_to_dmp"] >= 0.95
+
+
+@pytest.mark.parametrize("variant", ["dmp", "goal+5deg", "time x0.5", "time x2"])
+def test_every_variant_keeps_the_joint_speed_limits(report, variant):
+    """Time ×0.5 asks for up to 5.2 rad/s of the 3 rad/s arms: its phase is slowed where
+    the limit binds, and no variant leaves a limit."""
+    _, m = report
+    run = m["executions"][variant]
+    assert run["peak_speed_over_limit"] <= 1.01 and run["limit_violations"] == 0
+    assert max(run["peak_speed_rad_s"].values()) <= 1.01 * max(run["speed_limit_rad_s"].values())
+    if variant == "time x0.5":
+        assert run["time_scale"] > 1.0  # slowed where needed
+        assert run["reference_error_max"] < 0.01  # the joint-limit level no longer bends it
 
 
 def test_time_scaling_changes_the_duration(report):

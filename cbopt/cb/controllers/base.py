@@ -91,12 +91,20 @@ class Controller(ABC):
         Name in messages and in a composite's text; defaults to ``kind(frame…)``.
     convergence
         Settings of the convergence predicate a run keeps for it (:attr:`convergence`).
+    tolerance
+        Goal tolerance on the residual (:meth:`residual`, in the task's units: m, rad,
+        N …); a controller is *reached* when its residual is within it. Convergence (the
+        predicate's 1) says the controller stopped asking for motion — at its goal, or
+        at the closest point the limits and the levels above let it come to; reached
+        says it is at its goal. Defaults to the kind's :attr:`default_tolerance`.
     """
 
     kind: ClassVar[str]
     """Short name of the controller kind (``"position"``, ``"posture"`` …)."""
     follows_reference: ClassVar[bool] = False
     """Whether the error moves on its own (``∂e/∂t ≠ 0``: a time-indexed reference)."""
+    default_tolerance: ClassVar[float] = 1e-2
+    """The goal tolerance when none is given (the residual's units)."""
 
     def __init__(
         self,
@@ -107,6 +115,7 @@ class Controller(ABC):
         damping_ratio: float = 1.0,
         name: str | None = None,
         convergence: ConvergenceSettings | None = None,
+        tolerance: float | None = None,
     ) -> None:
         if not isinstance(robot, RobotModel):
             raise InputError(f"robot must be a RobotModel, got {type(robot).__name__}")
@@ -120,6 +129,9 @@ class Controller(ABC):
                 f"convergence must be ConvergenceSettings, got {type(convergence).__name__}"
             )
         self.convergence = convergence or ConvergenceSettings()
+        self.tolerance = positive(
+            self.default_tolerance if tolerance is None else tolerance, f"{self.name} tolerance"
+        )
         self._revision = 0
         self._mask = None if self.tau.size == robot.nv else self.tau.mask  # None: all joints
         self._memo: tuple[ControlState, object] | None = None
@@ -197,6 +209,40 @@ class Controller(ABC):
         """``φ = ½ ‖e‖²``."""
         e = self.error(sensors)
         return 0.5 * float(e @ e)
+
+    def residual_of(self, error: FloatArray) -> float:
+        """The residual of an error ``e``: ``‖e‖`` in the task's units (a kind whose ``e``
+        is scaled, as the squeeze's admittance, converts it back)."""
+        return float(np.sqrt(error @ error))
+
+    def residual(self, sensors: object) -> float:
+        """How far the controller is from its goal (``‖e‖``, the task's units)."""
+        return self.residual_of(self.error(sensors))
+
+    def reached(self, sensors: object) -> bool:
+        """Whether the residual is within :attr:`tolerance`."""
+        return self.residual(sensors) <= self.tolerance
+
+    def _require_moves(self, frames: tuple[str, ...]) -> None:
+        """Raise :class:`InputError` when τ cannot move what σ reads: no joint of τ on the
+        path from the root to one of ``frames``, or — at the robot's home posture — every
+        row of the Jacobian block ``J[:, τ]`` zero (e.g. a planar arm asked to move out of
+        its plane)."""
+        robot, owned = self.robot, set(self.tau.joints)
+        for frame in frames:
+            movers = robot.frame_joints(frame)
+            if not owned & set(movers):
+                raise InputError(
+                    f"{self.name}: no joint of τ = {self.tau.name} ({', '.join(self.tau.joints)})"
+                    f" moves {frame!r}; the joints that do are {', '.join(movers) or 'none'}"
+                )
+        state = ControlState.of(robot, robot.q0)
+        block = self._jacobian(state)[:, self.tau.v_indices] if self.has_reference() else None
+        if block is not None and not np.any(np.abs(block) > 1e-12, axis=1).any():
+            raise InputError(
+                f"{self.name}: τ = {self.tau.name} cannot change its error at the home "
+                f"posture (its Jacobian block is zero there)"
+            )
 
     def rows(self, state: ControlState, *, acceleration: bool = False) -> TaskRows:
         """This controller's rows of a velocity-level (or acceleration-level) HQP level."""

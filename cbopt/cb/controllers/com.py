@@ -19,6 +19,7 @@ class CenterOfMass(TargetController):
     """
 
     kind = "com"
+    default_tolerance = 1e-2  # m
 
     def __init__(
         self,
@@ -32,6 +33,7 @@ class CenterOfMass(TargetController):
         self._axes = axes_indices(axes)
         super().__init__(robot, tau, **options)  # type: ignore[arg-type]
         self.target = target
+        self._require_moves(())
 
     @property
     def sigma(self) -> Sigma:

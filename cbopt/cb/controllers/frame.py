@@ -29,6 +29,7 @@ class _FrameController(TargetController):
         self.frame = frame
         super().__init__(robot, tau, **options)  # type: ignore[arg-type]
         self.target = target
+        self._require_moves((frame,))
 
     @property
     def sigma(self) -> Sigma:
@@ -44,6 +45,7 @@ class FramePosition(_FrameController):
     """
 
     kind = "position"
+    default_tolerance = 1e-2  # m
 
     def __init__(
         self,
@@ -82,6 +84,7 @@ class FrameOrientation(_FrameController):
     """
 
     kind = "orientation"
+    default_tolerance = 2e-2  # rad
 
     def __init__(
         self,

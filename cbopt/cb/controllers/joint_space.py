@@ -25,21 +25,30 @@ class Posture(TargetController):
     :meth:`RobotModel.select <cbopt.model.RobotModel.select>` gives them (a Panda posture
     on ``tau="arm"`` takes 7 angles), or a full configuration ``(nq,)`` of which only τ's
     coordinates matter. :attr:`target` reads back the full configuration, τ's coordinates
-    over :attr:`RobotModel.q0 <cbopt.model.RobotModel.q0>`.
+    over :attr:`RobotModel.q0 <cbopt.model.RobotModel.q0>`. τ's coordinates must lie within
+    their joints' position limits (a :class:`~cbopt.errors.LimitError` names the joint, its
+    value and its limits, and says so when the values look like degrees); with ``clip``
+    they are clipped into them instead and :attr:`clipped` names the joints that were.
     """
 
     kind = "posture"
+    default_tolerance = 2e-2  # rad (m for prismatic joints)
 
     def __init__(
         self,
         robot: RobotModel,
         target: ArrayLike | None = None,
         tau: str | list[str] | tuple[str, ...] = "all",
+        *,
+        clip: bool = False,
         **options: object,
     ) -> None:
         super().__init__(robot, tau, **options)  # type: ignore[arg-type]
         self._rows = selector(self.tau.v_indices)
         self._identity = tangent_selection(robot, self._rows)
+        self.clip = bool(clip)
+        self.clipped: tuple[str, ...] = ()
+        """The joints whose target was clipped into their limits (with ``clip``)."""
         self.target = robot.q0 if target is None else target  # type: ignore[assignment]
 
     @property
@@ -47,6 +56,15 @@ class Posture(TargetController):
         return Sigma(joints=self.tau.joints)
 
     def _check_target(self, value: object) -> FloatArray:
+        """The target as a full configuration within τ's joint limits (class docstring)."""
+        q = self._configuration(value)
+        name, joints = f"{self.name} target", self.tau.joints
+        if self.clip:
+            q, self.clipped = self.robot.clip_to_limits(q, name, joints=joints)
+            return q
+        return self.robot.check_limits(q, name, joints=joints)
+
+    def _configuration(self, value: object) -> FloatArray:
         """τ's ``q`` coordinates (placed over ``q0``) or a configuration ``(nq,)``, as a
         full configuration; any other shape is a :class:`ShapeError` naming both."""
         robot, name = self.robot, f"{self.name} target"
@@ -103,6 +121,7 @@ class JointLimits(Controller):
     """
 
     kind = "joint_limits"
+    default_tolerance = 1e-3  # rad: how deep into the margins counts as out of them
 
     def __init__(
         self,

@@ -41,6 +41,9 @@ class Squeeze(Controller):
         unless ``force_links`` says otherwise.
     compliance
         ``c``, metres of closing per newton of force error (the admittance of the law).
+
+    The residual is the force error ``|s − s*|`` (N); the tolerance defaults to 10 % of
+    ``force``.
     """
 
     kind = "squeeze"
@@ -66,7 +69,9 @@ class Squeeze(Controller):
             raise InputError(f"force_links must name two links, got {force_links!r}")
         self.force = positive(force, "force")
         self.compliance = positive(compliance, "compliance")
+        options.setdefault("tolerance", 0.1 * self.force)
         super().__init__(robot, tau, **options)  # type: ignore[arg-type]
+        self._require_moves(self.hands)
 
     @property
     def sigma(self) -> Sigma:
@@ -92,6 +97,10 @@ class Squeeze(Controller):
     def _squeeze(self, state: ControlState, d: FloatArray) -> float:
         left, right = (state.force(link) for link in self.force_links)
         return 0.5 * float((right - left) @ d)
+
+    def residual_of(self, error: FloatArray) -> float:
+        """The force error ``|s − s*|`` (N) of ``e = c (s − s*)``."""
+        return float(np.abs(error).max()) / self.compliance
 
     def _error(self, state: ControlState) -> FloatArray:
         d, _ = self._geometry(state)

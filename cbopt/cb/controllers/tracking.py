@@ -105,6 +105,7 @@ class TrajectoryTracking(Controller):
     """
 
     kind = "tracking"
+    default_tolerance = 1e-2  # rad
     follows_reference = True
 
     def __init__(
