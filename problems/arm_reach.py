@@ -244,6 +244,9 @@ def measure(result: ArmReach) -> dict:
         },
         "cb": {
             "completed": result.demonstration.completed,
+            "program_outcome": result.demonstration.outcome,
+            "reach_residual_m": result.demonstration.report("reach", "reach").residual,
+            "reach_tolerance_m": result.demonstration.report("reach", "reach").tolerance,
             "convergence_time_s": converged[0] if converged else None,
             "duration_s": demo.duration,
             "settling_time_s": demo.settling_time(goal, tol),

@@ -117,6 +117,16 @@ def profile_correlation(a: Trajectory, b: Trajectory, n: int = 400) -> float:
     return float(np.corrcoef(profile(a), profile(b))[0, 1])
 
 
+def goal_residuals(demo) -> dict[str, dict[str, float | bool]]:
+    """Per program step, its goal controllers' residuals (task units: m, N) and whether each
+    reached its goal (not only converged)."""
+    ends = {e.source: e.data["residuals"] for e in demo.controller_events()
+            if e.kind in ("converged", "stalled")}  # fmt: skip
+    return {step: {name: {"residual": value, "reached": demo.report(step, name).reached}
+                   for name, value in ends.get(step, {}).items()}
+            for step in demo.steps}  # fmt: skip
+
+
 def path_deviation(kept: DMPTrajectory, free: DMPTrajectory) -> float:
     """The largest distance (rad) of a limit-kept rollout from the unconstrained one at the
     same phase: slowing the phase changes when, not where, the joints go."""
@@ -152,7 +162,8 @@ def run(out_dir: Path, *, quick: bool = False, progress: bool = True) -> dict:
     metrics["cb"] = {"duration": demo.trajectory.duration, "outcome": asdict(cb_outcome),
                      "success": cb_outcome.success,
                      "completion_time": box.completion_time(demo.trajectory, world),
-                     "steps": demo.step_spans()}  # fmt: skip
+                     "steps": demo.step_spans(), "program_outcome": demo.outcome,
+                     "goal_residuals": goal_residuals(demo)}  # fmt: skip
     stages.update()
 
     shown = retime(demo, robot, "arms")

@@ -15,19 +15,28 @@ blocked movement and the DMP recovers (report §4.1, Figures 4–6).
    (a) no obstacle: smooth, no detection (Figure 6a);
    (b) the ``left_post`` between the left hand and the box, removed after the second
        back-up: the pattern repeats twice, then the task completes (Figure 6b);
-   (c) the post never removed: three reversals, then the run ends ``"blocked"``, backed
-       off, instead of repeating for ever;
+   (c) the post never removed: three reversals, then the run ends ``"blocked"`` and backs
+       off once more (the retreat, named and counted apart from the retries) instead of
+       repeating for ever;
    (d) a small ball hanging in the left hand's reach, a :class:`~cbopt.dmp.Deflection`
        policy: the hand is moved perpendicular to the contact force, around the ball, and
        rejoins the DMP (the ball is taken away once the box is up: it hangs where the
-       release ends).
+       release ends);
+   (e) the post of (c) with a contact-force bound on the arm links
+       (:class:`~cbopt.dmp.ForceBound`: 5 N beyond what the unobstructed run felt at the
+       same phase, for 3 ticks) beside the report's test: the arm backs off as soon as it
+       presses on the post, where the report's test — the default, used in (a)–(d) — waits
+       until the position error has risen for ``k`` ticks; the same bound on the
+       unobstructed run raises no alarm. Every scenario reports the peak contact force
+       before its first detection.
 
    Also unobstructed runs the calibration did not see — a heavier and a lighter box, a
    box 1 cm further — must raise no alarm (false-alarm checks).
 
 Writes to ``out_dir``: ``figure6_left_shoulder.png`` (a, b), ``figure_recovery.png``
-(c, d), ``ubot_obstacle.html`` (meshcat, scenario b: the post shown, then removed),
-``ubot_obstacle_deflection.html`` (scenario d) and ``metrics.json``. Run
+(c, d, e; captions from the metrics' counts), ``ubot_obstacle.html`` (meshcat, scenario
+b: the post shown, then removed), ``ubot_obstacle_deflection.html`` (scenario d) and
+``metrics.json``. Run
 ``python -m problems.ubot_obstacle`` or ``cbopt run ubot_obstacle``.
 """
 
@@ -42,9 +51,24 @@ from tqdm.auto import tqdm
 
 import robots
 from cbopt.cb.learning import TableEnvironment, TransitionTable, learn_program
-from cbopt.dmp import DMP, Deflection, ErrorMonitor, NominalOffset, PhaseReversal, Supervisor
+from cbopt.dmp import (
+    DMP,
+    Deflection,
+    ErrorMonitor,
+    ForceBound,
+    NominalOffset,
+    PhaseReversal,
+    Supervisor,
+)
 from cbopt.dmp.supervisor import MODES
-from cbopt.execution import SupervisedRun, nominal_offset, retime, run_program, run_supervised
+from cbopt.execution import (
+    SupervisedRun,
+    nominal_forces,
+    nominal_offset,
+    retime,
+    run_program,
+    run_supervised,
+)
 from cbopt.model import RobotModel
 from cbopt.sim import Simulator
 from cbopt.tasks import box
@@ -71,6 +95,9 @@ BALL = Obstacle.sphere("ball", 0.005, (0.32, 0.18, 0.272), remove_at=3.0)
 #: Within this clearance (m) the hand touches the ball (the contact solver holds a resting
 #: contact a few µm apart).
 TOUCH = 1e-4
+#: Scenario (e): the contact-force bound (N) on the arm links beyond what the unobstructed
+#: run felt at the same phase, sustained for a few ticks (a rigid impact spikes for one).
+FORCE_BOUND, FORCE_WINDOW = 5.0, 3
 #: Scenario (b): the post goes halfway through the hold after the second back-up.
 REMOVE_AFTER = 2
 JOINT = "left_shoulder_roll"
@@ -106,10 +133,12 @@ def execute(
     world: World,
     recovery: PhaseReversal | Deflection | None,
     nominal: NominalOffset | None,
+    force_bound: ForceBound | None = None,
 ) -> SupervisedRun:
     """One monitored DMP execution on a fresh simulator of ``world``."""
     sim = Simulator(robot, world)
-    supervisor = Supervisor(dmp, monitor(), recovery, dt=sim.dt, nominal=nominal)
+    supervisor = Supervisor(dmp, monitor(), recovery, dt=sim.dt, nominal=nominal,
+                            force_bound=force_bound)  # fmt: skip
     return run_supervised(supervisor, sim, joints="arms")
 
 
@@ -137,7 +166,7 @@ def spans(run: SupervisedRun) -> list[tuple[float, float, str]]:
     t, mode = run.trajectory.t, run.mode
     edges = np.flatnonzero(np.diff(mode)) + 1
     starts, ends = np.concatenate([[0], edges]), np.concatenate([edges, [mode.size]])
-    recovering = ("reversing", "holding", "deflecting", "blocked")
+    recovering = ("reversing", "holding", "deflecting", "retreating", "blocked")
     return [
         (float(t[a]), float(t[b - 1]), MODES[mode[a]])
         for a, b in zip(starts, ends, strict=True)
@@ -152,11 +181,23 @@ def summary(robot: RobotModel, run: SupervisedRun, world: World) -> dict:
     task = box.task_outcome(traj, world)
     force = np.linalg.norm(traj.contact_forces["left_hand"], axis=1)
     dt = traj.t[1] - traj.t[0]
+    bands = [mode for _, _, mode in spans(run)]
+    detected = run.events_of("detected")
+    first = round(detected[0].t / dt) if detected else traj.n_steps
+    links = np.stack([np.linalg.norm(traj.contact_forces[link], axis=1) for link in LINKS])
     out = {
         "outcome": run.outcome,
         "reversals": run.reversals,
+        "retreats": run.retreats,
         "deflections": run.deflections,
         "detections": run.detections,
+        "reversing_bands": bands.count("reversing"),
+        "retreating_bands": bands.count("retreating"),
+        "peak_force_before_detection_n": float(links[:, : first + 1].max()),
+        # the largest force held for the force bound's window (an impact spikes for a tick)
+        "peak_pressing_before_detection_n": _sustained(links[:, : first + 1], FORCE_WINDOW),
+        "peak_force_n": float(links.max()),
+        "detected_by": [e.data["cause"] for e in detected],
         "task": asdict(task),
         "task_success": task.success,
         "duration": traj.duration,
@@ -172,6 +213,14 @@ def summary(robot: RobotModel, run: SupervisedRun, world: World) -> dict:
         })  # fmt: skip
     out["reversal_checks"] = reversals
     return out
+
+
+def _sustained(forces: np.ndarray, window: int) -> float:
+    """The largest force (N) any link held for ``window`` consecutive ticks."""
+    if forces.shape[1] < window:
+        return 0.0
+    held = np.lib.stride_tricks.sliding_window_view(forces, window, axis=1).min(axis=2)
+    return float(held.max())
 
 
 def first_contact_and_detection(run: SupervisedRun, obstacle: Obstacle, robot) -> dict:
@@ -251,17 +300,28 @@ def run(out_dir: Path, *, quick: bool = False, progress: bool = True) -> dict:
     runs["b"] = execute(robot, dmp, worlds["b"], REVERSAL, nominal)
     worlds["d"] = World.ubot_box_task().with_obstacles([BALL])
     runs["d"] = execute(robot, dmp, worlds["d"], deflection(robot), nominal)
+    # (e): the post of (c) with the contact-force bound on the arm links as well (beyond what
+    # the unobstructed run felt at the same phase: the hands squeeze the box by design)
+    felt = nominal_forces(calibration, LINKS, calibration.trajectory.t[1])
+    bound = ForceBound(FORCE_BOUND, LINKS, window=FORCE_WINDOW, nominal=felt)
+    worlds["e"] = post
+    runs["e"] = execute(robot, dmp, post, REVERSAL, nominal, bound)
+    free_with_bound = execute(robot, dmp, worlds["a"], REVERSAL, nominal, bound)
     stages.update()
 
-    scenarios = {key: summary(robot, runs[key], worlds[key]) for key in "abcd"}
+    scenarios = {key: summary(robot, runs[key], worlds[key]) for key in "abcde"}
+    scenarios["e"]["force_bound_n"] = FORCE_BOUND
+    scenarios["e"]["force_window_ticks"] = FORCE_WINDOW
+    scenarios["e"]["unobstructed_detections_with_the_bound"] = free_with_bound.detections
     scenarios["b"]["obstacle_removed_at"] = remove_at
-    scenarios["c"].update(first_contact_and_detection(runs["c"], post.obstacle("left_post"),
-                                                      robot))  # fmt: skip
+    for key in "ce":
+        scenarios[key].update(first_contact_and_detection(runs[key], post.obstacle("left_post"),
+                                                          robot))  # fmt: skip
     scenarios["d"].update(ball_contacts(robot, runs["d"]))
     metrics["scenarios"] = scenarios
     stages.update()
 
-    for name, fig in make_figures(robot, runs).items():
+    for name, fig in make_figures(robot, runs, scenarios).items():
         save_figure(fig, out_dir / f"{name}.png")
     for key, name, title in (("b", "ubot_obstacle", "uBot: post removed after two back-ups"),
                              ("d", "ubot_obstacle_deflection", "uBot: deflection")):  # fmt: skip
@@ -274,12 +334,23 @@ def run(out_dir: Path, *, quick: bool = False, progress: bool = True) -> dict:
     return metrics
 
 
-def make_figures(robot: RobotModel, runs: dict[str, SupervisedRun]) -> dict[str, Figure]:
-    """Figure 6 (a, b) and the escalation / deflection figure (c, d), by file name."""
+def make_figures(
+    robot: RobotModel, runs: dict[str, SupervisedRun], scenarios: dict[str, dict]
+) -> dict[str, Figure]:
+    """Figure 6 (a, b) and the escalation / deflection figure (c, d, e), by file name; the
+    captions' counts are the metrics' (``scenarios``)."""
     col = robot.groups["arms"].index(JOINT)
-    captions = {"a": "(a) no obstacle", "b": "(b) post removed after the second back-up",
-                "c": "(c) post never removed: 3 retries, then blocked",
-                "d": "(d) deflection around a ball"}  # fmt: skip
+    c, e = scenarios["c"], scenarios["e"]
+    captions = {
+        "a": "(a) no obstacle",
+        "b": f"(b) post removed after back-up {REMOVE_AFTER}: {scenarios['b']['reversals']} "
+        "back-ups, then completed",
+        "c": f"(c) post never removed: {c['reversals']} retries, blocked, backed off "
+        f"({c['retreats']} retreat); pressing peak {c['peak_pressing_before_detection_n']:.1f} N",
+        "d": f"(d) deflection around a ball: {scenarios['d']['deflections']} deflection",
+        "e": f"(e) as (c) with a {e['force_bound_n']:.0f} N force bound: {e['reversals']} "
+        f"retries, blocked; pressing peak {e['peak_pressing_before_detection_n']:.1f} N",
+    }  # fmt: skip
 
     def panel(key: str):
         run = runs[key]
@@ -290,8 +361,8 @@ def make_figures(robot: RobotModel, runs: dict[str, SupervisedRun]) -> dict[str,
     title = "Figure 6 — left shoulder, without and with an obstacle"
     return {
         "figure6_left_shoulder": plot_recovery([panel("a"), panel("b")], label, title=title),
-        "figure_recovery": plot_recovery([panel("c"), panel("d")], label,
-                                         title="Escalation and deflection"),
+        "figure_recovery": plot_recovery([panel("c"), panel("d"), panel("e")], label,
+                                         title="Escalation, deflection, force bound"),
     }  # fmt: skip
 
 

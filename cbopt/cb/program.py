@@ -37,7 +37,7 @@ from cbopt.cb.controllers import Controller, JointLimits, SampledReference, Traj
 from cbopt.cb.convergence import ConvergenceSettings, Status
 from cbopt.cb.hierarchical_qp import ControllerReport, HierarchicalQP
 from cbopt.checks import FloatArray, as_array, positive
-from cbopt.errors import InputError, SimulationError
+from cbopt.errors import InputError, SimulationError, UnknownNameError
 from cbopt.model import RobotModel
 from cbopt.sim import Sensors, SimTrajectory
 from cbopt.trajectory import Event, Trajectory
@@ -218,6 +218,16 @@ class Demonstration:
         ``completed``."""
         kinds = {"start", "converged", "stalled", "timeout", "completed"}
         return [e for e in self.events if e.kind in kinds and e.data.get("program")]
+
+    def report(self, step: str, controller: str) -> ControllerReport:
+        """The report of the controller named ``controller`` at the end of ``step``."""
+        if step not in self.reports:
+            raise UnknownNameError("step that ended", step, list(self.reports))
+        for report in self.reports[step]:
+            if report.name == controller:
+                return report
+        raise UnknownNameError(f"controller of step {step!r}", controller,
+                               [r.name for r in self.reports[step]])  # fmt: skip
 
     def samples_of(self, step: str) -> np.ndarray:
         """Indices of the samples produced by ``step``."""

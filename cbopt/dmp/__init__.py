@@ -85,7 +85,7 @@ from cbopt.dmp.dmp import DMP, AffineRollout, DMPTrajectory, FitInfo
 from cbopt.dmp.fitting import GDSettings
 from cbopt.dmp.history import DMPState
 from cbopt.dmp.limits import LimitViolation, MotionLimits
-from cbopt.dmp.monitor import ErrorMonitor
+from cbopt.dmp.monitor import ErrorMonitor, ForceBound
 from cbopt.dmp.online import DMPRun, StepResult
 from cbopt.dmp.subgoals import Subgoal
 from cbopt.dmp.trim import TrimResult, compress_slow, trim_quiescent
@@ -114,6 +114,7 @@ __all__ = [
     "EnforcementSettings",
     "ErrorMonitor",
     "FitInfo",
+    "ForceBound",
     "GDSettings",
     "LimitViolation",
     "MotionLimits",

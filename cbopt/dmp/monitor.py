@@ -218,3 +218,61 @@ class ErrorMonitor:
             f"ErrorMonitor(k={self.k}, epsilon={self.epsilon:g}, mode={self.mode!r}, "
             f"tolerance={self.tolerance:g})"
         )
+
+
+class ForceBound:
+    """A contact-force bound per link, the companion of :class:`ErrorMonitor`: a link
+    pressed harder than its bound is blocked at once, without waiting ``k`` steps for the
+    position error to rise (the report's test, the default, sees a blocked limb only once
+    the tracking error has grown; meanwhile the contact force is unbounded).
+
+    ``limit`` is one bound (N) for every link of ``links``, or a mapping link → bound
+    (``links`` then default to its keys). The test on link ``l`` at movement tick ``i`` is
+
+        |f_l| − n_l(i) > limit_l      for ``window`` consecutive ticks
+
+    with ``f_l`` the world-frame contact force on the link (the simulator's
+    :class:`~cbopt.sim.Sensors` ``contact_forces``; a missing link reads zero) and ``n_l`` the
+    force an unobstructed execution felt there at the same movement tick (``nominal``, a
+    :class:`~cbopt.dmp.supervisor.NominalOffset` of one column per link, e.g.
+    :func:`cbopt.execution.nominal_forces`; default 0): a hand that squeezes a box by
+    design is not blocked by it, one that presses on anything else is. ``window`` ticks
+    (≥ 1) ignore a rigid impact, whose force spikes for a single step.
+    """
+
+    def __init__(
+        self,
+        limit: float | dict[str, float],
+        links: tuple[str, ...] | list[str] | None = None,
+        *,
+        window: int = 1,
+        nominal: object = None,
+    ) -> None:
+        if isinstance(limit, dict):
+            links = tuple(limit) if links is None else tuple(links)
+            bounds = {link: positive(limit[link], f"force limit of {link!r}") for link in links}
+        else:
+            if not links:
+                raise InputError("a single force limit needs the links it bounds")
+            value = positive(limit, "force limit")
+            bounds = dict.fromkeys(tuple(links), value)
+        if not bounds or any(not isinstance(link, str) for link in bounds):
+            raise InputError(f"force bound links must be link names, got {list(bounds)}")
+        if not isinstance(window, int | np.integer) or window < 1:
+            raise InputError(f"window must be an integer ≥ 1, got {window!r}")
+        n_dof = getattr(nominal, "n_dof", None)
+        if nominal is not None and n_dof != len(bounds):
+            raise ShapeError(
+                f"the nominal forces have {n_dof} columns, the bound {len(bounds)} links"
+            )
+        self.limits = bounds
+        self.window = int(window)
+        self.nominal = nominal
+
+    @property
+    def links(self) -> tuple[str, ...]:
+        return tuple(self.limits)
+
+    def __repr__(self) -> str:
+        nominal = ", nominal" if self.nominal is not None else ""
+        return f"ForceBound({self.limits}, window={self.window}{nominal})"

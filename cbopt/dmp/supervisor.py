@@ -16,13 +16,22 @@ executions) — then advances the DMP by one tick. On a detection it runs the po
 ``"deflecting"`` nominal stepping with the contact-dependent offset of
                  :class:`~cbopt.dmp.recovery.Deflection` added to the reference, until
                  the reference has passed the contact and the offset has faded out
-``"blocked"``    the retries are spent: back up once more, then hold for good
+``"retreating"`` the retries are spent: the run is blocked; back up once more (the same
+                 ``k`` ticks, but no retry: ``retreat_start`` / ``retreat_end``), then
+``"blocked"``    hold for good
 ``"done"``       the DMP reached ``τ`` (its movement time ``−τ ln s / α``); it plays on,
                  unmonitored, converging onto its goal
 
 Every detection and recovery is an :class:`~cbopt.trajectory.Event` (:meth:`pop_events`):
 ``detected``, ``reversal_start``, ``reversal_end`` (with the restored state),
-``resumed``, ``deflection_start``, ``rejoined``, ``blocked``, ``completed``.
+``resumed``, ``deflection_start``, ``rejoined``, ``blocked``, ``retreat_start``,
+``retreat_end``, ``completed``. :attr:`Supervisor.reversals` counts the retries (the
+``reversal_end`` events), :attr:`Supervisor.retreats` the final back-off (0 or 1).
+
+Beside the report's position-error test, an optional :class:`~cbopt.dmp.monitor.ForceBound`
+(``force_bound``) detects a link pressed beyond its contact-force bound at once — the same
+recovery follows; the ``detected`` event says which test fired (``cause``: ``"error"`` or
+``"force"``, with the link and its force). Without it, the report's test alone decides.
 """
 
 from __future__ import annotations
@@ -36,13 +45,13 @@ from numpy.typing import ArrayLike
 
 from cbopt.checks import FloatArray, as_array, positive, strictly_increasing
 from cbopt.dmp.dmp import DMP
-from cbopt.dmp.monitor import ErrorMonitor
+from cbopt.dmp.monitor import ErrorMonitor, ForceBound
 from cbopt.dmp.online import StepResult
 from cbopt.dmp.recovery import ContactMemory, Deflection, PhaseReversal
 from cbopt.errors import InputError, ShapeError
 from cbopt.trajectory import Event
 
-MODES = ("nominal", "reversing", "holding", "deflecting", "blocked", "done")
+MODES = ("nominal", "reversing", "holding", "deflecting", "blocked", "done", "retreating")
 OUTCOMES = ("running", "completed", "blocked")
 
 
@@ -101,6 +110,7 @@ class Supervisor:
         dt: float,
         nominal: NominalOffset | None = None,
         reset: Mapping[str, Any] | None = None,
+        force_bound: ForceBound | None = None,
     ) -> None:
         if not isinstance(dmp, DMP) or not dmp.is_fitted:
             raise InputError("dmp must be a fitted DMP")
@@ -114,7 +124,13 @@ class Supervisor:
             raise ShapeError(f"the monitor watches {monitor.n_dof} DOF, the DMP has {dmp.n_dof}")
         if nominal is not None and nominal.n_dof != dmp.n_dof:
             raise ShapeError(f"the nominal offset has {nominal.n_dof} DOF, the DMP {dmp.n_dof}")
+        if force_bound is not None and not isinstance(force_bound, ForceBound):
+            raise InputError(f"force_bound must be a ForceBound, got {force_bound!r}")
         self.dmp, self.monitor, self.recovery, self.nominal = dmp, monitor, recovery, nominal
+        self.force_bound = force_bound
+        self._force_tests: tuple[tuple[str, float], ...] = ()
+        self._force_nominal: tuple[FloatArray, ...] = ()
+        self._pressing = 0  # consecutive ticks beyond the force bound
         self.dt = positive(dt, "dt")
         reset = dict(reset or {})
         reset.setdefault("history_length", max(2 * monitor.k + 2, 1000))
@@ -133,12 +149,14 @@ class Supervisor:
         self.mode = "nominal"
         self.outcome = "running"
         self.reversals = 0
+        self.retreats = 0
         self.deflections = 0
         self.detections = 0
         self.contacts: list[ContactMemory] = []
         self._weight = 0.0  # w of eq. (1) of the current deflection
         self._events: list[Event] = []
         self._countdown = 0
+        self._back = 0  # ticks of the current back-up
         self._ticks = 0  # ticks since the start (event times: ticks · dt, the simulator's clock)
         self._i = 0  # movement time in ticks: +1 forwards, −1 backwards (t_m = i dt)
         self._end = round(self._tau / self.dt)  # the tick at which t_m = τ
@@ -147,10 +165,16 @@ class Supervisor:
         self._offsets = () if nominal is None else nominal.per_tick(self.dt)
         if self._offsets:
             self._offsets += (self._offsets[-1],) * max(self._end + 1 - len(self._offsets), 0)
+        if force_bound is not None:
+            self._force_tests = tuple(force_bound.limits.items())
+            if force_bound.nominal is not None:
+                per_tick = force_bound.nominal.per_tick(self.dt)
+                self._force_nominal = per_tick + (per_tick[-1],) * max(
+                    self._end + 1 - len(per_tick), 0
+                )
         self._deflection = recovery if isinstance(recovery, Deflection) else (
             recovery.then if isinstance(recovery, PhaseReversal) else None
         )  # fmt: skip
-        self._then_block = False
 
     # ------------------------------------------------------------------ reading
     @property
@@ -161,8 +185,8 @@ class Supervisor:
     @property
     def needs_contacts(self) -> bool:
         """Whether :meth:`tick` needs the configuration and the contact forces (a
-        :class:`Deflection` is part of the policy)."""
-        return self._deflection is not None
+        :class:`Deflection` is part of the policy, or a force bound watches)."""
+        return self._deflection is not None or self.force_bound is not None
 
     @property
     def movement_time(self) -> float:
@@ -171,7 +195,7 @@ class Supervisor:
 
     @property
     def finished(self) -> bool:
-        """Whether the run is over (the DMP done, or blocked and backed off)."""
+        """Whether the run is over (the DMP done, or blocked and retreated)."""
         return self.mode == "done" or (self.mode == "blocked" and self._countdown <= 0)
 
     @property
@@ -218,7 +242,10 @@ class Supervisor:
             d = x_measured - self._current.x  # x − x' (the offset below, if any)
             if self._offsets:
                 d -= self._offsets[self._i]
-            if self._update(_sqrt(d.dot(d)) if self._norm else d):
+            pressed = None if self.force_bound is None else self._pressed(forces)
+            if pressed is not None:
+                self._detected(x_measured, q, forces, pressed)
+            elif self._update(_sqrt(d.dot(d)) if self._norm else d):
                 self._detected(x_measured, q, forces)
             else:
                 self._current = self._step(self.dt)
@@ -239,11 +266,37 @@ class Supervisor:
         self.mode, self.outcome = "done", "completed"
         self._emit("completed", reversals=self.reversals, deflections=self.deflections)
 
-    def _detected(self, x_measured: FloatArray, q: FloatArray | None, forces) -> None:
+    def _pressed(self, forces: Mapping[str, FloatArray] | None) -> tuple[str, float] | None:
+        """``(link, |f|)`` once a link has pressed beyond its bound for the window's ticks
+        (:class:`~cbopt.dmp.monitor.ForceBound`), else ``None``."""
+        if forces is None:
+            raise InputError("a force bound needs the contact forces at every tick")
+        nominal = self._force_nominal
+        expected = nominal[min(self._i, len(nominal) - 1)] if nominal else None
+        get, hit = forces.get, None
+        for j, (link, limit) in enumerate(self._force_tests):
+            f = get(link)
+            if f is None:
+                continue
+            x, y, z = f.tolist()
+            magnitude = _sqrt(x * x + y * y + z * z)
+            if magnitude - (0.0 if expected is None else expected[j]) > limit:
+                hit = (link, magnitude)
+                break
+        self._pressing = self._pressing + 1 if hit is not None else 0
+        return hit if self._pressing >= self.force_bound.window else None  # type: ignore[union-attr]
+
+    def _detected(
+        self, x_measured: FloatArray, q: FloatArray | None, forces,
+        pressed: tuple[str, float] | None = None,
+    ) -> None:  # fmt: skip
         self.detections += 1
-        increase = self.monitor.increase
-        self._emit("detected", increase=np.asarray(increase).tolist(),
-                   movement_time=self.movement_time)  # fmt: skip
+        if pressed is None:
+            self._emit("detected", cause="error", movement_time=self.movement_time,
+                       increase=np.asarray(self.monitor.increase).tolist())  # fmt: skip
+        else:
+            self._emit("detected", cause="force", movement_time=self.movement_time,
+                       link=pressed[0], force=pressed[1])  # fmt: skip
         policy = self.recovery
         if isinstance(policy, PhaseReversal) and self.reversals < policy.max_retries:
             self._start_reversal()
@@ -258,38 +311,48 @@ class Supervisor:
         else:
             self._block()
 
+    def _back_up(self, mode: str) -> None:
+        """Start running the phase back ``k`` ticks — fewer if the run has not come that
+        far (a force bound can fire sooner than the error test's ``k`` ticks)."""
+        self._back = min(self.monitor.k, len(self.run.states) - 1)
+        self.mode, self._countdown = mode, self._back
+
     def _start_reversal(self) -> None:
         self.reversals += 1
-        self.mode, self._countdown = "reversing", self.monitor.k
-        self._emit("reversal_start", retry=self.reversals, from_phase=self.run.s)
+        self._back_up("reversing")
+        self._emit("reversal_start", retry=self.reversals, from_phase=self.run.s,
+                   ticks=self._back)  # fmt: skip
         self._recovering()
 
     def _block(self) -> None:
         self.outcome = "blocked"
         self._emit("blocked", reversals=self.reversals, deflections=self.deflections)
-        self.mode, self._countdown = "reversing", self.monitor.k
-        self._then_block = True
+        self.retreats += 1
+        self._back_up("retreating")
+        self._emit("retreat_start", from_phase=self.run.s, ticks=self._back)
         self._recovering()
 
     def _recovering(self) -> None:
-        """A tick of ``"reversing"`` / ``"holding"`` / ``"blocked"``."""
-        if self.mode == "reversing":
+        """A tick of ``"reversing"`` / ``"retreating"`` / ``"holding"`` / ``"blocked"``."""
+        if self.mode in ("reversing", "retreating"):
             if self._countdown > 0:
                 self._current = self._step(self.dt, -1.0)
                 self._i -= 1
                 self._countdown -= 1
                 return
-            k = self.monitor.k
-            state = self.run.restore(2 * k)  # the logged state of tick i (= t − k)
+            state = self.run.restore(2 * self._back)  # the logged state of tick i − back
             self._current = StepResult(state.x, self._zero, self._zero)
-            self._emit("reversal_end", phase=state.s, x=state.x.tolist())
+            retreat = self.mode == "retreating"
+            self._emit("retreat_end" if retreat else "reversal_end", phase=state.s,
+                       x=state.x.tolist())  # fmt: skip
             hold = self.recovery.hold if isinstance(self.recovery, PhaseReversal) else 0.0
-            self.mode = "blocked" if self._then_block else "holding"
+            self.mode = "blocked" if retreat else "holding"
             self._countdown = round(hold / self.dt)
             return
         self._countdown -= 1
         if self.mode == "holding" and self._countdown <= 0:
             self.monitor.reset()
+            self._pressing = 0
             self.mode = "nominal"
             self._emit("resumed", phase=self.run.s)
 
@@ -317,11 +380,13 @@ class Supervisor:
         Once the reference has left the contact's neighbourhood and the detour has faded
         out, the movement has rejoined the DMP: back to the nominal mode."""
         policy: Deflection = self._deflection  # type: ignore[assignment]
-        if x_measured is not None and self.monitor.update(
-            x_measured, self.desired(self._current.x)
-        ):
-            self._detected(x_measured, q, forces)
-            return
+        if x_measured is not None:
+            pressed = None if self.force_bound is None else self._pressed(forces)
+            if pressed is not None or self.monitor.update(
+                x_measured, self.desired(self._current.x)
+            ):
+                self._detected(x_measured, q, forces, pressed)
+                return
         step = self._step(self.dt)
         self._i += 1
         q_ref = policy.with_dmp_posture(q, step.x)  # type: ignore[arg-type]

@@ -42,6 +42,7 @@ from cbopt.execution.program import execute_trajectory, run_program
 from cbopt.execution.supervised import (
     SupervisedReference,
     SupervisedRun,
+    nominal_forces,
     nominal_offset,
     run_supervised,
 )
@@ -72,6 +73,7 @@ __all__ = [
     "demonstration_subgoals",
     "execute_trajectory",
     "follow",
+    "nominal_forces",
     "nominal_offset",
     "retime",
     "run_enforced",

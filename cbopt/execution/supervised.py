@@ -38,7 +38,8 @@ class SupervisedRun:
     nominal offset) and the ``reference`` the tracker followed; the DMP's phase ``s``
     ``(n,)`` and the supervisor's ``mode`` (index into :data:`~cbopt.dmp.supervisor.MODES`,
     ``(n,)``); the ``outcome`` (``"completed"``, ``"blocked"`` or ``"running"`` when
-    ``max_duration`` ran out) and the counts."""
+    ``max_duration`` ran out) and the counts: ``reversals`` (retries), ``deflections``,
+    ``detections``, ``retreats`` (the back-off after the run was blocked, 0 or 1)."""
 
     trajectory: SimTrajectory
     measured: FloatArray
@@ -51,6 +52,7 @@ class SupervisedRun:
     reversals: int
     deflections: int
     detections: int
+    retreats: int = 0
 
     @property
     def events(self) -> tuple[Event, ...]:
@@ -77,6 +79,20 @@ def nominal_offset(run: SupervisedRun, dt: float) -> NominalOffset:
         raise InputError("the nominal offset must come from a run without recoveries")
     n = run.s.size
     return NominalOffset(np.arange(n) * positive(dt, "dt"), run.measured - run.compared)
+
+
+def nominal_forces(run: SupervisedRun, links: Sequence[str], dt: float) -> NominalOffset:
+    """The contact-force magnitude (N) each of ``links`` felt at every movement tick of an
+    unobstructed run ticking every ``dt`` seconds (one column per link): the ``nominal``
+    of a :class:`~cbopt.dmp.ForceBound`. The run must have played forwards only."""
+    if run.samples_in("reversing").size or run.samples_in("deflecting").size:
+        raise InputError("the nominal forces must come from a run without recoveries")
+    forces = run.trajectory.contact_forces
+    missing = [link for link in links if link not in forces]
+    if missing:
+        raise InputError(f"the run records no contact force on {missing}; it has {list(forces)}")
+    values = np.column_stack([np.linalg.norm(forces[link], axis=1) for link in links])
+    return NominalOffset(np.arange(values.shape[0]) * positive(dt, "dt"), values)
 
 
 class SupervisedReference:
@@ -161,4 +177,5 @@ def run_supervised(
         reversals=supervisor.reversals,
         deflections=supervisor.deflections,
         detections=supervisor.detections,
+        retreats=supervisor.retreats,
     )

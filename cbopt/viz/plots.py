@@ -188,7 +188,7 @@ def plot_learning_curve(returns: np.ndarray, successes: np.ndarray, window: int 
 
 #: Shading of the recovery modes in :func:`plot_recovery`.
 RECOVERY_COLORS = {"reversing": "#ff7f0e", "holding": "#ffd27f", "deflecting": "#2ca02c",
-                   "blocked": "#7f7f7f"}  # fmt: skip
+                   "retreating": "#9467bd", "blocked": "#7f7f7f"}  # fmt: skip
 
 
 def plot_recovery(

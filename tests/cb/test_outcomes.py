@@ -35,6 +35,7 @@ def test_reached_converged_and_blocked_are_told_apart(arm, case):
     reach, program = _reach_program(arm, target)
     demo = run_program(program, Simulator(arm, world), raise_on_failure=False)
     (report,) = demo.reports["reach"]
+    assert demo.report("reach", "reach") is report
     tip = arm.frame_position(demo.trajectory.q[-1], "tip")
     if case == "reachable":
         assert demo.outcome == "completed" and demo.completed and demo.failure is None

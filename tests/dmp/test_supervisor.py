@@ -78,8 +78,10 @@ def test_retries_are_bounded_and_the_outcome_says_blocked(fitted):
     assert sup.finished and sup.outcome == "blocked"
     assert sup.reversals == 2 and sup.detections == 3
     kinds = [e.kind for e in sup.pop_events()]
-    assert kinds.count("reversal_start") == 2 and kinds.count("blocked") == 1
-    assert kinds[-2:] == ["blocked", "reversal_end"]  # it backs off before it stops
+    assert kinds.count("reversal_start") == kinds.count("reversal_end") == sup.reversals == 2
+    # it backs off once more before it stops: named, and counted apart from the retries
+    assert kinds[-3:] == ["blocked", "retreat_start", "retreat_end"] and sup.retreats == 1
+    assert sup.mode == "blocked"
     assert refs[-1][0] < wall_of(fitted)  # not pressing on the wall
 
 

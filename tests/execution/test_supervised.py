@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cbopt.dmp import DMP, ErrorMonitor, PhaseReversal, Supervisor
+from cbopt.dmp import DMP, ErrorMonitor, ForceBound, PhaseReversal, Supervisor
 from cbopt.errors import InputError
 from cbopt.execution import run_supervised
 from cbopt.sim import Simulator
@@ -58,8 +58,8 @@ def test_each_reversal_returns_to_the_state_k_steps_back_and_lets_go(runs):
     run = runs["blocked"]
     traj = run.trajectory
     force = np.linalg.norm(traj.contact_forces["lower_link"], axis=1)
-    ends = run.events_of("reversal_end")
-    assert len(ends) == RETRIES + 1  # the last one backs off before the run stops
+    ends = run.events_of("reversal_end", "retreat_end")
+    assert len(ends) == RETRIES + 1  # the last, the retreat, backs off before the run stops
     for end in ends:
         i = np.searchsorted(traj.t, end.t + HOLD) - 1  # the last tick of the hold
         assert np.abs(run.measured[i] - end.data["x"]).max() < 1e-3
@@ -75,10 +75,13 @@ def test_the_retries_are_bounded_and_the_outcome_is_blocked(runs):
     assert run.outcome == "blocked" and run.reversals == RETRIES
     assert run.detections == RETRIES + 1
     kinds = [e.kind for e in run.events_of("detected", "reversal_start", "reversal_end",
-                                           "resumed", "blocked")]  # fmt: skip
+                                           "resumed", "blocked", "retreat_start",
+                                           "retreat_end")]  # fmt: skip
     cycle = ["detected", "reversal_start", "reversal_end", "resumed"]
-    assert kinds == cycle * RETRIES + ["detected", "blocked", "reversal_end"]
-    assert run.samples_in("reversing").size == (RETRIES + 1) * K
+    assert kinds == cycle * RETRIES + ["detected", "blocked", "retreat_start", "retreat_end"]
+    assert run.retreats == 1 and len(run.events_of("reversal_end")) == run.reversals
+    assert run.samples_in("reversing").size == RETRIES * K
+    assert run.samples_in("retreating").size == K
 
 
 def test_bad_execution_inputs(arm, swing):
@@ -104,3 +107,35 @@ def test_the_tracker_stiffness_may_be_given_per_joint(arm, swing):
         assert run.outcome == "completed"
         lags.append(np.abs(run.measured[:, 1] - run.reference[:, 1]).max())
     assert lags[1] > 2 * lags[0]
+
+
+def test_a_force_bound_stops_the_pressing_at_its_bound(arm):
+    """A fast swing into the sphere with a lax error test: without a force bound the arm
+    presses on (its sustained force reported, over 100 N); with a 50 N bound on its links
+    it backs off within the bound plus the growth of the window's ticks and one more."""
+    t = np.linspace(0.0, 0.8, 301)
+    r = t / 0.8
+    dmp = DMP(2, n_basis=20).fit(t, arm.q0 + np.outer(10 * r**3 - 15 * r**4 + 6 * r**5, -arm.q0))
+    window, limit = 3, 50.0
+
+    def run(bound):
+        sim = Simulator(arm, World.two_link_arm_obstacle())
+        sup = Supervisor(dmp, ErrorMonitor(500, 0.5), PhaseReversal(2, HOLD), dt=sim.dt,
+                         force_bound=bound)  # fmt: skip
+        done = run_supervised(sup, sim, joints="arm")
+        force = np.linalg.norm(done.trajectory.contact_forces["lower_link"], axis=1)
+        held = np.lib.stride_tricks.sliding_window_view(force, window).min(axis=1)
+        return done, force, held  # held: the force sustained over the window (no impact)
+
+    _, force, held = run(None)
+    assert held.max() > 2 * limit  # pressing on, unbounded, until the error test fires
+    pressing = (force > 0.5 * limit) & (force < 2 * limit)
+    growth = np.diff(force)[pressing[1:]].max()  # N per tick, quasi-static
+    bounded, _, held_b = run(ForceBound(limit, ["lower_link", "upper_link"], window=window))
+    assert {e.data["cause"] for e in bounded.events_of("detected")} == {"force"}
+    assert held_b.max() <= limit + (window + 1) * growth
+    assert bounded.events_of("detected")[0].data["link"] == "lower_link"
+    with pytest.raises(InputError, match="needs the links"):
+        ForceBound(10.0)
+    with pytest.raises(InputError, match="window"):
+        ForceBound(10.0, ["lower_link"], window=0)

@@ -183,3 +183,9 @@ def test_the_animation_renders_in_chromium(result, tmp_path):
     blue_upper_arm = (b > 110) & (r < 70) & (g < 140)
     for name, mask in [("orange", orange_forearm), ("blue", blue_upper_arm)]:
         assert mask.sum() > 100, f"too few {name} pixels: {mask.sum()}"
+
+
+def test_the_reach_reached_its_goal(metrics):
+    cb = metrics["cb"]
+    assert cb["program_outcome"] == "completed"
+    assert cb["reach_residual_m"] <= cb["reach_tolerance_m"]

@@ -187,3 +187,13 @@ def test_exploring_one_level_records_every_action_from_the_start():
         assert outcome.next_state == table.outcomes[(state, action)].next_state, action
         assert outcome.duration == pytest.approx(table.outcomes[(state, action)].duration,
                                                  abs=2e-3)  # fmt: skip
+
+
+def test_every_goal_controller_reached_its_goal(report):
+    """Converged is not reached: each step's goal controllers end within their tolerance."""
+    _, m = report
+    assert m["cb"]["program_outcome"] == "completed"
+    steps = m["cb"]["goal_residuals"]
+    assert set(steps) == set(m["learning"]["program"])
+    for step, goals in steps.items():
+        assert goals and all(g["reached"] for g in goals.values()), step

@@ -65,6 +65,32 @@ def test_a_post_never_removed_ends_blocked_after_the_retry_limit(report):
     assert kinds(c, "completed") == []
 
 
+@pytest.mark.parametrize("key", ["b", "c", "e"])
+def test_the_counts_add_up(report, key):
+    """The figure's bands, the metrics' counts and the events agree: every retry is one
+    reversing band and one reversal_end; the back-off after a block is named apart."""
+    _, m = report
+    s = m["scenarios"][key]
+    assert s["reversing_bands"] == s["reversals"] == len(kinds(s, "reversal_end"))
+    assert s["retreating_bands"] == s["retreats"] == len(kinds(s, "retreat_end"))
+    assert s["retreats"] == (1 if s["outcome"] == "blocked" else 0)
+    assert s["detections"] == len(s["detected_by"]) == len(kinds(s, "detected"))
+
+
+def test_a_force_bound_backs_off_before_the_error_test_would(report):
+    """(e): the report's test (the default) lets the hand press on the post until the error
+    has risen for k ticks; the force bound backs off once it presses 5 N beyond what the
+    unobstructed run felt, held for its window — without a false alarm on that run."""
+    _, m = report
+    c, e = m["scenarios"]["c"], m["scenarios"]["e"]
+    assert set(e["detected_by"]) == {"force"} and set(c["detected_by"]) == {"error"}
+    assert e["first_detection"] < c["first_detection"]
+    assert e["peak_pressing_before_detection_n"] < c["peak_pressing_before_detection_n"]
+    assert e["peak_pressing_before_detection_n"] <= e["force_bound_n"] + 1.0  # + a tick's rise
+    assert e["unobstructed_detections_with_the_bound"] == 0
+    assert e["outcome"] == "blocked"
+
+
 def test_deflection_goes_around_the_ball_and_completes(report):
     _, m = report
     d = m["scenarios"]["d"]
@@ -83,4 +109,4 @@ def test_the_report_files(report):
                  "ubot_obstacle_deflection.html"):  # fmt: skip
         assert (folder / name).stat().st_size > 5000, name
     assert set(m) >= {"demonstration", "monitor", "calibration", "scenarios"}
-    assert set(m["scenarios"]) == {"a", "b", "c", "d"}
+    assert set(m["scenarios"]) == {"a", "b", "c", "d", "e"}
