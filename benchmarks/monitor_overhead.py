@@ -8,6 +8,9 @@ An 8-DOF DMP with 100 Gaussians (the size of the uBot box pick-up's) steps at 1 
   test (:class:`ErrorMonitor`, norm) against the desired state, the mode logic — without
   and with the nominal offset lookup;
 - ``per_dof``: the same with the per-DOF test;
+- ``force bound``: the norm test with the nominal offset and a
+  :class:`~cbopt.dmp.ForceBound` on four links beside it, against the nominal forces of an
+  unobstructed run (aim: ≤ 1 µs more than without it);
 - ``reversing``: a tick of a phase reversal (a step at rate −1).
 
 Run: ``python benchmarks/monitor_overhead.py``.
@@ -20,14 +23,16 @@ from collections.abc import Callable
 
 import numpy as np
 
-from cbopt.dmp import DMP
+from cbopt.dmp import DMP, ForceBound
 from cbopt.dmp.monitor import ErrorMonitor
 from cbopt.dmp.recovery import PhaseReversal
 from cbopt.dmp.supervisor import NominalOffset, Supervisor
+from cbopt.sim.simulator import LinkForces
 
 DT = 1e-3
 N_DOF, N_BASIS, DURATION = 8, 100, 6.0
 TICKS = 2000  # per timed call: the run must not reach its end (6000 ticks)
+LINKS = ("left_hand", "left_forearm", "right_hand", "right_forearm")
 
 
 def fitted_dmp() -> DMP:
@@ -46,19 +51,40 @@ def bare(dmp: DMP):
     return run
 
 
-def monitored(dmp: DMP, mode: str, nominal: NominalOffset | None, reversing: bool = False):
+def monitored(dmp: DMP, mode: str, nominal: NominalOffset | None, bound: ForceBound | None = None):
     x = np.zeros(N_DOF)
+    q = np.zeros(N_DOF)
+    # the simulator's contact forces: 20 robot links, as the uBot box scene reports them
+    links = (*LINKS, *(f"link {k}" for k in range(20 - len(LINKS))))
+    forces = LinkForces({link: k for k, link in enumerate(links)}, np.zeros((len(links), 3)))
 
     def run() -> None:
-        monitor = ErrorMonitor(10**6 if reversing else 50, 1e9, mode=mode)
-        sup = Supervisor(dmp, monitor, PhaseReversal(), dt=DT, nominal=nominal)
-        if reversing:  # walk forwards, then time ticks that run the phase back
-            for _ in range(TICKS):
-                sup.tick(x)
-            sup.mode, sup._countdown = "reversing", 10**9
+        monitor = ErrorMonitor(50, 1e9, mode=mode)
+        sup = Supervisor(dmp, monitor, PhaseReversal(), dt=DT, nominal=nominal,
+                         force_bound=bound)  # fmt: skip
         tick = sup.tick
+        if bound is None:
+            for _ in range(TICKS):
+                tick(x)
+        else:
+            for _ in range(TICKS):
+                tick(x, q, forces)
+
+    return run
+
+
+def reversing(dmp: DMP):
+    """``TICKS`` forward ticks whose error rises steadily, a detection at the last one, then
+    ``TICKS`` ticks of the reversal it starts (its back-up of ``k = TICKS`` ticks)."""
+
+    def run() -> None:
+        sup = Supervisor(dmp, ErrorMonitor(TICKS - 1, 0.0), PhaseReversal(max_retries=1),
+                         dt=DT)  # fmt: skip
+        for k in range(TICKS):
+            sup.tick(sup.compared + 1e-3 * k)  # the error grows: detected at the last tick
+        assert sup.mode == "reversing"
         for _ in range(TICKS):
-            tick(x)
+            sup.tick(sup.compared)
 
     return run
 
@@ -81,12 +107,16 @@ def main() -> None:
     dmp = fitted_dmp()
     grid = np.arange(0.0, DURATION, DT)
     nominal = NominalOffset(grid, np.zeros((grid.size, N_DOF)))
+    felt = NominalOffset(grid, np.full((grid.size, len(LINKS)), 2.0))
+    bound = ForceBound(50.0, LINKS, window=3, nominal=felt)
     per_tick = interleaved({
         "bare DMP step": bare(dmp),
         "monitored (norm)": monitored(dmp, "norm", None),
         "monitored (norm) + nominal offset": monitored(dmp, "norm", nominal),
         "monitored (per_dof) + nominal offset": monitored(dmp, "per_dof", nominal),
-        "forwards then reversing": monitored(dmp, "norm", None, reversing=True),
+        "monitored (norm) + nominal offset + force bound": monitored(dmp, "norm", nominal,
+                                                                     bound),
+        "forwards then reversing": reversing(dmp),
     })  # fmt: skip
     # the last case times TICKS forward ticks and TICKS reversing ticks
     both = per_tick.pop("forwards then reversing")
@@ -100,6 +130,9 @@ def main() -> None:
     added = (per_tick["monitored (norm) + nominal offset"] - base) * 1e6
     print(f"monitor + recovery logic (default: norm, nominal offset): {added:.2f} µs added per "
           f"tick (aim ≤ 2 µs)")  # fmt: skip
+    force = (per_tick["monitored (norm) + nominal offset + force bound"]
+             - per_tick["monitored (norm) + nominal offset"]) * 1e6  # fmt: skip
+    print(f"force bound on {len(LINKS)} links: {force:.2f} µs more per tick (aim ≤ 1 µs)")
 
 
 if __name__ == "__main__":

@@ -128,8 +128,10 @@ class Supervisor:
             raise InputError(f"force_bound must be a ForceBound, got {force_bound!r}")
         self.dmp, self.monitor, self.recovery, self.nominal = dmp, monitor, recovery, nominal
         self.force_bound = force_bound
-        self._force_tests: tuple[tuple[str, float], ...] = ()
-        self._force_nominal: tuple[FloatArray, ...] = ()
+        self._force_links: tuple[str, ...] = ()
+        # per movement tick, per link, the squared force magnitude beyond which the link
+        # presses too hard: (limit + nominal force)² (plain floats: the per-tick test)
+        self._force_thresholds: tuple[tuple[float, ...], ...] = ()
         self._pressing = 0  # consecutive ticks beyond the force bound
         self.dt = positive(dt, "dt")
         reset = dict(reset or {})
@@ -166,12 +168,11 @@ class Supervisor:
         if self._offsets:
             self._offsets += (self._offsets[-1],) * max(self._end + 1 - len(self._offsets), 0)
         if force_bound is not None:
-            self._force_tests = tuple(force_bound.limits.items())
-            if force_bound.nominal is not None:
-                per_tick = force_bound.nominal.per_tick(self.dt)
-                self._force_nominal = per_tick + (per_tick[-1],) * max(
-                    self._end + 1 - len(per_tick), 0
-                )
+            self._force_links = force_bound.links
+            limits = np.array(list(force_bound.limits.values()))
+            felt = (np.zeros((1, limits.size)) if force_bound.nominal is None
+                    else np.array(force_bound.nominal.per_tick(self.dt)))  # fmt: skip
+            self._force_thresholds = tuple(map(tuple, ((felt + limits) ** 2).tolist()))
         self._deflection = recovery if isinstance(recovery, Deflection) else (
             recovery.then if isinstance(recovery, PhaseReversal) else None
         )  # fmt: skip
@@ -271,18 +272,17 @@ class Supervisor:
         (:class:`~cbopt.dmp.monitor.ForceBound`), else ``None``."""
         if forces is None:
             raise InputError("a force bound needs the contact forces at every tick")
-        nominal = self._force_nominal
-        expected = nominal[min(self._i, len(nominal) - 1)] if nominal else None
+        thresholds = self._force_thresholds
+        i = self._i
+        squared = thresholds[i if 0 <= i < len(thresholds) else (0 if i < 0 else -1)]
         get, hit = forces.get, None
-        for j, (link, limit) in enumerate(self._force_tests):
+        for link, threshold in zip(self._force_links, squared, strict=True):
             f = get(link)
-            if f is None:
-                continue
-            x, y, z = f.tolist()
-            magnitude = _sqrt(x * x + y * y + z * z)
-            if magnitude - (0.0 if expected is None else expected[j]) > limit:
-                hit = (link, magnitude)
-                break
+            if f is not None:
+                x, y, z = f.tolist()
+                if x * x + y * y + z * z > threshold:
+                    hit = (link, _sqrt(x * x + y * y + z * z))
+                    break
         self._pressing = self._pressing + 1 if hit is not None else 0
         return hit if self._pressing >= self.force_bound.window else None  # type: ignore[union-attr]
 
