@@ -5,7 +5,8 @@ A smooth demonstration (1 s, 1000 samples, starting and ending at rest) with 1 a
 library: fit time, open-loop rollout time, online step time (over whole movements),
 reproduction RMSE, the final error after a goal change of +0.1 rad (run to 3τ), and the
 RMSE against the demonstration stretched to τ = 2. Aims on 7 DOF: fit ≤ 1 ms, rollout
-≤ 1 ms, step ≤ 10 µs, RMSE ≤ 1e-4.
+≤ 1 ms, step ≤ 10 µs, RMSE ≤ 1e-4. Then cbopt's limit-checked rollouts beside its plain
+one (reported, uniformly slowed, slowed where a bound binds).
 
 Peers run in their documented DMP form closest to ours: movement_primitives'
 ``DMP(smooth_scaling=True)`` is Pastor et al.'s (2009) goal term, integrated with its
@@ -23,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 from _timing import best_time  # benchmarks/ is on sys.path when run as a script
 
-from cbopt.dmp import DMP
+from cbopt.dmp import DMP, MotionLimits
 
 N_SAMPLES, N_BASIS, DURATION = 1000, 50, 1.0
 GOAL_SHIFT, TAU_SCALE = 0.1, 2.0
@@ -212,6 +213,32 @@ def table(n_dof: int, ours: Result, peers: dict[str, Result | str]) -> None:
             print(f"  {name} could not run: {res}")
 
 
+def limit_checked(case: Case) -> None:
+    """The rollout with limits beside the plain one (no peer offers it): a speed limit of
+    60 % of the movement's peak, checked (violations reported), slowed uniformly, and
+    slowed only where it binds; times, time scales and the peak speed over the limit."""
+    dmp = DMP(case.n_dof, N_BASIS).fit(case.t, case.x)
+    plain = dmp.rollout()
+    peak = np.abs(plain.v).max(axis=0)
+    limits = MotionLimits(np.full(case.n_dof, -10.0), np.full(case.n_dof, 10.0), 0.6 * peak,
+                          np.full(case.n_dof, np.inf))  # fmt: skip
+    base = best_time(dmp.rollout, number=20)
+    print(f"\n== {case.n_dof}-DOF rollout with limits (speed limit 60 % of the peak)")
+    print(f"{'':34}{'time':>10}  {'/plain':>7}  {'time scale':>10}  {'peak/limit':>10}")
+    print(f"{'plain rollout':34}{base * 1e3:8.3f}ms  {1.0:6.2f}×")
+    for label, scaling in (
+        ("checked (violations reported)", "none"),
+        ("slowed uniformly", "uniform"),
+        ("slowed where it binds", "local"),
+    ):
+        traj = dmp.rollout(limits=limits, time_scaling=scaling)
+        seconds = best_time(lambda s=scaling: dmp.rollout(limits=limits, time_scaling=s),
+                            number=20)  # fmt: skip
+        over = float((np.abs(traj.v) / limits.velocity).max())
+        print(f"{label:34}{seconds * 1e3:8.3f}ms  {seconds / base:6.2f}×  "
+              f"{traj.time_scale:10.3f}  {over:10.3f}")  # fmt: skip
+
+
 def main() -> None:
     print("peer/cbopt > 1: cbopt is that many times faster (times) or more accurate (errors)")
     aims = None
@@ -237,6 +264,7 @@ def main() -> None:
     ):
         shown = f"{value:.2e} rad" if unit == "rad" else f"{value * scale:.3g} {unit}"
         print(f"  {label:22} {'met' if value <= limit else 'MISSED':7} ({shown})")
+    limit_checked(Case(7))
 
 
 if __name__ == "__main__":
