@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import TypeGuard
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -51,23 +52,23 @@ _ndarray = np.ndarray
 _isfinite = math.isfinite
 
 
-def is_ready(value: object, shape: tuple[int, ...]) -> bool:
+def is_ready(value: object, shape: tuple[int, ...]) -> TypeGuard[FloatArray]:
     """Whether ``value`` is already a float64 vector of exactly ``shape`` with finite entries:
     the fast path of the checks, ~0.4 µs for a short vector (a plain-float sum, in which NaN
     and ±inf propagate; an overflow of huge finite values only sends the caller to the full
     check, which then accepts them)."""
     return (
         value.__class__ is _ndarray
-        and value.dtype is _F64  # type: ignore[attr-defined]
-        and value.shape == shape  # type: ignore[attr-defined]
-        and _isfinite(sum(value.tolist()))  # type: ignore[attr-defined]
+        and value.dtype is _F64
+        and value.shape == shape
+        and _isfinite(sum(value.tolist()))
     )
 
 
 def as_vector(value: ArrayLike, name: str, size: int, *, finite: bool = True) -> FloatArray:
     """Return ``value`` as a finite float64 vector of length ``size`` (see :func:`as_array`)."""
     if finite and is_ready(value, (size,)):
-        return value  # type: ignore[return-value]
+        return value
     return as_array(value, name, (size,), finite=finite)
 
 

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -137,7 +137,7 @@ class RobotModel:
         path: str | Path,
         *,
         package_dirs: Iterable[str | Path] = (),
-        **kwargs: object,
+        **kwargs: Any,
     ) -> RobotModel:
         """Load a URDF with its collision and visual geometry (fixed base)."""
         path = Path(path)
@@ -148,7 +148,7 @@ class RobotModel:
             model, collision, visual = pin.buildModelsFromUrdf(str(path), dirs)
         except (RuntimeError, ValueError) as exc:
             raise ModelError(f"cannot load URDF {path}: {exc}") from exc
-        return cls(model, collision, visual, **kwargs)  # type: ignore[arg-type]
+        return cls(model, collision, visual, **kwargs)
 
     def _check_limits(self) -> None:
         m = self.model
@@ -378,13 +378,13 @@ class RobotModel:
     def check_q(self, q: ArrayLike, name: str = "q") -> FloatArray:
         """``q`` as a finite float64 vector of shape ``(nq,)``, else a clear error."""
         if is_ready(q, self._q_shape):
-            return q  # type: ignore[return-value]
+            return q
         return as_array(q, name, self._q_shape)
 
     def check_v(self, v: ArrayLike, name: str = "v") -> FloatArray:
         """``v`` (or ``a``, ``τ``) as a finite float64 vector of shape ``(nv,)``."""
         if is_ready(v, self._v_shape):
-            return v  # type: ignore[return-value]
+            return v
         return as_array(v, name, self._v_shape)
 
     # ------------------------------------------------------------------ kinematics

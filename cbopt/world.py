@@ -25,7 +25,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field, replace
-from typing import Protocol
+from typing import Any, Protocol
 
 import coal
 import numpy as np
@@ -112,7 +112,7 @@ def _check_color(color: Sequence[float], name: str) -> RGBA:
     rgba = tuple(float(c) for c in color)
     if len(rgba) != 4 or not all(0.0 <= c <= 1.0 for c in rgba):
         raise InputError(f"{name}: color must be 4 numbers (r, g, b, a) in [0, 1], got {color}")
-    return rgba  # type: ignore[return-value]
+    return rgba
 
 
 def _check_friction(mu: float, name: str) -> float:
@@ -120,11 +120,17 @@ def _check_friction(mu: float, name: str) -> float:
 
 
 class WorldObject(Protocol):
-    """What the simulator and the scene need of an object."""
+    """What the simulator and the scene need of an object (read-only: the objects are
+    frozen dataclasses)."""
 
-    name: str
-    friction: float
-    color: RGBA
+    @property
+    def name(self) -> str: ...
+
+    @property
+    def friction(self) -> float: ...
+
+    @property
+    def color(self) -> RGBA: ...
 
     @property
     def shape(self) -> str: ...
@@ -246,13 +252,13 @@ class Box:
         yaw: float = 0.0,
         size: tuple[float, float, float] = (0.16, 0.16, 0.16),
         mass: float = 1.5,
-        **kwargs: object,
+        **kwargs: Any,
     ) -> Box:
         """A box resting on ``table``'s top at ``xy`` (m), turned by ``yaw`` (rad) about z."""
         xy = as_array(xy, "xy", (2,))
         z = table.top_z() + float(size[2]) / 2
         pose = pin.SE3(pin.utils.rotate("z", float(yaw)), np.array([xy[0], xy[1], z]))
-        return cls(size=size, mass=mass, pose=pose, **kwargs)  # type: ignore[arg-type]
+        return cls(size=size, mass=mass, pose=pose, **kwargs)
 
     @property
     def shape(self) -> str:
@@ -312,16 +318,16 @@ class Obstacle:
         object.__setattr__(self, "color", _check_color(self.color, self.name))
 
     @classmethod
-    def sphere(cls, name: str, radius: float, position: ArrayLike, **kwargs: object) -> Obstacle:
+    def sphere(cls, name: str, radius: float, position: ArrayLike, **kwargs: Any) -> Obstacle:
         """A sphere of ``radius`` (m) centred at ``position``."""
-        return cls(name, "sphere", (radius,), as_pose(position, f"{name} position"), **kwargs)  # type: ignore[arg-type]
+        return cls(name, "sphere", (radius,), as_pose(position, f"{name} position"), **kwargs)
 
     @classmethod
     def box(
-        cls, name: str, size: Sequence[float], pose: pin.SE3 | ArrayLike, **kwargs: object
+        cls, name: str, size: Sequence[float], pose: pin.SE3 | ArrayLike, **kwargs: Any
     ) -> Obstacle:
         """A box of edge lengths ``size`` (x, y, z in its frame, m) centred on ``pose``."""
-        return cls(name, "box", tuple(size), as_pose(pose, f"{name} pose"), **kwargs)  # type: ignore[arg-type]
+        return cls(name, "box", tuple(size), as_pose(pose, f"{name} pose"), **kwargs)
 
     @classmethod
     def capsule(
@@ -330,11 +336,11 @@ class Obstacle:
         radius: float,
         length: float,
         pose: pin.SE3 | ArrayLike,
-        **kwargs: object,
+        **kwargs: Any,
     ) -> Obstacle:
         """A capsule: a cylinder of ``length`` along the pose's z axis with hemispherical
         caps of ``radius`` (m), centred on ``pose``."""
-        return cls(name, "capsule", (radius, length), as_pose(pose, f"{name} pose"), **kwargs)  # type: ignore[arg-type]
+        return cls(name, "capsule", (radius, length), as_pose(pose, f"{name} pose"), **kwargs)
 
     def present_at(self, t: float) -> bool:
         """Whether the obstacle is scheduled to be present at time ``t`` (s)."""

@@ -9,11 +9,13 @@ share one priority level (their rows are solved together, least squares between 
 from __future__ import annotations
 
 from collections.abc import Iterator, Sequence
+from typing import TypeAlias
 
 from cbopt.cb.controllers.base import Controller
 from cbopt.errors import InputError
 
-Item = "Controller | Sequence[Controller] | Composite"  # what stack() and subject_to() take
+#: What stack() and subject_to() take.
+Item: TypeAlias = "Controller | Sequence[Controller] | Composite"
 
 
 class Composite:

@@ -29,7 +29,7 @@ import json
 from collections import deque
 from collections.abc import Hashable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, NamedTuple, Protocol
+from typing import Any, NamedTuple, Protocol, cast
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -373,7 +373,7 @@ def explore(
     if not isinstance(max_depth, int) or max_depth < 1:
         raise InputError(f"max_depth must be an integer ≥ 1, got {max_depth!r}")
     rng = np.random.default_rng(seed)
-    start = tuple(env.reset(rng))  # type: ignore[arg-type]
+    start = tuple(cast(Sequence[str], env.reset(rng)))  # a tuple of symbols (docstring)
     actions = tuple(env.actions(start))
     table = TransitionTable(start, predicates, actions)
     frontier = deque([(start, env.situation(), 0)])
@@ -384,7 +384,7 @@ def explore(
         for action in env.actions(state):
             env.resume(situation)
             step = env.step(action)
-            next_state = tuple(step.state)  # type: ignore[arg-type]
+            next_state = tuple(cast(Sequence[str], step.state))
             table.record(state, action, Outcome(next_state, float(step.reward), step.done,
                                                 bool(step.info.get("success")),
                                                 float(step.info.get("duration", 0.0))))  # fmt: skip

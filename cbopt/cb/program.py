@@ -31,11 +31,12 @@ from dataclasses import dataclass, field, replace
 from typing import NamedTuple
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from cbopt.cb.composite import Composite, stack
 from cbopt.cb.controllers import Controller, JointLimits, SampledReference, TrajectoryTracking
 from cbopt.cb.convergence import ConvergenceSettings, Status
-from cbopt.cb.hierarchical_qp import HierarchicalQP
+from cbopt.cb.hierarchical_qp import HierarchicalQP, HQPSettings
 from cbopt.checks import FloatArray, as_array, positive
 from cbopt.errors import InputError, SimulationError
 from cbopt.model import RobotModel
@@ -227,7 +228,7 @@ class ProgramReference:
     motor command ``q_r`` at the start of each tick and :attr:`step_log` the step index.
     """
 
-    def __init__(self, program: ControlProgram, dt: float, q_ref: FloatArray) -> None:
+    def __init__(self, program: ControlProgram, dt: float, q_ref: ArrayLike) -> None:
         self.program = program
         self.dt = positive(dt, "dt")
         robot = program.robot
@@ -285,9 +286,10 @@ class ProgramReference:
         settings = self.program.settings
         control_dt = self.dt * settings.control_period
         raw = sensors
+        read: Sensors | _Reference = sensors  # what the controllers read
         if settings.feedback == "reference":
-            sensors = _Reference(t, self.q_ref, self.v_cmd, sensors.contact_forces)
-        self.v_cmd = self.hqp.solve(sensors, step.composite, control_dt)
+            read = _Reference(t, self.q_ref, self.v_cmd, sensors.contact_forces)
+        self.v_cmd = self.hqp.solve(read, step.composite, control_dt)
         if all(self.hqp.status(c) is Status.CONVERGED for c in step.until):
             self._emit(t, "converged", step.name, step=self.step, duration=t - self.step_start)
             self.step += 1
@@ -338,7 +340,7 @@ class ControlProgram:
         steps: Sequence[ProgramStep | DeferredStep | tuple],
         *,
         settings: DriverSettings | None = None,
-        hqp_settings: object = None,
+        hqp_settings: HQPSettings | None = None,
     ) -> None:
         self.robot = robot
         parsed = [

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Protocol, runtime_checkable
+from typing import Protocol, cast, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -73,7 +73,8 @@ class SensorSnapshot:
         """A snapshot of ``robot`` at ``q`` (checked against its ``nq``), at rest unless
         ``v`` is given."""
         v = np.zeros(robot.nv) if v is None else robot.check_v(v)
-        return cls(t, robot.check_q(q).copy(), np.array(v), dict(contact_forces or {}))
+        forces = cast(Mapping[str, FloatArray], contact_forces or {})  # __post_init__ converts
+        return cls(t, robot.check_q(q).copy(), np.array(v), dict(forces))
 
 
 @dataclass(frozen=True)

@@ -28,9 +28,9 @@ class ControlState:
         self.robot = robot
         if not isinstance(sensors, np.ndarray) and hasattr(sensors, "q"):
             try:
-                t = float(sensors.t)  # type: ignore[attr-defined]
-                q, v = sensors.q, sensors.v  # type: ignore[attr-defined]
-                forces = sensors.contact_forces  # type: ignore[attr-defined]
+                t = float(sensors.t)  # type: ignore[attr-defined]  # duck-typed: AttributeError below
+                q, v = sensors.q, sensors.v  # type: ignore[attr-defined]  # duck-typed, as above
+                forces = sensors.contact_forces  # type: ignore[attr-defined]  # duck-typed, as above
             except AttributeError as exc:
                 raise InputError(
                     f"a sensor snapshot needs t, q, v and contact_forces; {exc}"
@@ -42,7 +42,7 @@ class ControlState:
             self.contact_forces: Mapping[str, FloatArray] = forces
         else:
             self.t = 0.0
-            self.q, self.v = robot.check_q(sensors, "q"), np.zeros(robot.nv)  # type: ignore[arg-type]
+            self.q, self.v = robot.check_q(sensors, "q"), np.zeros(robot.nv)  # type: ignore[arg-type]  # a bare q: check_q checks it
             self.contact_forces = {}
         self.kinematics = Kinematics(robot, self.q, self.v)  # q, v checked above
 

@@ -9,9 +9,10 @@ The canonical system ``τ ṡ = −α s`` with ``s(0) = 1`` has the closed form
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from cbopt.checks import FloatArray, as_array
 from cbopt.errors import InputError
@@ -35,7 +36,7 @@ DEFAULT_OVERLAP = math.exp(-2.0)
 _EXPONENT_FLOOR = 100.0
 
 
-def phase(t: FloatArray | float, tau: float, alpha: float) -> FloatArray:
+def phase(t: ArrayLike, tau: float, alpha: float) -> FloatArray:
     """``s(t) = exp(−α t / τ)``: the solution of the canonical system ``τ ṡ = −α s``,
     ``s(0) = 1`` (Ijspeert et al. 2013)."""
     return np.exp((-alpha / tau) * np.asarray(t, dtype=np.float64))
@@ -53,6 +54,8 @@ class Basis:
 
     centres: FloatArray
     widths: FloatArray
+    _quadratic: FloatArray = field(init=False, repr=False)  # set by __post_init__
+    _powers: FloatArray = field(init=False, repr=False)  # (1, s, s²) of features_into
 
     def __post_init__(self) -> None:
         c = as_array(self.centres, "centres", (None,))

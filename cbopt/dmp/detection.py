@@ -36,10 +36,10 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, cast
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from cbopt.checks import FloatArray, as_array, positive, strictly_increasing
 from cbopt.dmp.subgoals import Predicate, Subgoal, SubgoalCheck
@@ -251,8 +251,8 @@ def _contact_changes(
         return _first(mask, start, n)
 
     force = np.stack([contacts.forces[h] for h in hands])
-    touching = (force > s.contact_force).any(axis=0)
-    gripped = (force >= s.grasp_force).all(axis=0)
+    touching = cast(NDArray[np.bool_], (force > s.contact_force).any(axis=0))  # (n,)
+    gripped = cast(NDArray[np.bool_], (force >= s.grasp_force).all(axis=0))
     found: list[_Candidate] = []
     k = first(gripped, 0)
     if k is None:
@@ -358,6 +358,12 @@ def detect_subgoals(
             kept[j] = (time, c._replace(name=f"holding {count}"))
     columns = range(x.shape[1])
     return tuple(
-        Subgoal(time, [np.interp(c.t, t, x[:, j]) for j in columns], s.tol, c.name, c.predicate)
+        Subgoal(
+            time,
+            np.array([np.interp(c.t, t, x[:, j]) for j in columns]),
+            s.tol,
+            c.name,
+            c.predicate,
+        )
         for time, c in kept
     )

@@ -261,7 +261,8 @@ class DMP:
         if isinstance(t, Trajectory):
             if x is not None:
                 raise InputError("give either a Trajectory or the arrays (t, x), not both")
-            t, x, xd, xdd = t.t, t.q, t.v if xd is None else xd, t.a if xdd is None else xdd
+            x, xd, xdd = t.q, t.v if xd is None else xd, t.a if xdd is None else xdd
+            t = t.t
         if x is None:
             raise InputError("fit needs the positions x (shape (n, n_dof))")
         if method not in FIT_METHODS:
@@ -333,13 +334,15 @@ class DMP:
         x0 = self._x0 if x0 is None else as_vector(x0, "x0", self._n_dof)
         goal = self._goal if goal is None else as_vector(goal, "goal", self._n_dof)
         tau = self._tau if tau is None else positive(tau, "tau")
+        if x0 is None or goal is None or tau is None:  # a fitted DMP has all three
+            raise InputError(f"this DMP has not learned a demonstration: give {', '.join(missing)}")
         if v0 is not None:
             v0 = as_vector(v0, "v0", self._n_dof)
         elif self._v0 is not None and self._tau is not None:
             v0 = self._v0 * (self._tau / tau)
         else:
             v0 = np.zeros(self._n_dof)
-        return _Run(x0, goal, tau, v0)  # type: ignore[arg-type]
+        return _Run(x0, goal, tau, v0)
 
     def _grid(
         self, tau: float, dt: float | None, duration: float | None

@@ -16,6 +16,7 @@ outside the torque limits.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any, NamedTuple
 
 import casadi as ca
@@ -93,7 +94,7 @@ class _Progress(ca.Callback):
     def get_sparsity_in(self, i: int) -> ca.Sparsity:
         return self._sparsity[self._names[i]]
 
-    def eval(self, arg: list[ca.DM]) -> list[ca.DM]:
+    def eval(self, arg: Sequence[ca.DM]) -> list[ca.DM]:
         self._bar.update(1)
         self._bar.set_postfix(cost=f"{float(arg[self._names.index('f')]):.6g}", refresh=False)
         return [ca.DM(0)]
@@ -161,7 +162,7 @@ class _GaussNewtonHessian(ca.Callback):
     def get_sparsity_out(self, i: int) -> ca.Sparsity:
         return ca.Sparsity.dense(self._n, self._n)
 
-    def eval(self, arg: list[ca.DM]) -> list[FloatArray]:
+    def eval(self, arg: Sequence[ca.DM]) -> list[FloatArray]:
         blocks = self._torques.torque_derivatives(arg)
         jac = sum(np.einsum("kij,kb->kijb", d, S) for d, S in zip(blocks, self._maps, strict=True))
         jac *= self._root_weights[:, None, None, None]

@@ -38,7 +38,7 @@ import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
 from functools import cached_property
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -232,7 +232,8 @@ class EnergyProblem:
 
         def values(W: FloatArray) -> FloatArray:
             s = self.kinematics(W, ops)
-            return np.concatenate([np.ravel(g.value(s), order="F") for g in groups] or [[]])
+            parts = [np.ravel(g.value(s), order="F") for g in groups]
+            return np.concatenate(parts or [np.zeros(0)])
 
         b = values(np.zeros_like(self.weights))
         A = np.empty((b.size, self.n_weights))
@@ -241,8 +242,8 @@ class EnergyProblem:
             unit[i] = 1.0
             A[:, i] = values(unit.reshape(self.weights.shape, order="F")) - b
             unit[i] = 0.0
-        lower = np.concatenate([g.lower for g in groups] or [[]])
-        upper = np.concatenate([g.upper for g in groups] or [[]])
+        lower = np.concatenate([g.lower for g in groups] or [np.zeros(0)])
+        upper = np.concatenate([g.upper for g in groups] or [np.zeros(0)])
         names = tuple(g.name for g in groups for _ in range(g.lower.size))
         return LinearRows(A, b, lower, upper, names)
 
@@ -292,7 +293,7 @@ class EnergyProblem:
         return out
 
 
-_NUMPY_OPS = dict(
+_NUMPY_OPS: dict[str, Callable[[Any], Any]] = dict(
     const=lambda a: a,
     flat=lambda e: np.ravel(e, order="F"),
     total=np.sum,
@@ -332,13 +333,14 @@ def build_problem(
             f"the DMP has {dmp.n_dof} DOF but joints names {joints.n_dof} "
             f"({', '.join(joints.joints)}); give one joint per DOF"
         )
-    tau = dmp.tau if tau is None else positive(tau, "tau")
+    # a fitted DMP (checked above) has its demonstration's tau and goal
+    tau = cast(float, dmp.tau) if tau is None else positive(tau, "tau")
     if dt is None:
         dt = default_step(dmp, tau, samples_per_basis)
     amap = dmp.affine_rollout(x0, goal, tau, dt)
     if amap.t.size < 3:
         raise InputError(f"dt = {dt} leaves {amap.t.size} samples; the grid needs at least 3")
-    goal = dmp.goal if goal is None else as_vector(goal, "goal", dmp.n_dof)
+    goal = cast(FloatArray, dmp.goal) if goal is None else as_vector(goal, "goal", dmp.n_dof)
     step = float(amap.t[1] - amap.t[0])
     effort = _effort_limits(joints, torque_limits)
     subgoals = _check_subgoals(subgoals, dmp.n_dof, tau)

@@ -107,7 +107,7 @@ class EnforcementReport:
 
 
 class _Hold(NamedTuple):
-    index: int
+    index: int  # type: ignore[assignment]  # shadows tuple.index, which nothing calls
     arrived: float
     wait: float
     held_for: float
@@ -143,7 +143,10 @@ class SubgoalEnforcer:
             )
         self._run = dmp.start(x0, goal, tau)
         state = self._run.state
-        self.tau = float(tau if tau is not None else dmp.tau)
+        tau = tau if tau is not None else dmp.tau
+        if tau is None:  # dmp.start above needs one too
+            raise InputError("the DMP has no tau: fit it or give tau")
+        self.tau = float(tau)
         self.subgoals = self._checked(subgoals)
         self._decay = dmp.alpha / self.tau
         self._t_move = 0.0
@@ -247,7 +250,7 @@ class SubgoalEnforcer:
 
     def _held(self, dt: float) -> StepResult:
         """One tick at rate 0 with the correction pulled towards the subgoal."""
-        sg = self.subgoals[self._hold.index]  # type: ignore[union-attr]
+        sg = self.subgoals[self._hold.index]  # type: ignore[union-attr]  # set while holding
         x = self._run.step(dt, 0.0).x
         gap = sg.q - x - self._c
         delta = -math.expm1(-self.settings.gain * dt) * gap

@@ -140,15 +140,15 @@ class ErrorMonitor:
         """
         shape = self._shape
         if not (
-            x.__class__ is _ndarray  # type: ignore[union-attr]
-            and x_desired.__class__ is _ndarray  # type: ignore[union-attr]
-            and x.dtype is _F64  # type: ignore[union-attr]
-            and x_desired.dtype is _F64  # type: ignore[union-attr]
-            and x.shape == shape  # type: ignore[union-attr]
-            and x_desired.shape == shape  # type: ignore[union-attr]
+            x.__class__ is _ndarray
+            and x_desired.__class__ is _ndarray
+            and x.dtype is _F64
+            and x_desired.dtype is _F64
+            and x.shape == shape
+            and x_desired.shape == shape
         ):
             x, x_desired = self._checked(x, x_desired)
-        return self.update_difference(x - x_desired)  # type: ignore[operator]
+        return self.update_difference(x - x_desired)
 
     def update_difference(self, d: FloatArray) -> bool:
         """:meth:`update` with the difference ``d = x − x'`` ``(n_dof,)`` already formed
@@ -167,14 +167,15 @@ class ErrorMonitor:
             raise InputError("update_norm is the norm mode's test; per_dof needs the difference")
         if not _isfinite(e):
             raise NonFiniteError(f"the error ‖x − x'‖ must be finite (finite x, x'), got {e}")
-        run = self._run = self._run + 1 if e >= self._previous else 0  # type: ignore[operator]
+        run: int  # the run length: ``_run`` is an int in norm mode, an array only per DOF
+        run = self._run = self._run + 1 if e >= self._previous else 0  # type: ignore[assignment]  # int here
         self._previous = e - self.tolerance
         ring = self._ring
-        ring.append(e)  # type: ignore[union-attr]
-        if len(ring) <= self.k:  # type: ignore[arg-type]
+        ring.append(e)
+        if len(ring) <= self.k:
             self.detected = False
             return False
-        rise = self.increase = e - ring[0]  # type: ignore[index]  # e_t − e_{t−k}
+        rise = self.increase = e - ring[0]  # e_t − e_{t−k}
         detected = self.detected = run >= self.k and rise > self.epsilon
         return detected
 
@@ -200,14 +201,14 @@ class ErrorMonitor:
         if not np.isfinite(e).all():
             raise NonFiniteError(f"x and x_desired must be finite, got the difference {d}")
         rising = e >= self._previous
-        self._run = (self._run + 1) * rising  # type: ignore[operator]
+        self._run = (self._run + 1) * rising
         self._previous = e - self.tolerance
         k, ring = self.k, self._ring
-        ring.append(e)  # type: ignore[union-attr]
-        if len(ring) <= k:  # type: ignore[arg-type]
+        ring.append(e)
+        if len(ring) <= k:
             self.detected = False
             return False
-        rise = e - ring[0]  # type: ignore[index]
+        rise = e - ring[0]
         self.increase = rise
         self.triggered = (self._run >= k) & (rise > self.epsilon)
         self.detected = bool(self.triggered.any())

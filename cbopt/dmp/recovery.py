@@ -153,7 +153,7 @@ class Deflection:
                 best, force = link, f
         if force is None or math.sqrt(force @ force) < self.min_force:
             return None
-        return best, force  # type: ignore[return-value]
+        return best, force  # type: ignore[return-value]  # best is set with force
 
     def remember(
         self, q: FloatArray, x_reference: FloatArray, forces: Mapping[str, FloatArray]

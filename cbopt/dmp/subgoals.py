@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -112,11 +112,13 @@ class Subgoal:
             raise InputError(f"index must be a non-empty vector of DOF indices, got {index!r}")
         if index.min() < -self.n_dof or index.max() >= self.n_dof:
             raise InputError(f"index {index.tolist()} is out of range for {self.n_dof} DOF")
-        return Subgoal(self.time, self.q[index], self.tol[index], self.name, self.predicate)
+        tol = cast(FloatArray, self.tol)  # (n_dof,) once built (__post_init__)
+        return Subgoal(self.time, self.q[index], tol[index], self.name, self.predicate)
 
     def __repr__(self) -> str:
         label = f", name={self.name!r}" if self.name else ""
-        return f"Subgoal(time={self.time:g}, q={self.q.tolist()}, tol={self.tol.tolist()}{label})"
+        tol = cast(FloatArray, self.tol)  # (n_dof,) once built (__post_init__)
+        return f"Subgoal(time={self.time:g}, q={self.q.tolist()}, tol={tol.tolist()}{label})"
 
 
 def tube(dmp: DMP, spacing: float, tol: float, *, name: str = "tube") -> tuple[Subgoal, ...]:

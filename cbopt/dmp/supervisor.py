@@ -27,7 +27,7 @@ Every detection and recovery is an :class:`~cbopt.trajectory.Event` (:meth:`pop_
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from math import sqrt as _sqrt
 from typing import Any
 
@@ -124,8 +124,13 @@ class Supervisor:
         # the norm test takes ‖x − x'‖ straight (the difference is formed here, so its
         # shape and type need no checking per tick)
         self._norm = monitor.mode == "norm"
-        self._update = monitor.update_norm if self._norm else monitor.update_difference
-        self._tau = positive(reset.get("tau") or dmp.tau, "tau")
+        self._update: Callable[[Any], bool] = (  # the error's norm, or the difference
+            monitor.update_norm if self._norm else monitor.update_difference
+        )
+        tau = reset.get("tau") or dmp.tau
+        if tau is None:  # dmp.start above needs one too
+            raise InputError("the DMP has no tau: fit it or give reset={'tau': ...}")
+        self._tau = positive(tau, "tau")
         self._alpha = dmp.alpha
         self._n = dmp.n_dof
         self._zero = np.zeros(self._n)
@@ -297,7 +302,7 @@ class Supervisor:
     def _start_deflection(self, q: FloatArray | None, forces) -> None:
         if q is None or forces is None:
             raise InputError("a Deflection needs the full configuration q and the contact forces")
-        memory = self._deflection.remember(q, self._current.x, forces)  # type: ignore[union-attr]
+        memory = self._deflection.remember(q, self._current.x, forces)  # type: ignore[union-attr]  # _detected checked it
         if memory is None:  # blocked without a felt contact: nothing to go around
             self._block()
             return
@@ -316,7 +321,9 @@ class Supervisor:
         (afresh whenever the detour has moved: the robot lags a moving detour).
         Once the reference has left the contact's neighbourhood and the detour has faded
         out, the movement has rejoined the DMP: back to the nominal mode."""
-        policy: Deflection = self._deflection  # type: ignore[assignment]
+        if q is None:  # every deflecting tick needs it (needs_contacts)
+            raise InputError("a Deflection needs the full configuration q and the contact forces")
+        policy: Deflection = self._deflection  # type: ignore[assignment]  # set: deflecting
         if x_measured is not None and self.monitor.update(
             x_measured, self.desired(self._current.x)
         ):
@@ -324,7 +331,7 @@ class Supervisor:
             return
         step = self._step(self.dt)
         self._i += 1
-        q_ref = policy.with_dmp_posture(q, step.x)  # type: ignore[arg-type]
+        q_ref = policy.with_dmp_posture(q, step.x)
         memory = self.contacts[-1]
         gap = float(np.linalg.norm(policy.robot.frame_position(q_ref, memory.link) - memory.point))
         target, w = policy.target_weight(gap), self._weight

@@ -24,7 +24,7 @@ point (for the constraint Jacobian and again inside the Hessian), Pinocchio runs
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import casadi as ca
@@ -60,7 +60,7 @@ class _Memo:
         return self._value
 
 
-def _samples(arg: list[ca.DM]) -> list[FloatArray]:
+def _samples(arg: Sequence[ca.DM]) -> list[FloatArray]:
     """The inputs ``X, Ẋ, Ẍ`` of a call as ``(n, n_dof)`` arrays (samples in rows)."""
     return [np.ascontiguousarray(np.asarray(a, dtype=np.float64).T) for a in arg[:3]]
 
@@ -84,7 +84,7 @@ class InverseDynamicsCallback(ca.Callback):
         self._jacobian: _JacobianCallback | None = None
         self.construct(name, {})
 
-    def torque_derivatives(self, arg: list[ca.DM]) -> tuple[FloatArray, FloatArray, FloatArray]:
+    def torque_derivatives(self, arg: Sequence[ca.DM]) -> tuple[FloatArray, FloatArray, FloatArray]:
         """``(∂τ/∂x, ∂τ/∂ẋ, ∂τ/∂ẍ)`` at the samples of the inputs ``arg = [X, Ẋ, Ẍ]``, each
         ``(n, n_tau, n_dof)`` (:meth:`~cbopt.dynamics.DrivenJoints.torque_derivatives`),
         remembered for the last inputs: a Hessian built from them by the caller shares the
@@ -109,7 +109,7 @@ class InverseDynamicsCallback(ca.Callback):
     def get_sparsity_out(self, i: int) -> ca.Sparsity:
         return ca.Sparsity.dense(self.joints.n_tau, self.n_samples)
 
-    def eval(self, arg: list[ca.DM]) -> list[FloatArray]:
+    def eval(self, arg: Sequence[ca.DM]) -> list[FloatArray]:
         return [self._values.get(_samples(arg), self.joints.torques).T]
 
     def has_jac_sparsity(self, oind: int, iind: int) -> bool:
@@ -122,7 +122,9 @@ class InverseDynamicsCallback(ca.Callback):
     def has_jacobian(self) -> bool:
         return True
 
-    def get_jacobian(self, name: str, inames: list[str], onames: list[str], opts: dict):
+    def get_jacobian(
+        self, name: str, inames: Sequence[str], onames: Sequence[str], opts: Mapping[str, Any]
+    ) -> ca.Function:
         self._jacobian = _JacobianCallback(self, f"{name}_pinocchio")
         ins = [ca.MX.sym(inames[i], self.sparsity_in(i)) for i in range(3)]
         ins.append(ca.MX.sym(inames[3], self.sparsity_out(0)))
@@ -153,7 +155,7 @@ class _JacobianCallback(ca.Callback):
     def get_sparsity_out(self, i: int) -> ca.Sparsity:
         return self._pattern
 
-    def eval(self, arg: list[ca.DM]) -> list[ca.DM]:
+    def eval(self, arg: Sequence[ca.DM]) -> list[ca.DM]:
         blocks = self._parent.torque_derivatives(arg)
         # nonzeros column by column: sample k, coordinate j, then the torque rows
         return [ca.DM(self._pattern, d.transpose(0, 2, 1).ravel()) for d in blocks]
@@ -171,7 +173,12 @@ class _JacobianCallback(ca.Callback):
         return True
 
     def get_forward(
-        self, nfwd: int, name: str, inames: list[str], onames: list[str], opts: dict
+        self,
+        nfwd: int,
+        name: str,
+        inames: Sequence[str],
+        onames: Sequence[str],
+        opts: Mapping[str, Any],
     ) -> ca.Function:
         return self._zero_derivative(name, inames, onames, opts, nfwd, forward=True)
 
@@ -179,16 +186,21 @@ class _JacobianCallback(ca.Callback):
         return True
 
     def get_reverse(
-        self, nadj: int, name: str, inames: list[str], onames: list[str], opts: dict
+        self,
+        nadj: int,
+        name: str,
+        inames: Sequence[str],
+        onames: Sequence[str],
+        opts: Mapping[str, Any],
     ) -> ca.Function:
         return self._zero_derivative(name, inames, onames, opts, nadj, forward=False)
 
     def _zero_derivative(
         self,
         name: str,
-        inames: list[str],
-        onames: list[str],
-        opts: dict,
+        inames: Sequence[str],
+        onames: Sequence[str],
+        opts: Mapping[str, Any],
         n: int,
         *,
         forward: bool,

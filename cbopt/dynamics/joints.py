@@ -163,7 +163,7 @@ class DrivenJoints:
             self.configurations(x), self.velocities(xd), self.velocities(xdd, "xdd")
         )
         rows, cols = self.torque_index[:, None], self.v_index[None, :]
-        return tuple(d[:, rows, cols] for d in derivatives)  # type: ignore[return-value]
+        return tuple(d[:, rows, cols] for d in derivatives)  # type: ignore[return-value]  # 3 in, 3 out
 
 
 def _one_dof(model: RobotModel, names: Sequence[str], expected: str) -> None:

@@ -37,7 +37,7 @@ def _skew(a: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
 
 
-def _joint_motion(joint: TreeJoint, q: ca.SX) -> tuple[ca.SX, ca.SX]:
+def _joint_motion(joint: TreeJoint, q: ca.SX) -> tuple[ca.SX | ca.DM, ca.SX | ca.DM]:
     """Placement ``(R, p)`` of the joint frame in its parent's at coordinates ``q``."""
     rotation, translation = ca.DM(joint.rotation), ca.DM(joint.translation)
     if joint.kind == "prismatic":
@@ -64,7 +64,9 @@ def symbolic_rnea(model: RobotModel) -> ca.Function:
     tree = model.kinematic_tree()
     q, v, a = ca.SX.sym("q", model.nq), ca.SX.sym("v", model.nv), ca.SX.sym("a", model.nv)
     gravity = ca.DM(model.gravity_acceleration)
-    placements, vel, acc, force = [], [], [], []
+    placements, force = [], []
+    vel: list[tuple[ca.SX, ca.SX]] = []  # (linear, angular) per joint
+    acc: list[tuple[ca.SX, ca.SX]] = []
     for joint in tree:
         R, p = _joint_motion(joint, q)
         s_lin, s_ang = _subspace(joint)

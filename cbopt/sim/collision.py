@@ -219,13 +219,16 @@ class CollisionScene:
 
     def _resting_on(self, floor: Floor, robot: RobotModel) -> set[int]:
         """Robot geometries within the margin of the floor at the home posture."""
+        geom = robot.collision_model
+        if geom is None:  # no robot geometry (n_robot_geoms is 0): nothing rests on the floor
+            return set()
         data = robot.model.createData()
-        geom_data = robot.collision_model.createData()
-        pin.updateGeometryPlacements(robot.model, data, robot.collision_model, geom_data, robot.q0)
+        geom_data = geom.createData()
+        pin.updateGeometryPlacements(robot.model, data, geom, geom_data, robot.q0)
         ground, identity = floor.geometry(), coal.Transform3s()
         resting = set()
         for i in range(self.n_robot_geoms):
-            obj, placement = robot.collision_model.geometryObjects[i], geom_data.oMg[i]
+            obj, placement = geom.geometryObjects[i], geom_data.oMg[i]
             request, result = coal.DistanceRequest(), coal.DistanceResult()
             tf = coal.Transform3s(placement.rotation, placement.translation)
             if coal.distance(obj.geometry, tf, ground, identity, request, result) < self.margin:

@@ -192,6 +192,9 @@ class ContactDynamics:
         :class:`ContactSettings`.
     """
 
+    _layout: tuple[int, ...]
+    _bound_of: FloatArray | None
+
     def __init__(self, robot: RobotModel, world: World, settings: ContactSettings) -> None:
         self.settings = settings
         self.scene = CollisionScene(
@@ -252,7 +255,7 @@ class ContactDynamics:
         self.scene.invalidate()
 
     def _no_contacts(self) -> None:
-        self._layout: tuple[int, ...] = ()
+        self._layout = ()
         self._impulses = np.zeros(0)
         self._pairs: list[Pair] = []
         self._points: list = []
@@ -371,9 +374,11 @@ class ContactDynamics:
         the last ``x``; the torsion bound the last normal impulses), from the first
         Coulomb step's ``λ`` and ``v_coulomb = v_free + M⁻¹ Jᵀ λ``. Returns ``λ`` and
         ``v⁺``. ``pairs`` and ``normals`` are the step's contact points' pairs and normals."""
-        balls = self._balls
+        balls, torsion = self._balls, self._torsion
+        if torsion is None:  # _build_constraints keeps no ball contacts without it
+            raise SimulationError("soft-finger contacts need torsional_friction > 0")
         joints = [(pairs[k].joint1, pairs[k].joint2) for k in balls]
-        T = self._torsion.rows(self.model, self.data, joints, normals[balls])
+        T = torsion.rows(self.model, self.data, joints, normals[balls])
         MT = minv @ T.T
         G, JMT = T @ MT, J @ MT
         x = np.zeros(balls.size)
@@ -381,7 +386,7 @@ class ContactDynamics:
             if k:
                 impulses = self._coulomb(chol, g + JMT @ x, impulses)
                 v_coulomb = v_free + minv @ (J.T @ impulses)
-            x = self._torsion.impulses(G, T @ v_coulomb, impulses[2::3][balls])
+            x = torsion.impulses(G, T @ v_coulomb, impulses[2::3][balls])
         self._torques[balls] = x / self._dt
         return impulses, v_coulomb + MT @ x
 

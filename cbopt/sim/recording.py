@@ -64,6 +64,8 @@ class SimTrajectory(Trajectory):
         object.__setattr__(self, "contact_forces", forces)
         if self.box_pose is not None:
             object.__setattr__(self, "box_pose", as_array(self.box_pose, "box_pose", (n, 7)))
+            if self.box_velocity is None:
+                raise ShapeError(f"box_velocity must have shape ({n}, 6) with a box_pose, got None")
             velocity = as_array(self.box_velocity, "box_velocity", (n, 6))
             object.__setattr__(self, "box_velocity", velocity)
         present = {}
@@ -127,7 +129,11 @@ class Recorder:
             saturated=np.array(self.saturated[:k], dtype=bool).reshape(k, nv),
             contact_forces={name: forces[:, i] for i, name in enumerate(self.links)},
             box_pose=q_full[:, nq:] if has_box else None,
-            box_velocity=np.array(self.box_velocity[:k]).reshape(k, 6) if has_box else None,
+            box_velocity=(
+                np.array(self.box_velocity[:k]).reshape(k, 6)
+                if self.box_velocity is not None  # has_box
+                else None
+            ),
             obstacles_present={o: present[:, i] for i, o in enumerate(self.obstacles)},
             box_name=box_name,
         )

@@ -225,7 +225,9 @@ def box_task_script(
         ("release", pregrasp, squeeze_time),
         ("retreat", home, move_time),
     ]
-    times, postures, phases = [], [], {}
+    times: list[float] = []
+    postures: list[FloatArray] = []
+    phases: dict[str, float] = {}
     t = 0.0
     for name, posture, duration in sequence:
         if times:

@@ -80,7 +80,7 @@ class LinkForces(Mapping[str, FloatArray]):
     def __contains__(self, link: object) -> bool:
         return link in self._index
 
-    def get(self, link: str, default: Any = None) -> Any:  # type: ignore[override]
+    def get(self, link: str, default: Any = None) -> Any:
         """The force on ``link``, or ``default`` for a link without collision geometry."""
         i = self._index.get(link)
         return default if i is None else self._forces[i]
@@ -232,7 +232,7 @@ class Simulator:
         self._q = np.concatenate([q, pin.SE3ToXYZQUAT(box.pose)]) if box else q.copy()
         self._v = np.concatenate([v, np.zeros(6)]) if box else v.copy()
         self._v_before = self._v
-        self._box_cache = None
+        self._box_cache: tuple[pin.SE3, FloatArray] | None = None
         self._converged = True
         self._outside = np.zeros(self._nq, dtype=bool)
         self._outside_any = False
@@ -538,7 +538,7 @@ class Simulator:
         first_event = len(self.events)
         rec = Recorder(n, self._nq, self._nv, self._dyn.links, self._has_box,
                        self._obstacle_names, self.dt)  # fmt: skip
-        nv, has_box, obstacles = self._nv, self._has_box, bool(self._obstacle_names)
+        nv, box_velocities, obstacles = self._nv, rec.box_velocity, bool(self._obstacle_names)
         box_name = None if self.world.box is None else self.world.box.name
         try:
             for k in tqdm(range(n), disable=not progress, desc="simulating", unit="step"):
@@ -551,8 +551,8 @@ class Simulator:
                 rec.t[k] = sensors.t
                 rec.q_full.append(self._q)
                 rec.v_full.append(self._v)
-                if has_box:
-                    rec.box_velocity.append(self._box_state()[1])
+                if box_velocities is not None:  # the world has a box
+                    box_velocities.append(self._box_state()[1])
                 if obstacles:
                     rec.present.append(self._present_flags())
                 self.step(tau)

@@ -154,8 +154,8 @@ class JointTracker:
 
     def __call__(self, t: float, sensors: object) -> FloatArray:
         """τ for the state in ``sensors`` (anything with ``q`` and ``v``)."""
-        q = self.robot.check_q(sensors.q, "sensors.q")  # type: ignore[attr-defined]
-        v = self.robot.check_v(sensors.v, "sensors.v")  # type: ignore[attr-defined]
+        q = self.robot.check_q(sensors.q, "sensors.q")  # type: ignore[attr-defined]  # duck-typed sensors
+        v = self.robot.check_v(sensors.v, "sensors.v")  # type: ignore[attr-defined]  # duck-typed sensors
         q_r, v_r, a_r = self.reference(t)
         error = pin.difference(self._model, q, q_r)
         a_star = a_r + self._kp_full * error + self._kd_full * (v_r - v)

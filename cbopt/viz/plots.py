@@ -16,6 +16,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Polygon
 from scipy.spatial import ConvexHull, QhullError
 
+from cbopt.errors import ModelError
 from cbopt.model import RobotModel
 from cbopt.trajectory import Event, Trajectory
 
@@ -98,6 +99,8 @@ def plot_robot(
     default), one panel per view, axes in metres, with the named frames marked."""
     q = robot.q0 if q is None else robot.check_q(q)
     geom = robot.visual_model if robot.visual_model is not None else robot.collision_model
+    if geom is None:
+        raise ModelError(f"{robot.name} has no visual or collision geometry to draw")
     geom_data = geom.createData()
     pin.forwardKinematics(robot.model, robot.data, q)
     pin.updateFramePlacements(robot.model, robot.data)
@@ -180,7 +183,7 @@ def plot_learning_curve(returns: np.ndarray, successes: np.ndarray, window: int 
     rate.set_ylim(-0.05, 1.05)
     rate.set_ylabel("success rate")
     lines = ax.get_lines() + rate.get_lines()
-    ax.legend(lines, [line.get_label() for line in lines], loc="lower right", fontsize=8)
+    ax.legend(lines, [str(line.get_label()) for line in lines], loc="lower right", fontsize=8)
     return fig
 
 

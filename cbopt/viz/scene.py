@@ -264,7 +264,7 @@ class Scene:
         width = np.shape(trajectory.q)[1]
         n_part = None if group is None else robot.q_indices(group).size  # a known name?
         if width == n_part and width != robot.nq:
-            return robot.expand(group, trajectory.q, base=base)  # type: ignore[arg-type]
+            return robot.expand(group, trajectory.q, base=base)  # type: ignore[arg-type]  # n_part: a group
         if width == robot.nq:
             return as_array(trajectory.q, "trajectory.q", (trajectory.n_steps, robot.nq))
         if group is None:

@@ -26,7 +26,7 @@ controller object can sit in several composites, or in several runs at once.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any, ClassVar, NamedTuple
 
 import numpy as np
@@ -101,7 +101,7 @@ class Controller(ABC):
     def __init__(
         self,
         robot: RobotModel,
-        tau: str | list[str] | tuple[str, ...] | Tau = "all",
+        tau: str | Sequence[str] | Tau = "all",
         *,
         gain: float = 1.0,
         damping_ratio: float = 1.0,
@@ -290,3 +290,10 @@ class TargetController(Controller):
 
     def has_reference(self) -> bool:
         return self._target is not None
+
+    def _required_target(self) -> FloatArray:
+        """The target, for the subclasses' error and Jacobian (:meth:`rows` does not check
+        that there is one: a named error then, not numpy's)."""
+        if self._target is None:
+            raise InputError(f"{self.name} has no reference: set its target first")
+        return self._target

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import Any
+
 from numpy.typing import ArrayLike
 
 from cbopt.cb.controllers.base import TargetController, axes_indices
@@ -24,13 +27,13 @@ class CenterOfMass(TargetController):
         self,
         robot: RobotModel,
         target: ArrayLike | None = None,
-        tau: str | list[str] | tuple[str, ...] = "all",
+        tau: str | Sequence[str] = "all",
         *,
         axes: str = "xyz",
-        **options: object,
+        **options: Any,
     ) -> None:
         self._axes = axes_indices(axes)
-        super().__init__(robot, tau, **options)  # type: ignore[arg-type]
+        super().__init__(robot, tau, **options)
         self.target = target
 
     @property
@@ -41,10 +44,10 @@ class CenterOfMass(TargetController):
         return f"com({self.tau.name})"
 
     def _check_target(self, value: object) -> FloatArray:
-        return as_vector(value, f"{self.name} target", 3).copy()  # type: ignore[arg-type]
+        return as_vector(value, f"{self.name} target", 3).copy()  # type: ignore[arg-type]  # as_vector checks it
 
     def _error(self, state: ControlState) -> FloatArray:
-        return (state.kinematics.com() - self._target)[self._axes]
+        return (state.kinematics.com() - self._required_target())[self._axes]
 
     def _jacobian(self, state: ControlState) -> FloatArray:
         return state.kinematics.com_jacobian()[self._axes]

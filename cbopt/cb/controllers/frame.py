@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import Any
+
 import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
@@ -22,12 +25,12 @@ class _FrameController(TargetController):
         robot: RobotModel,
         frame: str,
         target: object,
-        tau: str | list[str] | tuple[str, ...],
-        **options: object,
+        tau: str | Sequence[str],
+        **options: Any,
     ) -> None:
         robot.frame_id(frame)  # unknown frame → UnknownNameError now, not at the first tick
         self.frame = frame
-        super().__init__(robot, tau, **options)  # type: ignore[arg-type]
+        super().__init__(robot, tau, **options)
         self.target = target
 
     @property
@@ -50,7 +53,7 @@ class FramePosition(_FrameController):
         robot: RobotModel,
         frame: str,
         target: ArrayLike | None = None,
-        tau: str | list[str] | tuple[str, ...] = "all",
+        tau: str | Sequence[str] = "all",
         *,
         axes: str = "xyz",
         **options: object,
@@ -59,10 +62,10 @@ class FramePosition(_FrameController):
         super().__init__(robot, frame, target, tau, **options)
 
     def _check_target(self, value: object) -> FloatArray:
-        return as_vector(value, f"{self.name} target", 3).copy()  # type: ignore[arg-type]
+        return as_vector(value, f"{self.name} target", 3).copy()  # type: ignore[arg-type]  # as_vector checks it
 
     def _error(self, state: ControlState) -> FloatArray:
-        return (state.kinematics.position(self.frame) - self._target)[self._axes]
+        return (state.kinematics.position(self.frame) - self._required_target())[self._axes]
 
     def _jacobian(self, state: ControlState) -> FloatArray:
         return state.kinematics.jacobian(self.frame)[self._axes]
@@ -88,14 +91,14 @@ class FrameOrientation(_FrameController):
         robot: RobotModel,
         frame: str,
         target: ArrayLike | pin.SE3 | None = None,
-        tau: str | list[str] | tuple[str, ...] = "all",
+        tau: str | Sequence[str] = "all",
         **options: object,
     ) -> None:
         super().__init__(robot, frame, target, tau, **options)
 
     def _check_target(self, value: object) -> FloatArray:
         R = value.rotation if isinstance(value, pin.SE3) else value
-        R = as_array(R, f"{self.name} target", (3, 3))  # type: ignore[arg-type]
+        R = as_array(R, f"{self.name} target", (3, 3))  # type: ignore[arg-type]  # as_array checks it
         if not (np.allclose(R.T @ R, np.eye(3), atol=1e-6) and np.linalg.det(R) > 0):
             raise InputError(f"{self.name} target must be a rotation matrix (RᵀR = I)")
         return R
@@ -103,7 +106,7 @@ class FrameOrientation(_FrameController):
     def _relative(self, state: ControlState) -> tuple[FloatArray, FloatArray]:
         """``(E, Jlog₃(E) Rᵀ)`` with ``E = R*ᵀ R``, once per tick."""
         R = state.kinematics.rotation(self.frame)
-        E = self._target.T @ R
+        E = self._required_target().T @ R
         return E, pin.Jlog3(E) @ R.T
 
     def _error(self, state: ControlState) -> FloatArray:

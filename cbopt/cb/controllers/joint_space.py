@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import Any
+
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -34,13 +37,13 @@ class Posture(TargetController):
         self,
         robot: RobotModel,
         target: ArrayLike | None = None,
-        tau: str | list[str] | tuple[str, ...] = "all",
-        **options: object,
+        tau: str | Sequence[str] = "all",
+        **options: Any,
     ) -> None:
-        super().__init__(robot, tau, **options)  # type: ignore[arg-type]
+        super().__init__(robot, tau, **options)
         self._rows = selector(self.tau.v_indices)
         self._identity = tangent_selection(robot, self._rows)
-        self.target = robot.q0 if target is None else target  # type: ignore[assignment]
+        self.target = robot.q0 if target is None else target
 
     @property
     def sigma(self) -> Sigma:
@@ -51,7 +54,7 @@ class Posture(TargetController):
         full configuration; any other shape is a :class:`ShapeError` naming both."""
         robot, name = self.robot, f"{self.name} target"
         if is_ready(value, (robot.nq,)):
-            return value.copy()  # type: ignore[attr-defined]
+            return value.copy()
         try:
             arr = np.asarray(value, dtype=np.float64)
         except (TypeError, ValueError) as exc:
@@ -70,12 +73,12 @@ class Posture(TargetController):
         raise ShapeError(f"{name} must have shape {expected}, got {arr.shape}")
 
     def _error(self, state: ControlState) -> FloatArray:
-        return state.kinematics.difference(self._target)[self._rows]
+        return state.kinematics.difference(self._required_target())[self._rows]
 
     def _jacobian(self, state: ControlState) -> FloatArray:
         if self._identity is not None:
             return self._identity
-        return state.kinematics.difference_jacobian(self._target)[self._rows]
+        return state.kinematics.difference_jacobian(self._required_target())[self._rows]
 
     def jacobian_is_identity(self) -> bool:
         return self._identity is not None and self.tau.size == self.robot.nv
@@ -107,12 +110,12 @@ class JointLimits(Controller):
     def __init__(
         self,
         robot: RobotModel,
-        tau: str | list[str] | tuple[str, ...] = "all",
+        tau: str | Sequence[str] = "all",
         *,
         margin: float = 0.1,
-        **options: object,
+        **options: Any,
     ) -> None:
-        super().__init__(robot, tau, **options)  # type: ignore[arg-type]
+        super().__init__(robot, tau, **options)
         margin = positive(margin, "margin")
         if margin >= 0.5:
             raise InputError(f"margin is a fraction of each joint's range < 0.5, got {margin}")

@@ -19,6 +19,9 @@ Drift: ``−(ḋᵀΔṗ + dᵀ(J̇_R v − J̇_L v))`` with ``Δṗ = (J_R − 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import Any
+
 import numpy as np
 
 from cbopt.cb.controllers.base import Controller
@@ -50,11 +53,11 @@ class Squeeze(Controller):
         robot: RobotModel,
         force: float,
         hands: tuple[str, str] = ("left_hand", "right_hand"),
-        tau: str | list[str] | tuple[str, ...] = "all",
+        tau: str | Sequence[str] = "all",
         *,
         force_links: tuple[str, str] | None = None,
         compliance: float = 1e-3,
-        **options: object,
+        **options: Any,
     ) -> None:
         if len(hands) != 2 or hands[0] == hands[1]:
             raise InputError(f"hands must be two different frames, got {hands!r}")
@@ -66,7 +69,7 @@ class Squeeze(Controller):
             raise InputError(f"force_links must name two links, got {force_links!r}")
         self.force = positive(force, "force")
         self.compliance = positive(compliance, "compliance")
-        super().__init__(robot, tau, **options)  # type: ignore[arg-type]
+        super().__init__(robot, tau, **options)
 
     @property
     def sigma(self) -> Sigma:

@@ -16,6 +16,7 @@ acceleration level ``a = a* − 2ζk (v − v*) − k² e``.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -56,7 +57,7 @@ class SampledReference:
             raise ShapeError(f"a sampled reference needs at least 2 samples, got {n}")
         self.x = as_array(x, "x", (n, None))
         dof = self.x.shape[1]
-        edge = 2 if n >= 3 else 1
+        edge: Literal[1, 2] = 2 if n >= 3 else 1
         self.v = (
             np.gradient(self.x, self.t, axis=0, edge_order=edge)
             if v is None
@@ -70,10 +71,10 @@ class SampledReference:
 
     @classmethod
     def from_trajectory(
-        cls, trajectory: Trajectory, robot: RobotModel, tau: object
+        cls, trajectory: Trajectory, robot: RobotModel, tau: str | Sequence[str]
     ) -> SampledReference:
         """τ's part of a recorded robot :class:`~cbopt.trajectory.Trajectory` (full ``q``)."""
-        rows = list(Tau.of(robot, tau).v_indices)  # type: ignore[arg-type]
+        rows = list(Tau.of(robot, tau).v_indices)
         neutral = robot.neutral()
         x = np.array([robot.difference(neutral, q)[rows] for q in trajectory.q])
         return cls(trajectory.t, x, trajectory.v[:, rows], trajectory.a[:, rows])
@@ -110,20 +111,20 @@ class TrajectoryTracking(Controller):
     def __init__(
         self,
         robot: RobotModel,
-        tau: str | list[str] | tuple[str, ...] = "all",
+        tau: str | Sequence[str] = "all",
         reference: Reference | None = None,
         *,
         settle_speed: float = 1e-6,
-        **options: object,
+        **options: Any,
     ) -> None:
-        super().__init__(robot, tau, **options)  # type: ignore[arg-type]
+        super().__init__(robot, tau, **options)
         self._rows = selector(self.tau.v_indices)
         self._q_rows = selector(self.tau.q_indices)
         self._identity = tangent_selection(robot, self._rows)
         self._neutral = robot.neutral()
         self.settle_speed = positive(settle_speed, "settle_speed")
         self._reference: Reference | None = None
-        self.reference = reference  # type: ignore[assignment]
+        self.reference = reference
 
     @property
     def sigma(self) -> Sigma:
@@ -150,7 +151,9 @@ class TrajectoryTracking(Controller):
         return self._once(state, self._read_reference)
 
     def _read_reference(self, state: ControlState) -> tuple[FloatArray, FloatArray, FloatArray]:
-        sample = tuple(self._reference(state.t))  # type: ignore[misc]
+        if self._reference is None:  # rows() does not check that there is one
+            raise InputError(f"{self.name} has no reference: set its reference first")
+        sample = tuple(self._reference(state.t))
         if len(sample) not in (2, 3):
             raise InputError(f"{self.name}: the reference must return (x, v) or (x, v, a)")
         n, robot = self.tau.size, self.robot

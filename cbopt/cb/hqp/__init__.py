@@ -88,10 +88,11 @@ def solve_lexicographic(
     """
     items = list(inequalities if isinstance(inequalities, Sequence) else [inequalities])
     stack = [as_level(item, k) for k, item in enumerate([*items, *levels]) if item is not None]
+    n: int | None
     if stack:
         n = stack[0].n
     else:
-        n = next((len(b) for b in (lower, upper) if b is not None), None)  # type: ignore[arg-type]
+        n = next((len(b) for b in (lower, upper) if b is not None), None)  # type: ignore[arg-type]  # a vector bound; as_bounds checks
         if n is None:
             raise InputError("give at least one level or the bounds, to know the size of x")
     check_widths(stack, n)

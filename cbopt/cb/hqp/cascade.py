@@ -36,6 +36,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 from scipy.linalg import lapack
@@ -365,7 +366,9 @@ def run_cascade(
             else:
                 status, rank = state.equality(level.A, level.b, key)
         else:
-            status, rank = state.inequality(level.C, level.lower, level.upper, key), 0
+            # the bounds are arrays once the level is built (Inequality.__post_init__)
+            lo, hi = cast(FloatArray, level.lower), cast(FloatArray, level.upper)
+            status, rank = state.inequality(level.C, lo, hi, key), 0
         statuses.append(status)
         ranks.append(rank)
     nullity = state.freedom

@@ -10,6 +10,7 @@ Each level is optimised only over the optimal set of all levels above it.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -93,7 +94,9 @@ class Inequality:
     def violation(self, x: FloatArray) -> FloatArray:
         """Per-row violation ``max(0, C x − upper, lower − C x)``, shape ``(p,)``."""
         cx = self.C @ x
-        return np.maximum(np.maximum(cx - self.upper, self.lower - cx), 0.0)
+        # the bounds are arrays once the level is built (__post_init__)
+        upper, lower = cast(FloatArray, self.upper), cast(FloatArray, self.lower)
+        return np.maximum(np.maximum(cx - upper, lower - cx), 0.0)
 
     def residual(self, x: FloatArray) -> float:
         """``‖max(0, C x − upper, lower − C x)‖``."""

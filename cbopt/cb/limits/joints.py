@@ -55,7 +55,7 @@ def _per_dof(value: ArrayLike, name: str, nv: int) -> FloatArray:
     arr = np.broadcast_to(np.asarray(value, dtype=np.float64), (nv,)) if np.ndim(value) == 0 \
         else as_array(value, name, (nv,))  # fmt: skip
     if not (np.isfinite(arr).all() and (arr > 0).all()):
-        raise InputError(f"{name} must be finite and > 0, got {value}")
+        raise InputError(f"{name} must be finite and > 0, got {value!s}")
     return np.array(arr)
 
 

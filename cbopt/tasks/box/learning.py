@@ -24,12 +24,15 @@ ends it with −20.
 from __future__ import annotations
 
 from dataclasses import replace
+from typing import cast
 
 import numpy as np
+from numpy.typing import NDArray
 
 from cbopt import cb
 from cbopt.cb.learning import Action, Transition
 from cbopt.cb.program import Demonstration, ProgramStep
+from cbopt.errors import InputError
 from cbopt.model import RobotModel
 from cbopt.sim import Sensors, Simulator
 from cbopt.tasks.box.outcome import CarryMemory, hands_pressing
@@ -73,6 +76,7 @@ def predicate_state(task: BoxTask, sim: Simulator, lifted: bool, placed: bool) -
     xyz, xz = [0, 1, 2], [0, 2]
     pose = sim.box_pose
     assert pose is not None
+    assert task.world.box is not None  # BoxGeometry.of above has checked it
     values = (
         at(box.hands(CLEARANCE), xyz),
         abs(squeeze - SQUEEZE_FORCE) <= FORCE_TOL * SQUEEZE_FORCE,
@@ -126,10 +130,13 @@ class BoxEpisodes:
         task = self._task()
         squeezing = any(isinstance(c, cb.Squeeze) for c in step.composite.controllers)
         traj = demo.trajectory
+        if task.world.box is None or traj.box_pose is None:
+            raise InputError("the box task needs a world with a box and a run with it")
         start = task.world.box.pose.translation
         box = traj.box_pose[:, :3]
         pressing = hands_pressing(traj)
-        held = pressing.all(axis=0) & squeezing  # the grasp is the squeeze controller's job
+        both = cast(NDArray[np.bool_], pressing.all(axis=0))  # (n_steps,)
+        held = both & squeezing  # the grasp is the squeeze controller's job
         self.carry.update(box[:, 2] - start[2], held)
         state = self.state(sim)
         offset = float(np.linalg.norm(box[-1] - start))

@@ -4,9 +4,12 @@ let go (thresholds in :mod:`cbopt.tasks.box.task`)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
+from numpy.typing import NDArray
 
+from cbopt.errors import InputError
 from cbopt.sim import SimTrajectory
 from cbopt.tasks.box.task import FREE_FORCE, LIFTED, PLACED, RESTING
 from cbopt.world import World
@@ -60,12 +63,14 @@ def task_outcome(trajectory: SimTrajectory, world: World) -> TaskOutcome:
     """Judge a recorded run (module docstring): the box's height above its start, whether
     both hands held it from the lift until it was back down (:class:`CarryMemory`), where
     it ended, and the final hand forces."""
+    if world.box is None or trajectory.box_pose is None:
+        raise InputError("the box task's outcome needs a world with a box and a run with it")
     start = world.box.pose.translation
     box = trajectory.box_pose[:, :3]
     rise = box[:, 2] - start[2]
     pressing = hands_pressing(trajectory)
     memory = CarryMemory()
-    memory.update(rise, pressing.all(axis=0))
+    memory.update(rise, cast(NDArray[np.bool_], pressing.all(axis=0)))  # (n_steps,)
     return TaskOutcome(
         max_lift=float(rise.max()),
         lifted_while_held=memory.lifted,
@@ -87,6 +92,8 @@ def completion_time(trajectory: SimTrajectory, world: World) -> float:
     """When the task was done: the first sample after which the box is back down (within
     ``PLACED`` of its start), held no more, and stays so (s from the start of the run);
     NaN if the box was never lifted ``LIFTED`` high."""
+    if world.box is None or trajectory.box_pose is None:
+        raise InputError("the box task's completion needs a world with a box and a run with it")
     start = world.box.pose.translation
     free = ~hands_pressing(trajectory).any(axis=0)
     down = np.linalg.norm(trajectory.box_pose[:, :3] - start, axis=1) <= PLACED

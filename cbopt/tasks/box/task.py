@@ -34,13 +34,14 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
 from cbopt import cb
 from cbopt.cb.program import ControlProgram, DeferredStep, DriverSettings, ProgramStep
-from cbopt.errors import UnknownNameError
+from cbopt.errors import InputError, UnknownNameError
 from cbopt.model import RobotModel
 from cbopt.world import World
 
@@ -96,6 +97,8 @@ class BoxGeometry:
     def of(cls, world: World, pose: pin.SE3 | None = None) -> BoxGeometry:
         """From the box pose sensor (``pose``; the world's initial pose by default)."""
         box = world.box
+        if box is None or world.table is None:
+            raise InputError("the box task needs a world with a table and a box")
         position = (box.pose if pose is None else pose).translation
         resting = world.table.top_z() + box.size[2] / 2
         return cls(np.array([position[0], position[1], resting]), box.size[1] / 2,
@@ -125,7 +128,7 @@ class BoxTask:
                axes: str = "xyz") -> tuple[cb.FramePosition, cb.FramePosition]:  # fmt: skip
         left, right = box.hands(clearance, dz)
         convergence = FREE_CONVERGENCE if axes == "xyz" else CONVERGENCE
-        options = {"axes": axes, "gain": HAND_GAIN, "convergence": convergence}
+        options: dict[str, Any] = {"axes": axes, "gain": HAND_GAIN, "convergence": convergence}
         return (
             cb.FramePosition(self.robot, "left_hand", left, "left_arm", name=f"{name}_left",
                              **options),
@@ -157,7 +160,7 @@ class BoxTask:
     ) -> tuple[cb.FramePosition, ...]:
         """The hands' x–z targets (carrying): where they are at ``q``, ``dz`` higher, or
         at the height ``z`` when it is given."""
-        options = {"axes": "xz", "gain": CARRY_GAIN, "convergence": CONVERGENCE}
+        options: dict[str, Any] = {"axes": "xz", "gain": CARRY_GAIN, "convergence": CONVERGENCE}
         targets = [self.robot.frame_position(q, f"{side}_hand") for side in ("left", "right")]
         for target in targets:
             target[2] = target[2] + dz if z is None else z
@@ -194,8 +197,8 @@ class BoxTask:
             ),
             "release": lambda: self._step("release", hands(box, "open", OPEN_CLEARANCE)),
             "raise_hands": lambda: self._step("raise_hands", hands(box, "high", CLEARANCE, RAISED)),
-            "look": lambda: ProgramStep("look", self._look(q), TIMEOUT),
-            "home": lambda: ProgramStep("home", self._posture(), TIMEOUT),
+            "look": lambda: ProgramStep("look", cb.Composite.of(self._look(q)), TIMEOUT),
+            "home": lambda: ProgramStep("home", cb.Composite.of(self._posture()), TIMEOUT),
         }
         if name not in builders:
             raise UnknownNameError("box-task action", name, ACTIONS)
@@ -221,7 +224,7 @@ class BoxTask:
     def _undefined(self, name: str, q: np.ndarray) -> ProgramStep:
         """An action whose defining controller has no input here: the arms hold still."""
         hold = cb.Posture(self.robot, q, tau="arms", gain=1.0, convergence=CONVERGENCE)
-        return ProgramStep(name, hold, TIMEOUT)
+        return ProgramStep(name, cb.Composite.of(hold), TIMEOUT)
 
     def action(self, name: str) -> DeferredStep:
         """One action of :data:`ACTIONS`, bound to the box pose sensor when it starts."""

@@ -58,4 +58,4 @@ def make(backend: str | Backend, settings: Any = None) -> Backend:
         cls = _REGISTRY[backend]
     except (KeyError, TypeError):
         raise UnknownNameError("HQP back-end", str(backend), available()) from None
-    return cls() if settings is None else cls(settings)  # type: ignore[call-arg]
+    return cls() if settings is None else cls(settings)  # type: ignore[call-arg]  # back-ends take their settings

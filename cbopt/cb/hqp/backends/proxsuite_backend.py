@@ -16,12 +16,14 @@ from __future__ import annotations
 
 from collections.abc import Hashable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import proxsuite
 
 from cbopt.cb.hqp.backends import register
 from cbopt.cb.hqp.backends.base import Backend, LevelQP, LevelResult
+from cbopt.checks import FloatArray
 
 _proxqp = proxsuite.proxqp
 _SOLVED = _proxqp.QPSolverOutput.PROXQP_SOLVED
@@ -53,12 +55,12 @@ class ProxsuiteBackend(Backend):
 
     def __init__(self, settings: ProxsuiteSettings | None = None) -> None:
         self.settings = settings or ProxsuiteSettings()
-        self._workspaces: dict[Hashable, object] = {}
+        self._workspaces: dict[Hashable, Any] = {}  # proxsuite's dense QP objects
 
     def reset(self) -> None:
         self._workspaces.clear()
 
-    def _new(self, qp: LevelQP, rows: int, box: bool) -> object:
+    def _new(self, qp: LevelQP, rows: int, box: bool) -> Any:
         solver = _proxqp.dense.QP(qp.n, 0, rows, box)
         s = self.settings
         solver.settings.eps_rel = s.eps_rel
@@ -68,9 +70,10 @@ class ProxsuiteBackend(Backend):
 
     def solve(self, qp: LevelQP) -> LevelResult:
         box = qp.G is None
-        rows = 0 if box else qp.G.shape[0]
+        rows = 0 if qp.G is None else qp.G.shape[0]
         key = (qp.key, qp.n, rows, box)
         lower, upper = np.clip(qp.lower, -_INF, _INF), np.clip(qp.upper, -_INF, _INF)
+        args: tuple[FloatArray | None, ...]
         if box:
             args = (qp.H, qp.g, None, None, None, None, None, lower, upper)
         else:
