@@ -31,11 +31,12 @@ from dataclasses import dataclass, field, replace
 from typing import NamedTuple
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from cbopt.cb.composite import Composite, stack
 from cbopt.cb.controllers import Controller, JointLimits, SampledReference, TrajectoryTracking
 from cbopt.cb.convergence import ConvergenceSettings, Status
-from cbopt.cb.hierarchical_qp import ControllerReport, HierarchicalQP
+from cbopt.cb.hierarchical_qp import ControllerReport, HierarchicalQP, HQPSettings
 from cbopt.checks import FloatArray, as_array, positive
 from cbopt.errors import InputError, SimulationError, UnknownNameError
 from cbopt.model import RobotModel
@@ -271,7 +272,7 @@ class ProgramReference:
     step's controller reports.
     """
 
-    def __init__(self, program: ControlProgram, dt: float, q_ref: FloatArray) -> None:
+    def __init__(self, program: ControlProgram, dt: float, q_ref: ArrayLike) -> None:
         self.program = program
         self.dt = positive(dt, "dt")
         robot = program.robot
@@ -339,11 +340,11 @@ class ProgramReference:
         assert step is not None
         settings = self.program.settings
         control_dt = self.dt * settings.control_period
-        raw = sensors
+        read: Sensors | _Reference = sensors  # what the controllers read
         if settings.feedback == "reference":
-            sensors = _Reference(t, self.q_ref, self.v_cmd, sensors.contact_forces)
+            read = _Reference(t, self.q_ref, self.v_cmd, sensors.contact_forces)
         hqp = self.hqp
-        self.v_cmd = hqp.solve(sensors, step.composite, control_dt)
+        self.v_cmd = hqp.solve(read, step.composite, control_dt)
         if all(hqp.status(c) is Status.CONVERGED for c in step.until):
             self.reports[step.name] = tuple(hqp.report(c) for c in step.composite.controllers)
             goals = [hqp.report(c) for c in step.until]
@@ -367,7 +368,7 @@ class ProgramReference:
                 self.v_cmd = np.zeros_like(self.v_cmd)
                 self._emit(t, "completed", "program", duration=t)
                 return
-            self._start(t, raw)
+            self._start(t, sensors)
         elif t - self.step_start > step.timeout:
             controllers = step.composite.controllers
             self.reports[step.name] = tuple(hqp.report(c) for c in controllers)
@@ -410,7 +411,7 @@ class ControlProgram:
         steps: Sequence[ProgramStep | DeferredStep | tuple],
         *,
         settings: DriverSettings | None = None,
-        hqp_settings: object = None,
+        hqp_settings: HQPSettings | None = None,
     ) -> None:
         self.robot = robot
         parsed = [

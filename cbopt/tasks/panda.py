@@ -44,8 +44,10 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from cbopt import cb
 from cbopt.cb.learning import Action, QLearningSettings, Transition
@@ -95,7 +97,14 @@ def home_posture(robot: RobotModel) -> np.ndarray:
     return q
 
 
-def pressing(forces: Mapping[str, np.ndarray]) -> np.ndarray:
+def _box_position(sensors: Sensors) -> np.ndarray:
+    """The box pose sensor's position (m); a clear error in a world without a box."""
+    if sensors.box_pose is None:
+        raise InputError("the Panda pick-and-place reads the box pose: the world has no box")
+    return sensors.box_pose.translation
+
+
+def pressing(forces: Mapping[str, np.ndarray]) -> NDArray[np.bool_]:
     """Per finger, whether it presses on something (force above ``FREE_FORCE``): ``(2,)``
     for one sensor reading, ``(2, n)`` for a recorded run's ``(n, 3)`` forces."""
     return np.stack([np.linalg.norm(forces[f], axis=-1) > FREE_FORCE for f in FINGERS])
@@ -111,14 +120,14 @@ def squeeze_forces(robot: RobotModel, trajectory: SimTrajectory) -> np.ndarray:
 
 
 def carry(
-    memory: tuple[bool, bool, bool], rise: np.ndarray, held: np.ndarray
+    memory: tuple[bool, bool, bool], rise: np.ndarray, held: ArrayLike
 ) -> tuple[bool, bool, bool]:
     """``(lifted, placed, carried)`` after a run of box heights above its start ``rise`` (m)
     and held flags, per sample: lifted ``LIFTED`` while held, then back to rest (within
     ``RESTING``) while held all along. A drop ends the carry; lifted again, the box is no
     longer placed."""
     lifted, placed, carried = memory
-    for r, h in zip(rise, held, strict=True):
+    for r, h in zip(rise, np.asarray(held, dtype=bool), strict=True):
         carried = carried and bool(h)
         if h and r >= LIFTED:
             carried, lifted, placed = True, True, False
@@ -159,8 +168,8 @@ class Outcome:
 
 def task_outcome(trajectory: SimTrajectory, world: World) -> Outcome:
     """Judge a recorded run in ``world`` (:class:`Outcome`)."""
-    if world.box is None:
-        raise InputError("the pick-and-place outcome needs a world with a box")
+    if world.box is None or trajectory.box_pose is None:
+        raise InputError("the pick-and-place outcome needs a world and a run with a box")
     start = world.box.pose.translation
     box = trajectory.box_pose[:, :3]
     press = pressing(trajectory.contact_forces)
@@ -203,19 +212,20 @@ class PickPlace:
         posture = cb.Posture(self.robot, self.home, gain=0.5, convergence=CONTACT)
         return ProgramStep(name, cb.stack(limits, *levels, posture), TIMEOUT, until=until)
 
-    def _world(self) -> World:
+    def _start(self) -> np.ndarray:
+        """Where the box started (m), from the episode's world."""
         if self.world is None or self.world.box is None:
             raise InputError("PickPlace needs the episode's world with a box: start(world)")
-        return self.world
+        return self.world.box.pose.translation
 
     def bound(self, name: Action, sensors: Sensors) -> ProgramStep:
         """The program step of action ``name``, its targets bound to the box pose sensor
         and the hand in ``sensors``."""
         if name not in ACTIONS:
             raise UnknownNameError("pick-and-place action", name, ACTIONS)
-        q, box = sensors.q, sensors.box_pose.translation
+        q, box = sensors.q, _box_position(sensors)
         tcp = self.robot.frame_position(q, TCP)
-        rise = box[2] - self._world().box.pose.translation[2]
+        rise = box[2] - self._start()[2]
         grip = (self.squeeze(),) if pressing(sensors.contact_forces).all() else ()
         if name in ("reach", "descend") and not grip:
             target = box + [0.0, 0.0, ABOVE] if name == "reach" else np.r_[tcp[:2], box[2]]
@@ -232,9 +242,12 @@ class PickPlace:
             return self._step(name, fingers, self._hand("hold", tcp, CONTACT), until=(fingers,))
         if name == "home":
             home = cb.Posture(self.robot, self.home, gain=3.0, convergence=FREE, name="home")
-            return ProgramStep(name, home, TIMEOUT)
+            return ProgramStep(name, cb.stack(home), TIMEOUT)
         hold = cb.Posture(self.robot, q, gain=1.0, convergence=CONTACT, name=f"{name}_undefined")
-        return ProgramStep(name, hold, TIMEOUT)  # no input: the robot holds still
+        return ProgramStep(name, cb.stack(hold), TIMEOUT)  # no input: the robot holds still
+
+    def _bound_to(self, name: Action, sensors: Sensors) -> ProgramStep:
+        return self.bound(name, sensors)
 
     def program(self, actions: Sequence[Action]) -> ControlProgram:
         """A control program running ``actions`` in order, each bound when it starts (a
@@ -242,7 +255,7 @@ class PickPlace:
         actions = tuple(actions)
         names = [a + (str(actions[:i].count(a) + 1) if a in actions[:i] else "")
                  for i, a in enumerate(actions)]  # fmt: skip
-        steps = [DeferredStep(n, lambda s, a=a: self.bound(a, s), TIMEOUT)
+        steps = [DeferredStep(n, partial(self._bound_to, a), TIMEOUT)
                  for n, a in zip(names, actions, strict=True)]  # fmt: skip
         return ControlProgram(self.robot, steps, settings=DRIVER)
 
@@ -262,7 +275,7 @@ class PickPlace:
     def state(self, sim: Simulator) -> tuple[str, ...]:
         """The predicate state, one symbol per :data:`PREDICATES` (module docstring)."""
         sensors = sim.sensors()
-        box, start = sensors.box_pose.translation, self._world().box.pose.translation
+        box, start = _box_position(sensors), self._start()
         tcp = self.robot.frame_position(sensors.q, TCP)
         force = self.squeeze().squeeze_force(sensors)
         fingers = sensors.q[self.robot.q_indices("gripper")]
@@ -278,7 +291,9 @@ class PickPlace:
         self, action: Action, step: ProgramStep, demo: Demonstration, sim: Simulator
     ) -> Transition:
         """The transition of one action's run (module docstring: memory and rewards)."""
-        traj, start = demo.trajectory, self._world().box.pose.translation
+        traj, start = demo.trajectory, self._start()
+        if traj.box_pose is None:
+            raise InputError("the run recorded no box pose")
         squeezing = any(isinstance(c, cb.Squeeze) for c in step.composite.controllers)
         press = pressing(traj.contact_forces)
         self.carried = carry(self.carried, traj.box_pose[:, 2] - start[2],
