@@ -20,6 +20,17 @@ class InputError(CBOptError, ValueError):
     """An argument has the wrong value: out of range, inconsistent, or of the wrong kind."""
 
 
+class ArgumentTypeError(InputError, TypeError):
+    """An argument has the wrong type (a list where a name is expected, ``None`` for a
+    group, a dict for settings …); the message names the parameter and the type expected.
+    It is also a ``TypeError``."""
+
+
+class SizeLimitError(InputError):
+    """An input asks for an allocation beyond a documented limit (``cbopt.sizes``); the
+    message names the limit and how to raise it."""
+
+
 class ShapeError(InputError):
     """An array has the wrong shape (the message gives the expected one)."""
 
@@ -82,6 +93,11 @@ def _close_matches(name: object, known: Iterable[str], n: int = 3) -> tuple[str,
 
 class ModelError(CBOptError, ValueError):
     """A robot description cannot be loaded or is inconsistent."""
+
+
+class NumericalError(CBOptError, ArithmeticError):
+    """A computation from finite inputs would return non-finite values (an overflow, a
+    division by a vanishing quantity); the message names the input that drove it there."""
 
 
 class SolverError(CBOptError, RuntimeError):
