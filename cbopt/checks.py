@@ -14,7 +14,7 @@ from typing import TypeGuard
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from cbopt.errors import InputError, NonFiniteError, ShapeError
+from cbopt.errors import ArgumentTypeError, InputError, NonFiniteError, ShapeError
 
 FloatArray = NDArray[np.float64]
 
@@ -28,13 +28,20 @@ def as_array(
 ) -> FloatArray:
     """Return ``value`` as a float64 array of ``shape`` (``None`` matches any length).
 
-    Raises :class:`ShapeError` on a shape mismatch and :class:`NonFiniteError` when
-    ``finite`` and the array holds NaN or inf.
+    Raises :class:`ShapeError` on a shape mismatch, :class:`NonFiniteError` when ``finite``
+    and the array holds NaN or inf, and :class:`ArgumentTypeError` for what is no real
+    numeric array (strings, ``None``, complex values — never silently truncated).
     """
+    if value is None or isinstance(value, str | bytes | dict):
+        raise ArgumentTypeError(f"{name} must be a numeric array-like, got {type(value).__name__}")
+    if np.iscomplexobj(value):
+        raise ArgumentTypeError(f"{name} must be real, got complex values")
     try:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:
-        raise InputError(f"{name} must be numeric array-like, got {type(value).__name__}") from exc
+        raise ArgumentTypeError(
+            f"{name} must be a numeric array-like, got {type(value).__name__}"
+        ) from exc
     if arr.ndim != len(shape) or any(
         want is not None and got != want for got, want in zip(arr.shape, shape, strict=True)
     ):
@@ -72,12 +79,47 @@ def as_vector(value: ArrayLike, name: str, size: int, *, finite: bool = True) ->
     return as_array(value, name, (size,), finite=finite)
 
 
+def number(value: object, name: str) -> float:
+    """``value`` as a float: a real number (a bool, a string, ``None``, a complex number
+    or an array is an :class:`ArgumentTypeError` naming ``name``)."""
+    if isinstance(value, bool | str | bytes) or value is None or np.iscomplexobj(value):
+        raise ArgumentTypeError(f"{name} must be a real number, got {value!r}")
+    if isinstance(value, np.ndarray) and value.ndim:
+        raise ArgumentTypeError(f"{name} must be a number, got an array of shape {value.shape}")
+    try:
+        return float(value)  # type: ignore[arg-type]  # anything float() takes
+    except (TypeError, ValueError) as exc:
+        raise ArgumentTypeError(f"{name} must be a real number, got {value!r}") from exc
+
+
+def name_of(value: object, name: str) -> str:
+    """``value`` if it is a string (a frame, joint, group or problem name), else an
+    :class:`ArgumentTypeError` naming ``name``."""
+    if not isinstance(value, str):
+        raise ArgumentTypeError(f"{name} must be a name (str), got {type(value).__name__}")
+    return value
+
+
+def instance_of(value: object, kind: type | tuple[type, ...], name: str) -> None:
+    """An :class:`ArgumentTypeError` naming ``name`` unless ``value`` is a ``kind``."""
+    if not isinstance(value, kind):
+        wanted = kind.__name__ if isinstance(kind, type) else " or ".join(k.__name__ for k in kind)
+        raise ArgumentTypeError(f"{name} must be {wanted}, got {type(value).__name__}")
+
+
+def seed_of(value: object, name: str = "seed") -> int | None:
+    """A random seed: ``None`` or a non-negative integer (an :class:`ArgumentTypeError`
+    for anything else, e.g. a string)."""
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0:
+        raise ArgumentTypeError(f"{name} must be None or an integer ≥ 0, got {value!r}")
+    return int(value)
+
+
 def positive(value: float, name: str, *, allow_zero: bool = False) -> float:
     """Return ``value`` as a float, checking it is finite and > 0 (or ≥ 0)."""
-    try:
-        x = float(value)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"{name} must be a number, got {value!r}") from exc
+    x = number(value, name)
     if not math.isfinite(x) or x < 0 or (x == 0 and not allow_zero):
         bound = "≥ 0" if allow_zero else "> 0"
         raise InputError(f"{name} must be finite and {bound}, got {value!r}")
