@@ -82,8 +82,10 @@ def as_vector(value: ArrayLike, name: str, size: int, *, finite: bool = True) ->
 def number(value: object, name: str) -> float:
     """``value`` as a float: a real number (a bool, a string, ``None``, a complex number
     or an array is an :class:`ArgumentTypeError` naming ``name``)."""
-    if isinstance(value, bool | str | bytes) or value is None or np.iscomplexobj(value):
+    if value is None or isinstance(value, bool | str | bytes | complex | np.complexfloating):
         raise ArgumentTypeError(f"{name} must be a real number, got {value!r}")
+    if isinstance(value, np.ndarray) and np.iscomplexobj(value):
+        raise ArgumentTypeError(f"{name} must be a real number, got complex values")
     if isinstance(value, np.ndarray) and value.ndim:
         raise ArgumentTypeError(f"{name} must be a number, got an array of shape {value.shape}")
     try:
