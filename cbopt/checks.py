@@ -14,6 +14,7 @@ from typing import TypeGuard
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from cbopt import sizes
 from cbopt.errors import ArgumentTypeError, InputError, NonFiniteError, ShapeError
 
 FloatArray = NDArray[np.float64]
@@ -116,6 +117,20 @@ def seed_of(value: object, name: str = "seed") -> int | None:
         return None
     if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0:
         raise ArgumentTypeError(f"{name} must be None or an integer ≥ 0, got {value!r}")
+    return int(value)
+
+
+def count(value: object, name: str, minimum: int = 1, limit: str | None = None) -> int:
+    """``value`` as an int ≥ ``minimum`` (a number of DOF, Gaussians, samples …): a
+    non-integer is an :class:`ArgumentTypeError`, a smaller one an :class:`InputError`, and
+    one above ``cbopt.sizes.<limit>`` (when ``limit`` names one) a
+    :class:`~cbopt.errors.SizeLimitError`, all naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, int | np.integer):
+        raise ArgumentTypeError(f"{name} must be an integer, got {value!r}")
+    if value < minimum:
+        raise InputError(f"{name} must be an integer ≥ {minimum}, got {value!r}")
+    if limit is not None:
+        sizes.check_count(int(value), limit, name)
     return int(value)
 
 

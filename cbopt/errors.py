@@ -110,3 +110,12 @@ class SimulationError(CBOptError, RuntimeError):
 
 class VisualizationError(CBOptError, RuntimeError):
     """The 3-D scene or a figure could not be produced."""
+
+
+class CBOptWarning(UserWarning):
+    """A result that cbopt returns but whose check did not hold (the result's own flag,
+    e.g. ``fit_info.reproduces``, says the same)."""
+
+
+class FitWarning(CBOptWarning):
+    """A fitted movement does not reproduce its demonstration within the fit's tolerance."""

@@ -18,16 +18,26 @@ A ``RobotModel`` owns one ``pinocchio.Data``: it is not safe to share between th
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
+from xml.etree import ElementTree
 
 import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
-from cbopt.checks import FloatArray, as_array, is_ready, positive
-from cbopt.errors import InputError, LimitError, ModelError, ShapeError, UnknownNameError
+from cbopt.checks import FloatArray, as_array, is_ready, name_of, positive
+from cbopt.errors import (
+    ArgumentTypeError,
+    InputError,
+    LimitError,
+    ModelError,
+    NumericalError,
+    ShapeError,
+    UnknownNameError,
+)
 
 _WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -43,6 +53,11 @@ _ONE_DOF_JOINTS: dict[str, tuple[str, int | None]] = {
     "JointModelRevoluteUnboundedUnaligned": ("continuous", None),
     "JointModelPrismaticUnaligned": ("prismatic", None),
 }
+
+
+#: How far from 1 the norm of a continuous joint's (cos θ, sin θ) or of a quaternion in a
+#: configuration may be (:meth:`RobotModel.check_q`).
+NORM_TOLERANCE = 1e-6
 
 
 class TreeJoint(NamedTuple):
@@ -127,8 +142,15 @@ class RobotModel:
                 self._joint_id(joint)
             all_groups[group] = tuple(joints)
         self.groups: Mapping[str, tuple[str, ...]] = all_groups
-        self._q0 = self.neutral() if q0 is None else self.check_q(q0, "q0").copy()
+        self._unit_parts = tuple(
+            (model.names[j], np.arange(model.idx_qs[j], model.idx_qs[j] + model.nqs[j]))
+            for j in range(1, model.njoints)
+            if model.nqs[j] != model.nvs[j]  # continuous (2 for 1), spherical / free (4 for 3)
+        )
+        self._check_inertias()
         self._check_limits()
+        self._q0 = self.neutral() if q0 is None else self.check_q(q0, "q0").copy()
+        self.check_limits(self._q0, f"{self.name}'s home posture q0")
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -143,12 +165,40 @@ class RobotModel:
         path = Path(path)
         if not path.is_file():
             raise ModelError(f"URDF file {path} does not exist")
+        _check_urdf_inertials(path)
         dirs = [str(d) for d in package_dirs] or [str(path.parent)]
         try:
             model, collision, visual = pin.buildModelsFromUrdf(str(path), dirs)
         except (RuntimeError, ValueError) as exc:
             raise ModelError(f"cannot load URDF {path}: {exc}") from exc
         return cls(model, collision, visual, **kwargs)
+
+    def _check_inertias(self) -> None:
+        """Every body's inertia physical: finite, mass ≥ 0, rotational inertia about the
+        centre of mass symmetric positive semi-definite with principal moments obeying the
+        triangle inequality ``I₁ + I₂ ≥ I₃`` (a rigid body's moments are sums of
+        ``∫ r⊥² dm``), all within a relative ``1e-9``."""
+        m = self.model
+        for j in range(1, m.njoints):
+            body = m.inertias[j]
+            mass, inertia, lever = float(body.mass), np.array(body.inertia), np.array(body.lever)
+            where = f"{self.name}: the body of joint {m.names[j]!r}"
+            if not (np.isfinite(mass) and np.isfinite(inertia).all() and np.isfinite(lever).all()):
+                raise ModelError(f"{where} has a non-finite mass, centre of mass or inertia")
+            if mass < 0:
+                raise ModelError(f"{where} has a negative mass {mass:g} kg; expected ≥ 0")
+            moments = np.linalg.eigvalsh(0.5 * (inertia + inertia.T))
+            slack = 1e-9 * max(float(np.abs(moments).max()), 1e-12)
+            if (
+                np.abs(inertia - inertia.T).max() > slack
+                or moments[0] < -slack
+                or (moments[0] + moments[1] < moments[2] - slack)
+            ):
+                raise ModelError(
+                    f"{where} has a rotational inertia that no rigid body has (principal "
+                    f"moments {np.array2string(moments, precision=6)} kg·m²); expected a "
+                    "symmetric matrix with moments ≥ 0 and I₁ + I₂ ≥ I₃"
+                )
 
     def _check_limits(self) -> None:
         m = self.model
@@ -239,13 +289,15 @@ class RobotModel:
     def _joint_id(self, joint: str) -> int:
         try:
             return self._joint_ids[joint]
-        except KeyError:
+        except (KeyError, TypeError):
+            name_of(joint, "joint")
             raise UnknownNameError("joint", joint, self.joint_names) from None
 
     def _frame_id(self, frame: str) -> int:
         try:
             return self._frame_ids[frame]
-        except KeyError:
+        except (KeyError, TypeError):
+            name_of(frame, "frame")
             raise UnknownNameError(f"frame of {self.name}", frame, list(self._frame_ids)) from None
 
     def has_frame(self, frame: str) -> bool:
@@ -262,9 +314,16 @@ class RobotModel:
             raise UnknownNameError(
                 f"group or joint of {self.name}", resource, [*self.groups, *self.joint_names]
             )
+        if not isinstance(resource, Sequence):
+            raise ArgumentTypeError(
+                f"a joint resource must be a group or joint name or a list of them, got "
+                f"{resource!r}"
+            )
         joints: list[str] = []
         for item in resource:
-            joints.extend(j for j in self.joints_of(item) if j not in joints)
+            joints.extend(
+                j for j in self.joints_of(name_of(item, "joint or group")) if j not in joints
+            )
         return tuple(joints)
 
     def v_indices(self, resource: str | Sequence[str]) -> np.ndarray:
@@ -383,10 +442,26 @@ class RobotModel:
 
     # ------------------------------------------------------------------ input checks
     def check_q(self, q: ArrayLike, name: str = "q") -> FloatArray:
-        """``q`` as a finite float64 vector of shape ``(nq,)``, else a clear error."""
-        if is_ready(q, self._q_shape):
-            return q
-        return as_array(q, name, self._q_shape)
+        """``q`` as a finite, real float64 vector of shape ``(nq,)`` whose unit-norm parts —
+        a continuous joint's ``(cos θ, sin θ)``, a free or spherical joint's quaternion —
+        have norm 1 within ``NORM_TOLERANCE``, else a clear error naming the joint."""
+        if not is_ready(q, self._q_shape):
+            q = as_array(q, name, self._q_shape)
+        if self._unit_parts and not pin.isNormalized(self.model, q, NORM_TOLERANCE):
+            self._raise_unnormalised(q, name)
+        return q
+
+    def _raise_unnormalised(self, q: FloatArray, name: str) -> None:
+        for joint, idx in self._unit_parts:
+            norm = float(np.linalg.norm(q[idx]))
+            if abs(norm - 1.0) > NORM_TOLERANCE:
+                part = "(cos θ, sin θ)" if idx.size == 2 else "quaternion"
+                raise InputError(
+                    f"{name}: joint {joint!r}'s {part} = {np.array2string(q[idx], precision=6)} "
+                    f"has norm {norm:.6g}; expected a unit vector (within {NORM_TOLERANCE:g}): "
+                    "build it from an angle, e.g. (cos θ, sin θ), or normalise it with "
+                    "pinocchio.normalize(robot.model, q)"
+                )
 
     def check_v(self, v: ArrayLike, name: str = "v") -> FloatArray:
         """``v`` (or ``a``, ``τ``) as a finite float64 vector of shape ``(nv,)``."""
@@ -576,7 +651,7 @@ class RobotModel:
     def nonlinear_effects(self, q: ArrayLike, v: ArrayLike) -> FloatArray:
         """``C(q, v) v + g(q)``, shape ``(nv,)``."""
         q, v = self.check_q(q), self.check_v(v)
-        return pin.nonLinearEffects(self.model, self.data, q, v)
+        return _finite(pin.nonLinearEffects(self.model, self.data, q, v), "C(q, v) v + g(q)", "v")
 
     def inverse_dynamics(self, q: ArrayLike, v: ArrayLike, a: ArrayLike) -> FloatArray:
         """``τ = M(q) a + C(q, v) v + g(q)`` (RNEA).
@@ -586,8 +661,6 @@ class RobotModel:
         returns ``(n_steps, nv)``.
         """
         m = self.model
-        if is_ready(q, self._q_shape) and is_ready(v, self._v_shape) and is_ready(a, self._v_shape):
-            return pin.rnea(m, self.data, q, v, a)
         if np.ndim(q) == 2:
             q = as_array(q, "q", (None, m.nq))
             n = q.shape[0]
@@ -595,12 +668,12 @@ class RobotModel:
             a = as_array(a, "a", (n, m.nv))
             tau = np.empty((n, m.nv))
             for i in range(n):
-                tau[i] = pin.rnea(m, self.data, q[i], v[i], a[i])
-            return tau
+                tau[i] = pin.rnea(m, self.data, self.check_q(q[i]), v[i], a[i])
+            return _finite(tau, "inverse dynamics τ", "v and a")
         if np.ndim(q) != 1:
             raise ShapeError(f"q must have shape (nq,) or (n_steps, nq), got {np.shape(q)}")
         q, v, a = self.check_q(q), self.check_v(v), self.check_v(a, "a")
-        return pin.rnea(m, self.data, q, v, a)
+        return _finite(pin.rnea(m, self.data, q, v, a), "inverse dynamics τ", "v and a")
 
     def inverse_dynamics_derivatives(
         self, q: ArrayLike, v: ArrayLike, a: ArrayLike
@@ -670,17 +743,61 @@ class RobotModel:
 
     def forward_dynamics(self, q: ArrayLike, v: ArrayLike, tau: ArrayLike) -> FloatArray:
         """``a = M(q)⁻¹ (τ − C(q, v) v − g(q))`` (ABA), shape ``(nv,)``."""
-        m = self.model
-        if not (is_ready(q, self._q_shape) and is_ready(v, self._v_shape)
-                and is_ready(tau, self._v_shape)):  # fmt: skip
-            q, v, tau = self.check_q(q), self.check_v(v), self.check_v(tau, "tau")
-        return pin.aba(m, self.data, q, v, tau)
+        q, v, tau = self.check_q(q), self.check_v(v), self.check_v(tau, "tau")
+        return _finite(pin.aba(self.model, self.data, q, v, tau), "forward dynamics a", "v and τ")
 
     def __repr__(self) -> str:
         return (
             f"RobotModel({self.name!r}, nq={self.nq}, nv={self.nv}, "
             f"groups={list(self.groups)}, frames={len(self.frames)})"
         )
+
+
+def _check_urdf_inertials(path: Path) -> None:
+    """Every ``<inertial>`` of the URDF at ``path`` physical: a finite mass > 0, a finite
+    origin and inertia (Pinocchio's parser reads ``nan``/``inf`` as 0 and keeps a negative
+    mass, so they are checked in the file itself; the matrix's physical consistency is
+    :meth:`RobotModel._check_inertias`'s)."""
+    try:
+        root = ElementTree.parse(path).getroot()
+    except ElementTree.ParseError as exc:
+        raise ModelError(f"cannot load URDF {path}: {exc}") from exc
+    for link in root.iter("link"):
+        inertial = link.find("inertial")
+        if inertial is None:
+            continue
+        where = f"URDF {path}: link {link.get('name')!r}"
+        mass = inertial.find("mass")
+        value = _urdf_number(None if mass is None else mass.get("value"), f"{where} mass")
+        if not value > 0:
+            raise ModelError(f"{where} has mass {value:g} kg; expected a finite mass > 0")
+        inertia = inertial.find("inertia")
+        for key in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"):
+            _urdf_number(None if inertia is None else inertia.get(key), f"{where} inertia {key}")
+        origin = inertial.find("origin")
+        for text in ("" if origin is None else origin.get("xyz", "")).split():
+            _urdf_number(text, f"{where} centre of mass")
+
+
+def _urdf_number(text: str | None, what: str) -> float:
+    try:
+        value = float(text) if text is not None else math.nan
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value):
+        raise ModelError(f"{what} is {text!r}; expected a finite number")
+    return value
+
+
+def _finite(value: FloatArray, what: str, inputs: str) -> FloatArray:
+    """``value`` if every entry is finite, else a :class:`NumericalError` saying that the
+    (finite) ``inputs`` are too large for ``what`` to be represented."""
+    if not math.isfinite(value.sum()) and not np.isfinite(value).all():
+        raise NumericalError(
+            f"{what} is not finite (overflow): {inputs} are too large for float64 "
+            f"(largest |{what.split()[-1]}| would exceed 1.8e308); expected physical magnitudes"
+        )
+    return value
 
 
 def _vector_or_rows(

@@ -24,8 +24,8 @@ def check_elements(n: float, what: str) -> None:
     would exceed :data:`MAX_ELEMENTS`."""
     if n > MAX_ELEMENTS:
         raise SizeLimitError(
-            f"{what} needs {n:.3g} float64 elements ({8 * n / 2**30:.3g} GiB), more than "
-            f"cbopt.sizes.MAX_ELEMENTS = {MAX_ELEMENTS:.3g}; raise that limit if you mean it"
+            f"{what} needs {_count(n)} float64 elements ({8 * n / 2**30:.3g} GiB), more than "
+            f"cbopt.sizes.MAX_ELEMENTS = {_count(MAX_ELEMENTS)}; raise that limit if you mean it"
         )
 
 
@@ -34,6 +34,11 @@ def check_count(n: float, limit_name: str, what: str) -> None:
     limit = globals()[limit_name]
     if n > limit:
         raise SizeLimitError(
-            f"{what} is {n:.6g}, more than cbopt.sizes.{limit_name} = {limit:.6g}; raise that "
-            "limit if you mean it"
+            f"{what} is {_count(n)}, more than cbopt.sizes.{limit_name} = {_count(limit)}; "
+            "raise that limit if you mean it"
         )
+
+
+def _count(n: float) -> str:
+    """``n`` with all its digits when it is a whole number below 10¹⁵, else in ``g`` form."""
+    return f"{int(n):,}" if float(n).is_integer() and abs(n) < 1e15 else f"{n:.6g}"

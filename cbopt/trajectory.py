@@ -19,6 +19,7 @@ from numpy.typing import ArrayLike
 
 from cbopt.checks import FloatArray, as_array, positive, strictly_increasing
 from cbopt.errors import ShapeError
+from cbopt.sampling import is_uniform, spline_derivatives
 
 
 @dataclass(frozen=True)
@@ -62,12 +63,17 @@ class Trajectory:
     def from_positions(
         cls, t: ArrayLike, q: ArrayLike, events: tuple[Event, ...] = ()
     ) -> Trajectory:
-        """Build a trajectory from positions only; ``v`` and ``a`` by second-order finite
-        differences on the (possibly non-uniform) grid ``t`` (``numpy.gradient``)."""
+        """Build a trajectory from positions only: ``v`` and ``a`` by second-order finite
+        differences on a uniform grid ``t`` (``numpy.gradient``), and on an uneven one as
+        the derivatives of the cubic spline through the positions
+        (:func:`cbopt.sampling.spline_derivatives`), which stay consistent with them."""
         t = strictly_increasing(t, "t")
         q = as_array(q, "q", (t.size, None))
         if t.size < 3:
             raise ShapeError(f"need at least 3 samples to differentiate, got {t.size}")
+        if not is_uniform(t):
+            v, a = spline_derivatives(t, q)
+            return cls(t=t, q=q, v=v, a=a, events=events)
         v = np.gradient(q, t, axis=0, edge_order=2)
         a = np.gradient(v, t, axis=0, edge_order=2)
         return cls(t=t, q=q, v=v, a=a, events=events)

@@ -177,6 +177,8 @@ def run(out_dir: Path, *, quick: bool = False, progress: bool = True) -> dict:
         "retiming_saved_s": shown.saved,
         "rmse_to_demo_rad": float(np.sqrt(np.mean(error**2))),
         "max_error_to_demo_rad": float(np.abs(error).max()),
+        "reproduces": model.fit_info.reproduces,
+        "reproduction_error_of_span": model.fit_info.reproduction_error,
         "duration_s": runs["dmp"].trajectory.duration,
         "outcome": panda.task_outcome(runs["dmp"].trajectory, world).metrics(),
     }

@@ -14,7 +14,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
-from cbopt.checks import FloatArray, as_array
+from cbopt import sizes
+from cbopt.checks import FloatArray, as_array, count
 from cbopt.errors import InputError
 
 #: Default decay rate of the phase: ``s(τ) = e^{−α} = 0.01``, i.e. the phase has fallen to
@@ -62,6 +63,7 @@ class Basis:
         h = as_array(self.widths, "widths", (c.size,))
         if c.size < 2:
             raise InputError(f"a basis needs at least 2 Gaussians, got {c.size}")
+        sizes.check_count(c.size, "MAX_BASIS", "the number of Gaussians")
         if (h <= 0).any():
             raise InputError(f"widths must be > 0, got min {h.min()}")
         gaps = np.diff(c)
@@ -89,8 +91,7 @@ class Basis:
         time, so that every part of the movement gets the same number of Gaussians), and
         widths ``h_i = ln(1/overlap) / (c_i − c_{i+1})²`` so that ``ψ_i(c_{i+1}) = overlap``
         (the last Gaussian takes its neighbour's width)."""
-        if not isinstance(n_basis, int | np.integer) or n_basis < 2:
-            raise InputError(f"n_basis must be an integer ≥ 2, got {n_basis!r}")
+        n_basis = count(n_basis, "n_basis", 2, "MAX_BASIS")
         if not 0.0 < overlap < 1.0:
             raise InputError(f"overlap must lie in (0, 1), got {overlap!r}")
         centres = np.exp(-alpha * np.linspace(0.0, 1.0, int(n_basis)))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from typing import Any, NamedTuple
@@ -10,7 +11,15 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike
 
-from cbopt.checks import FloatArray, as_array, as_vector, positive, strictly_increasing
+from cbopt import sizes
+from cbopt.checks import (
+    FloatArray,
+    as_array,
+    as_vector,
+    count,
+    positive,
+    strictly_increasing,
+)
 from cbopt.dmp.basis import DEFAULT_ALPHA, DEFAULT_OVERLAP, Basis, phase
 from cbopt.dmp.fitting import (
     FiniteDifference,
@@ -23,7 +32,8 @@ from cbopt.dmp.history import DEFAULT_HISTORY_LENGTH
 from cbopt.dmp.integrate import discretise, integrate
 from cbopt.dmp.limits import TIME_SCALINGS, LimitViolation, MotionLimits, retime_locally
 from cbopt.dmp.online import DMPRun
-from cbopt.errors import InputError, UnknownNameError
+from cbopt.errors import FitWarning, InputError, NumericalError, UnknownNameError
+from cbopt.sampling import is_uniform, spline, uniform_times
 from cbopt.trajectory import Trajectory
 
 #: Default stiffness: ``K = α_z β_z = 25 · 25/4`` with the gains ``α_z = 25``,
@@ -34,9 +44,11 @@ DEFAULT_K = 156.25
 #: Default fraction of ``τ`` of virtual rest at the goal appended to a demonstration for the
 #: fit (see :meth:`DMP.fit`).
 DEFAULT_REST_TAIL = 0.1
-
-#: Largest number of samples a rollout may produce.
-MAX_ROLLOUT_SAMPLES = 10_000_000
+#: Default tolerance of a fit's reproduction check, a fraction of each DOF's span
+#: (see :meth:`DMP.fit`).
+DEFAULT_REPRODUCTION_TOL = 0.1
+#: A DOF's span in that check is at least this fraction of the largest DOF's span.
+SPAN_FLOOR = 0.1
 
 FIT_METHODS = ("lstsq", "gd")
 _FORMAT = "cbopt.dmp.DMP/1"
@@ -104,6 +116,40 @@ class FitInfo:
     n_rest: int
     iterations: int = 0
     ridge: float = 0.0
+    resampled: bool = False
+    """Whether the demonstration's uneven grid was resampled uniformly for the fit
+    (:meth:`DMP.fit`); ``n_samples`` then counts the uniform samples."""
+    reproduction_rmse: float = math.nan
+    """RMS error (per sample and DOF, the demonstration's units) of the fit's own rollout
+    (:meth:`DMP.rollout` with the defaults) against the demonstration's positions."""
+    reproduction_max: float = math.nan
+    """Its largest absolute error."""
+    reproduction_error: float = math.nan
+    """Its largest absolute error of each DOF over that DOF's span, the largest over the
+    DOF. A DOF that hardly moves is measured against a tenth of the largest DOF's span
+    instead (its span is floored there, and at 1e-12), so a still wrist is not judged by
+    the rounding of its own millimetres."""
+    reproduction_tol: float = math.nan
+    """The tolerance on :attr:`reproduction_error` (``fit(reproduction_tol=…)``)."""
+
+    @property
+    def reproduces(self) -> bool:
+        """Whether the rollout reproduces the demonstration within ``reproduction_tol`` of
+        each DOF's span (:class:`~cbopt.errors.FitWarning` is issued when not)."""
+        return bool(self.reproduction_error <= self.reproduction_tol)
+
+
+def _resample(
+    t: FloatArray, x: FloatArray, xd: FloatArray | None, xdd: FloatArray | None
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """``(t, x, ẋ, ẍ)`` on the uniform grid of the uneven ``t`` (:meth:`DMP.fit`): each
+    given quantity through its own spline, a missing ``ẋ``/``ẍ`` the derivative of the
+    spline below it."""
+    grid = uniform_times(t)
+    position = spline(t, x)
+    velocity = position.derivative() if xd is None else spline(t, xd)
+    acceleration = velocity.derivative() if xdd is None else spline(t, xdd)
+    return grid, position(grid), velocity(grid), acceleration(grid)
 
 
 class _Run(NamedTuple):
@@ -141,14 +187,13 @@ class DMP:
         alpha: float = DEFAULT_ALPHA,
         overlap: float = DEFAULT_OVERLAP,
     ) -> None:
-        if not isinstance(n_dof, int | np.integer) or n_dof < 1:
-            raise InputError(f"n_dof must be an integer ≥ 1, got {n_dof!r}")
-        self._n_dof = int(n_dof)
+        self._n_dof = count(n_dof, "n_dof", 1, "MAX_DOF")
         self._K = positive(K, "K")
         self._D = 2.0 * math.sqrt(self._K) if D is None else positive(D, "D")
         self._alpha = positive(alpha, "alpha")
         self._overlap = positive(overlap, "overlap")
         self._basis = Basis.evenly_in_time(n_basis, self._alpha, self._overlap)
+        sizes.check_elements(self._n_dof * self._basis.n_basis, "the DMP's weights")
         self._weights = np.zeros((self._n_dof, self._basis.n_basis))
         self._x0: FloatArray | None = None
         self._goal: FloatArray | None = None
@@ -224,8 +269,9 @@ class DMP:
 
     @property
     def dt(self) -> float | None:
-        """Sampling step (s): the learned demonstration's median step, the default step of
-        :meth:`rollout` at the demonstration's ``τ``."""
+        """Sampling step (s): the learned demonstration's step (of its uniform resampling
+        when it was uneven, :meth:`fit`), the default step of :meth:`rollout` at the
+        demonstration's ``τ``."""
         return self._dt
 
     @property
@@ -245,6 +291,7 @@ class DMP:
         ridge: float = 0.0,
         rest_tail: float = DEFAULT_REST_TAIL,
         gd: GDSettings | None = None,
+        reproduction_tol: float = DEFAULT_REPRODUCTION_TOL,
     ) -> DMP:
         """Learn the demonstration ``x(t)`` and return ``self``.
 
@@ -266,6 +313,24 @@ class DMP:
         demonstration instead of extrapolating the last Gaussians (``rest_tail = 0`` fits
         the demonstration alone). ``method="lstsq"`` solves exactly, ``"gd"`` by gradient
         descent (:class:`GDSettings`) to the same minimiser.
+
+        An uneven grid ``t`` (steps differing by more than 1e-6 of the mean) is first
+        resampled uniformly (:func:`cbopt.sampling.uniform_times`: the median step, at
+        most four times as many samples) through the C² cubic spline of each given
+        quantity (:mod:`cbopt.sampling`); velocities and accelerations not given are the
+        spline's own derivatives, consistent with the positions, and no Gaussian is left
+        between sparse samples (``fit_info.resampled``). The virtual rest samples and the
+        default rollout step (:attr:`dt`) are spaced by the (uniform) step; their number
+        is checked against ``cbopt.sizes.MAX_SAMPLES``.
+
+        A small residual of the forcing term does not guarantee that the integrated
+        movement follows the demonstration (finite-difference accelerations on a very
+        uneven grid need not integrate back to its positions), so the fit rolls itself out
+        and compares: :attr:`fit_info` holds the reproduction error, and a fit whose
+        rollout leaves the demonstration by more than ``reproduction_tol`` of a DOF's span
+        (default 0.1) issues a :class:`~cbopt.errors.FitWarning` saying so
+        (``fit_info.reproduces`` is then ``False``; ``warnings.simplefilter("error",
+        FitWarning)`` makes it an exception).
         """
         if isinstance(t, Trajectory):
             if x is not None:
@@ -278,6 +343,7 @@ class DMP:
             raise UnknownNameError("fit method", str(method), FIT_METHODS)
         ridge = positive(ridge, "ridge", allow_zero=True)
         rest_tail = positive(rest_tail, "rest_tail", allow_zero=True)
+        reproduction_tol = positive(reproduction_tol, "reproduction_tol")
         t = strictly_increasing(t, "t")
         n = t.size
         if n < max(self.n_basis, 3):
@@ -286,17 +352,26 @@ class DMP:
                 f"functions (at least max(n_basis, 3) = {max(self.n_basis, 3)} are needed)"
             )
         x = self._samples(x, "x", n)
+        xd = None if xd is None else self._samples(xd, "xd", n)
+        xdd = None if xdd is None else self._samples(xdd, "xdd", n)
+        t_demo, x_demo, resampled = t, x, not is_uniform(t)
+        if resampled:
+            t, x, xd, xdd = _resample(t, x, xd, xdd)
+            n = t.size
         if xd is None or xdd is None:
             derivative = FiniteDifference(t)
-        xd = derivative(x) if xd is None else self._samples(xd, "xd", n)
-        xdd = derivative(xd) if xdd is None else self._samples(xdd, "xdd", n)
+        xd = derivative(x) if xd is None else xd
+        xdd = derivative(xd) if xdd is None else xdd
 
         tau = float(t[-1] - t[0])
         x0, goal = x[0].copy(), x[-1].copy()
         dt = float(np.median(np.diff(t)))
+        n_rest = round(rest_tail * tau / dt)
+        sizes.check_count(n_rest, "MAX_SAMPLES", f"the fit's virtual rest samples (rest_tail "
+                          f"{rest_tail:g} × τ {tau:g} s / step {dt:g} s)")  # fmt: skip
+        sizes.check_elements((n + n_rest) * self.n_basis, "the fit's feature matrix")
         s = phase(t - t[0], tau, self._alpha)
         targets = forcing_target(x, xd, xdd, s, x0=x0, goal=goal, tau=tau, K=self._K, D=self._D)
-        n_rest = round(rest_tail * tau / dt)
         if n_rest:
             s_rest = phase(tau + dt * np.arange(1, n_rest + 1), tau, self._alpha)
             s = np.concatenate([s, s_rest])
@@ -318,8 +393,41 @@ class DMP:
             n_rest=n_rest,
             iterations=iterations,
             ridge=ridge,
+            resampled=resampled,
         )
+        self.fit_info = self._reproduction(t_demo, x_demo, self.fit_info, reproduction_tol)
         return self
+
+    def _reproduction(self, t: FloatArray, x: FloatArray, info: FitInfo, tol: float) -> FitInfo:
+        """``info`` with the reproduction error of the fit's own rollout, sampled at the
+        demonstration's times ``t`` (linear interpolation of the uniform rollout); a
+        :class:`~cbopt.errors.FitWarning` when it exceeds ``tol`` (:meth:`fit`)."""
+        rollout = self.rollout()
+        times = t - t[0]
+        error = np.column_stack(
+            [np.interp(times, rollout.t, rollout.q[:, j]) - x[:, j] for j in range(self._n_dof)]
+        )
+        span = np.ptp(x, axis=0)
+        span = np.maximum(span, max(SPAN_FLOOR * float(span.max()), 1e-12))
+        relative = float((np.abs(error).max(axis=0) / span).max())
+        info = replace(info, reproduction_rmse=float(np.sqrt((error**2).mean())),
+                       reproduction_max=float(np.abs(error).max()),
+                       reproduction_error=relative, reproduction_tol=tol)  # fmt: skip
+        if not info.reproduces:
+            worst = int(np.argmax(np.abs(error).max(axis=0) / span))
+            k = int(np.argmax(np.abs(error[:, worst])))
+            warnings.warn(
+                FitWarning(
+                    f"the fitted DMP does not reproduce its demonstration: its rollout is "
+                    f"{abs(error[k, worst]):.4g} off DOF {worst} at t = {times[k]:.4g} s, "
+                    f"{relative:.3g} of that DOF's span (tolerance {tol:g}; RMS error "
+                    f"{info.reproduction_rmse:.3g}): the movement may change faster than "
+                    f"{self.n_basis} Gaussians can follow (give more, or smooth the "
+                    "demonstration), or the given xd/xdd are not the derivatives of x"
+                ),
+                stacklevel=3,
+            )
+        return info
 
     def _samples(self, value: ArrayLike, name: str, n: int) -> FloatArray:
         """``value`` as finite samples of shape ``(n, n_dof)`` (``(n,)`` for one DOF)."""
@@ -366,11 +474,10 @@ class DMP:
         dt = positive(dt, "dt")
         duration = tau if duration is None else positive(duration, "duration")
         n_steps = max(1, math.ceil(duration / dt - 1e-9))
-        if n_steps + 1 > MAX_ROLLOUT_SAMPLES:
-            raise InputError(
-                f"duration/dt = {duration}/{dt} asks for {n_steps + 1} samples, more than "
-                f"the {MAX_ROLLOUT_SAMPLES} a rollout may produce"
-            )
+        what = f"the rollout's number of samples (duration/dt = {duration:g}/{dt:g}, plus 1)"
+        sizes.check_count(n_steps + 1, "MAX_SAMPLES", what)
+        sizes.check_elements((n_steps + 1) * max(self.n_basis, 3 * self._n_dof),
+                             f"the rollout's {n_steps + 1:,} samples")  # fmt: skip
         return dt * np.arange(n_steps + 1, dtype=np.float64), dt
 
     def _accelerations(self, u: FloatArray, x: FloatArray, v: FloatArray, tau: float) -> FloatArray:
@@ -455,12 +562,21 @@ class DMP:
         """The rollout of one validated request (:meth:`rollout`)."""
         t, dt = self._grid(run.tau, dt, duration)
         s = phase(t, run.tau, self._alpha)
-        u = self._basis.design(s) @ self._weights.T
-        u += np.multiply.outer(s, run.x0 - run.goal)
-        u += run.goal
         disc = discretise(self._K, self._D, run.tau, dt)
-        x, v = integrate(disc, run.x0, run.v0, u)
-        return DMPTrajectory(t, x, v, self._accelerations(u, x, v, run.tau), s=s)
+        with np.errstate(over="ignore", invalid="ignore"):
+            u = self._basis.design(s) @ self._weights.T
+            u += np.multiply.outer(s, run.x0 - run.goal)
+            u += run.goal
+            x, v = integrate(disc, run.x0, run.v0, u)
+            a = self._accelerations(u, x, v, run.tau)
+        if not (np.isfinite(x).all() and np.isfinite(v).all() and np.isfinite(a).all()):
+            raise NumericalError(
+                f"the rollout with τ = {run.tau:g} s and dt = {dt:g} s overflows (its "
+                f"accelerations scale as K/τ² = {self._K / run.tau**2:g}, its positions with "
+                "the weights and the span from x0 to the goal); expected a τ, a goal and "
+                "weights of the demonstration's order of magnitude"
+            )
+        return DMPTrajectory(t, x, v, a, s=s)
 
     def affine_rollout(
         self,
@@ -660,7 +776,13 @@ class DMP:
                 alpha=data["alpha"],
                 overlap=data["overlap"],
             )
-            dmp._basis = Basis(data["centres"], data["widths"])
+            basis = Basis(data["centres"], data["widths"])
+            if basis.n_basis != dmp.n_basis:
+                raise InputError(
+                    f"DMP description: n_basis is {dmp.n_basis} but it has {basis.n_basis} "
+                    "centres; expected as many centres (and widths) as n_basis"
+                )
+            dmp._basis = basis
             dmp.weights = data["weights"]
             if data["tau"] is not None:
                 dmp._x0 = as_vector(data["x0"], "x0", dmp.n_dof)

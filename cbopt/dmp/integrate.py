@@ -25,6 +25,7 @@ alike (:meth:`cbopt.dmp.DMP.affine_rollout`).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -33,6 +34,7 @@ from scipy.linalg import expm
 from scipy.signal import lfilter
 
 from cbopt.checks import FloatArray
+from cbopt.errors import NumericalError
 
 
 @dataclass(frozen=True, eq=False)
@@ -79,27 +81,45 @@ def _recurrence(
 @lru_cache(maxsize=256)
 def discretise(K: float, D: float, tau: float, h: float) -> Discretisation:
     """The exact first-order-hold step of length ``h`` (any sign) for gains ``K``, ``D`` and
-    time scale ``τ``; cached, so a fixed control period costs one matrix exponential."""
-    k, d = K / tau**2, D / tau
+    time scale ``τ``; cached, so a fixed control period costs one matrix exponential.
+    A ``τ`` or ``h`` so extreme that ``K/τ²`` or ``e^{A h}`` overflows is a
+    :class:`~cbopt.errors.NumericalError` naming them."""
+    try:
+        k, d = K / tau**2, D / tau
+    except (ZeroDivisionError, OverflowError):
+        k = d = math.inf
+    if not (math.isfinite(k) and math.isfinite(d) and math.isfinite(k * h * h)):
+        raise _unrepresentable(K, D, tau, h)
     aug = np.zeros((4, 4))
     aug[:2, :2] = [[0.0, h], [-k * h, -d * h]]  # A h
     aug[1, 2] = k * h  # B h
     aug[2, 3] = 1.0  # u' h, with u' = (u_{k+1} − u_k) / h
-    e = expm(aug)
-    transition, total, b1 = e[:2, :2].copy(), e[:2, 2].copy(), e[:2, 3].copy()
-    b0 = total - b1
-    step = np.zeros((3, 4))
-    step[:2, :2] = transition
-    step[:2, 2] = b0
-    step[:2, 3] = b1
-    step[2] = -k * step[0] - d * step[1]
-    step[2, 3] += k
-    recurrences = (
-        _recurrence(transition, b0, b1, 0),
-        _recurrence(transition, b0, b1, 1),
-    )
+    with np.errstate(over="ignore", invalid="ignore"):
+        e = expm(aug)
+        transition, total, b1 = e[:2, :2].copy(), e[:2, 2].copy(), e[:2, 3].copy()
+        b0 = total - b1
+        step = np.zeros((3, 4))
+        step[:2, :2] = transition
+        step[:2, 2] = b0
+        step[:2, 3] = b1
+        step[2] = -k * step[0] - d * step[1]
+        step[2, 3] += k
+        recurrences = (
+            _recurrence(transition, b0, b1, 0),
+            _recurrence(transition, b0, b1, 1),
+        )
+    if not (np.isfinite(step).all() and all(np.isfinite(c).all() for r in recurrences for c in r)):
+        raise _unrepresentable(K, D, tau, h)
     swapped = step[:, [0, 1, 3, 2]]
     return Discretisation(K, D, tau, h, transition, b0, b1, step, swapped, recurrences)
+
+
+def _unrepresentable(K: float, D: float, tau: float, h: float) -> NumericalError:
+    return NumericalError(
+        f"the DMP's spring–damper (K = {K:g}, D = {D:g}) cannot be stepped by h = {h:g} s "
+        f"at τ = {tau:g} s: K/τ² or e^(A h) overflows; expected τ and the step within a "
+        "few hundred orders of magnitude of 1 s and |h| of a few τ at most"
+    )
 
 
 def integrate(

@@ -11,26 +11,37 @@ discretisation of :mod:`cbopt.dmp.integrate`: ``ρ = 1`` plays the movement, ``0
 slows it, ``ρ = 0`` holds it, and ``ρ < 0`` retraces it backwards (``x`` returns along the
 path it came by while ``s`` grows). Derivatives returned by a step are with respect to
 wall time: ``ρ ẋ`` and ``ρ² ẍ``.
+
+The phase stays within ``[MIN_PHASE, MAX_PHASE]``: forwards it decays to the smallest
+normal float and stops there (the movement has long ended), backwards a step that would
+take it beyond :data:`MAX_PHASE` — ``ln(10⁶)/α`` movement durations before the start, where
+the attractor ``g + (x0 − g) s + f(s)`` is 10⁶ spans away — is refused with a
+:class:`~cbopt.errors.NumericalError` and leaves the run as it was.
 """
 
 from __future__ import annotations
 
 import math
+import sys
 from typing import NamedTuple
 
 import numpy as np
 
-from cbopt.checks import FloatArray
+from cbopt.checks import FloatArray, number, positive
 from cbopt.dmp.basis import Basis
 from cbopt.dmp.history import DMPState, History
 from cbopt.dmp.integrate import Discretisation, discretise
 from cbopt.dmp.limits import MotionLimits
-from cbopt.errors import InputError
+from cbopt.errors import InputError, NumericalError
 
 _new_tuple = tuple.__new__  # builds a StepResult without NamedTuple.__new__'s Python frame
 
 #: Distinct step lengths ``h`` whose discretisation a run keeps at hand.
 _MAX_STEP_LENGTHS = 64
+#: The phase's range (module docstring).
+MIN_PHASE = sys.float_info.min
+MAX_PHASE = 1e6
+_LOG_MAX_PHASE = math.log(MAX_PHASE)
 
 
 class StepResult(NamedTuple):
@@ -159,15 +170,15 @@ class DMPRun:
     def s(self) -> float:
         """The phase. Setting it moves the run to that phase (``x`` and ``ẋ`` stay, the
         forcing term continues from the new phase) and records the new state in the
-        history; any finite ``s > 0`` (``s > 1`` lies before the start)."""
+        history; any ``s`` in ``(0, MAX_PHASE]`` (``s > 1`` lies before the start)."""
         return self._s
 
     @s.setter
     def s(self, value: float) -> None:
-        value = float(value)
-        if not (math.isfinite(value) and value > 0.0):
-            raise InputError(f"the phase s must be finite and > 0, got {value!r}")
-        self._s = value
+        value = number(value, "s")
+        if not 0.0 < value <= MAX_PHASE:
+            raise InputError(f"the phase s must lie in (0, {MAX_PHASE:g}], got {value!r}")
+        self._s = max(value, MIN_PHASE)
         self._attractor_into(value, 2 + self._parity)
         self._record()
 
@@ -179,7 +190,7 @@ class DMPRun:
 
     @rate.setter
     def rate(self, value: float) -> None:
-        value = float(value)
+        value = number(value, "rate")
         if not math.isfinite(value):
             raise InputError(f"rate must be finite, got {value!r}")
         self._rate = value
@@ -221,21 +232,30 @@ class DMPRun:
         (:mod:`cbopt.dmp.integrate`); each new step length costs one matrix exponential,
         the last :data:`_MAX_STEP_LENGTHS` are cached.
         """
-        if not (dt > 0.0 and math.isfinite(dt)):
-            raise InputError(f"dt must be finite and > 0, got {dt!r}")
+        if type(dt) is not float or not 0.0 < dt < math.inf:  # the hot path: floats only
+            dt = positive(dt, "dt")
         if rate is None:
             rate = self._rate
-        elif not math.isfinite(rate):
-            raise InputError(f"rate must be finite, got {rate!r}")
+        elif type(rate) is not float or not math.isfinite(rate):
+            rate = number(rate, "rate")
+            if not math.isfinite(rate):
+                raise InputError(f"rate must be finite, got {rate!r}")
         if self.limits is not None and rate != 0.0:
             rate = self._limited(rate, dt)
         h = rate * dt
+        if h < 0.0 and math.log(self._s) - self._decay * h > _LOG_MAX_PHASE:
+            raise NumericalError(
+                f"a step of {dt:g} s at rate {rate:g} would take the phase from "
+                f"{self._s:.6g} beyond {MAX_PHASE:g} (running backwards "
+                f"{-math.log(MAX_PHASE / self._s) / self._decay:.3g} s of the movement's "
+                "clock before its start); the run is left where it was"
+            )
         disc = self._discs.get(h)
         if disc is None:
             if len(self._discs) >= _MAX_STEP_LENGTHS:  # a jittery clock: don't grow forever
                 self._discs.clear()
             disc = self._discs[h] = discretise(self._K, self._D, self._tau, h)
-        s = self._s * math.exp(-self._decay * h)
+        s = max(self._s * math.exp(-self._decay * h), MIN_PHASE)
         parity = self._parity
         self._attractor_into(s, 3 - parity)
         xva = np.dot(disc.step_matrix_swapped if parity else disc.step_matrix, self._buf)

@@ -33,7 +33,8 @@ import pinocchio as pin
 from numpy.typing import ArrayLike
 from tqdm.auto import tqdm
 
-from cbopt.checks import FloatArray, as_array, positive
+from cbopt import sizes
+from cbopt.checks import FloatArray, as_array, instance_of, positive, seed_of
 from cbopt.errors import InputError, SimulationError, UnknownNameError
 from cbopt.model import RobotModel
 from cbopt.sim.actuators import EffortSaturation
@@ -184,16 +185,17 @@ class Simulator:
         noise: SensorNoise | None = None,
         effort_limits: bool = True,
     ) -> None:
-        if not isinstance(model, RobotModel):
-            raise InputError(f"model must be a RobotModel, got {type(model).__name__}")
+        instance_of(model, RobotModel, "model")
         self.robot = model
         self.world = World() if world is None else world
-        if not isinstance(self.world, World):
-            raise InputError(f"world must be a World, got {type(self.world).__name__}")
+        instance_of(self.world, World, "world")
         self.dt = positive(dt, "dt")
         self.contact_settings = ContactSettings() if contact is None else contact
+        instance_of(self.contact_settings, ContactSettings, "contact")
         self.noise = SensorNoise() if noise is None else noise
-        self._seed = seed
+        instance_of(self.noise, SensorNoise, "noise")
+        self._seed = seed_of(seed)
+        instance_of(effort_limits, bool, "effort_limits")
         self._saturation = EffortSaturation(model, "actuators", enabled=effort_limits)
         self._lower, self._upper = model.lower, model.upper
         self._joint_of_q = [j for j in model.joint_names for _ in model.q_indices(j)]
@@ -544,6 +546,10 @@ class Simulator:
         n = round(positive(duration, "duration") / self.dt)
         if n < 1:
             raise InputError(f"duration {duration} s is shorter than one step dt = {self.dt} s")
+        sizes.check_count(n, "MAX_SAMPLES", f"the run's number of steps (duration {duration:g} "
+                          f"s / dt {self.dt:g} s)")  # fmt: skip
+        per_step = 3 * (self._nq + self._nv) + 3 * len(self._dyn.links) + 13
+        sizes.check_elements(n * per_step, f"the record of {n:,} steps")
         pop = getattr(controller, "pop_events", None)
         first_event = len(self.events)
         rec = Recorder(n, self._nq, self._nv, self._dyn.links, self._has_box,

@@ -110,7 +110,7 @@ def test_other_arguments(data):
     for kwargs, pattern in (
         ({"dt": 0.0}, "dt must be finite and > 0"),
         ({"duration": -1.0}, "duration must be finite and > 0"),
-        ({"dt": 1e-9, "duration": 100.0}, "asks for 100000000001 samples"),
+        ({"dt": 1e-9, "duration": 100.0}, r"samples .* is 100,000,000,001, more than"),
     ):
         with pytest.raises(InputError, match=pattern):
             dmp.rollout(**kwargs)

@@ -8,7 +8,7 @@ import pytest
 from cbopt.dmp import DMP, GDSettings
 from cbopt.dmp.basis import phase
 from cbopt.dmp.fitting import FiniteDifference, forcing_target, solve_gd, solve_lstsq
-from cbopt.errors import InputError, SolverError
+from cbopt.errors import FitWarning, InputError, SolverError
 
 
 def raw_problem(dmp: DMP, t, x):
@@ -59,10 +59,14 @@ def test_gradient_descent_reports_non_convergence(demo):
 
 def test_ridge_trades_fit_for_smaller_weights(demo):
     t, x, _, _ = demo
-    plain, ridged = DMP(7).fit(t, x), DMP(7).fit(t, x, ridge=1.0)
+    plain, ridged = DMP(7).fit(t, x), DMP(7).fit(t, x, ridge=0.1)
     assert np.abs(ridged.weights).sum() < np.abs(plain.weights).sum()
     assert ridged.fit_info.rms_residual > plain.fit_info.rms_residual
-    assert ridged.fit_info.ridge == 1.0
+    assert ridged.fit_info.ridge == 0.1
+    # a ridge so strong that the movement leaves its demonstration is said so
+    with pytest.warns(FitWarning, match="does not reproduce its demonstration"):
+        strong = DMP(7).fit(t, x, ridge=1.0)
+    assert not strong.fit_info.reproduces and strong.fit_info.reproduction_error > 0.1
 
 
 def test_singular_problems_get_the_minimum_norm_solution():

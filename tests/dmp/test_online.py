@@ -123,7 +123,7 @@ def test_setting_the_phase(fitted):
     run.restore(1)
     assert run.s == s_here
     for bad in (0.0, -0.5, float("nan"), float("inf")):
-        with pytest.raises(InputError, match="phase s must be finite and > 0"):
+        with pytest.raises(InputError, match=r"phase s must lie in \(0, 1e\+06\]"):
             run.s = bad
 
 

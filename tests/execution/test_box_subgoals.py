@@ -21,8 +21,10 @@ from cbopt.tasks import box as task
 from cbopt.trajectory import Trajectory
 from cbopt.world import World
 
-#: The reach-and-grasp DMP's goal with both shoulder pitches this much higher (rad).
-PITCH_ERROR = 0.5
+#: The reach-and-grasp DMP's goal with the shoulder rolls this much off, mirrored (rad): the
+#: hands end beside the box's faces. (A shoulder-pitch error of ±0.5 rad still grips: the
+#: hands then press on the box from above or below the faces' centres.)
+ROLL_ERROR = 0.3
 
 
 def run_subgoals(run) -> set[str]:
@@ -82,7 +84,8 @@ def test_a_goal_error_misses_the_grasp_unless_the_grasp_is_enforced(box, grasp_d
     assert [sg.name for sg in subgoals] == ["pre-grasp", "grasp"]
     arms = robot.groups["arms"]
     goal = dmp.goal.copy()
-    goal[[arms.index(f"{side}_shoulder_pitch") for side in ("left", "right")]] += PITCH_ERROR
+    goal[arms.index("left_shoulder_roll")] += ROLL_ERROR
+    goal[arms.index("right_shoulder_roll")] -= ROLL_ERROR
 
     own = execute_enforced(robot, world, dmp, ())
     assert "grasp" in run_subgoals(own.trajectory)  # the learned goal grips the box
