@@ -243,7 +243,7 @@ def ubot_arm(settings: Settings, *, progress: bool = False) -> UbotCase:
     robot = robots.load("ubot")
     world = World.ubot_box_task()
     demo = run_program(box.BoxTask(robot, world).program(actions), Simulator(robot, world))
-    shown = retime(demo, robot, "arms")
+    shown = retime(demo, robot, "arms", box.RETIME)
     dmp = DMP(shown.trajectory.n_dof, n_basis=N_BASIS).fit(shown.trajectory)
     detection = box.HOLDING if settings.holding else box.DETECTION
     found = {"hands": box.HANDS, "time_map": shown.clock}

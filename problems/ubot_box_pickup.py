@@ -3,18 +3,23 @@ generalises (report §4, Figures 2 and 3).
 
 1. **Learn the program.** Q-learning over Control Basis predicate states picks which
    composite controllers to run, in which order (:mod:`cbopt.tasks.box.learning`; the
-   transition model in ``problems/data`` was recorded in the simulator by
-   :func:`cbopt.cb.learning.explore`). The greedy policy is also run live in the
-   simulator from perturbed starts.
+   transition model ``problems/data/ubot_box_transitions.json`` was recorded in the
+   simulator by :func:`cbopt.cb.learning.explore` — re-record it after changing the
+   task's controllers with ``python -c "from problems.ubot_box_pickup import record;
+   record()"``, see :func:`record`). The greedy policy is also run live in the simulator
+   from perturbed starts.
 2. **Demonstrate.** The learned program runs in the simulator: each composite until its
    predicates converge. The arm joints' motor command (the tracker's reference ``q_r``,
    which carries the squeeze as an offset from the measured posture) is the demonstration.
-3. **Learn the DMP.** The demonstration's quiescent stretches — the CB waiting for each
-   convergence — are trimmed and its slow tails played faster
-   (:func:`cbopt.execution.retime`), and one 8-DOF DMP (both arms) learns the rest.
+3. **Learn the DMP.** The demonstration's slow tails — the CB waiting for each
+   convergence — are played faster and its still stretches cut
+   (:func:`cbopt.execution.retime` with :data:`cbopt.tasks.box.RETIME`), and one 8-DOF
+   DMP (both arms) learns the rest.
 4. **Execute.** The DMP rollout is tracked in the simulator by the trajectory-tracking
    controller under the joint-limit level (:func:`cbopt.execution.execute_trajectory`);
-   it must complete the same task, faster and smoother than the demonstration.
+   it must complete the same task, faster and smoother than the demonstration, keeping
+   the box within 10° of level while it carries it (the metrics give each run's largest
+   tilt, ``max_tilt_deg``).
 5. **Generalise.** Goal +5° (both upper-arm yaws) and time scaled ×0.5 and ×2: the task
    still completes and the joint trajectories keep their shape. Every rollout is kept
    within the arms' joint-speed limits (3 rad/s) by slowing its phase where a limit binds
@@ -43,6 +48,7 @@ from cbopt.cb.learning import (
     TableEnvironment,
     TransitionTable,
     evaluate,
+    explore,
     learn_program,
 )
 from cbopt.dmp import DMP, DMPTrajectory, MotionLimits
@@ -71,14 +77,32 @@ EVALUATIONS = 20
 #: Live evaluations of the learned policy in the simulator, the box moved by up to ±1 cm.
 LIVE_EVALUATIONS = 4
 BOX_JITTER = 0.01
-#: DMP: Gaussians per joint (the re-timing's defaults cut the CB's pauses).
-N_BASIS = 100
+#: DMP: Gaussians per joint over the re-timed demonstration (≈ 9.8 s, ``box.RETIME``).
+#: 50 follow it closely enough to keep the box level (1.9–2.3° over the variants, measured) and
+#: smooth the CB's velocity steps (100 reproduce them: the DMP's jerk then exceeds the demo's).
+N_BASIS = 50
 #: Generalisation: the goal of both upper-arm yaws offset by 5° (the hands end turned a
 #: little; a pitch or elbow offset would lift and set the box down elsewhere), time scales.
 GOAL_OFFSET = np.deg2rad(5.0)
 GOAL_JOINTS = ("left_upper_arm_yaw", "right_upper_arm_yaw")
 TIME_SCALES = (0.5, 2.0)
 FIGURE_JOINTS = ("right_shoulder_pitch", "right_elbow")
+
+
+def environment(robot: RobotModel) -> SimulatorEnvironment:
+    """The box task live in the simulator, from the task's world (what the table records)."""
+    return SimulatorEnvironment(robot, box.BoxEpisodes(robot), lambda rng: World.ubot_box_task(),
+                                driver=box.DRIVER)  # fmt: skip
+
+
+def record(progress: bool = True) -> TransitionTable:
+    """Record the transition model anew into ``TABLE`` and return it: from the start, every
+    action of :data:`cbopt.tasks.box.ACTIONS` once from the first situation of each state
+    reachable in at most 8 actions (:func:`cbopt.cb.learning.explore`)."""
+    table = explore(environment(robots.load("ubot")), box.PREDICATES, max_depth=8,
+                    progress=progress)  # fmt: skip
+    TABLE.write_text(table.to_json())
+    return table
 
 
 def learn(settings: QLearningSettings, progress: bool) -> tuple[tuple[str, ...], dict, object]:
@@ -160,13 +184,13 @@ def run(out_dir: Path, *, quick: bool = False, progress: bool = True) -> dict:
     demo = run_program(box.BoxTask(robot, world).program(actions), Simulator(robot, world))
     cb_outcome = box.task_outcome(demo.trajectory, world)
     metrics["cb"] = {"duration": demo.trajectory.duration, "outcome": asdict(cb_outcome),
-                     "success": cb_outcome.success,
+                     "success": cb_outcome.success, "max_tilt_deg": cb_outcome.max_tilt_deg,
                      "completion_time": box.completion_time(demo.trajectory, world),
                      "steps": demo.step_spans(), "program_outcome": demo.outcome,
                      "goal_residuals": goal_residuals(demo)}  # fmt: skip
     stages.update()
 
-    shown = retime(demo, robot, "arms")
+    shown = retime(demo, robot, "arms", box.RETIME)
     trimmed = shown.trajectory
     dmp = DMP(trimmed.n_dof, n_basis=N_BASIS).fit(trimmed)
     dt = 1e-3  # the simulator's step
@@ -207,6 +231,7 @@ def run(out_dir: Path, *, quick: bool = False, progress: bool = True) -> dict:
             "outcome": asdict(outcome),
             "success": outcome.success,
             "completed": outcome.completed,
+            "max_tilt_deg": outcome.max_tilt_deg,
             "completion_time": box.completion_time(executed.trajectory, world),
             "shape_correlation_to_dmp": profile_correlation(variants["dmp"], reference),
             "shape_correlation_to_demo": profile_correlation(trimmed, reference),
@@ -215,6 +240,7 @@ def run(out_dir: Path, *, quick: bool = False, progress: bool = True) -> dict:
             "path_deviation_rad": path_deviation(reference, free[name]),
             "limit_violations": len(reference.violations),
             "peak_speed_over_limit": float((np.abs(reference.v) / limits.velocity).max()),
+            "free_peak_speed_over_limit": float((np.abs(free[name].v) / limits.velocity).max()),
             "peak_speed_rad_s": dict(
                 zip(limits.names, np.abs(reference.v).max(axis=0).tolist(), strict=True)
             ),

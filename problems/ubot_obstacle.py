@@ -23,7 +23,7 @@ blocked movement and the DMP recovers (report §4.1, Figures 4–6).
        rejoins the DMP (the ball is taken away once the box is up: it hangs where the
        release ends);
    (e) the post of (c) with a contact-force bound on the arm links
-       (:class:`~cbopt.dmp.ForceBound`: 5 N beyond what the unobstructed run felt at the
+       (:class:`~cbopt.dmp.ForceBound`: 10 N beyond what the unobstructed run felt at the
        same phase, for 3 ticks) beside the report's test: the arm backs off as soon as it
        presses on the post, where the report's test — the default, used in (a)–(d) — waits
        until the position error has risen for ``k`` ticks; the same bound on the
@@ -90,14 +90,17 @@ REVERSAL = PhaseReversal(max_retries=3, hold=0.4)
 #: Deflection geometry (m) and the links whose contact forces it reads.
 DEFLECTION = {"detour": 0.05, "retreat": 0.02, "radius": 0.03, "fade": 0.03}
 LINKS = ("left_hand", "left_forearm", "right_hand", "right_forearm")
-#: Scenario (d): a ball of radius 5 mm in the left hand's reach, taken away at 3 s.
-BALL = Obstacle.sphere("ball", 0.005, (0.32, 0.18, 0.272), remove_at=3.0)
+#: Scenario (d): a ball of radius 5 mm in the left hand's reach — 3 cm ahead of and 1.2 cm
+#: below its path from home to the pre-grasp point — taken away at 3 s.
+BALL = Obstacle.sphere("ball", 0.005, (0.32, 0.18, 0.295), remove_at=3.0)
 #: Within this clearance (m) the hand touches the ball (the contact solver holds a resting
 #: contact a few µm apart).
 TOUCH = 1e-4
 #: Scenario (e): the contact-force bound (N) on the arm links beyond what the unobstructed
 #: run felt at the same phase, sustained for a few ticks (a rigid impact spikes for one).
-FORCE_BOUND, FORCE_WINDOW = 5.0, 3
+#: 5 N tripped once without an obstacle, at 8.43 s: with the box gripped above its centre the
+#: left hand pressed 5.2 N more at the place than in the calibration run (measured).
+FORCE_BOUND, FORCE_WINDOW = 10.0, 3
 #: Scenario (b): the post goes halfway through the hold after the second back-up.
 REMOVE_AFTER = 2
 JOINT = "left_shoulder_roll"
@@ -115,7 +118,7 @@ def demonstrate(robot: RobotModel, quick: bool, progress: bool) -> tuple[DMP, di
     actions, success, _ = learn_program(TableEnvironment(table), settings, progress=progress)
     world = World.ubot_box_task()
     demo = run_program(box.BoxTask(robot, world).program(actions), Simulator(robot, world))
-    shown = retime(demo, robot, "arms")
+    shown = retime(demo, robot, "arms", box.RETIME)
     dmp = DMP(shown.trajectory.n_dof, n_basis=N_BASIS).fit(shown.trajectory)
     info = {"program": list(actions), "greedy_success": success,
             "cb_duration": demo.trajectory.duration, "tau": dmp.tau,

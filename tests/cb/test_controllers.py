@@ -51,6 +51,9 @@ def frame_kinds(robot, frame, tau):
         cb.FramePosition(robot, frame, place.translation + [0.1, -0.05, 0.08], tau),
         cb.FramePosition(robot, frame, place.translation, tau, axes="xz"),
         cb.FrameOrientation(robot, frame, rotated, tau),
+        cb.FrameOrientation(robot, frame, rotated, tau, expressed_in="world"),
+        cb.FrameOrientation(robot, frame, rotated, tau, axes="xz"),
+        cb.FrameOrientation(robot, frame, rotated, tau, axes="y", expressed_in="world"),
         cb.CenterOfMass(robot, robot.com(q0) + 0.05, tau),
         cb.Posture(robot, robot.random_configuration(np.random.default_rng(1)), tau),
     ]
@@ -187,6 +190,29 @@ def test_orientation_error_is_the_rotation_vector_to_the_target(panda):
     c = cb.FrameOrientation(panda, "panda_hand", R @ pin.exp3(-offset))
     assert np.allclose(c.error(q), offset, atol=1e-12)
     assert c.potential(q) == pytest.approx(0.5 * 0.09)
+
+
+def test_orientation_in_the_world_frame_and_on_some_axes(panda):
+    """``expressed_in="world"``: ``e = R* log₃(R*ᵀR) = log₃(R R*ᵀ)``, the same rotation with
+    world components; ``axes`` keeps rows of it."""
+    q = panda.q0
+    R = panda.frame_placement(q, "panda_hand").rotation
+    world_offset = np.array([0.1, -0.2, 0.3])
+    target = pin.exp3(-world_offset) @ R  # R = exp(offset^) R*: the offset is world-frame
+    local = cb.FrameOrientation(panda, "panda_hand", target)
+    world = cb.FrameOrientation(panda, "panda_hand", target, expressed_in="world")
+    assert np.allclose(world.error(q), world_offset, atol=1e-12)
+    assert np.allclose(local.error(q), target.T @ world_offset, atol=1e-12)
+    assert world.residual(q) == pytest.approx(local.residual(q))
+    about_y = cb.FrameOrientation(panda, "panda_hand", target, axes="y", expressed_in="world")
+    assert np.allclose(about_y.error(q), [-0.2], atol=1e-12)
+    assert about_y.jacobian(q).shape == (1, panda.nv)
+    assert np.allclose(about_y.jacobian(q), world.jacobian(q)[1:2])
+    assert about_y.residual(q) == pytest.approx(0.2)
+    with pytest.raises(InputError, match="expressed_in must be one of 'target', 'world'"):
+        cb.FrameOrientation(panda, "panda_hand", target, expressed_in="local")
+    with pytest.raises(InputError, match="axes must be a non-empty subset"):
+        cb.FrameOrientation(panda, "panda_hand", target, axes="w")
 
 
 def test_posture_on_a_group_takes_the_groups_vector(panda):

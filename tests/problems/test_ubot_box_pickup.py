@@ -14,8 +14,7 @@ from cbopt.cb.learning import Outcome, TableEnvironment, TransitionTable, explor
 from cbopt.errors import InputError, UnknownNameError
 from cbopt.execution.environment import SimulatorEnvironment
 from cbopt.tasks import box
-from cbopt.tasks.box.task import LIFTED, PLACED
-from cbopt.world import World
+from cbopt.tasks.box.task import LIFTED, PLACED, TILT
 from problems import ubot_box_pickup
 
 
@@ -25,8 +24,7 @@ def load_table() -> TransitionTable:
 
 
 def live(robot) -> SimulatorEnvironment:
-    return SimulatorEnvironment(robot, box.BoxEpisodes(robot), lambda rng: World.ubot_box_task(),
-                                driver=box.DRIVER)  # fmt: skip
+    return ubot_box_pickup.environment(robot)
 
 
 @pytest.fixture(scope="module")
@@ -43,7 +41,21 @@ def test_the_learned_program_completes_the_box_task(report):
     assert outcome["placed_while_held"] and outcome["final_offset"] <= PLACED
     assert outcome["released"]
     program = m["learning"]["program"]
-    assert {"squeeze", "lift"} <= set(program) and program[-1] == "release"
+    assert program == ["reach", "squeeze", "lift", "place", "release"]
+
+
+@pytest.mark.parametrize("run", ["cb", "dmp", "goal+5deg", "time x0.5", "time x2"])
+def test_the_box_stays_level_while_it_is_carried(report, run):
+    """The CB program and every DMP variant: the box within 10° of level from the grasp
+    to the release (measured 1.9–2.7°; 43° and 35° before the hands' orientation was held),
+    still lifted ≥ 0.1 m and put back within 2 cm."""
+    _, m = report
+    entry = m["cb"] if run == "cb" else m["executions"][run]
+    outcome = entry["outcome"]
+    assert entry["max_tilt_deg"] == outcome["max_tilt_deg"] <= np.rad2deg(TILT)
+    assert outcome["max_lift"] >= LIFTED and outcome["lifted_while_held"]
+    assert outcome["placed_while_held"] and outcome["final_offset"] <= PLACED
+    assert entry["success"]
 
 
 def test_q_learning_converges_to_a_program_that_succeeds(report):
@@ -91,15 +103,19 @@ def test_generalised_movements_keep_their_shape(report, variant):
 
 @pytest.mark.parametrize("variant", ["dmp", "goal+5deg", "time x0.5", "time x2"])
 def test_every_variant_keeps_the_joint_speed_limits(report, variant):
-    """Time ×0.5 asks for up to 5.2 rad/s of the 3 rad/s arms: its phase is slowed where
-    the limit binds, and no variant leaves a limit."""
+    """No variant leaves a limit of the 3 rad/s arms; one whose unconstrained rollout asks
+    for more has its phase slowed where the limit binds. (Time ×0.5 asked for 5.2 rad/s
+    while the re-timing cut the CB's pauses; learned from :data:`cbopt.tasks.box.RETIME`
+    it peaks at 0.55 of the limit, measured, and runs as asked.)"""
     _, m = report
     run = m["executions"][variant]
     assert run["peak_speed_over_limit"] <= 1.01 and run["limit_violations"] == 0
     assert max(run["peak_speed_rad_s"].values()) <= 1.01 * max(run["speed_limit_rad_s"].values())
-    if variant == "time x0.5":
+    if run["free_peak_speed_over_limit"] > 1.01:
         assert run["time_scale"] > 1.0  # slowed where needed
         assert run["reference_error_max"] < 0.01  # the joint-limit level no longer bends it
+    else:
+        assert run["time_scale"] == 1.0
 
 
 def test_time_scaling_changes_the_duration(report):

@@ -79,7 +79,7 @@ def test_the_counts_add_up(report, key):
 
 def test_a_force_bound_backs_off_before_the_error_test_would(report):
     """(e): the report's test (the default) lets the hand press on the post until the error
-    has risen for k ticks; the force bound backs off once it presses 5 N beyond what the
+    has risen for k ticks; the force bound backs off once it presses 10 N beyond what the
     unobstructed run felt, held for its window — without a false alarm on that run."""
     _, m = report
     c, e = m["scenarios"]["c"], m["scenarios"]["e"]

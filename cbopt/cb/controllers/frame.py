@@ -78,16 +78,29 @@ class FramePosition(_FrameController):
 
 class FrameOrientation(_FrameController):
     """Bring a frame's orientation to a world rotation ``R*`` (``target``: a rotation
-    matrix or a ``pinocchio.SE3``).
+    matrix or a ``pinocchio.SE3``), or only some components of it (``axes``).
 
-    ``e = log₃(R*ᵀ R(q))`` (rad, the rotation vector from target to frame, in the target
-    frame), ``J = Jlog₃(R*ᵀR) Rᵀ J_ang(q)`` — from ``R ← exp(ω̂ dt) R`` — and drift
-    ``Jlog₃ Rᵀ (J̇ v)_ang`` (the time derivative of ``Jlog₃`` itself is neglected: it is
-    second order in the error rate and vanishes at the target).
+    In the target frame (``expressed_in="target"``, the default):
+    ``e = log₃(E)``, ``E = R*ᵀ R(q)`` (rad, the rotation vector from target to frame, in
+    the target frame), ``J = Jlog₃(E) Rᵀ J_ang(q)`` — from ``R ← exp(ω̂ dt) R`` with ``ω``
+    world-aligned — and drift ``Jlog₃(E) Rᵀ (J̇ v)_ang`` (the time derivative of ``Jlog₃``
+    itself is neglected: it is second order in the error rate and vanishes at the target).
+
+    In the world frame (``expressed_in="world"``): ``R = R* exp(ê)`` gives
+    ``R R*ᵀ = exp((R* e)^)``, so ``e_w = R* log₃(E) = log₃(R R*ᵀ)`` is the same rotation
+    vector with world components; ``R*`` is constant, so ``J_w = R* Jlog₃(E) Rᵀ J_ang(q)``
+    and the drift is ``R*`` times the one above. ``‖e_w‖ = ‖e‖``.
+
+    ``axes`` keeps those rows of the chosen ``e`` (a subset of ``"xyz"``, as
+    :class:`FramePosition`'s ``axes``): ``axes="y", expressed_in="world"`` holds only the
+    rotation about the world y axis (e.g. a hand's turn about a grasp line along y) and
+    leaves the other two rotations free for the levels below. The residual is the norm of
+    the kept rows.
     """
 
     kind = "orientation"
     default_tolerance = 2e-2  # rad
+    FRAMES = ("target", "world")
 
     def __init__(
         self,
@@ -95,8 +108,18 @@ class FrameOrientation(_FrameController):
         frame: str,
         target: ArrayLike | pin.SE3 | None = None,
         tau: str | Sequence[str] = "all",
+        *,
+        axes: str = "xyz",
+        expressed_in: str = "target",
         **options: object,
     ) -> None:
+        self._axes = axes_indices(axes)
+        if expressed_in not in self.FRAMES:
+            raise InputError(
+                f"expressed_in must be one of {', '.join(map(repr, self.FRAMES))}, "
+                f"got {expressed_in!r}"
+            )
+        self.axes, self.expressed_in = axes, expressed_in
         super().__init__(robot, frame, target, tau, **options)
 
     def _check_target(self, value: object) -> FloatArray:
@@ -107,13 +130,19 @@ class FrameOrientation(_FrameController):
         return R
 
     def _relative(self, state: ControlState) -> tuple[FloatArray, FloatArray]:
-        """``(E, Jlog₃(E) Rᵀ)`` with ``E = R*ᵀ R``, once per tick."""
+        """``(e, M)``: the kept rows of the error and of the map ``M`` from the frame's
+        world angular velocity to ``ė`` (``Jlog₃(E) Rᵀ``, times ``R*`` in the world
+        frame), once per tick."""
         R = state.kinematics.rotation(self.frame)
-        E = self._required_target().T @ R
-        return E, pin.Jlog3(E) @ R.T
+        target = self._required_target()
+        E = target.T @ R
+        e, M = pin.log3(E), pin.Jlog3(E) @ R.T
+        if self.expressed_in == "world":
+            e, M = target @ e, target @ M
+        return e[self._axes], M[self._axes]
 
     def _error(self, state: ControlState) -> FloatArray:
-        return pin.log3(self._once(state, self._relative)[0])
+        return self._once(state, self._relative)[0]
 
     def _map(self, state: ControlState) -> FloatArray:
         return self._once(state, self._relative)[1]

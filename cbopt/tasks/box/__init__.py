@@ -5,11 +5,14 @@ lift it, put it back down and let go.
   three distractors) as program steps bound to the box pose sensor when they start
   (:class:`BoxTask`), with the task's geometry, forces and convergence settings;
 - :mod:`~cbopt.tasks.box.outcome`: :func:`task_outcome` (lifted and put down while held,
-  where it ended, let go) and :func:`completion_time`;
+  its largest tilt while carried, where it ended, let go), :func:`box_tilt` and
+  :func:`completion_time`;
 - :mod:`~cbopt.tasks.box.learning`: the predicate state and rewards of Q-learning
   (:class:`BoxEpisodes`, a task for :class:`cbopt.execution.environment.SimulatorEnvironment`).
 
 :data:`LEARNING` are the learner's settings on the task's recorded transition model;
+:data:`RETIME` re-times a demonstration of the task for a DMP
+(:func:`cbopt.execution.retime`);
 :data:`DETECTION` finds the task's subgoals in a demonstration (a hand touches above the
 free force, grips above :data:`GRIP` of the squeeze force, the box is lifted and set down
 by the task's thresholds); :data:`HOLDING` adds the grip's whole course every 0.05 s.
@@ -19,11 +22,13 @@ from dataclasses import replace
 
 from cbopt.cb.learning import QLearningSettings
 from cbopt.dmp.detection import DetectionSettings
+from cbopt.execution.demonstration import RetimeSettings
 from cbopt.tasks.box.learning import PREDICATES, BoxEpisodes, predicate_state
 from cbopt.tasks.box.outcome import (
     HANDS,
     CarryMemory,
     TaskOutcome,
+    box_tilt,
     completion_time,
     hands_pressing,
     task_outcome,
@@ -38,6 +43,7 @@ from cbopt.tasks.box.task import (
     RESTING,
     SQUEEZE_FORCE,
     TASK_ACTIONS,
+    TILT,
     BoxGeometry,
     BoxTask,
 )
@@ -48,6 +54,13 @@ from cbopt.tasks.box.task import (
 #: ``reach`` 16.3, both let go) could still lose, and some seeds ended with ``reach``.
 LEARNING = QLearningSettings(episodes=400, alpha=1.0, gamma=0.95, epsilon=0.5,
                              epsilon_decay=0.99, max_actions=12, seed=0)  # fmt: skip
+#: A demonstration's slow tails are played up to twice as fast, but only where the motor
+#: command stands still is a pause cut (the default ``speed_tol`` 0.02 rad/s also cut the
+#: end of the reach and of the squeeze: each cut leaves a step of up to ``speed_tol`` × the
+#: pause, ≈ 0.01 rad, a one-sample velocity spike the DMP's fit rings around — its rollout
+#: then missed the level carry's joint coordination and tilted the box 12–25°; measured
+#: 1.9–2.3° over the four DMP variants of ``ubot_box_pickup`` with these settings).
+RETIME = RetimeSettings(speed_tol=1e-6)
 #: Of ``SQUEEZE_FORCE``: the hands grip the box.
 GRIP = 0.8
 DETECTION = DetectionSettings(contact_force=FREE_FORCE, grasp_force=GRIP * SQUEEZE_FORCE,
@@ -66,12 +79,15 @@ __all__ = [
     "HOLDING",
     "LEARNING",
     "PREDICATES",
+    "RETIME",
     "TASK_ACTIONS",
+    "TILT",
     "BoxEpisodes",
     "BoxGeometry",
     "BoxTask",
     "CarryMemory",
     "TaskOutcome",
+    "box_tilt",
     "completion_time",
     "hands_pressing",
     "predicate_state",

@@ -13,7 +13,9 @@ it times out (:class:`cbopt.execution.environment.SimulatorEnvironment` with
 
 Rewards: each action costs its duration in seconds plus 1; success — the box lifted ≥
 0.1 m while held, *put down while still held* (back at its start height: dropping it does
-not count), within 2 cm of where it started, both hands free — ends the episode with +20.
+not count), never tilted more than 10° while carried (:data:`~cbopt.tasks.box.task.TILT`,
+remembered with the carry), within 2 cm of where it started, both hands free — ends the
+episode with +20.
 "Held" means both hands press on the box *while the squeeze controller runs*: a grasp is
 that controller's job, so a box carried up by some other motion while the hands happen to
 pinch it does not count, and a box dropped and grasped again must be lifted again;
@@ -35,7 +37,7 @@ from cbopt.cb.program import Demonstration, ProgramStep
 from cbopt.errors import InputError
 from cbopt.model import RobotModel
 from cbopt.sim import Sensors, Simulator
-from cbopt.tasks.box.outcome import CarryMemory, hands_pressing
+from cbopt.tasks.box.outcome import CarryMemory, box_tilt, hands_pressing
 from cbopt.tasks.box.task import (
     ACTIONS,
     CLEARANCE,
@@ -45,6 +47,7 @@ from cbopt.tasks.box.task import (
     PLACED,
     POSITION_TOL,
     SQUEEZE_FORCE,
+    TILT,
     BoxGeometry,
     BoxTask,
 )
@@ -137,13 +140,13 @@ class BoxEpisodes:
         pressing = hands_pressing(traj)
         both = cast(NDArray[np.bool_], pressing.all(axis=0))  # (n_steps,)
         held = both & squeezing  # the grasp is the squeeze controller's job
-        self.carry.update(box[:, 2] - start[2], held)
+        self.carry.update(box[:, 2] - start[2], held, box_tilt(traj))
         state = self.state(sim)
         offset = float(np.linalg.norm(box[-1] - start))
         free = not pressing[:, -1].any()
         reward = -(ACTION_COST + traj.duration)
         info = {"duration": traj.duration, "converged": demo.completed, "offset": offset}
-        if self.carry.placed and offset <= PLACED and free:
+        if self.carry.placed and self.carry.max_tilt <= TILT and offset <= PLACED and free:
             return Transition(state, reward + SUCCESS_REWARD, True, {**info, "success": True})
         if offset > DISPLACED and not held[-1]:
             return Transition(state, reward + FAILURE_REWARD, True, {**info, "success": False})

@@ -8,9 +8,12 @@ bound to the sensors when the action starts (:meth:`BoxTask.action`):
   at the grasp height (``FramePosition`` per hand, one level), home posture below;
 - ``squeeze``: the two-hand squeeze towards ``SQUEEZE_FORCE`` N at the top, the hands'
   x–z positions held where they are below it, posture below that;
-- ``lift``: the squeeze on top, the hands' x–z positions raised to ``LIFT`` above the
-  grasp height of the box at rest (where the lift predicate looks for them), posture;
-- ``place``: the squeeze on top, the hands lowered until the box rests, posture;
+- ``lift``: the squeeze on top, the hands' y–z positions (z raised to ``LIFT`` above the
+  grasp height of the box at rest, where the lift predicate looks for them; y where they
+  are) below it, the hands' orientation about the world x and y axes held below that
+  (the box is kept level, see *Level* below), posture;
+- ``place``: the squeeze on top, the hands lowered until the box rests (y–z), their
+  orientation held, posture;
 - ``release``: both hands out to ``OPEN_CLEARANCE`` beside the faces, posture below;
 - distractors: ``raise_hands`` (hands high above the box, no grasp), ``look`` (the head
   turns down to the box: other τ resources, no arm moves), ``home`` (arm posture only).
@@ -24,10 +27,29 @@ squeeze, release ◁ posture: each name is the controller that defines the actio
 composites above list, top first, what actually has priority (a squeeze must keep its
 force while the lift moves the hands, so the squeeze is the higher level).
 
+*Level.* The soft-finger grip (:mod:`cbopt.sim.torsion`) sticks: the box turns with the
+hands about the grasp line (world y). Each 4-DOF arm (shoulder pitch, roll, upper-arm
+yaw, elbow) has one DOF beside its hand's position, but that one turns the hand about
+the shoulder–hand line, nearly horizontal and forwards here: with the hand's position held,
+``[J_lin; J_ang,y]`` has a smallest singular value of 0.008–0.02 along the carry, so a
+strict level below an x–z carry cannot hold the turn about y (measured: the HQP drives the
+roll and yaw into their limits and drops the box). The hand's turn about y is set, to
+first order, by where the hand is in the arm's pitch plane: raising it straight up (x
+held, as before) turned the hands — and the box — by 40°. So the lift and place control
+the hands' z (and y) only, and hold the hands' orientation about world y (the tilt) and x
+(a turn about x rolls the ball hands along the faces and walks the box up or down in the
+grip) at the level below, where they are when the step starts: the 2 × 4 arm DOF are all
+spoken for (squeeze, y–z, two turns per hand) and x follows — the hands swing forwards as
+they rise (≈ 10 cm at the top) and come back as they come down. Straight up from the box's
+centre that swing would need the elbow beyond straight; gripped ``GRASP_HEIGHT`` above
+the centre the elbow keeps ≈ 0.12 rad at ``LIFT``. ``CARRY_GAIN`` is low so the first
+instants of the lift and place do not jerk the box, gripped above its centre of mass,
+round in the grip (at 1.5/s the grip slips by ≈ 3–4°).
+
 The task succeeds (:func:`~cbopt.tasks.box.outcome.task_outcome`) when the box was lifted
-≥ 0.1 m while held, put back down while still held (a drop does not count), is within 2 cm
-of where it started, and both hands have let go. The learner's state is in
-:mod:`cbopt.tasks.box.learning`.
+≥ 0.1 m while held, put back down while still held (a drop does not count), never tilted
+more than ``TILT`` from level while carried, is within 2 cm of where it started, and both
+hands have let go. The learner's state is in :mod:`cbopt.tasks.box.learning`.
 """
 
 from __future__ import annotations
@@ -45,22 +67,24 @@ from cbopt.errors import InputError, UnknownNameError
 from cbopt.model import RobotModel
 from cbopt.world import World
 
-#: Task geometry and force (m, N).
+#: Task geometry and force (m, N). ``LIFT``: the hands' rise (the box rises ≈ 0.12 m).
 SQUEEZE_FORCE = 25.0
-LIFT = 0.15
-#: The hands grip the box through its centre of mass: gravity has no torque about the grasp
-#: line, so the soft-finger grip (:mod:`cbopt.sim.torsion`) turns the box with the hands
-#: and sets it down flat whatever its torsional friction (measured for γ = 3–16 mm; with
-#: point contacts, γ = 0, nothing holds it from spinning). Gripped 3 cm higher, a grip
-#: below γ ≈ 7 mm slips back and sets the box down tilted.
-GRASP_HEIGHT = 0.0
+LIFT = 0.13
+#: The hands grip the box 5 cm above its centre of mass (module docstring, *Level*): the
+#: arms reach the lift with the hands' orientation held, and a box hanging below the grasp
+#: line is also turned back towards level by its weight. The soft-finger grip
+#: (:mod:`cbopt.sim.torsion`, γ = 8 mm: up to 0.2 N·m per hand at the squeeze force)
+#: holds the box's weight torque (0.74 N·m × sin(tilt)) at the tilts measured.
+GRASP_HEIGHT = 0.05
 CLEARANCE = 0.03
 OPEN_CLEARANCE = 0.06
 RAISED = 0.25  # the distractor's hand height above the grasp
 LOOK_TILT = 0.5  # rad, the head's tilt when it looks at the box
-#: Success thresholds (m).
+#: Success thresholds (m, and rad for the tilt: the angle between the box's z axis and the
+#: world's while it is carried).
 LIFTED = 0.10
 PLACED = 0.02
+TILT = np.deg2rad(10.0)
 RESTING = 0.01  # the box is down on the table within this of its start height
 #: Predicate tolerances of the static state (m and N).
 POSITION_TOL = 0.01
@@ -80,7 +104,9 @@ TIMEOUT = 6.0
 HAND_RADIUS = 0.04
 GRASP_RANGE = 0.02  # m: how far from the box's faces the squeeze still has its input
 HAND_GAIN = 3.0  # 1/s, hands moving freely
-CARRY_GAIN = 3.0  # 1/s, hands carrying the box
+HOLD_GAIN = 3.0  # 1/s, hands held where they grasp while the squeeze closes them
+CARRY_GAIN = 1.0  # 1/s, hands carrying the box (module docstring, *Level*)
+LEVEL_GAIN = 10.0  # 1/s, the hands' orientation held while they carry the box
 
 
 @dataclass(frozen=True)
@@ -155,20 +181,45 @@ class BoxTask:
         )
         return ProgramStep(name, composite, TIMEOUT, until=until)
 
-    def _carry(
-        self, name: str, q: np.ndarray, dz: float = 0.0, z: float | None = None
-    ) -> tuple[cb.FramePosition, ...]:
-        """The hands' x–z targets (carrying): where they are at ``q``, ``dz`` higher, or
-        at the height ``z`` when it is given."""
-        options: dict[str, Any] = {"axes": "xz", "gain": CARRY_GAIN, "convergence": CONVERGENCE}
+    def _hold(self, name: str, q: np.ndarray) -> tuple[cb.FramePosition, ...]:
+        """The hands' x–z positions held where they are at ``q`` (the squeeze closes them
+        along y)."""
         targets = [self.robot.frame_position(q, f"{side}_hand") for side in ("left", "right")]
-        for target in targets:
-            target[2] = target[2] + dz if z is None else z
+        return self._positions(name, "xz", targets, HOLD_GAIN)
+
+    def _positions(
+        self, name: str, axes: str, targets: list[np.ndarray], gain: float
+    ) -> tuple[cb.FramePosition, ...]:
+        options: dict[str, Any] = {"axes": axes, "gain": gain, "convergence": CONVERGENCE}
         return tuple(
             cb.FramePosition(self.robot, f"{side}_hand", target, f"{side}_arm",
                              name=f"{name}_{side}", **options)
             for side, target in zip(("left", "right"), targets, strict=True)
         )  # fmt: skip
+
+    def _level(self, name: str, q: np.ndarray) -> tuple[cb.FrameOrientation, ...]:
+        """The hands' orientation about the world y axis (the grasp line: the box's tilt)
+        and x axis (rolling along the faces) held as it is at ``q`` (module docstring,
+        *Level*)."""
+        return tuple(
+            cb.FrameOrientation(self.robot, f"{side}_hand",
+                                self.robot.frame_placement(q, f"{side}_hand").rotation,
+                                f"{side}_arm", axes="xy", expressed_in="world",
+                                gain=LEVEL_GAIN, name=f"{name}_{side}_level",
+                                convergence=CONVERGENCE)
+            for side in ("left", "right")
+        )  # fmt: skip
+
+    def _carry(
+        self, name: str, q: np.ndarray, dz: float = 0.0, z: float | None = None
+    ) -> tuple[tuple[cb.FramePosition, ...], tuple[cb.FrameOrientation, ...]]:
+        """Carrying, two levels: the hands' y–z targets — where they are at ``q``, ``dz``
+        higher, or at the height ``z`` when it is given — and below them the hands'
+        orientation held (:meth:`_level`); x follows (module docstring, *Level*)."""
+        targets = [self.robot.frame_position(q, f"{side}_hand") for side in ("left", "right")]
+        for target in targets:
+            target[2] = target[2] + dz if z is None else z
+        return self._positions(name, "yz", targets, CARRY_GAIN), self._level(name, q)
 
     def bound(self, name: str, box: BoxGeometry, q: np.ndarray) -> ProgramStep:
         """The program step of one action of :data:`ACTIONS` for the box at ``box`` and
@@ -178,20 +229,20 @@ class BoxTask:
         predicate's target, wherever the box sits in the grip), down until the box rests."""
         hands = self._hands
         grip = (self._squeeze(),) if self.at_box(box, q) else ()
+        lifting = slice(len(grip), len(grip) + 1)  # the y–z level: the step's goal
+        lifted = box.hands(0.0, LIFT)[0][2]
         builders: dict[str, Callable[[], ProgramStep]] = {
             "reach": lambda: self._step("reach", hands(box, "pregrasp", CLEARANCE)),
             "squeeze": lambda: (
-                self._step(
-                    "squeeze", self._squeeze(), self._carry("grasp", q, 0.0), goal=slice(None)
-                )
+                self._step("squeeze", self._squeeze(), self._hold("grasp", q), goal=slice(None))
                 if grip
                 else self._undefined("squeeze", q)
             ),
             "lift": lambda: self._step(
-                "lift", *grip, self._carry("lifted", q, z=box.hands(0.0, LIFT)[0][2])
+                "lift", *grip, *self._carry("lifted", q, z=lifted), goal=lifting
             ),
             "place": lambda: (
-                self._step("place", *grip, self._carry("placed", q, -box.rise))
+                self._step("place", *grip, *self._carry("placed", q, -box.rise), goal=lifting)
                 if box.rise > LIFTED / 2
                 else self._undefined("place", q)
             ),
