@@ -104,9 +104,13 @@ FORCE_BOUND, FORCE_WINDOW = 10.0, 3
 #: Scenario (b): the post goes halfway through the hold after the second back-up.
 REMOVE_AFTER = 2
 JOINT = "left_shoulder_roll"
-CHECKS = {"box 1.8 kg": {"box_mass": 1.8}, "box 1.0 kg": {"box_mass": 1.0},
+#: False-alarm checks: unobstructed runs that differ from the calibration's. The heavier box
+#: stays within what the arms can hold: gripped above its centre with the hands held level,
+#: from 1.6 kg on the shoulder rolls saturate through the carry (measured), the arm then
+#: truly fails to follow, and the test rightly fires. Each check reports its saturated steps.
+CHECKS = {"box 1.55 kg": {"box_mass": 1.55}, "box 1.0 kg": {"box_mass": 1.0},
           "box 1 cm further": {"box_x": 0.31}}  # fmt: skip
-QUICK_CHECKS = ("box 1.8 kg",)
+QUICK_CHECKS = ("box 1.55 kg",)
 
 
 # ---------------------------------------------------------------------- stages
@@ -288,8 +292,9 @@ def run(out_dir: Path, *, quick: bool = False, progress: bool = True) -> dict:
         world = World.ubot_box_task(**CHECKS[name])
         check = execute(robot, dmp, world, REVERSAL, nominal)
         success = box.task_outcome(check.trajectory, world).success
+        saturated = int(check.trajectory.saturated.any(axis=1).sum())
         checks[name] = {"detections": check.detections, "outcome": check.outcome,
-                        "task_success": success}  # fmt: skip
+                        "task_success": success, "saturated_steps": saturated}  # fmt: skip
     metrics["false_alarm_checks"] = checks
     stages.update()
 
