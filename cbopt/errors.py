@@ -110,3 +110,26 @@ class SimulationError(CBOptError, RuntimeError):
 
 class VisualizationError(CBOptError, RuntimeError):
     """The 3-D scene or a figure could not be produced."""
+
+
+class WriteError(CBOptError, OSError):
+    """A file or folder cannot be written (every write of cbopt goes through
+    :mod:`cbopt.files`). ``path`` is what was to be written, ``reason`` why it failed (the
+    operating system's words, and where it failed when that is another path), ``errno``
+    the error number when the operating system gave one::
+
+        cannot write the HTML scene '/proc/x/ubot.html': cannot create the folder
+        '/proc/x' (No such file or directory); expected a path in a folder that can be written
+    """
+
+    def __init__(self, path: object, reason: str, what: str = "file", errno: int | None = None):
+        self.path, self.reason, self.what = str(path), reason, what
+        super().__init__(
+            f"cannot write {what} {self.path!r}: {reason}; "
+            "expected a path in a folder that can be written"
+        )
+        self.errno = errno  # OSError's own field, None when unknown
+
+    def __reduce__(self) -> tuple[type, tuple[str, str, str, int | None]]:
+        return type(self), (self.path, self.reason, self.what, self.errno)
+

@@ -7,6 +7,8 @@ them to PNG.
 
 from __future__ import annotations
 
+import io
+import os
 from pathlib import Path
 
 import coal
@@ -16,7 +18,8 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Polygon
 from scipy.spatial import ConvexHull, QhullError
 
-from cbopt.errors import ModelError
+from cbopt import files
+from cbopt.errors import ModelError, VisualizationError
 from cbopt.model import RobotModel
 from cbopt.trajectory import Event, Trajectory
 
@@ -30,11 +33,19 @@ VIEWS = {
 
 
 def save_figure(fig: Figure, path: str | Path, dpi: int = 120) -> Path:
-    """Write ``fig`` as PNG (parent folders created) and return the path."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=dpi, bbox_inches="tight")
-    return path
+    """Write ``fig`` as PNG (or the format its suffix names: ``.pdf``, ``.svg`` …; parent
+    folders created) through :func:`cbopt.files.write_bytes` and return the path. A path
+    that cannot be written raises :class:`~cbopt.errors.WriteError`."""
+    suffix = Path(os.fspath(path)).suffix.lower().lstrip(".") or "png"
+    formats = fig.canvas.get_supported_filetypes()
+    if suffix not in formats:
+        raise VisualizationError(
+            f"cannot save a figure as {path!s}: unknown format {suffix!r}; expected a path "
+            f"ending in one of {', '.join('.' + f for f in sorted(formats))}"
+        )
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format=suffix, dpi=dpi, bbox_inches="tight")
+    return files.write_bytes(path, buffer.getvalue(), what="the figure")
 
 
 def _surface_points(geometry: coal.CollisionGeometry, n: int = 16) -> np.ndarray:

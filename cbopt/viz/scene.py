@@ -32,6 +32,7 @@ from meshcat.servers.tree import SceneTree, find_node, walk
 from numpy.typing import ArrayLike
 from pinocchio.visualize import MeshcatVisualizer
 
+from cbopt import files
 from cbopt.checks import as_array, positive
 from cbopt.errors import ShapeError, VisualizationError
 from cbopt.model import RobotModel
@@ -345,11 +346,10 @@ class Scene:
         )
 
     def save_html(self, path: str | Path, title: str | None = None) -> Path:
-        """Write :meth:`html` to ``path`` (parent folders created) and return the path."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(self.html(title), encoding="utf-8")
-        return path
+        """Write :meth:`html` to ``path`` (parent folders created) through
+        :func:`cbopt.files.write_text` and return the path. A path that cannot be written
+        raises :class:`~cbopt.errors.WriteError`."""
+        return files.write_text(path, self.html(title), what="the HTML scene")
 
 
 def _set_visible(node: Any, visible: bool) -> None:
