@@ -133,3 +133,14 @@ class WriteError(CBOptError, OSError):
     def __reduce__(self) -> tuple[type, tuple[str, str, str, int | None]]:
         return type(self), (self.path, self.reason, self.what, self.errno)
 
+
+class ServerError(VisualizationError):
+    """A live meshcat server did not start, did not answer in time, or is gone. ``pid`` is
+    the server's process id (``None`` when it never started)."""
+
+    def __init__(self, message: str, pid: int | None = None) -> None:
+        super().__init__(message)
+        self.pid = pid
+
+    def __reduce__(self) -> tuple[type, tuple[str, int | None]]:
+        return type(self), (str(self), self.pid)

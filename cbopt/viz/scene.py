@@ -3,9 +3,12 @@
 The robot is drawn by Pinocchio's ``MeshcatVisualizer``. Every meshcat command is recorded
 in-process (the same scene tree the meshcat server keeps), so :meth:`Scene.save_html` writes
 one self-contained HTML file (viewer script inlined, commands replayed in order) without a
-server or a browser. With ``server=True`` the commands are also forwarded to a live meshcat
-server whose URL is :attr:`Scene.url`; :meth:`Scene.close` (or leaving the ``with`` block)
-ends that server process — meshcat 0.3.2's own ``close()`` does not.
+server or a browser. With ``server=True`` (or a :class:`~cbopt.viz.server.ServerSettings`)
+the commands are also forwarded to a live meshcat server whose URL is :attr:`Scene.url`, a
+process cbopt owns (:mod:`cbopt.viz.server`): it dies with this process whatever the signal,
+every command to it waits at most ``reply_timeout`` seconds and raises
+:class:`~cbopt.errors.ServerError` when the server is gone, and :meth:`Scene.close` (or
+leaving the ``with`` block) ends it and releases every descriptor it held.
 
 With a :class:`~cbopt.world.World` the scene also draws the table (top and legs), the box
 and the obstacles under ``world/``; :meth:`Scene.animate` then moves the box along a
@@ -34,9 +37,10 @@ from pinocchio.visualize import MeshcatVisualizer
 
 from cbopt import files
 from cbopt.checks import as_array, positive
-from cbopt.errors import ShapeError, VisualizationError
+from cbopt.errors import CBOptError, ServerError, ShapeError, VisualizationError
 from cbopt.model import RobotModel
 from cbopt.trajectory import Trajectory
+from cbopt.viz.server import MeshcatServer, ServerSettings
 from cbopt.world import Floor, Obstacle, Table, World
 
 #: A callback drawing extra objects at one animation frame: ``(visualizer, t) -> None``.
@@ -46,16 +50,17 @@ FrameDrawer = Callable[[Any, float], None]
 class _RecordingWindow:
     """A meshcat window that keeps the scene tree itself (optionally forwarding to a server)."""
 
-    def __init__(self, live: bool) -> None:
+    def __init__(self, live: bool | ServerSettings) -> None:
         self.tree = SceneTree()
-        self.server: meshcat.visualizer.ViewerWindow | None = None
-        if live:
+        self.server: MeshcatServer | None = None
+        if live is not False:
+            settings = live if isinstance(live, ServerSettings) else None
             try:
-                self.server = meshcat.visualizer.ViewerWindow(
-                    zmq_url=None, start_server=True, server_args=[]
-                )
-            except Exception as exc:  # meshcat raises RuntimeError, zmq errors …
-                raise VisualizationError(f"cannot start a meshcat server: {exc}") from exc
+                self.server = MeshcatServer(settings)
+            except CBOptError:
+                raise
+            except Exception as exc:  # zmq errors, too many open files …
+                raise ServerError(f"cannot start a meshcat server: {exc}") from exc
 
     @property
     def web_url(self) -> str | None:
@@ -94,21 +99,28 @@ class _RecordingWindow:
         return out
 
     def close(self) -> None:
-        if self.server is not None and self.server.server_proc is not None:
-            proc = self.server.server_proc
-            with contextlib.suppress(ProcessLookupError):
-                proc.kill()
-            proc.wait(timeout=10)
+        if self.server is not None:
+            self.server.close()
             self.server = None
 
 
 class Scene:
     """A meshcat scene of one robot.
 
+    ``server``: ``False`` records only (the offline HTML export needs nothing else);
+    ``True`` also forwards every command to a live meshcat server (:attr:`server`, its page
+    at :attr:`url`) with the default :class:`~cbopt.viz.server.ServerSettings`; settings
+    give its time limits. A command to a server that has exited or does not answer within
+    ``reply_timeout`` raises :class:`~cbopt.errors.ServerError`; the scene keeps recording,
+    so :meth:`html` and :meth:`save_html` still work.
+
     >>> import robots
     >>> with Scene(robots.load("ubot")) as scene:
     ...     scene.show(scene.robot.q0)
     ...     scene.save_html("out/ubot.html")  # doctest: +SKIP
+    >>> with Scene(robots.load("ubot"), server=ServerSettings(reply_timeout=2)) as scene:
+    ...     print(scene.url)  # doctest: +SKIP
+    http://127.0.0.1:7000/static/
     """
 
     def __init__(
@@ -116,7 +128,7 @@ class Scene:
         robot: RobotModel,
         *,
         world: World | None = None,
-        server: bool = False,
+        server: bool | ServerSettings = False,
         show_collisions: bool = False,
         background: tuple[str, str] = ("#f4f5f7", "#c9ccd3"),
     ) -> None:
@@ -148,11 +160,18 @@ class Scene:
     # ------------------------------------------------------------------ life cycle
     @property
     def url(self) -> str | None:
-        """URL of the live meshcat server (``None`` without ``server=True``)."""
+        """URL of the live meshcat server (``None`` without ``server=True`` or once closed)."""
         return self._window.web_url
 
+    @property
+    def server(self) -> MeshcatServer | None:
+        """The live meshcat server (its ``pid``, ``web_url``, ``alive``), ``None`` without
+        ``server=True`` or once the scene is closed."""
+        return self._window.server
+
     def close(self) -> None:
-        """End the live meshcat server process, if any. Safe to call twice."""
+        """End the live meshcat server process, if any, and release its socket and pipes.
+        Safe to call twice; the recorded scene (:meth:`html`, :meth:`save_html`) stays."""
         self._window.close()
 
     def __enter__(self) -> Scene:

@@ -142,17 +142,19 @@ def test_a_part_trajectory_without_its_group_is_refused(panda):
 
 def test_live_server_is_ended(ubot):
     scene = Scene(ubot, server=True)
-    proc = scene._window.server.server_proc
-    assert scene.url and scene.url.startswith("http://")
-    assert proc.poll() is None
+    server = scene.server
+    assert server is not None and server.alive
+    assert scene.url == server.web_url and scene.url.startswith("http://")
+    assert server.process.poll() is None
     scene.close()
-    assert proc.poll() is not None
+    assert server.process.poll() is not None and not server.alive
+    assert scene.server is None and scene.url is None
     scene.close()  # twice is fine
 
 
 def test_live_server_is_ended_on_error(ubot):
     with pytest.raises(RuntimeError), Scene(ubot, server=True) as scene:
-        proc = scene._window.server.server_proc
+        proc = scene.server.process
         raise RuntimeError("user code failed")
     assert proc.poll() is not None
 
