@@ -118,8 +118,8 @@ class WriteError(CBOptError, OSError):
     operating system's words, and where it failed when that is another path), ``errno``
     the error number when the operating system gave one::
 
-        cannot write the HTML scene '/proc/x/ubot.html': cannot create the folder
-        '/proc/x' (No such file or directory); expected a path in a folder that can be written
+        cannot write the HTML scene '/proc/x/ubot.html': cannot create its folder '/proc/x':
+        No such file or directory (ENOENT); expected a path in a folder that can be written
     """
 
     def __init__(self, path: object, reason: str, what: str = "file", errno: int | None = None):

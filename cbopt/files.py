@@ -12,7 +12,8 @@ from deep inside matplotlib or pathlib.
   in place; a symbolic link is followed (the file it points to is replaced, not the link).
 - :func:`make_dir` creates a folder (and its parents).
 - :func:`check_writable_dir` checks, creating nothing, that a folder exists and can be
-  written or can be created.
+  written or can be created; :func:`check_report_folder` that a report can be put in a
+  place (what ``cbopt run`` checks before it starts).
 - :func:`report_folder` makes a whole report atomic: the report is written into a hidden
   sibling folder ``.NAME.partial-PID-XXXXXXXX`` and only when it is complete is that folder
   put in the report's place (an atomic exchange on Linux), the old report removed. A run
@@ -29,6 +30,7 @@ import contextlib
 import ctypes
 import ctypes.util
 import errno as errno_codes
+import glob
 import json
 import os
 import secrets
@@ -42,6 +44,8 @@ from cbopt.errors import WriteError
 
 #: The name part that marks a report folder still being written (see :func:`report_folder`).
 PARTIAL = ".partial-"
+#: The name part of an older report set aside where no atomic exchange exists.
+_ASIDE = ".old-"
 
 
 def _as_path(path: str | os.PathLike[str], what: str) -> Path:
@@ -77,10 +81,18 @@ def _fail(exc: OSError, path: Path, what: str) -> WriteError:
 def make_dir(path: str | os.PathLike[str], *, what: str = "the folder") -> Path:
     """Create the folder ``path`` and its parents (nothing to do when it exists); return it."""
     folder = _as_path(path, what)
-    if folder.exists() and not folder.is_dir():
-        raise WriteError(folder, "it is a file, not a folder", what, errno_codes.ENOTDIR)
     try:
+        if folder.exists() and not folder.is_dir():
+            raise WriteError(folder, "it is a file, not a folder", what, errno_codes.ENOTDIR)
         folder.mkdir(parents=True, exist_ok=True)
+    except WriteError:
+        raise
+    except NotADirectoryError as exc:
+        in_the_way = next((p for p in folder.parents if p.exists() and not p.is_dir()), None)
+        if in_the_way is None:
+            raise _fail(exc, folder, what) from exc
+        raise WriteError(folder, f"{str(in_the_way)!r} is a file, not a folder", what,
+                         exc.errno) from exc  # fmt: skip
     except OSError as exc:
         raise _fail(exc, folder, what) from exc
     return folder
@@ -90,16 +102,20 @@ def write_bytes(path: str | os.PathLike[str], data: bytes, *, what: str = "the f
     """Write ``data`` to ``path`` atomically (see the module docstring); return ``path``."""
     path = _as_path(path, what)
     target = Path(os.path.realpath(path))  # follow links: replace what a link points to
-    if target.is_dir():
-        raise WriteError(path, "it is a folder, not a file", what, errno_codes.EISDIR)
     try:
+        if target.is_dir():
+            raise WriteError(path, "it is a folder, not a file", what, errno_codes.EISDIR)
         if target.exists() and not target.is_file():  # /dev/null, a FIFO: never replaced
             with open(target, "wb") as stream:
                 stream.write(data)
             return path
         make_dir(target.parent, what=what)
         temporary = target.with_name(f".{target.name}.{secrets.token_hex(4)}.tmp")
-        fd = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # umask applies
+        try:
+            fd = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # umask
+        except OSError as exc:
+            reason = f"nothing can be created in {str(target.parent)!r}: {_reason(exc, temporary)}"
+            raise WriteError(path, reason, what, exc.errno) from exc
         try:
             with os.fdopen(fd, "wb") as stream:
                 stream.write(data)
@@ -108,8 +124,11 @@ def write_bytes(path: str | os.PathLike[str], data: bytes, *, what: str = "the f
             with contextlib.suppress(OSError):
                 os.unlink(temporary)
             raise
-    except WriteError as exc:  # a parent that could not be made: say which file it was for
-        raise WriteError(path, f"{exc.reason} (its folder {exc.path!r})", what,
+    except WriteError as exc:
+        if exc.path == str(path):
+            raise
+        # a parent that could not be made: say which file it was for
+        raise WriteError(path, f"cannot create its folder {exc.path!r}: {exc.reason}", what,
                          exc.errno) from exc  # fmt: skip
     except OSError as exc:
         raise _fail(exc, path, what) from exc
@@ -138,7 +157,27 @@ def check_writable_dir(path: str | os.PathLike[str], *, what: str = "the folder"
     stays behind: a temporary folder is made and removed in the folder that decides.
     Returns ``path``; raises :class:`~cbopt.errors.WriteError` otherwise."""
     folder = _as_path(path, what)
-    probe = Path(os.path.abspath(folder))
+    _check_creatable(folder, Path(os.path.abspath(folder)), what)
+    return folder
+
+
+def check_report_folder(path: str | os.PathLike[str], *, what: str = "the report") -> Path:
+    """Check, before a long run, that :func:`report_folder` can put a report at ``path``:
+    ``path`` is not a file, and the folder that holds it (where the partial folder is made)
+    exists and can be written, or can be created. Creates nothing that stays behind;
+    returns ``path``; raises :class:`~cbopt.errors.WriteError` otherwise."""
+    folder = _as_path(path, what)
+    target = Path(os.path.realpath(folder))
+    if target.exists() and not target.is_dir():
+        raise WriteError(folder, "it is a file, not a folder", what, errno_codes.ENOTDIR)
+    _check_creatable(folder, target.parent, what)
+    return folder
+
+
+def _check_creatable(folder: Path, decides: Path, what: str) -> None:
+    """A :class:`WriteError` about ``folder`` unless a folder can be created in
+    ``decides`` or, when it does not exist yet, in its nearest existing parent."""
+    probe = decides
     while not probe.exists() and probe != probe.parent:
         probe = probe.parent
     if not probe.is_dir():
@@ -152,7 +191,6 @@ def check_writable_dir(path: str | os.PathLike[str], *, what: str = "the folder"
         raise WriteError(folder, reason, what, exc.errno) from exc
     with contextlib.suppress(OSError):
         os.rmdir(trial)
-    return folder
 
 
 @contextlib.contextmanager
@@ -184,11 +222,14 @@ def report_folder(path: str | os.PathLike[str], *, what: str = "the report") -> 
 
 
 def _remove_stale_partials(target: Path) -> None:
-    """Remove partial folders of ``target`` left by processes that no longer run."""
-    for folder in target.parent.glob(f".{target.name}{PARTIAL}*"):
-        pid = folder.name[len(f".{target.name}{PARTIAL}") :].split("-")[0]
-        if pid.isdigit() and not _alive(int(pid)):
-            shutil.rmtree(folder, ignore_errors=True)
+    """Remove the partial folders of ``target`` (and older reports set aside, see
+    :func:`_put_in_place`) left by processes that no longer run."""
+    for mark in (PARTIAL, _ASIDE):
+        prefix = f".{target.name}{mark}"
+        for folder in target.parent.glob(f"{glob.escape(prefix)}*"):
+            pid = folder.name[len(prefix) :].split("-")[0]
+            if pid.isdigit() and not _alive(int(pid)):
+                shutil.rmtree(folder, ignore_errors=True)
 
 
 def _alive(pid: int) -> bool:
@@ -210,7 +251,7 @@ def _put_in_place(partial: Path, target: Path, what: str) -> None:
             os.rename(partial, target)
             return
         if not _exchange(partial, target):
-            aside = target.with_name(f".{target.name}.old-{os.getpid()}-{secrets.token_hex(4)}")
+            aside = target.with_name(f".{target.name}{_ASIDE}{os.getpid()}-{secrets.token_hex(4)}")
             os.rename(target, aside)
             os.rename(partial, target)
             partial = aside

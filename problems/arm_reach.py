@@ -44,6 +44,7 @@ from cbopt.checks import positive
 from cbopt.dmp import DMP, DMPTrajectory, TrimResult, trim_quiescent
 from cbopt.errors import InputError
 from cbopt.execution import TimedReference, follow, run_program
+from cbopt.files import make_dir
 from cbopt.model import RobotModel
 from cbopt.sim import SimTrajectory, Simulator
 from cbopt.tasks.reach import ReachSettings, reach_program
@@ -365,8 +366,7 @@ def _translation(p: np.ndarray) -> np.ndarray:
 def run(out_dir: Path, *, quick: bool = False, progress: bool = True) -> dict:
     """Solve the problem and write the figure, the animation and ``metrics.json`` into
     ``out_dir``; return the metrics."""
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    out_dir = make_dir(out_dir)
     result = solve(QUICK if quick else Settings(), progress=progress)
     metrics = measure(result)
     png = save_figure(figure(result), out_dir / FIGURE)
@@ -378,8 +378,7 @@ def run(out_dir: Path, *, quick: bool = False, progress: bool = True) -> dict:
         rmse = metrics["dmp"]["reproduction_rmse_rad"]
         print(f"  CB converged in {metrics['cb']['convergence_time_s']:.2f} s, DMP τ = "
               f"{metrics['dmp']['tau_s']:.2f} s; reproduction RMSE "
-              + ", ".join(f"{j} {v:.2e} rad" for j, v in rmse.items())
-              + f"; report in {out_dir}/")  # fmt: skip
+              + ", ".join(f"{j} {v:.2e} rad" for j, v in rmse.items()))  # fmt: skip
     return metrics
 
 

@@ -68,6 +68,7 @@ from cbopt.execution import (
     run_enforced,
     run_program,
 )
+from cbopt.files import make_dir
 from cbopt.model import RobotModel
 from cbopt.sim import SimTrajectory, Simulator
 from cbopt.tasks import box
@@ -426,8 +427,7 @@ def energy_bars(cases: list[Case]) -> Figure:
 def run(out_dir: Path, *, quick: bool = False, progress: bool = True) -> dict:
     """Solve both cases and write the figures, the animations and ``metrics.json`` into
     ``out_dir``; return the metrics."""
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    out_dir = make_dir(out_dir)
     settings = QUICK if quick else Settings()
     stages = tqdm(total=3, desc="energy_optimal", disable=not progress)
     arm = two_link(settings)

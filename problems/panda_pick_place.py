@@ -64,6 +64,7 @@ from cbopt.execution import (
     run_supervised,
 )
 from cbopt.execution.environment import SimulatorEnvironment
+from cbopt.files import write_text
 from cbopt.sim import Simulator
 from cbopt.sim.scripted import solve_positions
 from cbopt.tasks import panda
@@ -91,7 +92,7 @@ def record(progress: bool = True) -> learning.TransitionTable:
     """Record the transition model anew into ``TABLE`` (about 20 s) and return it."""
     table = learning.explore(environment(robots.load("panda")), panda.PREDICATES, max_depth=7,
                              progress=progress)  # fmt: skip
-    TABLE.write_text(table.to_json())
+    write_text(TABLE, table.to_json(), what="the transition table")
     return table
 
 

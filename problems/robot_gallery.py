@@ -30,7 +30,7 @@ def run(out_dir: Path, *, quick: bool = False, progress: bool = True) -> dict:
             "files": [html.name, png.name],
         }
         if progress:
-            print(f"  {name}: {html} , {png}")
+            print(f"  {name}: {html.name}, {png.name}")
     write_metrics(out_dir, metrics)
     return metrics
 

@@ -20,6 +20,8 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from cbopt.files import write_text
+
 HERE = Path(__file__).resolve().parent
 
 RGBA = tuple[float, float, float, float]
@@ -296,8 +298,8 @@ def render(name: str) -> tuple[str, str]:
 def main() -> None:
     for name in BUILDERS:
         urdf, meta = render(name)
-        (HERE / f"{name}.urdf").write_text(urdf)
-        (HERE / f"{name}.json").write_text(meta)
+        write_text(HERE / f"{name}.urdf", urdf, what="the URDF")
+        write_text(HERE / f"{name}.json", meta, what="the robot metadata")
         print(f"wrote robots/{name}.urdf and robots/{name}.json")
 
 
