@@ -1,30 +1,78 @@
-"""The ``cbopt`` command: list and run problems, and run the main job (``cbopt demo``)."""
+"""The ``cbopt`` command: list and run problems, and run the main job (``cbopt demo``).
+
+A report goes to ``OUT/NAME/`` (``--out``, ``out/`` by default) and is written atomically
+(:func:`cbopt.files.report_folder`): a run that fails or is interrupted — Ctrl-C, SIGTERM or
+SIGHUP, which the command turns into exceptions so that its cleanup runs — leaves an older
+report there whole. A folder that cannot be written is reported in one line before the
+run starts. Exit codes: 0 done, 2 an error (its message on stderr), 128 + the signal's
+number when interrupted (130 for Ctrl-C).
+"""
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import signal
 import sys
+import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
+from types import FrameType
 
 import problems
+from cbopt import files
 from cbopt.errors import CBOptError
 
 #: The main job of ``make demo``.
 DEMO_PROBLEM = "ubot_box_pickup"
 
+#: The signals that end a run through an exception (SIGINT already raises KeyboardInterrupt).
+ENDING_SIGNALS = (signal.SIGTERM, signal.SIGHUP)
 
-def _run(name: str, out: Path, quick: bool) -> int:
+
+class _Signalled(BaseException):
+    """A SIGTERM or SIGHUP received during a command. A ``BaseException``, as
+    ``KeyboardInterrupt`` is, so that no ``except Exception`` on the way swallows it."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _raise_signalled(signum: int, frame: FrameType | None) -> None:
+    signal.signal(signum, signal.SIG_DFL)  # a second signal ends the process at once
+    raise _Signalled(signum)
+
+
+@contextlib.contextmanager
+def _signals_as_exceptions() -> Iterator[None]:
+    """Within the block, SIGTERM and SIGHUP raise :class:`_Signalled` in the main thread
+    (elsewhere signal handlers cannot be set, and nothing changes); the previous handlers
+    are restored afterwards."""
+    if sys.platform == "win32" or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {s: signal.signal(s, _raise_signalled) for s in ENDING_SIGNALS}
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+
+
+def _run(name: str, target: Path, quick: bool) -> int:
     start = time.perf_counter()
-    target = out / name
-    print(f"cbopt: running {name} → {target}/")
+    print(f"cbopt: running {name} → {target}/", flush=True)
     problems.run(name, target, quick=quick)
     print(f"cbopt: {name} done in {time.perf_counter() - start:.1f} s; report in {target}/")
     return 0
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="cbopt", description=__doc__)
+    parser = argparse.ArgumentParser(
+        prog="cbopt", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     sub = parser.add_subparsers(dest="command", required=True)
     sub.add_parser("list", help="list the problems")
     run = sub.add_parser("run", help="run one problem")
@@ -34,15 +82,26 @@ def main(argv: list[str] | None = None) -> int:
         p.add_argument("--out", type=Path, default=Path("out"), help="report folder (out/)")
         p.add_argument("--quick", action="store_true", help="small settings (for tests)")
     args = parser.parse_args(argv)
+    target: Path | None = None
     try:
-        if args.command == "list":
-            print("\n".join(problems.available()))
-            return 0
-        name = DEMO_PROBLEM if args.command == "demo" else args.name
-        return _run(name, args.out, args.quick)
+        with _signals_as_exceptions():
+            if args.command == "list":
+                print("\n".join(problems.available()))
+                return 0
+            name = DEMO_PROBLEM if args.command == "demo" else args.name
+            problems.load(name)  # an unknown name: an error before anything else
+            target = args.out / name
+            files.check_report_folder(target, what="the report folder")  # before the run
+            return _run(name, target, args.quick)
     except CBOptError as exc:
         print(f"cbopt: error: {exc}", file=sys.stderr)
         return 2
+    except (KeyboardInterrupt, _Signalled) as exc:
+        signum = exc.signum if isinstance(exc, _Signalled) else signal.SIGINT
+    # said here, once the interrupted run's frames are gone (and its progress bars closed)
+    kept = "" if target is None else f"; {target}/ holds no partial report"
+    print(f"cbopt: interrupted by {signal.Signals(signum).name}{kept}", file=sys.stderr)
+    return 128 + signum
 
 
 if __name__ == "__main__":

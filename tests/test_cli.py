@@ -3,13 +3,17 @@
 from __future__ import annotations
 
 import json
+import os
+import signal
 import subprocess
 import sys
+import time
+from pathlib import Path
 
 import pytest
 
 import problems
-from cbopt import cli
+from cbopt import cli, files
 
 
 def test_list(capsys):
@@ -59,3 +63,90 @@ def test_a_problem_script_takes_the_same_options_as_cbopt_run(tmp_path, capsys):
     with pytest.raises(SystemExit):
         problems.load("robot_gallery").main(["--help"])
     assert "python -m problems.robot_gallery" in capsys.readouterr().out
+
+
+def _cbopt(*args: str, **options) -> subprocess.CompletedProcess[str]:
+    """The console script, as a user runs it."""
+    return subprocess.run([sys.executable, "-m", "cbopt.cli", *args], capture_output=True,
+                          text=True, timeout=600, check=False, **options)  # fmt: skip
+
+
+def _bad_out(tmp_path: Path, kind: str) -> Path:
+    if kind == "proc":
+        return Path("/proc/x")
+    (tmp_path / "file").write_text("a file, not a folder")
+    if kind == "file":
+        return tmp_path / "file"
+    if kind == "under_a_file":
+        return tmp_path / "file" / "sub"
+    folder = tmp_path / "read_only"
+    folder.mkdir(mode=0o555)
+    return folder
+
+
+@pytest.mark.parametrize(
+    "kind",
+    ["proc", "file", "under_a_file",
+     pytest.param("read_only", marks=pytest.mark.skipif(
+         os.geteuid() == 0, reason="root writes into read-only folders"))],
+)  # fmt: skip
+def test_a_bad_out_is_one_line_before_the_run(tmp_path, kind):
+    out = _bad_out(tmp_path, kind)
+    before = sorted(p.name for p in tmp_path.rglob("*"))
+    result = _cbopt("run", "robot_gallery", "--out", str(out))
+    assert result.returncode == 2
+    assert "Traceback" not in result.stderr
+    (line,) = result.stderr.splitlines()
+    assert line.startswith("cbopt: error: cannot write the report folder") and str(out) in line
+    assert "running" not in result.stdout  # refused before the run started
+    assert sorted(p.name for p in tmp_path.rglob("*")) == before  # nothing created
+
+
+def test_a_problem_script_refuses_a_bad_out_as_a_usage_error(capsys):
+    with pytest.raises(SystemExit) as info:
+        problems.load("robot_gallery").main(["--out", "/proc/x"])
+    assert info.value.code == 2
+    assert "cannot write the report folder '/proc/x'" in capsys.readouterr().err
+
+
+def test_sighup_and_sigterm_become_exceptions_while_a_command_runs():
+    previous = signal.getsignal(signal.SIGHUP)
+    with pytest.raises(cli._Signalled) as info, cli._signals_as_exceptions():
+        os.kill(os.getpid(), signal.SIGHUP)
+        time.sleep(5)  # the handler raises at once, in the main thread
+    assert info.value.signum == signal.SIGHUP
+    assert signal.getsignal(signal.SIGHUP) is previous  # restored afterwards
+
+
+def _listing(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_an_interrupted_run_leaves_the_older_report_whole(tmp_path, signum):
+    # the main job writes its learning curve early (about 15 s in with --quick) and then
+    # runs for longer: interrupted right after that first figure, its report is partial
+    out, name = tmp_path / "out", cli.DEMO_PROBLEM
+    files.write_json(out / name / "metrics.json", {"run": "an older, complete report"})
+    files.write_bytes(out / name / "learning_curve.png", b"the older learning curve")
+    files.write_bytes(out / name / "figure2_box_dmp.png", b"the older Figure 2")
+    old = _listing(out / name)
+    with open(tmp_path / "stdout", "w") as stdout, open(tmp_path / "stderr", "w") as stderr:
+        run = subprocess.Popen([sys.executable, "-m", "cbopt.cli", "demo", "--quick", "--out",
+                                str(out)], stdout=stdout, stderr=stderr)  # fmt: skip
+        deadline = time.monotonic() + 600
+        while not list(out.glob(f".{name}{files.PARTIAL}*/*.png")):
+            assert run.poll() is None, "the run ended before its first figure"
+            assert time.monotonic() < deadline, "no figure within 600 s"
+            time.sleep(0.01)
+        run.send_signal(signum)
+        code = run.wait(timeout=120)
+    err = (tmp_path / "stderr").read_text()
+    assert code == 128 + signum, err
+    assert "Traceback" not in err
+    assert err.splitlines()[-1] == (
+        f"cbopt: interrupted by {signal.Signals(signum).name}; "
+        f"{out / name}/ holds no partial report"
+    )
+    assert _listing(out / name) == old  # the older report, every file, byte for byte
+    assert [p.name for p in out.iterdir()] == [name]  # and the partial one removed
