@@ -36,7 +36,7 @@ from numpy.typing import ArrayLike
 from pinocchio.visualize import MeshcatVisualizer
 
 from cbopt import files
-from cbopt.checks import as_array, positive
+from cbopt.checks import as_array, instance_of, positive
 from cbopt.errors import CBOptError, ServerError, ShapeError, VisualizationError
 from cbopt.model import RobotModel
 from cbopt.trajectory import Trajectory
@@ -134,6 +134,7 @@ class Scene:
     ) -> None:
         self.robot = robot
         self.world = world
+        instance_of(server, (bool, ServerSettings), "server")
         self._window = _RecordingWindow(live=server)
         self._camera_target = [0.0, 0.0, 0.0]
         try:

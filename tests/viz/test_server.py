@@ -175,7 +175,9 @@ def test_fifty_scenes_give_back_every_descriptor(arm):
     assert [pid for pid in pids if running(pid)] == []
 
 
-def test_settings_are_checked():
+def test_settings_are_checked(arm):
+    with pytest.raises(ArgumentTypeError, match="server must be bool or ServerSettings"):
+        Scene(arm, server="yes")  # type: ignore[arg-type]
     with pytest.raises(InputError, match="reply_timeout"):
         ServerSettings(reply_timeout=0)
     with pytest.raises(InputError, match="start_timeout"):
