@@ -20,8 +20,13 @@ from deep inside matplotlib or pathlib.
   that fails or is interrupted (``KeyboardInterrupt``, or SIGTERM/SIGHUP in ``cbopt run``,
   which turns them into exceptions) removes its partial folder and leaves the old report
   whole; a run killed outright (SIGKILL) leaves the old report whole and its partial folder
-  behind, marked incomplete by its name — the next run into the same place removes partial
-  folders whose process is gone.
+  behind, marked incomplete by its name and its manifest — the next run into the same place
+  removes partial folders whose process is gone.
+- Every report carries a manifest, ``manifest.json``: ``{"complete": false, "files": {}}``
+  while it is written, ``{"complete": true, "files": {NAME: {"bytes": …, "sha256": …}}}``
+  once done. :func:`is_complete_report` checks a folder against it. A folder that is not
+  empty and is no report (no manifest; nor, from before manifests, a ``metrics.json``
+  among plain files) is never replaced: ``--out .`` does not wipe the current folder.
 """
 
 from __future__ import annotations
@@ -31,6 +36,7 @@ import ctypes
 import ctypes.util
 import errno as errno_codes
 import glob
+import hashlib
 import json
 import os
 import secrets
@@ -46,6 +52,8 @@ from cbopt.errors import WriteError
 PARTIAL = ".partial-"
 #: The name part of an older report set aside where no atomic exchange exists.
 _ASIDE = ".old-"
+#: The manifest every report carries (see :func:`report_folder`).
+MANIFEST = "manifest.json"
 
 
 def _as_path(path: str | os.PathLike[str], what: str) -> Path:
@@ -168,10 +176,31 @@ def check_report_folder(path: str | os.PathLike[str], *, what: str = "the report
     returns ``path``; raises :class:`~cbopt.errors.WriteError` otherwise."""
     folder = _as_path(path, what)
     target = Path(os.path.realpath(folder))
-    if target.exists() and not target.is_dir():
-        raise WriteError(folder, "it is a file, not a folder", what, errno_codes.ENOTDIR)
+    _check_replaceable(folder, target, what)
     _check_creatable(folder, target.parent, what)
     return folder
+
+
+def _check_replaceable(path: str | os.PathLike[str], target: Path, what: str) -> None:
+    """A :class:`WriteError` unless ``target`` is absent, an empty folder or an earlier
+    report: a manifest, or (from before manifests) a ``metrics.json`` among plain files."""
+    try:
+        if not target.exists():
+            return
+        if not target.is_dir():
+            raise WriteError(path, "it is a file, not a folder", what, errno_codes.ENOTDIR)
+        entries = list(target.iterdir())
+        if not entries or (target / MANIFEST).is_file():
+            return
+        if (target / "metrics.json").is_file() and all(e.is_file() for e in entries):
+            return
+    except WriteError:
+        raise
+    except OSError as exc:
+        raise _fail(exc, Path(path), what) from exc
+    raise WriteError(path, f"it holds files but no report (no {MANIFEST}), and a report "
+                     "replaces its whole folder: choose a new or empty folder", what,
+                     errno_codes.EEXIST)  # fmt: skip
 
 
 def _check_creatable(folder: Path, decides: Path, what: str) -> None:
@@ -196,16 +225,18 @@ def _check_creatable(folder: Path, decides: Path, what: str) -> None:
 @contextlib.contextmanager
 def report_folder(path: str | os.PathLike[str], *, what: str = "the report") -> Iterator[Path]:
     """Write a report atomically: yield a hidden partial folder beside ``path`` to write
-    into, and put it in ``path``'s place when the ``with`` block ends normally (an older
-    report there is removed). When the block raises — any exception, ``KeyboardInterrupt``
-    too — the partial folder is removed and an older report stays as it was.
+    into (its manifest says ``"complete": false``), and when the ``with`` block ends
+    normally complete its manifest (every file, its size and SHA-256) and put it in
+    ``path``'s place (an older report there is removed). When the block raises — any
+    exception, ``KeyboardInterrupt`` too — the partial folder is removed and an older report
+    stays as it was. ``path`` must be new, an empty folder or an earlier report (see the
+    module docstring), else :class:`~cbopt.errors.WriteError` before the block runs.
 
     >>> with report_folder("out/arm_reach") as folder:  # doctest: +SKIP
     ...     write_json(folder / "metrics.json", metrics)
     """
     target = Path(os.path.realpath(_as_path(path, what)))
-    if target.exists() and not target.is_dir():
-        raise WriteError(path, "it is a file, not a folder", what, errno_codes.ENOTDIR)
+    _check_replaceable(path, target, what)
     make_dir(target.parent, what=what)
     _remove_stale_partials(target)
     partial = target.with_name(f".{target.name}{PARTIAL}{os.getpid()}-{secrets.token_hex(4)}")
@@ -214,11 +245,42 @@ def report_folder(path: str | os.PathLike[str], *, what: str = "the report") -> 
     except OSError as exc:
         raise _fail(exc, Path(path), what) from exc
     try:
+        write_json(partial / MANIFEST, {"complete": False, "files": {}}, what=what)
         yield partial
+        write_json(partial / MANIFEST, {"complete": True, "files": _inventory(partial)},
+                   what=what)  # fmt: skip
         _put_in_place(partial, target, what)
     except BaseException:
         shutil.rmtree(partial, ignore_errors=True)
         raise
+
+
+def _inventory(folder: Path) -> dict[str, dict[str, int | str]]:
+    """Every file under ``folder`` but the manifest (``/``-separated relative paths, sorted)
+    with its size in bytes and its SHA-256."""
+    found: dict[str, dict[str, int | str]] = {}
+    for file in sorted(p for p in folder.rglob("*") if p.is_file()):
+        name = file.relative_to(folder).as_posix()
+        if name != MANIFEST:
+            data = file.read_bytes()
+            found[name] = {"bytes": len(data), "sha256": hashlib.sha256(data).hexdigest()}
+    return found
+
+
+def is_complete_report(path: str | os.PathLike[str]) -> bool:
+    """Whether ``path`` holds a complete report: its manifest says ``"complete": true`` and
+    lists exactly the files there, with their sizes and SHA-256 (nothing missing, nothing
+    changed, nothing added — never an older file beside a newer one)."""
+    folder = Path(os.fspath(path))
+    try:
+        manifest = json.loads((folder / MANIFEST).read_text(encoding="utf-8"))
+        return (
+            isinstance(manifest, dict)
+            and manifest.get("complete") is True
+            and manifest.get("files") == _inventory(folder)
+        )
+    except (OSError, ValueError):
+        return False
 
 
 def _remove_stale_partials(target: Path) -> None:

@@ -37,6 +37,7 @@ def test_run_writes_what_it_promises(tmp_path):
     assert result.returncode == 0, result.stderr
     report = tmp_path / "robot_gallery"
     assert str(report) in result.stdout
+    assert files.is_complete_report(report)
     metrics = json.loads((report / "metrics.json").read_text())
     for name in ("two_link_arm", "ubot"):
         for file in metrics[name]["files"]:
@@ -79,6 +80,9 @@ def _bad_out(tmp_path: Path, kind: str) -> Path:
         return tmp_path / "file"
     if kind == "under_a_file":
         return tmp_path / "file" / "sub"
+    if kind == "not_a_report":  # OUT/NAME holds something else: never replaced by a report
+        files.write_text(tmp_path / "out" / "robot_gallery" / "notes.txt", "precious")
+        return tmp_path / "out"
     folder = tmp_path / "read_only"
     folder.mkdir(mode=0o555)
     return folder
@@ -86,7 +90,7 @@ def _bad_out(tmp_path: Path, kind: str) -> Path:
 
 @pytest.mark.parametrize(
     "kind",
-    ["proc", "file", "under_a_file",
+    ["proc", "file", "under_a_file", "not_a_report",
      pytest.param("read_only", marks=pytest.mark.skipif(
          os.geteuid() == 0, reason="root writes into read-only folders"))],
 )  # fmt: skip
@@ -127,9 +131,10 @@ def test_an_interrupted_run_leaves_the_older_report_whole(tmp_path, signum):
     # the main job writes its learning curve early (about 15 s in with --quick) and then
     # runs for longer: interrupted right after that first figure, its report is partial
     out, name = tmp_path / "out", cli.DEMO_PROBLEM
-    files.write_json(out / name / "metrics.json", {"run": "an older, complete report"})
-    files.write_bytes(out / name / "learning_curve.png", b"the older learning curve")
-    files.write_bytes(out / name / "figure2_box_dmp.png", b"the older Figure 2")
+    with files.report_folder(out / name) as older:
+        files.write_json(older / "metrics.json", {"run": "an older, complete report"})
+        files.write_bytes(older / "learning_curve.png", b"the older learning curve")
+        files.write_bytes(older / "figure2_box_dmp.png", b"the older Figure 2")
     old = _listing(out / name)
     with open(tmp_path / "stdout", "w") as stdout, open(tmp_path / "stderr", "w") as stderr:
         run = subprocess.Popen([sys.executable, "-m", "cbopt.cli", "demo", "--quick", "--out",
@@ -149,4 +154,5 @@ def test_an_interrupted_run_leaves_the_older_report_whole(tmp_path, signum):
         f"{out / name}/ holds no partial report"
     )
     assert _listing(out / name) == old  # the older report, every file, byte for byte
+    assert files.is_complete_report(out / name)
     assert [p.name for p in out.iterdir()] == [name]  # and the partial one removed

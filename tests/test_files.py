@@ -5,6 +5,7 @@ place whole or not at all. Real files, real failures (a full quota, a killed wri
 from __future__ import annotations
 
 import errno
+import hashlib
 import json
 import os
 import signal
@@ -157,11 +158,17 @@ def test_check_report_folder_refuses_a_file(tmp_path):
         files.check_report_folder(tmp_path / "report")
 
 
-def _old_report(folder: Path) -> dict[str, bytes]:
-    files.write_json(folder / "metrics.json", {"run": "old"})
-    files.write_bytes(folder / "figure.png", b"old figure")
-    files.write_bytes(folder / "only_old.txt", b"gone after a new report")
-    return _listing(folder)
+def _old_report(target: Path) -> dict[str, bytes]:
+    with files.report_folder(target) as folder:
+        files.write_json(folder / "metrics.json", {"run": "old"})
+        files.write_bytes(folder / "figure.png", b"old figure")
+        files.write_bytes(folder / "sub" / "only_old.txt", b"gone after a new report")
+    assert files.is_complete_report(target)
+    return _listing(target)
+
+
+def _manifest(folder: Path) -> dict:
+    return json.loads((folder / files.MANIFEST).read_text())
 
 
 def test_a_complete_report_replaces_the_old_one_whole(tmp_path):
@@ -169,12 +176,55 @@ def test_a_complete_report_replaces_the_old_one_whole(tmp_path):
     _old_report(target)
     with files.report_folder(target) as folder:
         assert folder.parent == tmp_path and files.PARTIAL in folder.name
+        assert _manifest(folder) == {"complete": False, "files": {}}
+        assert not files.is_complete_report(folder)
         assert _listing(target)["figure.png"] == b"old figure"  # untouched while writing
         files.write_bytes(folder / "figure.png", b"new figure")
         files.write_json(folder / "metrics.json", {"run": "new"})
-    assert _listing(target) == {"figure.png": b"new figure",
-                                "metrics.json": b'{\n  "run": "new"\n}\n'}  # fmt: skip
+    assert set(_listing(target)) == {"figure.png", "metrics.json", files.MANIFEST}
+    assert (target / "figure.png").read_bytes() == b"new figure"
+    manifest = _manifest(target)
+    assert manifest["complete"] is True and set(manifest["files"]) == {"figure.png", "metrics.json"}
+    assert manifest["files"]["figure.png"] == {
+        "bytes": 10, "sha256": hashlib.sha256(b"new figure").hexdigest()}  # fmt: skip
+    assert files.is_complete_report(target)
     assert [p.name for p in tmp_path.iterdir()] == ["report"]  # no partial, no old report
+
+
+def test_a_mixed_report_is_not_complete(tmp_path):
+    target = tmp_path / "report"
+    _old_report(target)
+    (target / "figure.png").write_bytes(b"a newer figure beside the old metrics")
+    assert not files.is_complete_report(target)
+    _old_report(target)
+    (target / "extra.png").write_bytes(b"a file the manifest does not list")
+    assert not files.is_complete_report(target)
+    assert not files.is_complete_report(tmp_path / "nothing_here")
+
+
+def test_a_folder_that_holds_no_report_is_never_replaced(tmp_path):
+    # ``--out .`` in a project folder: a report would replace the whole folder
+    (tmp_path / "src").mkdir()
+    (tmp_path / "src" / "code.py").write_text("precious")
+    (tmp_path / "notes.txt").write_text("precious")
+    with pytest.raises(WriteError, match="holds files but no report"):
+        files.check_report_folder(tmp_path)
+    with (
+        pytest.raises(WriteError, match="holds files but no report"),
+        files.report_folder(tmp_path),
+    ):
+        pytest.fail("the block must not run")
+    assert _listing(tmp_path) == {"src/code.py": b"precious", "notes.txt": b"precious"}
+
+
+def test_a_report_from_before_manifests_is_replaced(tmp_path):
+    target = tmp_path / "report"
+    files.write_json(target / "metrics.json", {"run": "old, no manifest"})
+    files.write_bytes(target / "figure.png", b"old figure")
+    files.check_report_folder(target)
+    with files.report_folder(target) as folder:
+        files.write_json(folder / "metrics.json", {"run": "new"})
+    assert set(_listing(target)) == {"metrics.json", files.MANIFEST}
 
 
 @pytest.mark.parametrize("failure", [RuntimeError, KeyboardInterrupt])
@@ -207,14 +257,15 @@ def test_a_killed_report_leaves_the_old_one_whole_and_its_partial_marked(tmp_pat
     result = subprocess.run([sys.executable, "-c", KILLED, str(target)], timeout=120,
                             env={**os.environ, "PYTHONPATH": str(ROOT)}, check=False)  # fmt: skip
     assert result.returncode == -signal.SIGKILL
-    assert _listing(target) == old
+    assert _listing(target) == old and files.is_complete_report(target)
     (partial,) = (p for p in tmp_path.iterdir() if p.name != "report")
     assert partial.name.startswith(f".report{files.PARTIAL}")  # incomplete, by its name
-    assert _listing(partial) == {"figure.png": b"new figure"}
+    assert _manifest(partial)["complete"] is False  # and by its manifest
+    assert _listing(partial)["figure.png"] == b"new figure"
     with files.report_folder(target) as folder:  # the next run removes what was left
         files.write_json(folder / "metrics.json", {"run": "new"})
     assert [p.name for p in tmp_path.iterdir()] == ["report"]
-    assert set(_listing(target)) == {"metrics.json"}
+    assert set(_listing(target)) == {"metrics.json", files.MANIFEST}
 
 
 def test_a_report_cannot_replace_a_file(tmp_path):
