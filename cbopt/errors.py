@@ -112,6 +112,40 @@ class VisualizationError(CBOptError, RuntimeError):
     """The 3-D scene or a figure could not be produced."""
 
 
+class WriteError(CBOptError, OSError):
+    """A file or folder cannot be written (every write of cbopt goes through
+    :mod:`cbopt.files`). ``path`` is what was to be written, ``reason`` why it failed (the
+    operating system's words, and where it failed when that is another path), ``errno``
+    the error number when the operating system gave one::
+
+        cannot write the HTML scene '/proc/x/ubot.html': cannot create its folder '/proc/x':
+        No such file or directory (ENOENT); expected a path in a folder that can be written
+    """
+
+    def __init__(self, path: object, reason: str, what: str = "file", errno: int | None = None):
+        self.path, self.reason, self.what = str(path), reason, what
+        super().__init__(
+            f"cannot write {what} {self.path!r}: {reason}; "
+            "expected a path in a folder that can be written"
+        )
+        self.errno = errno  # OSError's own field, None when unknown
+
+    def __reduce__(self) -> tuple[type, tuple[str, str, str, int | None]]:
+        return type(self), (self.path, self.reason, self.what, self.errno)
+
+
+class ServerError(VisualizationError):
+    """A live meshcat server did not start, did not answer in time, or is gone. ``pid`` is
+    the server's process id (``None`` when it never started)."""
+
+    def __init__(self, message: str, pid: int | None = None) -> None:
+        super().__init__(message)
+        self.pid = pid
+
+    def __reduce__(self) -> tuple[type, tuple[str, int | None]]:
+        return type(self), (str(self), self.pid)
+
+
 class CBOptWarning(UserWarning):
     """A result that cbopt returns but whose check did not hold (the result's own flag,
     e.g. ``fit_info.reproduces``, says the same)."""
