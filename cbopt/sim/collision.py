@@ -356,6 +356,17 @@ class CollisionScene:
         if not self._checked or not pin.computeCollisions(gm, gd, False):
             return [], [], [], []
         pin.computeContactPatches(gm, gd)
+        found, check = self._gather(verify=False)
+        if not abs(check) < 1e100:  # NaN, inf or absurd: find the pair and recompute it
+            found, _ = self._gather(verify=True)
+        return found
+
+    def _gather(self, verify: bool) -> tuple[tuple[list[Pair], list, list, list[float]], float]:
+        """The contact points of the colliding pairs from the last collision pass, and a
+        check sum of their depths, normals and points (NaN or huge when one is not
+        finite); with ``verify`` each pair's contacts are checked and a non-finite one
+        recomputed (:meth:`_recompute`) — done only when the check sum says so."""
+        check = 0.0
         pairs: list[Pair] = []
         points: list = []
         frames: list = []
@@ -364,7 +375,7 @@ class CollisionScene:
         for pair, cr, pr in self._checked:
             if not cr.isCollision():
                 continue
-            if not _finite_contacts(cr):
+            if verify and not _finite_contacts(cr):
                 cr, pr = self._recompute(pair)
             if pr.numContactPatches():
                 patch = pr.getContactPatch(0)
@@ -376,14 +387,18 @@ class CollisionScene:
                     normal = -normal  # coal 3.0 flips the patch of a (shape, mesh) pair
                 frames += [tangent_frame(normal)] * len(new)
                 gaps += [patch.penetration_depth] * len(new)
+                check += abs(patch.penetration_depth) + sum(map(abs, normal.tolist()))
             else:  # no patch for this shape pair (e.g. a mesh): coal's contact points
                 contacts = cr.getContacts()[:cap]
                 new = [c.pos for c in contacts]
                 frames += [tangent_frame(c.normal) for c in contacts]
                 gaps += [c.penetration_depth for c in contacts]
+                check += sum(abs(c.penetration_depth) + sum(map(abs, c.normal.tolist()))
+                             for c in contacts)  # fmt: skip
+            check += sum(abs(x) for point in new for x in point.tolist())
             points += new
             pairs += [pair] * len(new)
-        return pairs, points, frames, gaps
+        return (pairs, points, frames, gaps), check
 
     def _recompute(self, pair: Pair) -> tuple[coal.CollisionResult, coal.ContactPatchResult]:
         """``pair``'s contact computed afresh by coal (a new result), for a result that came
