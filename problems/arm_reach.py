@@ -33,7 +33,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import NamedTuple
 
-import meshcat.geometry as mg
 import numpy as np
 from matplotlib.figure import Figure
 
@@ -327,24 +326,19 @@ def scene(result: ArmReach) -> Scene:
     zeros = np.zeros((t.size, robot.nv))
     both = Trajectory(t, q, zeros, zeros)
     view = Scene(robot)
-    root = view.viewer["arm_reach"]
-    root["target"].set_object(mg.Sphere(0.03), mg.MeshLambertMaterial(color=0x2CA02C))
-    root["target"].set_transform(_translation(result.target))
+    view.add_marker("target", result.target, radius=0.03)
     step = max(1, round(1.0 / (result.settings.fps * result.settings.dt)))
     for name, traj, colour in (("cb", demo, DEMO_COLOR), ("dmp", execution, DMP_COLOR)):
-        rgb = int(colour.lstrip("#"), 16)
         path = _tip_path(robot, traj.q, step) + [0.0, -0.05, 0.0]  # in front of the arm
-        root[f"{name}_path"].set_object(
-            mg.Line(mg.PointsGeometry(path.T), mg.LineBasicMaterial(color=rgb, linewidth=3))
-        )
-        root[f"{name}_tip"].set_object(mg.Sphere(0.045), mg.MeshLambertMaterial(color=rgb))
+        view.add_path(name, path, color=colour, linewidth=3)
+        view.add_marker(f"{name}_tip", path[0], color=colour, radius=0.045)
 
     def mark_tip(frame, time: float) -> None:
         i = min(int(np.searchsorted(t, time)), t.size - 1)
         playing = "cb" if time < offset else "dmp"
         for name in ("cb", "dmp"):
-            frame["arm_reach"][f"{name}_tip"].set_property("visible", "boolean", name == playing)
-        frame["arm_reach"][f"{playing}_tip"].set_transform(
+            frame["markers"][f"{name}_tip"].set_property("visible", "boolean", name == playing)
+        frame["markers"][f"{playing}_tip"].set_transform(
             _translation(robot.frame_position(q[i], "tip"))
         )
 

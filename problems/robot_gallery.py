@@ -1,4 +1,10 @@
-"""Render every project robot: a meshcat HTML scene and a PNG of orthographic views each.
+"""Render the project robots and three robots of example-robot-data: a meshcat HTML scene and
+a PNG of orthographic views each.
+
+The robots are :data:`ROBOTS`: ``two_link_arm`` and ``ubot`` (the project's own) and
+``panda``, ``ur5`` and ``talos`` (example-robot-data's; any other of its robots loads by
+name too, ``robots.available()`` lists them). Their meshes are sent as compact meshes
+(:mod:`cbopt.viz.meshes`), so every page stays under 3 MB.
 
 Run with ``python -m problems.robot_gallery`` or ``cbopt run robot_gallery``.
 """
@@ -12,11 +18,15 @@ from cbopt.viz.plots import plot_robot, save_figure
 from cbopt.viz.scene import Scene
 from problems import command_line, write_metrics
 
+#: The robots drawn: the project's own, then example-robot-data's.
+ROBOTS = (*robots.PROJECT_ROBOTS, "panda", "ur5", "talos")
+
 
 def run(out_dir: Path, *, quick: bool = False, progress: bool = True) -> dict:
-    """Write ``<robot>.html`` and ``<robot>.png`` for each project robot into ``out_dir``."""
+    """Write ``<robot>.html`` and ``<robot>.png`` for each of :data:`ROBOTS` into
+    ``out_dir`` (``quick`` changes nothing: drawing is the whole problem)."""
     metrics: dict = {}
-    for name in robots.PROJECT_ROBOTS:
+    for name in ROBOTS:
         robot = robots.load(name)
         with Scene(robot) as scene:
             html = scene.save_html(out_dir / f"{name}.html")
@@ -28,9 +38,10 @@ def run(out_dir: Path, *, quick: bool = False, progress: bool = True) -> dict:
             "groups": {g: list(j) for g, j in robot.groups.items()},
             "frames": list(robot.frames),
             "files": [html.name, png.name],
+            "html_bytes": html.stat().st_size,
         }
         if progress:
-            print(f"  {name}: {html.name}, {png.name}")
+            print(f"  {name}: {html.name} ({html.stat().st_size / 1e6:.1f} MB), {png.name}")
     write_metrics(out_dir, metrics)
     return metrics
 

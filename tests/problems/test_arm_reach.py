@@ -154,6 +154,8 @@ def test_bad_settings_are_named():
 
 
 def test_the_animation_plays_the_demonstration_then_the_dmp(result):
+    from viz.test_scene import track_keys  # tests/ is on sys.path
+
     with arm_reach.scene(result) as view:
         commands = [umsgpack.unpackb(c) for c in view._window.commands()]
     (animation,) = [c for c in commands if c["type"] == "set_animation"]
@@ -162,13 +164,14 @@ def test_the_animation_plays_the_demonstration_then_the_dmp(result):
     frames = int(np.floor((demo.duration + 0.5 + execution.t[-1]) * result.settings.fps)) + 1
     tip = next(clip for path, clip in clips.items() if path.endswith("visuals/tip_0"))
     position = next(track for track in tip["tracks"] if track["name"] == ".position")
-    assert len(position["keys"]) == frames
+    assert len(track_keys(position)[0]) == frames
     # the marker of the playing motion is shown: red (CB) first, blue (DMP) at the end
     marker = {name: next(clip for path, clip in clips.items() if path.endswith(f"{name}_tip"))
               for name in ("cb", "dmp")}  # fmt: skip
     for name, first, last in (("cb", True, False), ("dmp", False, True)):
         (visible,) = [t for t in marker[name]["tracks"] if t["name"] == ".visible"]
-        assert visible["keys"][0]["value"] is first and visible["keys"][-1]["value"] is last
+        flags = track_keys(visible)[1]
+        assert flags[0] is first and flags[-1] is last
 
 
 @pytest.mark.browser

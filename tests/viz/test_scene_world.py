@@ -9,7 +9,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 import umsgpack
-from test_scene import render_in_chromium  # tests/viz is on sys.path (rootdir-less)
+from test_scene import render_in_chromium, track_keys  # tests/viz is on sys.path
 
 from cbopt.errors import UnknownNameError, VisualizationError
 from cbopt.sim import Simulator
@@ -57,16 +57,15 @@ def test_animation_moves_the_box_and_hides_the_removed_obstacle(ubot, world, run
     assert n == 15
     (anim,) = [c for c in _commands(scene) if c["type"] == "set_animation"]
     clips = {a["path"]: a["clip"] for a in anim["animations"]}
-    box_tracks = {t["name"]: t["keys"] for t in clips["/meshcat/world/box"]["tracks"]}
-    heights = [key["value"][2] for key in box_tracks[".position"]]
+    box_tracks = {t["name"]: track_keys(t) for t in clips["/meshcat/world/box"]["tracks"]}
+    heights = box_tracks[".position"][1][:, 2]
     assert len(heights) == n
     assert heights[0] == pytest.approx(0.31) and heights[-1] == pytest.approx(0.28, abs=1e-4)
     assert np.all(np.diff(heights[:4]) < 0) and min(heights) > 0.28 - 5e-4  # falls, lands
     post = {t["name"]: t for t in clips["/meshcat/world/left_post"]["tracks"]}
     track = post[".visible"]
     assert track["type"] == "boolean"
-    flags = [key["value"] for key in track["keys"]]
-    times = [key["time"] for key in track["keys"]]
+    times, flags = track_keys(track)
     assert flags == [t < 5 for t in times]  # frames 0…4 are before t = 0.1 s
     # the static scene is left at the last frame: post hidden
     last = [c for c in _commands(scene) if c["type"] == "set_property"
