@@ -61,8 +61,8 @@ NORM_TOLERANCE = 1e-6
 
 
 class TreeJoint(NamedTuple):
-    """One joint of :meth:`RobotModel.kinematic_tree` and the body it carries, in plain
-    numbers (SI units, the joint's frame unless said otherwise).
+    """One joint of :meth:`RobotModel.kinematic_tree` (its ``name``) and the body it
+    carries, in plain numbers (SI units, the joint's frame unless said otherwise).
 
     ``kind`` is ``"revolute"``, ``"continuous"`` (revolute without limits, stored in ``q``
     as ``(cos θ, sin θ)``) or ``"prismatic"``; ``axis`` the unit joint axis; ``parent`` the
@@ -824,7 +824,8 @@ def _vector_or_rows(
 class Kinematics:
     """Kinematic quantities of one state ``(q, v)``, computed once and read many times.
 
-    Built by :meth:`RobotModel.kinematics`. The first pass computes every joint placement,
+    Built by :meth:`RobotModel.kinematics` (``robot``, ``q``, ``v``: the model and the
+    state, ``v`` ``None`` for zero). The first pass computes every joint placement,
     joint Jacobian and frame placement at ``q``; the centre of mass and the acceleration
     drifts ``J̇(q, v) v`` (which need ``v``) are computed on first request. Every snapshot
     of a model shares one ``pinocchio.Data`` of its own (separate from

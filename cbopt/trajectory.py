@@ -39,7 +39,9 @@ class Event:
 
 @dataclass(frozen=True, eq=False)
 class Trajectory:
-    """Samples ``q(t), v(t), a(t)`` of a motion, time along axis 0 (SI units)."""
+    """Samples ``q(t), v(t), a(t)`` of a motion, time along axis 0 (SI units): ``t``
+    ``(n_steps,)`` strictly increasing (s), ``q`` ``(n_steps, nq)``, ``v`` and ``a``
+    ``(n_steps, nv)``, and the ``events`` of the run (:class:`Event`, in time order)."""
 
     t: FloatArray
     q: FloatArray

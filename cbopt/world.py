@@ -149,7 +149,8 @@ class Table:
     """A fixed table: a top slab of ``size`` (x, y) and ``thickness`` whose upper surface is
     at ``height``, centred at ``position`` (x, y); four legs are drawn, not collided.
 
-    Parameters are in metres; ``friction`` is the Coulomb coefficient μ of its surface.
+    Parameters are in metres; ``friction`` is the Coulomb coefficient μ of its surface,
+    ``color`` its RGBA and ``name`` its name in the world.
     """
 
     height: float = 0.2
@@ -226,6 +227,8 @@ class Box:
         Initial pose of the box centre (SE3, position or 4×4 matrix).
     friction
         Coulomb coefficient μ of its faces.
+    color, name
+        RGBA in [0, 1] for scenes and figures; its name in the world and in messages.
     """
 
     size: tuple[float, float, float] = (0.16, 0.16, 0.16)
@@ -280,9 +283,12 @@ class Box:
 class Obstacle:
     """A fixed obstacle, present for ``appear_at ≤ t < remove_at``.
 
-    Build one with :meth:`sphere`, :meth:`box` or :meth:`capsule`. ``appear_at=None``
+    Build one with :meth:`sphere`, :meth:`box` or :meth:`capsule` (which set ``shape``,
+    ``"sphere"``, ``"box"`` or ``"capsule"``, and its ``dims`` in m: radius, edge lengths,
+    or radius and length), given its ``name`` and ``pose`` (world frame). ``appear_at=None``
     means present from the start, ``remove_at=None`` never removed (seconds of simulated
-    time). The simulator can also add or remove an obstacle by a call during a run.
+    time). ``friction`` is its Coulomb coefficient, ``color`` its RGBA. The simulator can
+    also add or remove an obstacle by a call during a run.
     """
 
     name: str
@@ -354,7 +360,7 @@ class Obstacle:
 @dataclass(frozen=True, eq=False)
 class Floor:
     """The ground: the half space z ≤ 0 (a coal ``Halfspace``), Coulomb coefficient
-    ``friction``. Scenes show it as meshcat's grid."""
+    ``friction``, ``color`` (RGBA) and ``name``. Scenes show it as a grid."""
 
     friction: float = 0.8
     color: RGBA = (0.8, 0.8, 0.8, 1.0)

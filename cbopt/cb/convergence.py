@@ -35,6 +35,7 @@ from dataclasses import dataclass
 from enum import StrEnum
 
 from cbopt.errors import InputError
+from cbopt.fields import documented
 
 
 class Status(StrEnum):
@@ -46,6 +47,7 @@ class Status(StrEnum):
     CONVERGED = "1"
 
 
+@documented
 @dataclass(frozen=True)
 class ConvergenceSettings:
     """When a potential counts as converged (see the module docstring)."""
@@ -68,7 +70,9 @@ class ConvergenceSettings:
 
 
 class ConvergencePredicate:
-    """The running state of one controller's predicate, fed one sample per control tick."""
+    """The running state of one controller's predicate, fed one sample per control tick;
+    ``settings`` (:class:`ConvergenceSettings`, the defaults if ``None``) say when it
+    converges."""
 
     def __init__(self, settings: ConvergenceSettings | None = None) -> None:
         self.settings = settings or ConvergenceSettings()

@@ -47,9 +47,11 @@ from cbopt.cb.limits import Box, Limit, Rows, default_limits, merge_boxes
 from cbopt.cb.state import ControlState
 from cbopt.checks import FloatArray, positive
 from cbopt.errors import InputError, UnknownNameError
+from cbopt.fields import documented
 from cbopt.model import RobotModel
 
 
+@documented
 @dataclass(frozen=True)
 class HQPSettings:
     """Settings of :class:`HierarchicalQP` (the solver's own are in ``solver``)."""
@@ -78,9 +80,10 @@ class HQPSettings:
 
 
 class ControllerReport(NamedTuple):
-    """One controller in a run of the QP, after the last solve: its convergence predicate
-    ``status``; its ``potential`` ``φ = ½‖e‖²`` and ``residual`` (``‖e‖`` in the task's
-    units: m, rad, N …; both ``None`` while it has no reference); its goal ``tolerance``;
+    """One controller in a run of the QP, after the last solve: its ``name``, its
+    convergence predicate ``status``; its ``potential`` ``φ = ½‖e‖²`` and ``residual``
+    (``‖e‖`` in the task's units: m, rad, N …; both ``None`` while it has no reference);
+    its goal ``tolerance``;
     whether it is ``reached`` (residual within the tolerance) and ``blocked`` (flat but
     still commanding). Converged and reached differ: a controller converges at the
     closest point the limits and the levels above allow, which may be away from its
@@ -118,9 +121,10 @@ class _Run:
 
 @dataclass(frozen=True, eq=False)
 class HQPStep:
-    """What the last solve did: the command, the lexicographic solution (the limits' rows
-    first, then one level per priority that had rows), the composite and its controllers'
-    convergence predicates after the update."""
+    """What the last solve did: the ``command``, the lexicographic ``solution`` (the
+    limits' rows first, then one level per priority that had rows), the ``composite`` and
+    its controllers' convergence predicates after the update (``statuses``, in the
+    composite's order)."""
 
     command: FloatArray
     solution: HQPSolution

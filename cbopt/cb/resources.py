@@ -22,6 +22,7 @@ from numpy.typing import ArrayLike
 
 from cbopt.checks import FloatArray, as_array
 from cbopt.errors import InputError
+from cbopt.fields import documented
 from cbopt.model import RobotModel
 
 
@@ -38,7 +39,8 @@ class SensorLike(Protocol):
 @dataclass(frozen=True, eq=False)
 class SensorSnapshot:
     """A sensor snapshot without a simulator: time ``t`` (s), ``q`` ``(nq,)``, ``v``
-    ``(nv,)`` and world-frame contact forces (N) by link name (missing links read zero)."""
+    ``(nv,)`` and world-frame ``contact_forces`` (N) by link name (missing links read
+    zero)."""
 
     t: float
     q: FloatArray
@@ -77,12 +79,14 @@ class SensorSnapshot:
         return cls(t, robot.check_q(q).copy(), np.array(v), dict(forces))
 
 
+@documented
 @dataclass(frozen=True)
 class Tau:
     """Output resources τ: the joints a controller may drive, and their indices in ``v``.
 
     Build with :meth:`of` from a group name (``"left_arm"``), a joint name, a list of
-    them, or another ``Tau``.
+    them, or another ``Tau``: ``name`` and ``joints`` say which, ``v_indices`` and
+    ``q_indices`` where their coordinates are in ``v`` and ``q``.
     """
 
     name: str
@@ -126,6 +130,7 @@ class Tau:
         return f"τ={self.name}"
 
 
+@documented
 @dataclass(frozen=True)
 class Sigma:
     """Input resources σ: what a controller reads from the sensor snapshot."""

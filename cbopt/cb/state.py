@@ -18,8 +18,9 @@ class ControlState:
     """The tick's ``t``, ``q``, ``v``, contact forces and a :class:`~cbopt.model.Kinematics`
     snapshot, shared by every controller evaluated at that tick.
 
-    Built from a sensor snapshot (anything with ``t``, ``q``, ``v``, ``contact_forces``)
-    or from a bare configuration ``q`` (then ``t = 0``, ``v = 0``, no contact).
+    Built for ``robot`` from ``sensors``: a sensor snapshot (anything with ``t``, ``q``,
+    ``v``, ``contact_forces``) or a bare configuration ``q`` (then ``t = 0``, ``v = 0``, no
+    contact).
     """
 
     __slots__ = ("contact_forces", "kinematics", "q", "robot", "t", "v")

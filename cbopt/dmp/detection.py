@@ -96,9 +96,9 @@ class DetectionSettings:
 
 @dataclass(frozen=True, eq=False)
 class ContactRecord:
-    """The contact signals of a demonstration: per hand the magnitude of its contact force
-    ``(n,)`` (N) and, with a box, the height of its centre ``(n,)`` (m), at the
-    demonstration's samples."""
+    """The contact signals of a demonstration: ``forces``, per hand the magnitude of its
+    contact force ``(n,)`` (N) and, with a box, ``box_height``, the height of its centre
+    ``(n,)`` (m), at the demonstration's samples."""
 
     forces: Mapping[str, FloatArray]
     box_height: FloatArray | None = None

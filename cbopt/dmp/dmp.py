@@ -33,6 +33,7 @@ from cbopt.dmp.integrate import discretise, integrate
 from cbopt.dmp.limits import TIME_SCALINGS, LimitViolation, MotionLimits, retime_locally
 from cbopt.dmp.online import DMPRun
 from cbopt.errors import FitWarning, InputError, NumericalError, UnknownNameError
+from cbopt.fields import documented
 from cbopt.sampling import is_uniform, spline, uniform_times
 from cbopt.trajectory import Trajectory
 
@@ -57,7 +58,8 @@ _FORMAT = "cbopt.dmp.DMP/1"
 @dataclass(frozen=True, eq=False, kw_only=True)
 class DMPTrajectory(Trajectory):
     """A DMP rollout: a :class:`~cbopt.trajectory.Trajectory` (``t``, ``q ≡ x``,
-    ``v ≡ ẋ``, ``a ≡ ẍ``) with the phase ``s`` at every sample, shape ``(n_steps,)``.
+    ``v ≡ ẋ``, ``a ≡ ẍ``, ``events``) with the phase ``s`` at every sample, shape
+    ``(n_steps,)``.
 
     A rollout given limits (:meth:`DMP.rollout`) also says how it was slowed —
     ``time_scale``, its duration over the unconstrained one's (1 for none) — and
@@ -81,6 +83,7 @@ class AffineRollout:
 
         x[:, j] = Sx @ w[j] + ox[:, j]    (likewise ẋ with Sv, ov and ẍ with Sa, oa)
 
+    ``t`` is the grid (s) and ``s`` the phase on it, shape ``(n_steps,)``.
     ``Sx``, ``Sv``, ``Sa`` have shape ``(n_steps, n_basis)`` and are shared by all DOF (they
     depend only on ``K, D, α, τ``, the basis and the grid); ``ox``, ``ov``, ``oa`` (shape
     ``(n_steps, n_dof)``) are the motion with ``w = 0``, which carries ``x0``, ``g`` and the
@@ -102,12 +105,13 @@ class AffineRollout:
         return self.Sx @ w.T + self.ox, self.Sv @ w.T + self.ov, self.Sa @ w.T + self.oa
 
 
+@documented
 @dataclass(frozen=True)
 class FitInfo:
-    """How a fit went: ``method``, the minimised cost ``J`` (ridge term included), the RMS
-    residual of the forcing term over the demonstration's samples, the numbers of
-    demonstration and virtual rest samples, and the gradient-descent iterations (0 for
-    least squares)."""
+    """How a fit went: ``method``, the minimised ``cost`` ``J`` (``ridge`` term included),
+    ``rms_residual``, the RMS residual of the forcing term over the demonstration's
+    samples, ``n_samples`` and ``n_rest``, the numbers of demonstration and virtual rest
+    samples, and the gradient-descent ``iterations`` (0 for least squares)."""
 
     method: str
     cost: float

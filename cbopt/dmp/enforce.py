@@ -117,7 +117,9 @@ class SubgoalEnforcer:
     """Runs ``dmp`` online and enforces ``subgoals`` (module docstring).
 
     The enforcer steps its own online run of ``dmp`` (:meth:`DMP.start`; the DMP is not
-    changed); ``x0``, ``goal``, ``tau`` choose the movement as for :meth:`DMP.start`.
+    changed); ``x0``, ``goal``, ``tau`` choose the movement as for :meth:`DMP.start`, and
+    ``settings`` (:class:`EnforcementSettings`, the defaults if ``None``) how long and
+    how hard a subgoal is waited for.
     Every subgoal must have the DMP's ``n_dof`` and a time within ``[0, τ]``; unnamed
     ones are called ``subgoal 1`` … After each :meth:`step` the commanded reference is
     :attr:`reference` (a :class:`~cbopt.dmp.online.StepResult`: ``x``, ``v``, ``a`` with

@@ -38,7 +38,7 @@ class GDSettings:
     column scaled to unit norm), with step ``1/L`` and momentum
     ``(√L − √μ)/(√L + √μ)`` from the extreme eigenvalues ``L``, ``μ`` of the scaled
     normal matrix. Stops when every component of the gradient is at most ``tol`` times the
-    largest component of the gradient at ``w = 0``.
+    largest component of the gradient at ``w = 0``, or after ``max_iter`` iterations.
     """
 
     max_iter: int = 100_000

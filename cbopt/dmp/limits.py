@@ -43,7 +43,7 @@ _KINDS = ("position", "velocity", "acceleration")
 
 
 class LimitViolation(NamedTuple):
-    """One stretch of a trajectory beyond a bound: the DOF's name, ``kind`` (position,
+    """One stretch of a trajectory beyond a bound: the DOF's name ``dof``, ``kind`` (position,
     velocity, acceleration), its ``start`` and ``end`` times (s), the ``peak`` value and
     when (``peak_time``), and the ``bound`` it passed (its sign: which side)."""
 

@@ -59,6 +59,10 @@ class DMPRun:
     """One online run of a DMP, started by :meth:`cbopt.dmp.DMP.start`: its own phase,
     state, clock and history.
 
+    :meth:`DMP.start` passes the DMP's ``basis``, ``weights`` ``(n_dof, n_basis)``, gains
+    ``K`` and ``D``, phase decay ``alpha``, and the movement: start ``x0``, ``goal``, time
+    scale ``tau`` (s), initial velocity ``v0``, ``history_length`` and ``limits``.
+
     It copies the weights, start, goal and time scale it was started with; the last
     ``history_length`` states are kept (:attr:`states`, :meth:`state_at`) and any of them
     can be returned to bit for bit (:meth:`restore`). :attr:`rate` is the phase rate a

@@ -171,7 +171,9 @@ class EnergyResult:
     (for an infeasible request, every obvious conflict by name). ``trajectory`` and
     ``torques`` (shape ``(n, n_tau)``, columns ``joints.torque_joints``) are the optimised
     movement on the grid, ``trajectory_before``/``torques_before`` the learned one.
-    ``solve_time`` is the wall time of the whole call (s).
+    ``solve_time`` is the wall time of the whole call (s), ``iterations`` the solver's,
+    ``dt`` the grid's step (s), ``joints`` the joints driven (and which carry torques) and
+    ``settings`` the :class:`EnergySettings` used.
     """
 
     dmp: DMP

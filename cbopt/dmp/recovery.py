@@ -43,6 +43,7 @@ import numpy as np
 
 from cbopt.checks import FloatArray, positive
 from cbopt.errors import InputError
+from cbopt.fields import documented
 from cbopt.model import RobotModel
 
 
@@ -52,6 +53,7 @@ def _count(value: int, name: str) -> int:
     return int(value)
 
 
+@documented
 @dataclass(frozen=True)
 class PhaseReversal:
     """Back up along the DMP's own path (module docstring)."""
@@ -85,12 +87,14 @@ class ContactMemory(NamedTuple):
     force: float
 
 
+@documented
 @dataclass(frozen=True)
 class Deflection:
     """Go around the obstacle, perpendicular to the measured contact force (module
     docstring, eqs. 1 and 2)."""
 
     robot: RobotModel
+    """The robot, whose contact forces and link Jacobians the deflection reads."""
     joints: str | tuple[str, ...] = "arms"
     """The joints the DMP drives, in the order of its DOF."""
     links: tuple[str, ...] | None = None

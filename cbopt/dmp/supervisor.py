@@ -94,7 +94,9 @@ class NominalOffset:
 class Supervisor:
     """The monitored, recoverable online run of ``dmp`` (module docstring).
 
-    ``dt`` is the control tick (s); ``recovery`` a :class:`PhaseReversal`, a
+    ``monitor`` is the :class:`ErrorMonitor` that watches the tracking error, ``dt`` the
+    control tick (s); ``force_bound`` an optional :class:`ForceBound` that also detects a
+    link pressing harder than expected; ``recovery`` a :class:`PhaseReversal`, a
     :class:`Deflection`, or ``None`` (detections are only logged); ``nominal`` an optional
     :class:`NominalOffset`; ``reset`` keyword arguments of :meth:`DMP.start` (``x0``,
     ``goal``, ``tau``, ``v0``). The supervisor's own online run of the DMP is :attr:`run`

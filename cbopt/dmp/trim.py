@@ -32,7 +32,8 @@ class TrimResult:
     ``t`` (strictly increasing, starting at the original time of the first kept sample)
     and ``x`` are the kept samples, ``index`` their indices in the original arrays (use it
     to pick velocities, accelerations or any other per-sample signal), ``removed`` the
-    ``(start, end)`` original times of every interval that was cut out.
+    ``(start, end)`` original times of every interval that was cut out, ``original_t`` the
+    demonstration's own time grid.
     """
 
     t: FloatArray

@@ -28,7 +28,8 @@ from cbopt.trajectory import Event
 
 
 class EnforcedReference:
-    """The reference source of an enforced run (module docstring) over ``joints`` (the
+    """The reference source of an enforced run (module docstring): ``enforcer`` (a
+    :class:`~cbopt.dmp.SubgoalEnforcer`) steps the DMP for ``joints`` of ``robot`` (the
     DMP's DOF, in order), ticking every ``dt`` seconds."""
 
     def __init__(

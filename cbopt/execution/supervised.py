@@ -97,7 +97,8 @@ def nominal_forces(run: SupervisedRun, links: Sequence[str], dt: float) -> Nomin
 
 class SupervisedReference:
     """The reference source of a supervised run (module docstring): per tick the
-    supervisor's reference for ``joints`` (the DMP's DOF, in order), and a log of what
+    ``supervisor``'s reference for ``joints`` of ``robot`` (the DMP's DOF, in order), and
+    a log of what
     it compared (:attr:`log`: measured, compared, desired, reference, phase, mode)."""
 
     def __init__(

@@ -165,7 +165,8 @@ def _frozen(array: np.ndarray) -> np.ndarray:
 class ContactPoint(NamedTuple):
     """One contact point of the last step (world frame, SI units).
 
-    ``force`` is what ``first`` exerts on ``second`` (N); ``normal`` points from ``first``
+    ``position`` is where they touch (m); ``force`` is what ``first`` exerts on ``second``
+    (N); ``normal`` points from ``first``
     to ``second``; ``gap`` is their signed distance (m, < 0 when they interpenetrate);
     ``torque`` is the soft-finger torque ``first`` exerts on ``second`` about ``normal``
     (N·m, 0 except at a ball contact, see :mod:`cbopt.sim.torsion`).

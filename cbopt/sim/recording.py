@@ -20,7 +20,8 @@ from cbopt.trajectory import Event, Trajectory
 
 @dataclass(frozen=True, eq=False)
 class SimTrajectory(Trajectory):
-    """A :class:`~cbopt.trajectory.Trajectory` of the simulator, plus:
+    """A :class:`~cbopt.trajectory.Trajectory` of the simulator (``t``, ``q``, ``v``,
+    ``a``, ``events``: the actuators' saturations, obstacles appearing or removed …), plus:
 
     Attributes
     ----------

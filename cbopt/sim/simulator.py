@@ -36,6 +36,7 @@ from tqdm.auto import tqdm
 from cbopt import sizes
 from cbopt.checks import FloatArray, as_array, instance_of, positive, seed_of
 from cbopt.errors import InputError, SimulationError, UnknownNameError
+from cbopt.fields import documented
 from cbopt.model import RobotModel
 from cbopt.sim.actuators import EffortSaturation
 from cbopt.sim.contacts import ContactDynamics, ContactPoint, ContactSettings
@@ -51,8 +52,9 @@ _DIVERGED = 1e6
 
 @dataclass(frozen=True)
 class SensorNoise:
-    """Zero-mean Gaussian noise on the joint sensors: standard deviations of ``q`` (rad or
-    m, added in the tangent space so unit-norm coordinates stay unit) and of ``v``."""
+    """Zero-mean Gaussian noise on the joint sensors: standard deviations ``q_std`` of ``q``
+    (rad or m, added in the tangent space so unit-norm coordinates stay unit) and
+    ``v_std`` of ``v`` (rad/s or m/s)."""
 
     q_std: float = 0.0
     v_std: float = 0.0
@@ -128,8 +130,12 @@ class Sensors(NamedTuple):
 Controller = Callable[[float, Sensors], ArrayLike]
 
 
+@documented
 class SimSnapshot(NamedTuple):
-    """A saved :class:`Simulator` state (:meth:`Simulator.snapshot`); arrays are copies."""
+    """A saved :class:`Simulator` state (:meth:`Simulator.snapshot`); arrays are copies:
+    the step count ``k``, ``q``, ``v``, the velocity before the last step ``v_before``,
+    the torques ``tau`` applied, which obstacles are ``present``, the ``pending`` scheduled
+    changes ``(t, name, present)`` and the random generator's ``rng_state``."""
 
     k: int
     q: FloatArray

@@ -57,7 +57,9 @@ from cbopt.errors import ServerError
 
 @dataclass(frozen=True)
 class ServerSettings:
-    """Time limits of a live meshcat server, in seconds."""
+    """Time limits of a live meshcat server, in seconds: ``start_timeout``, how long it may
+    take to start; ``reply_timeout``, how long one command may wait for its reply;
+    ``watchdog_interval``, how often its watchdog checks that its parent still runs."""
 
     #: How long the server may take to start and report its URLs.
     start_timeout: float = 30.0
@@ -102,7 +104,8 @@ class _Resources:
 
 
 class MeshcatServer:
-    """A meshcat server process owned by this process (see the module docstring).
+    """A meshcat server process owned by this process (see the module docstring), with
+    the time limits of ``settings`` (:class:`ServerSettings`, the defaults if ``None``).
 
     ``web_url`` is the page to open in a browser, ``zmq_url`` where commands go, ``pid``
     the server's process id. :meth:`send` forwards one meshcat command; :meth:`close` (safe

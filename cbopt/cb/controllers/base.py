@@ -36,12 +36,14 @@ from cbopt.cb.resources import Sigma, Tau
 from cbopt.cb.state import ControlState
 from cbopt.checks import FloatArray, positive
 from cbopt.errors import InputError
+from cbopt.fields import documented
 from cbopt.model import RobotModel
 
 if TYPE_CHECKING:
     from cbopt.cb.composite import Composite
 
 
+@documented
 class TaskRows(NamedTuple):
     """One controller's rows of an HQP level: ``A x = b``, and the error they came from."""
 

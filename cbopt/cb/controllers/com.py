@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
 
 from numpy.typing import ArrayLike
 
 from cbopt.cb.controllers.base import TargetController, axes_indices
+from cbopt.cb.convergence import ConvergenceSettings
 from cbopt.cb.resources import Sigma
 from cbopt.cb.state import ControlState
 from cbopt.checks import FloatArray, as_vector
@@ -19,6 +19,10 @@ class CenterOfMass(TargetController):
 
     ``e = c(q)[axes] − c*[axes]`` (m), ``J = J_c(q)[axes]``, drift ``J̇_c v`` (the centre of
     mass acceleration at ``a = 0``). ``axes="xy"`` keeps it over a support point only.
+
+    ``robot``: the robot; ``tau``: the joints that move it. ``gain`` (``k``, 1/s),
+    ``damping_ratio`` (``ζ``), ``name``, ``convergence`` and ``tolerance`` (m, default 1 cm)
+    are :class:`Controller`'s.
     """
 
     kind = "com"
@@ -31,10 +35,15 @@ class CenterOfMass(TargetController):
         tau: str | Sequence[str] = "all",
         *,
         axes: str = "xyz",
-        **options: Any,
+        gain: float = 1.0,
+        damping_ratio: float = 1.0,
+        name: str | None = None,
+        convergence: ConvergenceSettings | None = None,
+        tolerance: float | None = None,
     ) -> None:
         self._axes = axes_indices(axes)
-        super().__init__(robot, tau, **options)
+        super().__init__(robot, tau, gain=gain, damping_ratio=damping_ratio, name=name,
+                         convergence=convergence, tolerance=tolerance)  # fmt: skip
         self.target = target
         self._require_moves(())
 

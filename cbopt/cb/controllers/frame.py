@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
 
 import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
 from cbopt.cb.controllers.base import TargetController, axes_indices
+from cbopt.cb.convergence import ConvergenceSettings
 from cbopt.cb.resources import Sigma
 from cbopt.cb.state import ControlState
 from cbopt.checks import FloatArray, as_array, as_vector
@@ -26,11 +26,17 @@ class _FrameController(TargetController):
         frame: str,
         target: object,
         tau: str | Sequence[str],
-        **options: Any,
+        *,
+        gain: float = 1.0,
+        damping_ratio: float = 1.0,
+        name: str | None = None,
+        convergence: ConvergenceSettings | None = None,
+        tolerance: float | None = None,
     ) -> None:
         robot.frame_id(frame)  # unknown frame → UnknownNameError now, not at the first tick
         self.frame = frame
-        super().__init__(robot, tau, **options)
+        super().__init__(robot, tau, gain=gain, damping_ratio=damping_ratio, name=name,
+                         convergence=convergence, tolerance=tolerance)  # fmt: skip
         self.target = target
         self._require_moves((frame,))
 
@@ -45,6 +51,11 @@ class FramePosition(_FrameController):
     ``e = p(q)[axes] − p*[axes]`` (m), ``J = J_lin(q)[axes]`` (world-aligned linear rows
     of the frame Jacobian), drift ``J̇ v`` = the frame's classical linear acceleration at
     ``a = 0``. Without a target the controller is undefined (predicate ``−``).
+
+    ``robot``: the robot; ``frame``: the frame's name; ``tau``: the joints that move it (a
+    group, a joint or a list); ``axes``: the rows of ``e`` kept (a subset of ``"xyz"``).
+    ``gain`` (``k``, 1/s), ``damping_ratio`` (``ζ``), ``name``, ``convergence`` and
+    ``tolerance`` (on the residual ``‖e‖``, m; default 1 cm) are :class:`Controller`'s.
     """
 
     kind = "position"
@@ -58,10 +69,15 @@ class FramePosition(_FrameController):
         tau: str | Sequence[str] = "all",
         *,
         axes: str = "xyz",
-        **options: object,
+        gain: float = 1.0,
+        damping_ratio: float = 1.0,
+        name: str | None = None,
+        convergence: ConvergenceSettings | None = None,
+        tolerance: float | None = None,
     ) -> None:
         self._axes = axes_indices(axes)
-        super().__init__(robot, frame, target, tau, **options)
+        super().__init__(robot, frame, target, tau, gain=gain, damping_ratio=damping_ratio,
+                         name=name, convergence=convergence, tolerance=tolerance)  # fmt: skip
 
     def _check_target(self, value: object) -> FloatArray:
         return as_vector(value, f"{self.name} target", 3).copy()  # type: ignore[arg-type]  # as_vector checks it
@@ -96,6 +112,10 @@ class FrameOrientation(_FrameController):
     rotation about the world y axis (e.g. a hand's turn about a grasp line along y) and
     leaves the other two rotations free for the levels below. The residual is the norm of
     the kept rows.
+
+    ``robot``, ``frame``, ``tau``: as for :class:`FramePosition`. ``gain`` (``k``, 1/s),
+    ``damping_ratio`` (``ζ``), ``name``, ``convergence`` and ``tolerance`` (rad, default
+    0.02) are :class:`Controller`'s.
     """
 
     kind = "orientation"
@@ -111,7 +131,11 @@ class FrameOrientation(_FrameController):
         *,
         axes: str = "xyz",
         expressed_in: str = "target",
-        **options: object,
+        gain: float = 1.0,
+        damping_ratio: float = 1.0,
+        name: str | None = None,
+        convergence: ConvergenceSettings | None = None,
+        tolerance: float | None = None,
     ) -> None:
         self._axes = axes_indices(axes)
         if expressed_in not in self.FRAMES:
@@ -120,7 +144,8 @@ class FrameOrientation(_FrameController):
                 f"got {expressed_in!r}"
             )
         self.axes, self.expressed_in = axes, expressed_in
-        super().__init__(robot, frame, target, tau, **options)
+        super().__init__(robot, frame, target, tau, gain=gain, damping_ratio=damping_ratio,
+                         name=name, convergence=convergence, tolerance=tolerance)  # fmt: skip
 
     def _check_target(self, value: object) -> FloatArray:
         R = value.rotation if isinstance(value, pin.SE3) else value

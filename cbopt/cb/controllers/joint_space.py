@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from cbopt.cb.controllers.base import Controller, TargetController, selector
+from cbopt.cb.convergence import ConvergenceSettings
 from cbopt.cb.resources import Sigma
 from cbopt.cb.state import ControlState
 from cbopt.checks import FloatArray, as_vector, is_ready, positive
@@ -32,6 +32,10 @@ class Posture(TargetController):
     their joints' position limits (a :class:`~cbopt.errors.LimitError` names the joint, its
     value and its limits, and says so when the values look like degrees); with ``clip``
     they are clipped into them instead and :attr:`clipped` names the joints that were.
+
+    ``robot``: the robot; ``tau``: the joints (a group, a joint or a list). ``gain``
+    (``k``, 1/s), ``damping_ratio`` (``ζ``), ``name``, ``convergence`` and ``tolerance``
+    (on ``‖e‖``, rad; default 0.02) are :class:`Controller`'s.
     """
 
     kind = "posture"
@@ -44,9 +48,14 @@ class Posture(TargetController):
         tau: str | Sequence[str] = "all",
         *,
         clip: bool = False,
-        **options: Any,
+        gain: float = 1.0,
+        damping_ratio: float = 1.0,
+        name: str | None = None,
+        convergence: ConvergenceSettings | None = None,
+        tolerance: float | None = None,
     ) -> None:
-        super().__init__(robot, tau, **options)
+        super().__init__(robot, tau, gain=gain, damping_ratio=damping_ratio, name=name,
+                         convergence=convergence, tolerance=tolerance)  # fmt: skip
         self._rows = selector(self.tau.v_indices)
         self._identity = tangent_selection(robot, self._rows)
         self.clip = bool(clip)
@@ -121,6 +130,11 @@ class JointLimits(Controller):
     elsewhere, so the level constrains only the joints in a margin and leaves every other
     direction free for the levels below. ``φ = ½‖e‖²`` is continuously differentiable.
     Joints without position limits (continuous, floating base) are not rows.
+
+    ``robot``: the robot; ``tau``: the joints guarded; ``margin``: the fraction of each
+    joint's range kept free at both ends (< 0.5). ``gain`` (``k``, 1/s),
+    ``damping_ratio`` (``ζ``), ``name``, ``convergence`` and ``tolerance`` (how deep into
+    the margins counts as out of them, rad; default 10⁻³) are :class:`Controller`'s.
     """
 
     kind = "joint_limits"
@@ -132,9 +146,14 @@ class JointLimits(Controller):
         tau: str | Sequence[str] = "all",
         *,
         margin: float = 0.1,
-        **options: Any,
+        gain: float = 1.0,
+        damping_ratio: float = 1.0,
+        name: str | None = None,
+        convergence: ConvergenceSettings | None = None,
+        tolerance: float | None = None,
     ) -> None:
-        super().__init__(robot, tau, **options)
+        super().__init__(robot, tau, gain=gain, damping_ratio=damping_ratio, name=name,
+                         convergence=convergence, tolerance=tolerance)  # fmt: skip
         margin = positive(margin, "margin")
         if margin >= 0.5:
             raise InputError(f"margin is a fraction of each joint's range < 0.5, got {margin}")

@@ -20,11 +20,11 @@ Drift: ``−(ḋᵀΔṗ + dᵀ(J̇_R v − J̇_L v))`` with ``Δṗ = (J_R − 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
 
 import numpy as np
 
 from cbopt.cb.controllers.base import Controller
+from cbopt.cb.convergence import ConvergenceSettings
 from cbopt.cb.resources import Sigma
 from cbopt.cb.state import ControlState
 from cbopt.checks import FloatArray, positive
@@ -44,6 +44,11 @@ class Squeeze(Controller):
         unless ``force_links`` says otherwise.
     compliance
         ``c``, metres of closing per newton of force error (the admittance of the law).
+    robot, tau
+        The robot, and the joints that close the hands.
+    gain, damping_ratio, name, convergence, tolerance
+        :class:`Controller`'s: ``k`` (1/s), ``ζ``, a name, the predicate's settings and
+        the goal tolerance on the residual.
 
     The residual is the force error ``|s − s*|`` (N); the tolerance defaults to 10 % of
     ``force``.
@@ -60,7 +65,11 @@ class Squeeze(Controller):
         *,
         force_links: tuple[str, str] | None = None,
         compliance: float = 1e-3,
-        **options: Any,
+        gain: float = 1.0,
+        damping_ratio: float = 1.0,
+        name: str | None = None,
+        convergence: ConvergenceSettings | None = None,
+        tolerance: float | None = None,
     ) -> None:
         if len(hands) != 2 or hands[0] == hands[1]:
             raise InputError(f"hands must be two different frames, got {hands!r}")
@@ -72,8 +81,9 @@ class Squeeze(Controller):
             raise InputError(f"force_links must name two links, got {force_links!r}")
         self.force = positive(force, "force")
         self.compliance = positive(compliance, "compliance")
-        options.setdefault("tolerance", 0.1 * self.force)
-        super().__init__(robot, tau, **options)
+        tolerance = 0.1 * self.force if tolerance is None else tolerance
+        super().__init__(robot, tau, gain=gain, damping_ratio=damping_ratio, name=name,
+                         convergence=convergence, tolerance=tolerance)  # fmt: skip
         self._require_moves(self.hands)
 
     @property

@@ -16,13 +16,14 @@ acceleration level ``a = a* − 2ζk (v − v*) − k² e``.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from typing import Any, Literal
+from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from cbopt.cb.controllers.base import Controller, selector
 from cbopt.cb.controllers.joint_space import tangent_selection
+from cbopt.cb.convergence import ConvergenceSettings
 from cbopt.cb.resources import Sigma, Tau
 from cbopt.cb.state import ControlState
 from cbopt.checks import FloatArray, as_array, positive, strictly_increasing
@@ -101,8 +102,12 @@ class SampledReference:
 class TrajectoryTracking(Controller):
     """Track a time-indexed joint reference on τ (see the module docstring).
 
-    ``settle_speed`` (rad/s or m/s): the predicate can reach 1 only once the reference
-    moves slower than this (a tracker on a moving reference is never "converged").
+    ``robot``: the robot; ``tau``: the joints; ``reference``: a :class:`Reference` (or
+    ``None``, undefined until one is set). ``settle_speed`` (rad/s or m/s): the predicate
+    can reach 1 only once the reference moves slower than this (a tracker on a moving
+    reference is never "converged"). ``gain`` (``k``, 1/s), ``damping_ratio`` (``ζ``),
+    ``name``, ``convergence`` and ``tolerance`` (rad, default 0.01) are
+    :class:`Controller`'s.
     """
 
     kind = "tracking"
@@ -116,9 +121,14 @@ class TrajectoryTracking(Controller):
         reference: Reference | None = None,
         *,
         settle_speed: float = 1e-6,
-        **options: Any,
+        gain: float = 1.0,
+        damping_ratio: float = 1.0,
+        name: str | None = None,
+        convergence: ConvergenceSettings | None = None,
+        tolerance: float | None = None,
     ) -> None:
-        super().__init__(robot, tau, **options)
+        super().__init__(robot, tau, gain=gain, damping_ratio=damping_ratio, name=name,
+                         convergence=convergence, tolerance=tolerance)  # fmt: skip
         self._rows = selector(self.tau.v_indices)
         self._q_rows = selector(self.tau.q_indices)
         self._identity = tangent_selection(robot, self._rows)

@@ -45,8 +45,10 @@ from cbopt.cb.hqp.backends import Backend, LevelQP
 from cbopt.cb.hqp.levels import Equality, Level
 from cbopt.cb.hqp.solution import HQPSolution, LevelStatus
 from cbopt.checks import FloatArray
+from cbopt.fields import documented
 
 
+@documented
 @dataclass(frozen=True)
 class LexicographicSettings:
     """Numerical settings of the cascade (the back-end has its own)."""

@@ -17,11 +17,14 @@ from numpy.typing import ArrayLike
 
 from cbopt.checks import FloatArray, as_array
 from cbopt.errors import InputError, ShapeError
+from cbopt.fields import documented
 
 
+@documented
 @dataclass(frozen=True, eq=False)
 class Equality:
-    """Level ``minimise ‖A x − b‖²``; ``A`` has shape ``(m, n)``, ``b`` shape ``(m,)``."""
+    """Level ``minimise ‖A x − b‖²``; ``A`` has shape ``(m, n)``, ``b`` shape ``(m,)``;
+    ``name`` labels it in messages."""
 
     A: FloatArray
     b: FloatArray
@@ -67,7 +70,8 @@ class Equality:
 
 @dataclass(frozen=True, eq=False)
 class Inequality:
-    """Level ``lower ≤ C x ≤ upper`` (either side may be ``None`` or ``±inf`` entries)."""
+    """Level ``lower ≤ C x ≤ upper`` (either side may be ``None`` or ``±inf`` entries);
+    ``name`` labels it in messages."""
 
     C: FloatArray
     upper: FloatArray | None = None

@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from cbopt.checks import FloatArray
+from cbopt.fields import documented
 
 if TYPE_CHECKING:
     from cbopt.cb.hqp.levels import Level
@@ -30,6 +31,7 @@ class LevelStatus(StrEnum):
         return self.value
 
 
+@documented
 @dataclass(frozen=True, eq=False)
 class HQPSolution:
     """Solution of :func:`~cbopt.cb.hqp.solve_lexicographic`.
@@ -53,7 +55,8 @@ class HQPSolution:
         least-squares solution).
 
     ``residuals`` (per level, ``‖A_k x − b_k‖`` or the norm of an inequality level's
-    violation, in the level's units) and ``bound_violation`` are computed on first use.
+    violation, in the level's units) and ``bound_violation`` (against ``lower ≤ x ≤
+    upper``, the bounds solved with) are computed on first use.
     """
 
     x: FloatArray

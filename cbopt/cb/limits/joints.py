@@ -60,8 +60,9 @@ def _per_dof(value: ArrayLike, name: str, nv: int) -> FloatArray:
 
 
 class VelocityLimit(Limit):
-    """``|v| ≤ v̄`` (module docstring). ``limit`` ``(nv,)`` defaults to the model's; entries
-    that are 0 or ≥ 1e10 (in the model: "not given") or inf are unbounded."""
+    """``|v| ≤ v̄`` (module docstring) on ``robot``'s joints. ``limit`` ``(nv,)`` defaults
+    to the model's; entries that are 0 or ≥ 1e10 (in the model: "not given") or inf are
+    unbounded."""
 
     name = "velocity limits"
 
@@ -82,7 +83,8 @@ class VelocityLimit(Limit):
 
 
 class AccelerationLimit(Limit):
-    """``|a| ≤ ā`` (module docstring); ``limit``: a scalar or ``(nv,)`` (rad/s², m/s²)."""
+    """``|a| ≤ ā`` (module docstring) on ``robot``'s joints; ``limit``: a scalar or
+    ``(nv,)`` (rad/s², m/s²)."""
 
     name = "acceleration limits"
 
@@ -94,8 +96,9 @@ class AccelerationLimit(Limit):
 
 
 class PositionLimit(Limit):
-    """The joints' position limits (module docstring): ``gain`` is ``γ``, ``braking`` the
-    deceleration ``ā`` the acceleration-level bound assumes (scalar or ``(nv,)``)."""
+    """The position limits of ``robot``'s joints (module docstring): ``gain`` is ``γ``,
+    ``braking`` the deceleration ``ā`` the acceleration-level bound assumes (scalar or
+    ``(nv,)``)."""
 
     name = "position limits"
 
@@ -138,8 +141,8 @@ class PositionLimit(Limit):
 
 
 class EffortLimit(Limit):
-    """``|M(q) a + h(q, v)| ≤ τ̄`` on the joints with a finite effort limit (module
-    docstring); ``limit`` ``(nv,)`` defaults to the model's (0 or ≥ 1e10: none)."""
+    """``|M(q) a + h(q, v)| ≤ τ̄`` on the joints of ``robot`` with a finite effort limit
+    (module docstring); ``limit`` ``(nv,)`` defaults to the model's (0 or ≥ 1e10: none)."""
 
     name = "torque limits"
 

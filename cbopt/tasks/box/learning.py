@@ -96,7 +96,7 @@ def predicate_state(task: BoxTask, sim: Simulator, lifted: bool, placed: bool) -
 class BoxEpisodes:
     """The box task as a :class:`~cbopt.execution.environment.PredicateTask`: its actions
     (:data:`~cbopt.tasks.box.task.ACTIONS`), its predicate state, its rewards (module
-    docstring) and the carry memory of an episode."""
+    docstring) and the carry memory of an episode, for ``robot`` (the uBot)."""
 
     actions = ACTIONS
 

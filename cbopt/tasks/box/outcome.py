@@ -10,6 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from cbopt.errors import InputError
+from cbopt.fields import documented
 from cbopt.sim import SimTrajectory
 from cbopt.tasks.box.task import FREE_FORCE, LIFTED, PLACED, RESTING, TILT
 from cbopt.world import World
@@ -17,9 +18,13 @@ from cbopt.world import World
 HANDS = ("left_hand", "right_hand")
 
 
+@documented
 @dataclass(frozen=True)
 class TaskOutcome:
-    """What a run achieved (heights and distances in m, the tilt in degrees)."""
+    """What a run achieved (heights and distances in m, the tilt in degrees): the box's
+    ``max_lift`` above its start, whether it was ``lifted_while_held`` and
+    ``placed_while_held``, its ``final_offset`` from its start, whether it was
+    ``released``."""
 
     max_lift: float
     lifted_while_held: bool
@@ -53,7 +58,7 @@ class TaskOutcome:
 class CarryMemory:
     """Whether the box has been lifted, and then carried down to rest while held all along
     (a drop ends a carry: the box must be lifted again), and its largest tilt while carried
-    (rad). Fed run by run."""
+    (rad): ``lifted``, ``placed``, ``carried``, ``max_tilt``. Fed run by run."""
 
     lifted: bool = False
     placed: bool = False

@@ -64,6 +64,7 @@ import pinocchio as pin
 from cbopt import cb
 from cbopt.cb.program import ControlProgram, DeferredStep, DriverSettings, ProgramStep
 from cbopt.errors import InputError, UnknownNameError
+from cbopt.fields import documented
 from cbopt.model import RobotModel
 from cbopt.world import World
 
@@ -109,10 +110,12 @@ CARRY_GAIN = 1.0  # 1/s, hands carrying the box (module docstring, *Level*)
 LEVEL_GAIN = 10.0  # 1/s, the hands' orientation held while they carry the box
 
 
+@documented
 @dataclass(frozen=True)
 class BoxGeometry:
     """Where the task's hand targets are (world frame, m): the box's centre in x–y as the
-    box pose sensor reads it, its centre height when it rests on the table, its width."""
+    box pose sensor reads it, and its centre height when it rests on the table (``centre``,
+    ``(3,)``), and ``half_width``, half its width."""
 
     centre: np.ndarray
     half_width: float

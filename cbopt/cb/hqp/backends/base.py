@@ -22,7 +22,8 @@ from cbopt.checks import FloatArray
 
 @dataclass(frozen=True, eq=False)
 class LevelQP:
-    """One level's QP: ``min ½ zᵀHz + gᵀz  s.t.  lower ≤ G z ≤ upper``.
+    """One level's QP: ``min ½ zᵀHz + gᵀz  s.t.  lower ≤ G z ≤ upper`` (``H`` the Hessian
+    ``(n, n)``, ``g`` the linear term ``(n,)``).
 
     ``G is None`` means the identity (simple bounds on ``z``). ``lower``/``upper`` hold
     finite values or ``±inf``; ``z = 0`` satisfies them. ``key`` names the level (its
@@ -45,7 +46,8 @@ class LevelQP:
 
 @dataclass(frozen=True, eq=False)
 class LevelResult:
-    """A back-end's answer: the minimiser ``z`` (``None`` on failure) and a status text."""
+    """A back-end's answer: the minimiser ``z`` (``None`` on failure), whether it is
+    ``ok``, a status text ``info`` and the solver's ``iterations``."""
 
     z: FloatArray | None
     ok: bool
