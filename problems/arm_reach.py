@@ -52,10 +52,16 @@ from cbopt.viz.plots import DEMO_COLOR, DMP_COLOR, plot_joint_trajectories, save
 from cbopt.viz.scene import Scene
 from problems import command_line, write_metrics
 
+#: How long the default run takes (s): ``cbopt run arm_reach``, measured on a 2-core machine.
+RUN_TIME_S = 7.0
+
 ROBOT = "two_link_arm"
 JOINTS = ("shoulder", "elbow")
 FIGURE = "figure1_arm_dmp.png"
 ANIMATION = "arm_reach.html"
+#: The units of the metrics whose names do not say them (:func:`problems.metric_units`).
+UNITS = {"n_basis": "1", "saturation_events": "1", "integrated_squared_jerk": "rad²/s⁵",
+         "dmp_tau_over_cb_convergence": "1", "jerk_dmp_over_cb": "1"}  # fmt: skip
 
 
 #: The reach converges once its potential is flat to 5e-8 of its start over 20 control
@@ -291,14 +297,13 @@ def figure(result: ArmReach) -> Figure:
     the CB's convergence and the DMP's ``τ`` marked."""
     demo = result.demonstration.trajectory
     fig = plot_joint_trajectories(
-        [("CB demonstration", demo, DEMO_COLOR), ("DMP (same start and goal)", result.rollout,
-                                                  DMP_COLOR)],
+        [("CB demonstration", demo, DEMO_COLOR, {"linewidth": 3.6}),  # wide under the DMP
+         ("DMP (same start and goal)", result.rollout, DMP_COLOR)],
         [(j, joint) for j, joint in enumerate(JOINTS)],
         title="Figure 1: two-link arm, CB demonstration and its DMP",
     )  # fmt: skip
     converged = [e.t for e in result.demonstration.controller_events() if e.kind == "converged"]
     for j, ax in enumerate(fig.axes):
-        ax.lines[0].set_linewidth(3.6)  # the demonstration wide under the DMP: both show
         ax.plot(result.execution.t, result.execution.q[:, j], color="0.1", linestyle=":",
                 linewidth=0.9, label="DMP executed in the simulator")  # fmt: skip
         ax.axvline(result.dmp.tau, color=DMP_COLOR, linewidth=0.8, linestyle="--",
@@ -367,7 +372,7 @@ def run(out_dir: Path, *, quick: bool = False, progress: bool = True) -> dict:
     with scene(result) as view:
         html = view.save_html(out_dir / ANIMATION, title="cbopt — arm_reach: CB, then DMP")
     metrics["files"] = [png.name, html.name, "metrics.json"]
-    write_metrics(out_dir, metrics)
+    write_metrics(out_dir, metrics, UNITS)
     if progress:
         rmse = metrics["dmp"]["reproduction_rmse_rad"]
         print(f"  CB converged in {metrics['cb']['convergence_time_s']:.2f} s, DMP τ = "

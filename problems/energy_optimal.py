@@ -1,6 +1,8 @@
-"""Energy-optimal DMPs that keep their subgoals (issue 8): the report's last two future
-directions — find the subgoals of a demonstration and enforce them, and optimise a learned
-DMP for energy while the movement stays the same task.
+"""Energy-optimal DMPs that keep their subgoals: the two-link arm through a via point and the
+uBot's right arm in the box task.
+
+The report's last two future directions: find the subgoals of a demonstration and enforce
+them, and optimise a learned DMP for energy while the movement stays the same task.
 
 Two cases, each a Control Basis demonstration, the DMP learned from it, the subgoals
 detected in it (:mod:`cbopt.dmp.detection`) and the DMP's weights optimised for
@@ -79,6 +81,9 @@ from cbopt.viz.scene import Scene
 from cbopt.world import World
 from problems import command_line, write_metrics
 
+#: How long the default run takes (s): ``cbopt run energy_optimal``, measured on a 2-core machine.
+RUN_TIME_S = 78.0
+
 BEFORE, AFTER = DMP_COLOR, "#2ca02c"  # learned DMP blue, optimised green
 #: The box task's transition model (Q-learning on it with the task's settings), and the
 #: uBot DMP's Gaussians per joint (as ubot_box_pickup learns them).
@@ -100,6 +105,17 @@ ARM_REACH = ReachSettings(gain=1.5, limit_margin=0.05, axes="xz",
 ARM_JOINTS = ("shoulder", "elbow")
 UBOT_ENERGY = EnergySettings(progress=False)
 ENFORCEMENT = EnforcementSettings()
+#: The units of the metrics whose names do not say them (:func:`problems.metric_units`):
+#: a subgoal's violation is in rad, the limits' in theirs.
+UNITS = {
+    "energy_before": "N²·m²·s", "energy_after": "N²·m²·s", "reduction": "1",
+    "iterations": "1", "n_weights": "1", "n_samples": "1", "n_holding_subgoals": "1",
+    "n_tube_subgoals": "1", "grid_violations": "rad", "torque limits": "N·m",
+    "velocity limits": "rad/s", "goal velocity": "rad/s", "goal acceleration": "rad/s²",
+    "grid_violation_max": "rad, rad/s, rad/s² or N·m (the worst group's)",
+    "subgoals": "rad", "goal": "rad", "joint_limits": "rad", "saturation_events": "1",
+    "max_lift": "m", "final_offset": "m",
+}  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -354,13 +370,17 @@ def measure(arm: Case, ubot: UbotCase) -> dict:
 # ---------------------------------------------------------------------- figures
 def case_figure(case: Case, title: str) -> Figure:
     """Per DOF, the joint angle (left) and its torque (right) of the learned (blue) and
-    the optimised (green) DMP on the optimisation grid; each subgoal a black bar of its
-    tolerance (the uBot's grip-holding subgoals small grey ones, its tube a grey band)."""
+    the optimised (green) DMP on the optimisation grid; each named subgoal a black bar of
+    its tolerance, at a dotted line labelled at the top (names less than :data:`NEAR` of
+    the duration apart share a label), the uBot's grip-holding subgoals an orange band and
+    its tube a grey one."""
     r = case.result
     n = case.dmp.n_dof
-    fig = Figure(figsize=(10.0, 2.0 + 1.9 * n), layout="constrained")
+    fig = Figure(figsize=(10.0, 2.3 + 1.9 * n), layout="constrained")
     axes = fig.subplots(n, 2, sharex=True, squeeze=False)
     torque_of = {j: i for i, j in enumerate(r.joints.torque_joints)}
+    named = [sg for sg in case.subgoals if not _minor(sg)]
+    groups = _label_groups(named, NEAR * r.trajectory.t[-1])
     for j, label in enumerate(case.labels):
         ax, tx = axes[j]
         for name, traj, tau, colour in (
@@ -369,29 +389,24 @@ def case_figure(case: Case, title: str) -> Figure:
         ):
             ax.plot(traj.t, traj.x[:, j], color=colour, linewidth=1.5, label=name)
             tx.plot(traj.t, tau[:, torque_of[label]], color=colour, linewidth=1.3, label=name)
-        tube_of = [sg for sg in case.subgoals if sg.name.startswith("tube")]
-        if tube_of:
-            at = np.array([sg.time for sg in tube_of])
-            q, tol = (np.array([getattr(sg, f)[j] for sg in tube_of]) for f in ("q", "tol"))
-            ax.fill_between(at, q - tol, q + tol, color="0.9", zorder=0,
-                            label="tube around the learned DMP")  # fmt: skip
-        for sg in case.subgoals:
-            if sg.name.startswith("tube"):
-                continue
-            holding = _minor(sg)
-            ax.errorbar(sg.time, sg.q[j], yerr=sg.tol[j], fmt="." if holding else "o",
-                        color="0.6" if holding else "black", markersize=2 if holding else 4,
-                        capsize=0 if holding else 3, linewidth=0.8, zorder=3)  # fmt: skip
+        for prefix, colour, what in (
+            ("tube", "0.9", "tube around the learned DMP"),
+            ("holding", "#f5b971", "the grip's course ± tol"),
+        ):
+            _band(ax, [sg for sg in case.subgoals if sg.name.startswith(prefix)], j,
+                  color=colour, label=what)  # fmt: skip
+        for sg in named:
+            ax.errorbar(sg.time, sg.q[j], yerr=sg.tol[j], fmt="o", color="black",
+                        markersize=4, capsize=3, linewidth=0.8, zorder=3)  # fmt: skip
+        for at, _ in groups:
+            ax.axvline(at, color="0.7", linewidth=0.6, linestyle=":", zorder=0)
         ax.set_ylabel(f"{label} [rad]", fontsize=8)
         tx.set_ylabel(f"τ {label} [N·m]", fontsize=8)
         for a in (ax, tx):
             a.grid(True, linewidth=0.3, alpha=0.6)
-    named = [sg for sg in case.subgoals if not _minor(sg)]
-    line = {"arrowstyle": "-", "color": "0.5", "linewidth": 0.5}
-    for i, sg in enumerate(named):  # staggered, so that neighbours do not overlap
-        axes[0, 0].annotate(sg.name, (sg.time, sg.q[0]), textcoords="offset points",
-                            xytext=(0, 8 + 10 * (i % 2)), fontsize=6, ha="center",
-                            arrowprops=line)  # fmt: skip
+    top = axes[0, 0].secondary_xaxis("top")
+    top.set_xticks([at for at, _ in groups], [text for _, text in groups], rotation=90,
+                   fontsize=7)  # fmt: skip
     axes[0, 0].errorbar([], [], yerr=[], fmt="o", color="black", label="subgoal ± tol")
     axes[0, 0].legend(loc="best", fontsize=7)
     for a in axes[-1]:
@@ -399,6 +414,38 @@ def case_figure(case: Case, title: str) -> Figure:
     fig.suptitle(f"{title}: energy {r.energy_before:.4g} → {r.energy_after:.4g} N²·m²·s "
                  f"(−{100 * r.reduction:.1f} %), {r.solve_time:.2f} s")  # fmt: skip
     return fig
+
+
+#: Subgoals closer in time than this fraction of the movement share one label.
+NEAR = 0.03
+
+
+def _label_groups(subgoals: list[Subgoal], near: float) -> list[tuple[float, str]]:
+    """``(time, "name, name …")`` of each run of subgoals less than ``near`` s apart."""
+    groups: list[list[Subgoal]] = []
+    for sg in sorted(subgoals, key=lambda sg: sg.time):
+        if groups and sg.time - groups[-1][-1].time < near:
+            groups[-1].append(sg)
+        else:
+            groups.append([sg])
+    return [(float(np.mean([sg.time for sg in g])), ", ".join(sg.name for sg in g))
+            for g in groups]  # fmt: skip
+
+
+def _band(ax, subgoals: list[Subgoal], j: int, **style) -> None:
+    """Subgoals of DOF ``j`` as a band ``q ± tol`` over their times, one stretch per run
+    of evenly spaced ones (a gap of more than twice the spacing ends a stretch)."""
+    if not subgoals:
+        return
+    at = np.array([sg.time for sg in subgoals])
+    q = np.array([sg.q[j] for sg in subgoals])
+    tol = np.array([np.broadcast_to(sg.tol, sg.q.shape)[j] for sg in subgoals])
+    gaps = np.diff(at)
+    breaks = np.flatnonzero(gaps > 2 * np.median(gaps)) + 1 if gaps.size else []
+    label = style.pop("label")
+    for k, part in enumerate(np.split(np.arange(at.size), breaks)):
+        ax.fill_between(at[part], q[part] - tol[part], q[part] + tol[part], linewidth=0,
+                        zorder=1, label=label if k == 0 else None, **style)  # fmt: skip
 
 
 def energy_bars(cases: list[Case]) -> Figure:
@@ -441,16 +488,22 @@ def run(out_dir: Path, *, quick: bool = False, progress: bool = True) -> dict:
                     out_dir / "ubot_arm_energy.png"),
         save_figure(energy_bars([arm, ubot.case]), out_dir / "energy_bars.png"),
     ]  # fmt: skip
+    named = [sg for sg in ubot.case.subgoals if not _minor(sg)]
     with Scene(ubot.case.robot, world=ubot.world) as scene:
-        scene.animate(ubot.case.after)
+        scene.add_subgoals(named, "right_hand", group=settings.ubot_arm)
+        scene.add_frame_path(ubot.case.after, "right_hand", color=AFTER)
+        scene.animate(ubot.case.after, forces=True)
         files.append(scene.save_html(out_dir / "energy_optimal.html",
                                      title="uBot box task, energy-optimal right arm"))  # fmt: skip
     with Scene(arm.robot) as scene:
+        scene.add_subgoals(arm.subgoals, "tip")
+        scene.add_frame_path(arm.before, "tip", name="learned", color=BEFORE)
+        scene.add_frame_path(arm.after, "tip", name="optimised", color=AFTER)
         scene.animate(arm.after)
         files.append(scene.save_html(out_dir / "two_link_energy.html",
                                      title="two-link arm, energy-optimal DMP"))  # fmt: skip
     metrics["files"] = [f.name for f in files] + ["metrics.json"]
-    write_metrics(out_dir, metrics)
+    write_metrics(out_dir, metrics, UNITS)
     stages.update()
     stages.close()
     if progress:

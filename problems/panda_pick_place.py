@@ -1,6 +1,7 @@
-"""Franka Panda pick-and-place with its gripper: Q-learning picks a Control Basis program,
-which demonstrates; a DMP learns it, reproduces it, goes to a new goal and backs off from an
-obstacle.
+"""Franka Panda pick-and-place: a learned Control Basis program demonstrates; a DMP reproduces
+it, goes to a new goal and backs off from an obstacle.
+
+Q-learning picks the program, the Panda's gripper squeezes the box.
 
 The task is :mod:`cbopt.tasks.panda`: a 5 cm, 0.2 kg box on a table, the hand frame
 ``panda_hand_tcp`` between the finger pads, pointing down. The Panda is example-robot-data's
@@ -73,11 +74,19 @@ from cbopt.viz.scene import Scene
 from cbopt.world import Obstacle, World
 from problems import command_line, write_metrics
 
+#: How long the default run takes (s): ``cbopt run panda_pick_place``, measured on a 2-core machine.
+RUN_TIME_S = 53.0
+
 #: The transition model (learning.explore in the simulator; ``record()`` rebuilds it).
 TABLE = Path(__file__).resolve().parent / "data" / "panda_transitions.json"
 EVALUATIONS, LIVE_EVALUATIONS, JITTER = 20, 4, 0.01  # greedy runs: table, live (±1 cm)
 N_BASIS, DT, SHIFT = 100, 1e-3, np.array([0.0, 0.03, 0.0])  # DMP; the new goal (m)
 MONITOR = {"k_ticks": 200, "epsilon_rad": 0.1, "tolerance_rad": 1e-4}
+#: The units of the metrics whose names do not say them (:func:`problems.metric_units`).
+UNITS = {name: "1" for name in (
+    "greedy_success", "episodes", "transitions", "states", "success_rate", "live_episodes",
+    "live_success_rate", "n_basis", "reproduction_error_of_span", "detections", "reversals",
+    "max_retries", "calibration_detections_without_nominal_offset")}  # fmt: skip
 REVERSAL = PhaseReversal(max_retries=2, hold=0.4)
 BALL = Obstacle.sphere("ball", 0.025, (0.40, 0.0, 0.40))  # on the hand's way to the box
 FIGURE_JOINTS = ("panda_joint1", "panda_joint4", "panda_finger_joint1")
@@ -146,7 +155,8 @@ def run(out_dir: Path, *, quick: bool = False, progress: bool = True) -> dict:
         "live_episodes": lives, "live_success_rate": learning.evaluate(
             environment(robot, jittered), result, episodes=lives, seed=2)}}  # fmt: skip
     curve = result.curve
-    plots.save_figure(plots.plot_learning_curve(curve.returns, curve.successes),
+    plots.save_figure(plots.plot_learning_curve(curve.returns, curve.successes,
+                                                title="Q-learning of the Panda's pick-and-place"),
                       out_dir / "learning_curve.png")  # fmt: skip
     stages.update()
 
@@ -232,11 +242,12 @@ def run(out_dir: Path, *, quick: bool = False, progress: bool = True) -> dict:
     for trajectory, name in ((cb_run, "panda_pick_place_cb"),
                              (runs["dmp"].trajectory, "panda_pick_place")):  # fmt: skip
         with Scene(robot, world=world) as scene:
-            scene.animate(trajectory)
+            scene.add_frame_path(trajectory, panda.TCP, color=plots.DMP_COLOR)
+            scene.animate(trajectory, forces=True)
             scene.save_html(out_dir / f"{name}.html", title=name.replace("_", " "))
     stages.update()
     stages.close()
-    write_metrics(out_dir, metrics)
+    write_metrics(out_dir, metrics, UNITS)
     return metrics
 
 

@@ -1,5 +1,5 @@
-"""Render the project robots and three robots of example-robot-data: a meshcat HTML scene and
-a PNG of orthographic views each.
+"""Draw the project robots and three of example-robot-data: a meshcat scene and a PNG of
+orthographic views each.
 
 The robots are :data:`ROBOTS`: ``two_link_arm`` and ``ubot`` (the project's own) and
 ``panda``, ``ur5`` and ``talos`` (example-robot-data's; any other of its robots loads by
@@ -17,6 +17,9 @@ import robots
 from cbopt.viz.plots import plot_robot, save_figure
 from cbopt.viz.scene import Scene
 from problems import command_line, write_metrics
+
+#: How long the default run takes (s): ``cbopt run robot_gallery``, measured on a 2-core machine.
+RUN_TIME_S = 12.0
 
 #: The robots drawn: the project's own, then example-robot-data's.
 ROBOTS = (*robots.PROJECT_ROBOTS, "panda", "ur5", "talos")
@@ -42,7 +45,7 @@ def run(out_dir: Path, *, quick: bool = False, progress: bool = True) -> dict:
         }
         if progress:
             print(f"  {name}: {html.name} ({html.stat().st_size / 1e6:.1f} MB), {png.name}")
-    write_metrics(out_dir, metrics)
+    write_metrics(out_dir, metrics, {"nq": "1", "nv": "1"})
     return metrics
 
 

@@ -69,6 +69,9 @@ from cbopt.viz.scene import Scene
 from cbopt.world import World
 from problems import command_line, write_metrics
 
+#: How long the default run takes (s): ``cbopt run ubot_box_pickup``, measured on a 2-core machine.
+RUN_TIME_S = 112.0
+
 #: The transition model Q-learning runs on (recorded by cbopt.cb.learning.explore).
 TABLE = Path(__file__).resolve().parent / "data" / "ubot_box_transitions.json"
 #: Greedy evaluations on the recorded model (Q-learning itself takes the task's settings,
@@ -87,6 +90,19 @@ GOAL_OFFSET = np.deg2rad(5.0)
 GOAL_JOINTS = ("left_upper_arm_yaw", "right_upper_arm_yaw")
 TIME_SCALES = (0.5, 2.0)
 FIGURE_JOINTS = ("right_shoulder_pitch", "right_elbow")
+LEARNING_TITLE = "Q-learning of the box pick-up program (recorded transition model)"
+#: The units of the metrics whose names do not say them (:func:`problems.metric_units`).
+UNITS = {
+    "duration": "s", "completion_time": "s", "tau": "s", "seconds_saved_by_retiming": "s",
+    "steps": "s", "max_lift": "m", "final_offset": "m", "max_tilt": "deg",
+    "rmse_to_demo": "rad", "max_error_to_demo": "rad", "reference_error_max": "rad",
+    "residual": "m or N (the controller's task units)", "jerk_demo": "rad²/s⁵",
+    "jerk_dmp": "rad²/s⁵", "n_basis": "1", "episodes": "1", "success_rate": "1",
+    "greedy_success": "1", "final_success_rate_last_50": "1", "live_success_rate": "1",
+    "reproduction_error_of_span": "1", "completion_time_ratio": "1", "time_scale": "1",
+    "shape_correlation_to_dmp": "1", "shape_correlation_to_demo": "1",
+    "limit_violations": "1", "peak_speed_over_limit": "1", "free_peak_speed_over_limit": "1",
+}  # fmt: skip
 
 
 def environment(robot: RobotModel) -> SimulatorEnvironment:
@@ -178,7 +194,8 @@ def run(out_dir: Path, *, quick: bool = False, progress: bool = True) -> dict:
         robot, result, LIVE_EVALUATIONS // 2 if quick else LIVE_EVALUATIONS
     )
     curve = result.curve  # type: ignore[attr-defined]
-    save_figure(plot_learning_curve(curve.returns, curve.successes), out_dir / "learning_curve.png")
+    save_figure(plot_learning_curve(curve.returns, curve.successes, title=LEARNING_TITLE),
+                out_dir / "learning_curve.png")  # fmt: skip
     stages.update()
 
     demo = run_program(box.BoxTask(robot, world).program(actions), Simulator(robot, world))
@@ -257,16 +274,18 @@ def run(out_dir: Path, *, quick: bool = False, progress: bool = True) -> dict:
 
     for name, fig in make_figures(robot, trimmed, variants).items():
         save_figure(fig, out_dir / f"{name}.png")
-    for trajectory, name, title in (
-        (demo.trajectory, "ubot_box_pickup_cb", "uBot box pick-up: CB demo"),
-        (runs["dmp"].trajectory, "ubot_box_pickup", "uBot box pick-up: DMP"),
+    for trajectory, name, title, colour in (
+        (demo.trajectory, "ubot_box_pickup_cb", "uBot box pick-up: CB demo", DEMO_COLOR),
+        (runs["dmp"].trajectory, "ubot_box_pickup", "uBot box pick-up: DMP", DMP_COLOR),
     ):
         with Scene(robot, world=world) as scene:
-            scene.animate(trajectory)
+            for hand in box.HANDS:
+                scene.add_frame_path(trajectory, hand, color=colour)
+            scene.animate(trajectory, forces=True)  # the squeeze, the box's weight
             scene.save_html(out_dir / f"{name}.html", title=title)
     stages.update()
     stages.close()
-    write_metrics(out_dir, metrics)
+    write_metrics(out_dir, metrics, UNITS)
     return metrics
 
 
@@ -278,20 +297,23 @@ def make_figures(
     arms = robot.groups["arms"]
     columns = [(arms.index(j), j.replace("_", " ")) for j in FIGURE_JOINTS]
     fig2 = plot_joint_trajectories(
-        [("demonstration (CB, pauses trimmed)", demonstration, DEMO_COLOR),
+        [("demonstration (CB, pauses trimmed)", demonstration, DEMO_COLOR,
+          {"linewidth": 4.5, "alpha": 0.45}),
          ("DMP", variants["dmp"], DMP_COLOR)],
         columns, title="Figure 2 — uBot box pick-up: demonstration vs DMP",
     )  # fmt: skip
+    # the DMP follows its demonstration closely: the demonstration wide and pale under the
+    # DMP's dashed line, so that both show where they coincide
     fig3a = plot_joint_trajectories(
-        [("demonstration", demonstration, DEMO_COLOR),
-         ("DMP, same goal", variants["dmp"], "0.55"),
+        [("demonstration", demonstration, DEMO_COLOR, {"linewidth": 4.5, "alpha": 0.45}),
+         ("DMP, same goal", variants["dmp"], "0.15", {"linestyle": "--", "linewidth": 1.3}),
          ("DMP, goal +5°", variants["goal+5deg"], DMP_COLOR)],
         [(arms.index(GOAL_JOINTS[1]), GOAL_JOINTS[1].replace("_", " "))],
         title="Figure 3a — generalisation in joint space (goal +5°)",
     )  # fmt: skip
     scaled = [(name, traj) for name, traj in variants.items() if name.startswith("time")]
     fig3b = plot_joint_trajectories(
-        [("demonstration", demonstration, DEMO_COLOR)]
+        [("demonstration", demonstration, DEMO_COLOR, {"linewidth": 4.5, "alpha": 0.45})]
         + [(f"DMP, τ {name[5:]}", traj, color) for (name, traj), color
            in zip(scaled, (DMP_COLOR, "#2ca02c"), strict=False)],
         columns[:1], title="Figure 3b — generalisation in time (τ scaled)",

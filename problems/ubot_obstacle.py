@@ -33,10 +33,11 @@ blocked movement and the DMP recovers (report §4.1, Figures 4–6).
    Also unobstructed runs the calibration did not see — a heavier and a lighter box, a
    box 1 cm further — must raise no alarm (false-alarm checks).
 
-Writes to ``out_dir``: ``figure6_left_shoulder.png`` (a, b), ``figure_recovery.png``
-(c, d, e; captions from the metrics' counts), ``ubot_obstacle.html`` (meshcat, scenario
-b: the post shown, then removed), ``ubot_obstacle_deflection.html`` (scenario d) and
-``metrics.json``. Run
+Writes to ``out_dir``: ``figure4_no_obstacle.png`` and ``figure5_obstacle.png`` (the
+report's film strips: scenario a, and scenario b blocked, backed off, then free),
+``figure6_left_shoulder.png`` (a, b), ``figure_recovery.png`` (c, d, e; captions from the
+metrics' counts), ``ubot_obstacle.html`` (meshcat, scenario b: the post shown, then
+removed), ``ubot_obstacle_deflection.html`` (scenario d) and ``metrics.json``. Run
 ``python -m problems.ubot_obstacle`` or ``cbopt run ubot_obstacle``.
 """
 
@@ -72,10 +73,13 @@ from cbopt.execution import (
 from cbopt.model import RobotModel
 from cbopt.sim import Simulator
 from cbopt.tasks import box
-from cbopt.viz.plots import plot_recovery, save_figure
+from cbopt.viz.plots import plot_recovery, plot_snapshots, save_figure
 from cbopt.viz.scene import Scene
 from cbopt.world import Obstacle, World, signed_distance
 from problems import command_line, write_metrics
+
+#: How long the default run takes (s): ``cbopt run ubot_obstacle``, measured on a 2-core machine.
+RUN_TIME_S = 113.0
 
 #: The box task's transition model (Q-learning on it with the task's settings; quick runs
 #: take half the episodes), and the DMP's Gaussians per joint.
@@ -111,6 +115,19 @@ JOINT = "left_shoulder_roll"
 CHECKS = {"box 1.55 kg": {"box_mass": 1.55}, "box 1.0 kg": {"box_mass": 1.0},
           "box 1 cm further": {"box_x": 0.31}}  # fmt: skip
 QUICK_CHECKS = ("box 1.55 kg",)
+#: The units of the metrics whose names do not say them (:func:`problems.metric_units`).
+UNITS = {
+    "cb_duration": "s", "tau": "s", "seconds_saved_by_retiming": "s", "greedy_success": "1",
+    "k": "ticks", "epsilon": "rad", "tolerance": "rad", "max_retries": "1", "hold": "s",
+    "detour": "m", "retreat": "m", "radius": "m", "fade": "m", "detections": "1",
+    "detections_without_nominal_offset": "1", "saturated_steps": "1", "reversals": "1",
+    "retreats": "1", "deflections": "1", "reversing_bands": "1", "retreating_bands": "1",
+    "max_lift": "m", "final_offset": "m", "duration": "s", "events": "s", "t": "s",
+    "state_error": "rad", "left_hand_force": "N", "unobstructed_detections_with_the_bound": "1",
+    "obstacle_removed_at": "s", "first_contact": "s", "first_detection": "s",
+    "delay_steps": "ticks", "contacts": "s", "min_clearance_after_first_contact": "m",
+    "max_clearance_after_first_contact": "m",
+}  # fmt: skip
 
 
 # ---------------------------------------------------------------------- stages
@@ -329,24 +346,63 @@ def run(out_dir: Path, *, quick: bool = False, progress: bool = True) -> dict:
     metrics["scenarios"] = scenarios
     stages.update()
 
-    for name, fig in make_figures(robot, runs, scenarios).items():
+    for name, fig in make_figures(robot, runs, scenarios, worlds).items():
         save_figure(fig, out_dir / f"{name}.png")
     for key, name, title in (("b", "ubot_obstacle", "uBot: post removed after two back-ups"),
                              ("d", "ubot_obstacle_deflection", "uBot: deflection")):  # fmt: skip
         with Scene(robot, world=worlds[key]) as scene:
-            scene.animate(runs[key].trajectory)
+            scene.add_frame_path(runs[key].trajectory, "left_hand")
+            scene.animate(runs[key].trajectory, forces=True)  # the push on the obstacle
             scene.save_html(out_dir / f"{name}.html", title=title)
     stages.update()
     stages.close()
-    write_metrics(out_dir, metrics)
+    write_metrics(out_dir, metrics, UNITS)
     return metrics
 
 
-def make_figures(
-    robot: RobotModel, runs: dict[str, SupervisedRun], scenarios: dict[str, dict]
+def film_strips(
+    robot: RobotModel, runs: dict[str, SupervisedRun], worlds: dict[str, World]
 ) -> dict[str, Figure]:
-    """Figure 6 (a, b) and the escalation / deflection figure (c, d, e), by file name; the
-    captions' counts are the metrics' (``scenarios``)."""
+    """The report's Figures 4 and 5 as film strips of scenarios (a) and (b), by file name:
+    the task without an obstacle (start, both hands on the box, the box at its highest,
+    put down and let go), and with the post, around the left arm (blocked at the first
+    detection, backed off at the end of the first reversal, the post removed, the box at
+    its highest)."""
+    free, post = runs["a"].trajectory, runs["b"].trajectory
+
+    def highest(traj) -> float:
+        return float(traj.t[np.argmax(traj.box_pose[:, 2])])
+
+    grasped = float(free.t[np.argmax(box.hands_pressing(free).all(axis=0))])
+    strips = {
+        "figure4_no_obstacle": plot_snapshots(
+            robot, free, [0.0, grasped, highest(free), free.t[-1]], world=worlds["a"],
+            captions=["start", "both hands on the box", "the box at its highest",
+                      "put down, let go"],
+            title="Figure 4 — the DMP picks up the box, no obstacle (scenario a)",
+        ),
+    }  # fmt: skip
+    events = [runs["b"].events_of(kind)[0].t
+              for kind in ("detected", "reversal_end", "obstacle_removed")]  # fmt: skip
+    around = worlds["b"].obstacle("left_post").pose.translation + [0.0, 0.0, 0.18]
+    strips["figure5_obstacle"] = plot_snapshots(
+        robot, post, [*events, highest(post)], world=worlds["b"], focus=(around, 0.32),
+        captions=["blocked by the post: detected", "phase run backwards: backed off",
+                  "the post removed", "the box at its highest"],
+        title="Figure 5 — a post in the left arm's way: blocked, backing off, then free (b)",
+    )  # fmt: skip
+    return strips
+
+
+def make_figures(
+    robot: RobotModel,
+    runs: dict[str, SupervisedRun],
+    scenarios: dict[str, dict],
+    worlds: dict[str, World],
+) -> dict[str, Figure]:
+    """Figures 4 and 5 (:func:`film_strips`), Figure 6 (a, b) and the escalation /
+    deflection figure (c, d, e), by file name; the captions' counts are the metrics'
+    (``scenarios``)."""
     col = robot.groups["arms"].index(JOINT)
     c, e = scenarios["c"], scenarios["e"]
     captions = {
@@ -368,6 +424,7 @@ def make_figures(
     label = JOINT.replace("_", " ")
     title = "Figure 6 — left shoulder, without and with an obstacle"
     return {
+        **film_strips(robot, runs, worlds),
         "figure6_left_shoulder": plot_recovery([panel("a"), panel("b")], label, title=title),
         "figure_recovery": plot_recovery([panel("c"), panel("d"), panel("e")], label,
                                          title="Escalation, deflection, force bound"),

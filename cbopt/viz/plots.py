@@ -1,8 +1,8 @@
-"""matplotlib figures of cbopt: robot drawings, and (in later modules) motion plots.
+"""matplotlib figures of cbopt: robot drawings, snapshots of a run, motion plots.
 
 Figures are returned as ``matplotlib.figure.Figure`` objects built without pyplot's global
-state, so they work in scripts, notebooks and headless CI alike; :func:`save_figure` writes
-them to PNG.
+state, so they work in scripts and headless CI alike (a notebook shows one with
+``display(fig)``); :func:`save_figure` writes them to PNG. Every figure has a title.
 """
 
 from __future__ import annotations
@@ -16,12 +16,16 @@ import numpy as np
 import pinocchio as pin
 from matplotlib.figure import Figure
 from matplotlib.patches import Polygon
+from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+from numpy.typing import ArrayLike
 from scipy.spatial import ConvexHull, QhullError
 
 from cbopt import files
+from cbopt.checks import as_array
 from cbopt.errors import ModelError, VisualizationError
 from cbopt.model import RobotModel
 from cbopt.trajectory import Event, Trajectory
+from cbopt.world import Floor, Obstacle, Table, World
 
 #: Orthographic views: name → (horizontal world axis, vertical world axis, depth axis, sign).
 #: The depth sign says which way the viewer looks (points with larger sign·depth are nearer).
@@ -137,49 +141,190 @@ def plot_robot(
     return fig
 
 
+# ---------------------------------------------------------------------- snapshots
+def _world_shapes(world: World, trajectory: Trajectory, i: int) -> list[tuple]:
+    """``(coal geometry, placement, rgba, scale)`` of the world's objects at sample ``i`` of
+    a simulated trajectory (the box at its ``box_pose``, obstacles only while present)."""
+    box_pose = getattr(trajectory, "box_pose", None)
+    present = getattr(trajectory, "obstacles_present", {})
+    shapes: list[tuple] = []
+    for obj in world.objects():
+        if isinstance(obj, Floor):
+            continue
+        if isinstance(obj, Table):
+            shapes.append((obj.geometry(), obj.pose, obj.color, 1.0))
+            darker = (0.7 * obj.color[0], 0.7 * obj.color[1], 0.7 * obj.color[2], obj.color[3])
+            shapes += [(coal.Box(*dims), pose, darker, 1.0) for dims, pose in obj.legs()]
+            continue
+        if obj is world.box and box_pose is not None:
+            shapes.append((obj.geometry(), pin.XYZQUATToSE3(box_pose[i]), obj.color, 1.0))
+            continue
+        if isinstance(obj, Obstacle):
+            shown = present[obj.name][i] if obj.name in present else obj.present_at(trajectory.t[i])
+            if not shown:
+                continue
+        shapes.append((obj.geometry(), obj.pose, obj.color, 1.0))
+    return shapes
+
+
+def _robot_shapes(robot: RobotModel, q: np.ndarray) -> list[tuple]:
+    """``(coal geometry, placement, rgba, meshScale)`` of the robot's visual geometry at
+    ``q``."""
+    geom = robot.visual_model if robot.visual_model is not None else robot.collision_model
+    if geom is None:
+        raise ModelError(f"{robot.name} has no visual or collision geometry to draw")
+    geom_data = geom.createData()
+    pin.forwardKinematics(robot.model, robot.data, q)
+    pin.updateGeometryPlacements(robot.model, robot.data, geom, geom_data)
+    pairs = zip(geom.geometryObjects, geom_data.oMg, strict=True)
+    return [(o.geometry, pose, np.clip(o.meshColor, 0, 1), o.meshScale) for o, pose in pairs]
+
+
+#: Direction the light of :func:`plot_snapshots` comes from (world frame).
+LIGHT = np.array([0.5, 0.3, 1.0]) / np.linalg.norm([0.5, 0.3, 1.0])
+
+
+def _hull_faces(shapes: list[tuple], eye: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """The convex hull of each shape as triangles (world frame) and their shaded colours,
+    only the faces turned towards ``eye`` (the unit direction to the camera): the painter's
+    algorithm then never draws a hull's far side over its near one."""
+    triangles, colours = [], []
+    for geometry, placement, rgba, scale in shapes:
+        local = _surface_points(geometry) * np.asarray(scale)
+        points = local @ placement.rotation.T + placement.translation
+        try:
+            hull = ConvexHull(points)
+        except QhullError:  # a flat shape: no solid to draw
+            continue
+        normals = hull.equations[:, :3]
+        shade = 0.6 + 0.4 * np.clip(normals @ LIGHT, 0.0, 1.0)
+        for simplex, s, n in zip(hull.simplices, shade, normals, strict=True):
+            if n @ eye <= 0.0:
+                continue
+            triangles.append(points[simplex])
+            colours.append(np.r_[np.clip(np.asarray(rgba[:3]) * s, 0, 1), rgba[3]])
+    return triangles, colours
+
+
+def plot_snapshots(
+    robot: RobotModel,
+    trajectory: Trajectory,
+    times: list[float],
+    *,
+    title: str,
+    world: World | None = None,
+    captions: list[str] | None = None,
+    view: tuple[float, float] = (18.0, 35.0),
+    focus: tuple[ArrayLike, float] | None = None,
+) -> Figure:
+    """A film strip: the robot (and the world: table, box where the run carried it,
+    obstacles while present) at each of ``times`` (s on the trajectory's clock), side by
+    side in 3-D (orthographic), each panel captioned with its time and ``captions``. Each
+    part is drawn as the shaded convex hull of its geometry; ``view`` is the camera's
+    ``(elevation, azimuth)`` in degrees (the default looks from the front left, above, as
+    the meshcat scenes do); ``focus`` ``(centre (3,), half-width)`` in m frames a cube
+    around a point (the whole scene, down to the floor, by default). ``trajectory.q``
+    holds full configurations ``(n_steps, nq)``."""
+    q = as_array(trajectory.q, "trajectory.q", (trajectory.n_steps, robot.nq))
+    index = [int(np.clip(np.searchsorted(trajectory.t, t), 0, trajectory.n_steps - 1))
+             for t in times]  # fmt: skip
+    elevation, azimuth = np.deg2rad(view)
+    eye = np.array([np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth),
+                    np.sin(elevation)])  # fmt: skip
+    scenes = []
+    for i in index:
+        shapes = _robot_shapes(robot, q[i])
+        if world is not None:
+            shapes += _world_shapes(world, trajectory, i)
+        scenes.append(_hull_faces(shapes, eye))
+    if focus is None:
+        every = np.concatenate([np.concatenate(tris) for tris, _ in scenes])
+        lo, hi = every.min(axis=0), every.max(axis=0)
+        lo[2] = 0.0  # down to the floor
+        centre, half = (lo + hi) / 2, max(float(np.max(hi - lo)) / 2, 0.1)
+    else:
+        centre, half = as_array(focus[0], "focus centre", (3,)), float(focus[1])
+    fig = Figure(figsize=(3.0 * len(times), 3.7))
+    fig.subplots_adjust(left=0.0, right=1.0, bottom=0.0, top=0.8, wspace=0.0)
+    for k, (tris, colours) in enumerate(scenes):
+        ax = fig.add_subplot(1, len(times), k + 1, projection="3d")
+        floor = np.linspace(-half, half, 9)
+        for c in floor:  # a floor grid, for scale and depth
+            ax.plot(centre[0] + floor, np.full(9, centre[1] + c), 0, color="0.85", lw=0.5)
+            ax.plot(np.full(9, centre[0] + c), centre[1] + floor, 0, color="0.85", lw=0.5)
+        ax.add_collection3d(
+            Poly3DCollection(tris, facecolors=colours, edgecolors=colours, linewidths=0.3)
+        )  # edges hide the seams
+        ax.set(xlim=(centre[0] - half, centre[0] + half), ylim=(centre[1] - half,
+               centre[1] + half), zlim=(centre[2] - half, centre[2] + half))  # fmt: skip
+        ax.set_box_aspect((1, 1, 1), zoom=1.25)
+        ax.set_proj_type("ortho")
+        ax.view_init(*view)
+        ax.set_axis_off()
+        caption = f"t = {trajectory.t[index[k]] - trajectory.t[0]:.2f} s"
+        if captions:
+            caption += f"\n{captions[k]}"
+        ax.set_title(caption, fontsize=9)
+    fig.suptitle(title)
+    return fig
+
+
 # ---------------------------------------------------------------------- motion plots
 DEMO_COLOR = "#d62728"  # the report's figures: demonstration red …
 DMP_COLOR = "#1f5fbf"  # … and the DMP blue
 
+#: A curve of :func:`plot_joint_trajectories`: ``(label, trajectory, colour)``, optionally
+#: with line properties (``{"linestyle": "--", "linewidth": 3, "alpha": 0.5}`` …).
+Curve = tuple[str, Trajectory, str] | tuple[str, Trajectory, str, dict]
+
 
 def plot_joint_trajectories(
-    curves: list[tuple[str, Trajectory, str]],
+    curves: list[Curve],
     columns: list[tuple[int, str] | tuple[int, str, str]],
     *,
-    title: str | None = None,
+    title: str,
     events: list[Event] | None = None,
     normalise_time: bool = False,
 ) -> Figure:
     """Joint angle against time, one panel per joint column, one line per trajectory.
 
-    ``curves`` are ``(label, trajectory, colour)``; ``columns`` are ``(index into q,
-    joint label)`` or ``(index into q, joint label, unit)`` (default ``"rad"``; ``"m"``
-    for a prismatic joint such as a gripper finger). With ``normalise_time`` the abscissa
-    is t / duration (so movements run at different speeds can be compared by shape).
-    ``events`` are drawn as thin vertical lines labelled with their source (e.g.
+    ``curves`` are ``(label, trajectory, colour)`` or ``(label, trajectory, colour,
+    style)``, ``style`` a dict of matplotlib line properties (a dashed line on top of
+    a wide one keeps two curves that coincide both visible); ``columns`` are ``(index
+    into q, joint label)`` or ``(index into q, joint label, unit)`` (default ``"rad"``;
+    ``"m"`` for a prismatic joint such as a gripper finger). ``title`` heads the figure.
+    With ``normalise_time`` the abscissa is t / duration (so movements run at different
+    speeds can be compared by shape). ``events`` are drawn as thin vertical lines (e.g.
     controller convergence).
     """
     fig = Figure(figsize=(6.4, 2.6 * len(columns)), layout="constrained")
     axes = np.atleast_1d(fig.subplots(len(columns), 1, sharex=True))
     for ax, (col, joint, *unit) in zip(axes, columns, strict=True):
-        for label, traj, color in curves:
+        for label, traj, color, *style in curves:
             t = traj.t - traj.t[0]
             if normalise_time:
                 t = t / max(traj.duration, 1e-12)
-            ax.plot(t, traj.q[:, col], color=color, label=label, linewidth=1.6)
+            ax.plot(t, traj.q[:, col], **{"color": color, "label": label, "linewidth": 1.6,
+                                          **(style[0] if style else {})})  # fmt: skip
         for event in events or []:
             ax.axvline(event.t, color="0.6", linewidth=0.6, linestyle=":")
         ax.set_ylabel(f"{joint} [{unit[0] if unit else 'rad'}]")
         ax.grid(True, linewidth=0.3, alpha=0.6)
     axes[0].legend(loc="best", fontsize=8)
     axes[-1].set_xlabel("normalised time t / T" if normalise_time else "time [s]")
-    if title:
-        fig.suptitle(title)
+    fig.suptitle(title)
     return fig
 
 
-def plot_learning_curve(returns: np.ndarray, successes: np.ndarray, window: int = 20) -> Figure:
-    """Episode return and moving-average success rate of a learning run."""
+def plot_learning_curve(
+    returns: np.ndarray,
+    successes: np.ndarray,
+    window: int = 20,
+    *,
+    title: str = "Q-learning: return and success rate per episode",
+) -> Figure:
+    """Episode return and the success rate over the last ``window`` episodes of a
+    learning run (``returns`` and ``successes`` one per episode), under ``title``."""
     returns, successes = np.asarray(returns, float), np.asarray(successes, float)
     episodes = np.arange(1, returns.size + 1)
     csum = np.concatenate([[0.0], np.cumsum(successes)])
@@ -197,6 +342,7 @@ def plot_learning_curve(returns: np.ndarray, successes: np.ndarray, window: int 
     rate.set_ylabel("success rate")
     lines = ax.get_lines() + rate.get_lines()
     ax.legend(lines, [str(line.get_label()) for line in lines], loc="lower right", fontsize=8)
+    ax.set_title(title)
     return fig
 
 
@@ -209,7 +355,7 @@ def plot_recovery(
     panels: list[tuple[str, np.ndarray, np.ndarray, list[tuple[float, float, str]], list[Event]]],
     joint: str,
     *,
-    title: str | None = None,
+    title: str,
 ) -> Figure:
     """One joint's angle against time in each panel (the report's Figure 6), with the
     spans of the recovery modes shaded and events marked.
@@ -239,6 +385,5 @@ def plot_recovery(
         if ax.get_legend_handles_labels()[0]:
             ax.legend(loc="best", fontsize=7)
     axes[-1].set_xlabel("time [s]")
-    if title:
-        fig.suptitle(title)
+    fig.suptitle(title)
     return fig

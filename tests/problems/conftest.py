@@ -20,6 +20,10 @@ def quick_report(tmp_path_factory) -> Callable[..., tuple[Path, dict]]:
         out = tmp_path_factory.mktemp("out")
         assert cli.main([*command, "--out", str(out), "--quick"]) == 0
         folder = out / (command[1] if command[0] == "run" else cli.DEMO_PROBLEM)
-        return folder, json.loads((folder / "metrics.json").read_text())
+        metrics = json.loads((folder / "metrics.json").read_text())
+        # every report: a page showing it, and the unit of every number in its metrics
+        assert (folder / "index.html").is_file()
+        assert metrics["units"] and all(isinstance(u, str) for u in metrics["units"].values())
+        return folder, metrics
 
     return run

@@ -87,7 +87,7 @@ def test_the_report_files_exist(report):
                  "panda_pick_place.html", "panda_pick_place_cb.html"):  # fmt: skip
         assert (out / name).stat().st_size > 10_000, name
     metrics = json.loads((out / "metrics.json").read_text())
-    assert set(metrics) == {"learning", "cb", "dmp", "new_goal", "monitored"}
+    assert set(metrics) == {"learning", "cb", "dmp", "new_goal", "monitored", "units"}
 
 
 def test_the_transition_table_matches_the_simulator():

@@ -111,7 +111,8 @@ def test_deflection_goes_around_the_ball_and_completes(report):
 
 def test_the_report_files(report):
     folder, m = report
-    for name in ("figure6_left_shoulder.png", "figure_recovery.png", "ubot_obstacle.html",
+    for name in ("figure4_no_obstacle.png", "figure5_obstacle.png",  # the film strips
+                 "figure6_left_shoulder.png", "figure_recovery.png", "ubot_obstacle.html",
                  "ubot_obstacle_deflection.html"):  # fmt: skip
         assert (folder / name).stat().st_size > 5000, name
     assert set(m) >= {"demonstration", "monitor", "calibration", "scenarios"}

@@ -40,21 +40,27 @@ def test_joint_trajectory_plot_draws_each_curve_per_joint():
     demo = Trajectory.from_positions(t, np.stack([np.sin(t), t], axis=1))
     fast = Trajectory.from_positions(t / 2, np.stack([np.sin(t), t], axis=1))
     fig = plot_joint_trajectories(
-        [("demonstration", demo, DEMO_COLOR), ("DMP", fast, DMP_COLOR)],
+        [("demonstration", demo, DEMO_COLOR, {"linewidth": 4.0, "alpha": 0.5}),
+         ("DMP", fast, DMP_COLOR, {"linestyle": "--"})],
         [(0, "shoulder"), (1, "elbow")],
+        title="two curves",
         events=[Event(1.0, "converged", "reach")],
         normalise_time=True,
-    )
+    )  # fmt: skip
     top, bottom = fig.axes
     assert top.get_ylabel() == "shoulder [rad]" and bottom.get_xlabel().startswith("normalised")
     lines = [line for line in top.get_lines() if line.get_label() in ("demonstration", "DMP")]
     assert [line.get_color() for line in lines] == [DEMO_COLOR, DMP_COLOR]
+    # the styles keep coinciding curves apart: a wide pale line under a dashed one
+    assert lines[0].get_linewidth() == 4.0 and lines[0].get_alpha() == 0.5
+    assert lines[1].get_linestyle() == "--"
+    assert fig.get_suptitle() == "two curves"
     # time normalisation maps both movements onto [0, 1]
     assert all(np.isclose(line.get_xdata()[-1], 1.0) for line in lines)
     assert np.allclose(lines[0].get_ydata(), demo.q[:, 0])
     # a prismatic joint (a gripper finger) is labelled in metres
     fig = plot_joint_trajectories(
-        [("demo", demo, DEMO_COLOR)], [(0, "shoulder"), (1, "finger", "m")]
+        [("demo", demo, DEMO_COLOR)], [(0, "shoulder"), (1, "finger", "m")], title="units"
     )
     assert [ax.get_ylabel() for ax in fig.axes] == ["shoulder [rad]", "finger [m]"]
 
@@ -68,3 +74,22 @@ def test_learning_curve_plot_shows_the_trailing_success_rate():
     (rate,) = rate_axis.get_lines()
     y = rate.get_ydata()
     assert y[29] == 0.0 and y[-1] == 1.0 and 0 < y[34] < 1
+    assert fig.axes[0].get_title().startswith("Q-learning")  # every figure has a title
+
+
+def test_snapshots_draw_the_robot_and_the_world_at_each_time(ubot):
+    from cbopt.sim import Simulator
+    from cbopt.viz.plots import plot_snapshots
+    from cbopt.world import World
+
+    world = World.ubot_box_task(obstacle=True, obstacle_remove_at=0.05)
+    run = Simulator(ubot, world).run(lambda t, s: ubot.gravity(s.q), 0.1)
+    fig = plot_snapshots(ubot, run, [0.0, 0.1], world=world, captions=["post", "no post"],
+                         title="a strip")  # fmt: skip
+    first, second = fig.axes
+    assert fig.get_suptitle() == "a strip"
+    assert first.get_title() == "t = 0.00 s\npost" and second.get_title().startswith("t = 0.10 s")
+    (drawn,) = first.collections
+    faces = len(drawn.get_facecolors())
+    # the post is gone in the second frame: fewer faces
+    assert faces > 500 and len(second.collections[0].get_facecolors()) < faces
