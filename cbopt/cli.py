@@ -1,11 +1,16 @@
-"""The ``cbopt`` command: list and run problems, and run the main job (``cbopt demo``).
+"""The cbopt command: list and run problems, and run the main job (cbopt demo).
 
-A report goes to ``OUT/NAME/`` (``--out``, ``out/`` by default) and is written atomically
-(:func:`cbopt.files.report_folder`): a run that fails or is interrupted — Ctrl-C, SIGTERM or
-SIGHUP, which the command turns into exceptions so that its cleanup runs — leaves an older
-report there whole. A folder that cannot be written is reported in one line before the
-run starts. Exit codes: 0 done, 2 an error (its message on stderr), 128 + the signal's
-number when interrupted (130 for Ctrl-C).
+  cbopt list                 the problems, each with what it does and how long it takes
+  cbopt run NAME [--out DIR] [--quick] [--open]
+  cbopt demo [--out DIR]     the main job, the uBot box pick-up (ubot_box_pickup)
+
+A report goes to OUT/NAME/ (--out, out/ by default): figures (PNG), meshcat scenes
+(offline HTML), metrics.json (with the unit of every number) and index.html, a page that
+shows them all (--open prints its file:// URL). It is written atomically: a run that
+fails or is interrupted (Ctrl-C, SIGTERM or SIGHUP) leaves an older report there whole.
+A folder that cannot be written, or an unknown problem, is reported in one line before
+the run starts. Exit codes: 0 done, 2 an error (its message on stderr), 128 + the
+signal's number when interrupted (130 for Ctrl-C).
 """
 
 from __future__ import annotations
@@ -61,12 +66,30 @@ def _signals_as_exceptions() -> Iterator[None]:
             signal.signal(s, handler)
 
 
-def _run(name: str, target: Path, quick: bool) -> int:
+def _run(name: str, target: Path, quick: bool, show: bool) -> int:
     start = time.perf_counter()
     print(f"cbopt: running {name} → {target}/", flush=True)
     problems.run(name, target, quick=quick)
     print(f"cbopt: {name} done in {time.perf_counter() - start:.1f} s; report in {target}/")
+    if show:
+        print((target / problems.INDEX).resolve().as_uri())
     return 0
+
+
+def _listing() -> str:
+    """One line per problem: its name, its typical run time and what it does."""
+    infos = [problems.describe(name) for name in problems.available()]
+    width = max(len(info.name) for info in infos)
+    return "\n".join(
+        f"{info.name:<{width}}  {_duration(info.run_time_s):>7}  {info.description}"
+        for info in infos
+    )
+
+
+def _duration(seconds: float | None) -> str:
+    if seconds is None:
+        return "?"
+    return f"~{seconds:.0f} s" if seconds < 120 else f"~{seconds / 60:.0f} min"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -74,25 +97,26 @@ def main(argv: list[str] | None = None) -> int:
         prog="cbopt", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     sub = parser.add_subparsers(dest="command", required=True)
-    sub.add_parser("list", help="list the problems")
+    sub.add_parser("list", help="list the problems: what each does, how long it takes")
     run = sub.add_parser("run", help="run one problem")
-    run.add_argument("name", help="problem name (see `cbopt list`)")
+    run.add_argument("name", help="problem name (see cbopt list)")
     demo = sub.add_parser("demo", help=f"run the main job ({DEMO_PROBLEM})")
     for p in (run, demo):
         p.add_argument("--out", type=Path, default=Path("out"), help="report folder (out/)")
         p.add_argument("--quick", action="store_true", help="small settings (for tests)")
+        p.add_argument("--open", action="store_true", help="print the report page's file:// URL")
     args = parser.parse_args(argv)
     target: Path | None = None
     try:
         with _signals_as_exceptions():
             if args.command == "list":
-                print("\n".join(problems.available()))
+                print(_listing())
                 return 0
             name = DEMO_PROBLEM if args.command == "demo" else args.name
             problems.load(name)  # an unknown name: an error before anything else
             target = args.out / name
             files.check_report_folder(target, what="the report folder")  # before the run
-            return _run(name, target, args.quick)
+            return _run(name, target, args.quick, args.open)
     except CBOptError as exc:
         print(f"cbopt: error: {exc}", file=sys.stderr)
         return 2

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -14,35 +15,74 @@ import pytest
 
 import problems
 from cbopt import cli, files
+from cbopt.errors import InputError
+from problems import robot_gallery
 
 
-def test_list(capsys):
+def test_list_says_what_each_problem_does_and_how_long_it_takes(capsys):
     assert cli.main(["list"]) == 0
-    assert "robot_gallery" in capsys.readouterr().out.split()
+    lines = capsys.readouterr().out.splitlines()
+    assert [line.split()[0] for line in lines] == problems.available()
+    for line in lines:
+        _, time, *description = line.split()
+        assert re.fullmatch(r"~\d+ (s|min)", f"{time} {description[0]}"), line
+        assert len(" ".join(description[1:])) > 30, line  # a sentence, not a bare name
+        assert "``" not in line and ":func:" not in line  # plain text, no RST
 
 
-def test_unknown_problem_is_a_clear_error(capsys, tmp_path):
+def test_help_is_plain_text(capsys):
+    with pytest.raises(SystemExit):
+        cli.main(["--help"])
+    text = capsys.readouterr().out
+    assert "cbopt run NAME" in text and "index.html" in text
+    assert "``" not in text and ":func:" not in text
+
+
+def test_plain_text_drops_rst_markup():
+    text = "Runs ``x`` via :func:`~cbopt.execution.run_program` and\n:class:`cbopt.dmp.DMP`."
+    assert problems.plain_text(text) == "Runs x via run_program and cbopt.dmp.DMP."
+
+
+def test_unknown_problem_is_one_line_and_nothing_else(capsys, tmp_path):
     assert cli.main(["run", "no_such_problem", "--out", str(tmp_path)]) == 2
-    err = capsys.readouterr().err
-    assert "unknown problem 'no_such_problem'" in err and "robot_gallery" in err
-    assert not (tmp_path / "no_such_problem").exists()
+    out, err = capsys.readouterr()
+    assert out == ""  # no "running …" before the error
+    (line,) = err.splitlines()
+    assert "unknown problem 'no_such_problem'" in line and "robot_gallery" in line
+    assert list(tmp_path.iterdir()) == []  # no folder, no partial folder
 
 
 def test_run_writes_what_it_promises(tmp_path):
-    # the console script, as `cbopt run robot_gallery` runs it
+    # the console script, as `cbopt run robot_gallery --open` runs it
     result = subprocess.run(
-        [sys.executable, "-m", "cbopt.cli", "run", "robot_gallery", "--out", str(tmp_path)],
-        capture_output=True, text=True, timeout=600, check=False,
+        [sys.executable, "-m", "cbopt.cli", "run", "robot_gallery", "--out", str(tmp_path),
+         "--open"], capture_output=True, text=True, timeout=600, check=False,
     )  # fmt: skip
     assert result.returncode == 0, result.stderr
     report = tmp_path / "robot_gallery"
     assert str(report) in result.stdout
+    assert result.stdout.splitlines()[-1] == (report / "index.html").resolve().as_uri()
     assert files.is_complete_report(report)
     metrics = json.loads((report / "metrics.json").read_text())
-    for name in ("two_link_arm", "ubot"):
+    for name in robot_gallery.ROBOTS:
         for file in metrics[name]["files"]:
             assert (report / file).stat().st_size > 10_000
+        assert metrics[name]["html_bytes"] <= 3_000_000, name  # compact meshes
     assert metrics["ubot"]["nv"] == 13
+    assert metrics["units"]["ubot.mass_kg"] == "kg" and metrics["units"]["ubot.nv"] == "1"
+    index = (report / "index.html").read_text()
+    assert '<img src="ubot.png"' in index and '<a href="panda.html">' in index
+
+
+def test_every_number_of_the_metrics_has_a_unit():
+    metrics = {"cb": {"duration_s": 1.0, "peak_speed_rad_s": {"elbow": 2.0}, "tau": 3.0,
+                      "events": [[0.1, "detected"]], "ok": True, "outcome": "completed"},
+               "checks": [{"force_n": 2.0}]}  # fmt: skip
+    units = problems.metric_units(metrics, {"tau": "s", "events": "s"})
+    assert units == {"cb.duration_s": "s", "cb.events": "s", "cb.peak_speed_rad_s.elbow": "rad/s",
+                     "cb.tau": "s", "checks[].force_n": "N"}  # fmt: skip
+    with pytest.raises(InputError, match=r"metrics without a unit: cb\.tau, n"):
+        problems.metric_units({**metrics, "n": 3}, {"events": "s"})
 
 
 def test_the_main_job_is_the_box_pickup_pipeline():
