@@ -3,7 +3,6 @@ PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV := .venv
 STAMP := $(VENV)/.installed
 PY := $(VENV)/bin/python
-NOTEBOOKS := $(wildcard notebooks/*.ipynb)
 
 .PHONY: demo test bench lint venv clean
 
@@ -19,8 +18,9 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(VENV)/bin/cbopt demo --out out
 
+# tests/test_notebooks.py executes the notebooks (and checks that every figure is shown)
 test: $(STAMP)
-	$(PY) -m pytest tests $(if $(NOTEBOOKS),--nbmake $(NOTEBOOKS))
+	$(PY) -m pytest tests
 
 bench: $(STAMP)
 	$(PY) -m pip install --quiet -e '.[dev,bench]'
