@@ -82,7 +82,7 @@ from cbopt.world import World
 from problems import command_line, write_metrics
 
 #: How long the default run takes (s): ``cbopt run energy_optimal``, measured on a 2-core machine.
-RUN_TIME_S = 78.0
+RUN_TIME_S = 57.0
 
 BEFORE, AFTER = DMP_COLOR, "#2ca02c"  # learned DMP blue, optimised green
 #: The box task's transition model (Q-learning on it with the task's settings), and the
@@ -383,12 +383,13 @@ def case_figure(case: Case, title: str) -> Figure:
     groups = _label_groups(named, NEAR * r.trajectory.t[-1])
     for j, label in enumerate(case.labels):
         ax, tx = axes[j]
-        for name, traj, tau, colour in (
-            ("learned DMP", r.trajectory_before, r.torques_before, BEFORE),
-            ("energy-optimal DMP", r.trajectory, r.torques, AFTER),
-        ):
-            ax.plot(traj.t, traj.x[:, j], color=colour, linewidth=1.5, label=name)
-            tx.plot(traj.t, tau[:, torque_of[label]], color=colour, linewidth=1.3, label=name)
+        for name, traj, tau, colour, style in (  # the learned DMP wide and pale underneath
+            ("learned DMP", r.trajectory_before, r.torques_before, BEFORE,
+             {"linewidth": 3.2, "alpha": 0.5}),
+            ("energy-optimal DMP", r.trajectory, r.torques, AFTER, {"linewidth": 1.3}),
+        ):  # fmt: skip
+            ax.plot(traj.t, traj.x[:, j], color=colour, label=name, **style)
+            tx.plot(traj.t, tau[:, torque_of[label]], color=colour, label=name, **style)
         for prefix, colour, what in (
             ("tube", "0.9", "tube around the learned DMP"),
             ("holding", "#f5b971", "the grip's course ± tol"),

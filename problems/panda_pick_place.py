@@ -75,7 +75,7 @@ from cbopt.world import Obstacle, World
 from problems import command_line, write_metrics
 
 #: How long the default run takes (s): ``cbopt run panda_pick_place``, measured on a 2-core machine.
-RUN_TIME_S = 53.0
+RUN_TIME_S = 42.0
 
 #: The transition model (learning.explore in the simulator; ``record()`` rebuilds it).
 TABLE = Path(__file__).resolve().parent / "data" / "panda_transitions.json"
@@ -225,9 +225,11 @@ def run(out_dir: Path, *, quick: bool = False, progress: bool = True) -> dict:
 
     columns = [(int(robot.q_indices(j)[0]), j.replace("_", " "), "m" if "finger" in j else "rad")
                for j in FIGURE_JOINTS]  # fmt: skip
-    curves = [("demonstration (CB, re-timed)", shown.trajectory, plots.DEMO_COLOR),
+    curves = [("demonstration (CB, re-timed)", shown.trajectory, plots.DEMO_COLOR,
+               {"linewidth": 4.5, "alpha": 0.45}),  # wide and pale: the DMP on it shows
               ("DMP", rollout, plots.DMP_COLOR),
-              ("DMP, goal 3 cm along y", model.rollout(goal=goal, dt=DT), "#2ca02c")]  # fmt: skip
+              ("DMP, goal 3 cm along y", model.rollout(goal=goal, dt=DT), "#2ca02c",
+               {"linestyle": "--"})]  # fmt: skip
     title = "Panda pick-and-place: demonstration vs DMP"
     plots.save_figure(plots.plot_joint_trajectories(curves, columns, title=title),
                       out_dir / "figure_dmp.png")  # fmt: skip

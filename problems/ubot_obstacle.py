@@ -79,7 +79,7 @@ from cbopt.world import Obstacle, World, signed_distance
 from problems import command_line, write_metrics
 
 #: How long the default run takes (s): ``cbopt run ubot_obstacle``, measured on a 2-core machine.
-RUN_TIME_S = 113.0
+RUN_TIME_S = 78.0
 
 #: The box task's transition model (Q-learning on it with the task's settings; quick runs
 #: take half the episodes), and the DMP's Gaussians per joint.
