@@ -26,7 +26,7 @@ controls show or hide. The floor is a grid of short line segments at z = 0 under
 and its long lines all do, leaving a fan of far segments near the horizon).
 
 Mesh files (example-robot-data's robots) are sent as compact binary meshes,
-``mesh_cell`` = 4 mm vertex clustering (:mod:`cbopt.viz.meshes`): a Panda page is 2.1 MB
+``mesh_cell`` = 4 mm vertex clustering (:mod:`cbopt.viz.meshes`): a Panda page is 2.2 MB
 instead of 15 MB.
 """
 
