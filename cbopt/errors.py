@@ -77,6 +77,12 @@ class UnknownNameError(CBOptError, LookupError):
             hint = f" did you mean {either}?"
         super().__init__(f"unknown {kind} {name!r};{hint} expected one of: {shown}")
 
+    def __reduce__(self) -> tuple[type[UnknownNameError], tuple[str, str, tuple[str, ...]], dict]:
+        """Pickle by the constructor's arguments (the default passes the message alone) and
+        the instance's attributes (notes), so that the error crosses process boundaries (a
+        sweep's Dask workers)."""
+        return type(self), (self.kind, self.name, self.known), self.__dict__
+
 
 def _close_matches(name: object, known: Iterable[str], n: int = 3) -> tuple[str, ...]:
     """The known names closest to ``name``, best first: at most ``n`` whose
@@ -89,6 +95,11 @@ def _close_matches(name: object, known: Iterable[str], n: int = 3) -> tuple[str,
         by_lower.setdefault(str(k).lower(), str(k))
     matches = difflib.get_close_matches(name.lower(), list(by_lower), n=n, cutoff=0.6)
     return tuple(by_lower[m] for m in matches)
+
+
+class SpecError(InputError):
+    """A sweep specification is wrong: an empty grid, a parameter given twice or outside its
+    range, a malformed file (:mod:`cbopt.sweep`); the message names the key."""
 
 
 class ModelError(CBOptError, ValueError):
@@ -106,6 +117,11 @@ class SolverError(CBOptError, RuntimeError):
 
 class SimulationError(CBOptError, RuntimeError):
     """The simulation reached an invalid state (non-finite values, interpenetration …)."""
+
+
+class SweepError(CBOptError, RuntimeError):
+    """A sweep could not run or record its cells: a scheduler that does not answer in time,
+    a results table that is not one of the sweep's, a cell that returns no flat metrics."""
 
 
 class VisualizationError(CBOptError, RuntimeError):

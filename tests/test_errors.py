@@ -1,10 +1,14 @@
-"""The exception hierarchy: unknown names suggest the closest known ones ("did you mean")."""
+"""The exception hierarchy: unknown names suggest the closest known ones ("did you mean"), and
+every error survives pickling."""
 
 from __future__ import annotations
+
+import pickle
 
 import pytest
 
 import robots
+from cbopt import errors
 from cbopt.errors import CBOptError, UnknownNameError
 
 
@@ -43,3 +47,40 @@ def test_suggestions_ignore_case_and_look_past_the_shown_names():
 def test_existing_raise_sites_suggest_too():
     with pytest.raises(UnknownNameError, match=r"'pandas'; did you mean 'panda'\?"):
         robots.load("pandas")
+
+
+def _error_classes() -> list[type[BaseException]]:
+    """Every exception and warning class of cbopt.errors, and every CBOptError subclass
+    defined anywhere in the library (the modules that define some imported first)."""
+    import cbopt.cb.program  # noqa: F401  (ProgramFailure and its kinds)
+
+    found = [
+        c
+        for c in vars(errors).values()
+        if isinstance(c, type) and issubclass(c, Warning | Exception)
+    ]
+    stack = [CBOptError]
+    while stack:
+        cls = stack.pop()
+        found.append(cls)
+        stack.extend(cls.__subclasses__())
+    return sorted(set(found), key=lambda c: c.__qualname__)
+
+
+def _example(cls: type[BaseException]) -> BaseException:
+    if issubclass(cls, UnknownNameError):
+        return cls("joint", "elbw", ["elbow", "wrist"])
+    if issubclass(cls, errors.LimitError):
+        return cls("elbow beyond its limits", (("elbow", 3.0, -2.0, 2.0),))
+    return cls("what was wrong, what was expected")
+
+
+@pytest.mark.parametrize("cls", _error_classes(), ids=lambda c: c.__name__)
+def test_every_error_survives_pickling(cls):
+    # a sweep's cells raise on Dask workers: their errors must cross process boundaries
+    err = _example(cls)
+    err.add_note("raised in a sweep cell")
+    back = pickle.loads(pickle.dumps(err))
+    assert type(back) is cls
+    assert str(back) == str(err) and back.args == err.args
+    assert vars(back) == vars(err)
