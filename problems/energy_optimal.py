@@ -36,13 +36,17 @@ with the subgoals' tolerance boxes, and torques, before and after), ``energy_bar
 ``energy_optimal.html`` (meshcat: the uBot executing the optimised DMP),
 ``two_link_energy.html`` and ``metrics.json``. Run ``python -m problems.energy_optimal``
 or ``cbopt run energy_optimal`` (``--quick``: coarser grids, half the learning).
+
+Swept (``cbopt sweep``, :data:`SWEEP`): the two-link case over its via point and the
+optimiser's trust weight, one cell each (:func:`cell`).
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from matplotlib.figure import Figure
@@ -70,6 +74,7 @@ from cbopt.execution import (
 )
 from cbopt.model import RobotModel
 from cbopt.sim import SimTrajectory, Simulator
+from cbopt.sweep import Parameter, SweepProblem
 from cbopt.tasks import box
 from cbopt.tasks.reach import ReachSettings, reach_program
 from cbopt.trajectory import Trajectory
@@ -459,6 +464,80 @@ def run(out_dir: Path, *, quick: bool = False, progress: bool = True) -> dict:
             print(f"  {name}: energy −{100 * m['reduction']:.1f} % in {m['solve_time_s']:.2f} s"
                   f" ({m['status']})")  # fmt: skip
     return metrics
+
+
+# ---------------------------------------------------------------------- the sweep
+#: A simulated execution passes a subgoal when it misses the subgoal's box by at most this
+#: much (rad): the computed-torque tracker lags its reference a little.
+SUBGOAL_SLACK = 1e-3
+
+
+def cell(
+    *,
+    seed: int,
+    via_x: float,
+    via_z: float,
+    trust_weight: float,
+    sim_dt: float,
+    arm_dt: float,
+    n_basis: int,
+) -> dict:
+    """One sweep cell: the two-link case (module docstring, 1) through the via point
+    ``(via_x, via_z)`` (m) with the optimiser's ``trust_weight`` — how much energy the
+    optimisation saves there and whether the simulated execution still passes the via
+    point. The case is deterministic: ``seed`` is recorded, not used."""
+    del seed
+    settings = replace(Settings(), via=(via_x, via_z), sim_dt=sim_dt, arm_dt=arm_dt,
+                       n_basis=n_basis,
+                       arm_energy=replace(ARM_ENERGY, trust_weight=trust_weight))  # fmt: skip
+    case = two_link(settings)
+    m = _optimisation(case)
+    simulated = executed_errors(case, case.after.q)
+    optimal = m["status"] == "optimal"
+    return {
+        "status": m["status"],
+        "optimal": optimal,
+        "energy_before": m["energy_before"],
+        "energy_after": m["energy_after"],
+        "energy_reduction": m["reduction"],
+        "iterations": m["iterations"],
+        "max_change_rad": m["max_change_rad"],
+        "grid_violation_max": m["grid_violation_max"],
+        "subgoal_miss_sim_rad": simulated["subgoals"],
+        "goal_error_sim_rad": simulated["goal"],
+        "joint_limit_excess_sim_rad": simulated["joint_limits"],
+        "saturation_events": simulated["saturation_events"],
+        "success": optimal
+        and simulated["subgoals"] <= SUBGOAL_SLACK
+        and simulated["joint_limits"] == 0.0,
+    }
+
+
+def _reachable(params: Mapping[str, Any]) -> None:
+    """Refuse a via point the arm's tip cannot reach (between ``|l1 − l2|`` and ``l1 + l2``
+    from the shoulder)."""
+    meta = robots.metadata("two_link_arm")
+    (l1, l2), x, z = meta["link_lengths"], params["via_x"], params["via_z"]
+    distance = float(np.hypot(x, z - meta["shoulder_height"]))
+    if not abs(l1 - l2) <= distance <= l1 + l2:
+        raise InputError(f"the via point ({x}, {z}) is {distance:.3f} m from the shoulder; the "
+                         f"tip reaches between {abs(l1 - l2):.2f} and {l1 + l2:.2f} m")  # fmt: skip
+
+
+SWEEP = SweepProblem(
+    cell,
+    {
+        "via_x": Parameter(0.9, -1.1, 1.1, unit="m", doc="the via point's x"),
+        "via_z": Parameter(0.95, 0.1, 2.3, unit="m", doc="the via point's height"),
+        "trust_weight": Parameter(ARM_ENERGY.trust_weight, 0.0, 1e3, unit="rad⁻²",
+                                  doc="the optimiser's trust weight λ"),
+        "sim_dt": Parameter(1e-3, 2.5e-4, 1e-2, unit="s", doc="simulator step"),
+        "arm_dt": Parameter(5e-3, 1e-3, 5e-2, unit="s", doc="optimisation grid"),
+        "n_basis": Parameter(50, 5, 200, doc="Gaussians per joint"),
+    },
+    validate=_reachable,
+    name="energy_optimal",
+)  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -31,10 +31,15 @@ demonstration red, DMP blue), ``figure3a_goal_offset.png``, ``figure3b_time_scal
 ``learning_curve.png``, ``ubot_box_pickup.html`` (meshcat: the DMP execution),
 ``ubot_box_pickup_cb.html`` (the CB demonstration) and ``metrics.json``. Run
 ``python -m problems.ubot_box_pickup`` or ``cbopt run ubot_box_pickup``.
+
+Swept (``cbopt sweep``, :data:`SWEEP`): how far the learned DMP generalises — goal offset ×
+time scale × the box's position and mass, one execution each (:func:`cell`).
 """
 
 from __future__ import annotations
 
+import functools
+import warnings
 from dataclasses import asdict, replace
 from pathlib import Path
 
@@ -51,11 +56,14 @@ from cbopt.cb.learning import (
     explore,
     learn_program,
 )
+from cbopt.cb.program import Demonstration
 from cbopt.dmp import DMP, DMPTrajectory, MotionLimits
-from cbopt.execution import execute_trajectory, retime, run_program
+from cbopt.errors import FitWarning
+from cbopt.execution import Retimed, execute_trajectory, retime, run_program
 from cbopt.execution.environment import SimulatorEnvironment
 from cbopt.model import RobotModel
 from cbopt.sim import Simulator
+from cbopt.sweep import Parameter, SweepProblem
 from cbopt.tasks import box
 from cbopt.trajectory import Trajectory
 from cbopt.viz.plots import (
@@ -164,6 +172,25 @@ def arms_of(robot: RobotModel, traj: Trajectory) -> Trajectory:
     return Trajectory(traj.t - traj.t[0], traj.q[:, q], traj.v[:, v], traj.a[:, v])
 
 
+def demonstrate(
+    robot: RobotModel, world: World, actions: tuple[str, ...]
+) -> tuple[Demonstration, Retimed, DMP]:
+    """The program ``actions`` run in the simulator (the demonstration), re-timed for the
+    DMP (:data:`cbopt.tasks.box.RETIME`), and the DMP of :data:`N_BASIS` Gaussians fitted
+    to it."""
+    demo = run_program(box.BoxTask(robot, world).program(actions), Simulator(robot, world))
+    shown = retime(demo, robot, "arms", box.RETIME)
+    return demo, shown, DMP(shown.trajectory.n_dof, n_basis=N_BASIS).fit(shown.trajectory)
+
+
+def offset_goal(robot: RobotModel, dmp: DMP, offset: float) -> np.ndarray:
+    """The DMP's goal with both upper-arm yaws (:data:`GOAL_JOINTS`) turned by ``offset``
+    (rad)."""
+    goal = dmp.goal.copy()
+    goal[[robot.groups["arms"].index(j) for j in GOAL_JOINTS]] += offset
+    return goal
+
+
 def run(out_dir: Path, *, quick: bool = False, progress: bool = True) -> dict:
     """The whole pipeline (module docstring); ``quick`` learns with half the episodes."""
     out_dir = Path(out_dir)
@@ -181,7 +208,7 @@ def run(out_dir: Path, *, quick: bool = False, progress: bool = True) -> dict:
     save_figure(plot_learning_curve(curve.returns, curve.successes), out_dir / "learning_curve.png")
     stages.update()
 
-    demo = run_program(box.BoxTask(robot, world).program(actions), Simulator(robot, world))
+    demo, shown, dmp = demonstrate(robot, world, actions)
     cb_outcome = box.task_outcome(demo.trajectory, world)
     metrics["cb"] = {"duration": demo.trajectory.duration, "outcome": asdict(cb_outcome),
                      "success": cb_outcome.success, "max_tilt_deg": cb_outcome.max_tilt_deg,
@@ -190,9 +217,7 @@ def run(out_dir: Path, *, quick: bool = False, progress: bool = True) -> dict:
                      "goal_residuals": goal_residuals(demo)}  # fmt: skip
     stages.update()
 
-    shown = retime(demo, robot, "arms", box.RETIME)
     trimmed = shown.trajectory
-    dmp = DMP(trimmed.n_dof, n_basis=N_BASIS).fit(trimmed)
     dt = 1e-3  # the simulator's step
     rollout = dmp.rollout(dt=dt)
     at_demo_times = np.column_stack([np.interp(trimmed.t, rollout.t, rollout.q[:, j])
@@ -206,8 +231,7 @@ def run(out_dir: Path, *, quick: bool = False, progress: bool = True) -> dict:
     }
     stages.update()
 
-    goal = dmp.goal.copy()
-    goal[[robot.groups["arms"].index(j) for j in GOAL_JOINTS]] += GOAL_OFFSET
+    goal = offset_goal(robot, dmp, GOAL_OFFSET)
     # every variant within the arms' limits: the phase slowed where a speed bound binds
     limits = MotionLimits.of(robot, "arms")
     within = {"dt": dt, "limits": limits, "time_scaling": "local"}
@@ -296,6 +320,77 @@ def make_figures(
     )  # fmt: skip
     return {"figure2_box_dmp": fig2, "figure3a_goal_offset": fig3a,
             "figure3b_time_scaling": fig3b}  # fmt: skip
+
+
+# ---------------------------------------------------------------------- the sweep
+@functools.cache
+def skill() -> tuple[RobotModel, DMP]:
+    """The uBot and the DMP learned from the learned program's demonstration — computed
+    once per process (no cell parameter changes them; about 20 s). Every cell reports the
+    fit's own check (``dmp_reproduces``): its warning would reach only a process's first."""
+    robot = robots.load("ubot")
+    actions, _, _ = learn(box.LEARNING, progress=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FitWarning)
+        return robot, demonstrate(robot, World.ubot_box_task(), actions)[2]
+
+
+def cell(
+    *,
+    seed: int,
+    goal_offset: float,
+    time_scale: float,
+    box_x: float,
+    box_mass: float,
+    box_jitter: float,
+    dt: float,
+) -> dict:
+    """One sweep cell: the learned DMP with both upper-arm yaws' goal turned by
+    ``goal_offset`` (rad) and ``τ`` scaled by ``time_scale`` (kept within the joint-speed
+    limits, as :func:`run` keeps its variants), executed on a simulator of step ``dt`` (s)
+    with the box of ``box_mass`` (kg) at ``box_x`` (m) moved forwards or back by up to
+    ``box_jitter`` (m, drawn from ``seed``) — does the task still succeed?"""
+    robot, dmp = skill()
+    placed = box_x + np.random.default_rng(seed).uniform(-box_jitter, box_jitter)
+    world = World.ubot_box_task(box_x=placed, box_mass=box_mass)
+    limits = MotionLimits.of(robot, "arms")
+    reference = dmp.rollout(goal=offset_goal(robot, dmp, goal_offset), tau=dmp.tau * time_scale,
+                            dt=dt, limits=limits, time_scaling="local")  # fmt: skip
+    executed = execute_trajectory(Simulator(robot, world, dt=dt), reference, "arms",
+                                  convergence=box.CONVERGENCE, name="dmp")  # fmt: skip
+    outcome = box.task_outcome(executed.trajectory, world)
+    return {
+        "dmp_reproduces": bool(dmp.fit_info and dmp.fit_info.reproduces),
+        "success": outcome.success,
+        "completed": outcome.completed,
+        "kept_level": outcome.kept_level,
+        "lifted_while_held": outcome.lifted_while_held,
+        "placed_while_held": outcome.placed_while_held,
+        "released": outcome.released,
+        "max_tilt_deg": outcome.max_tilt_deg,
+        "max_lift_m": outcome.max_lift,
+        "final_offset_m": outcome.final_offset,
+        "completion_time_s": box.completion_time(executed.trajectory, world),
+        "tracking_outcome": executed.outcome,
+        "box_x_placed_m": placed,
+        "applied_time_scale": reference.time_scale,
+        "limit_violations": len(reference.violations),
+        "peak_speed_over_limit": float((np.abs(reference.v) / limits.velocity).max()),
+    }
+
+
+SWEEP = SweepProblem(
+    cell,
+    {
+        "goal_offset": Parameter(0.0, -0.5, 0.5, unit="rad", doc="goal of both upper-arm yaws"),
+        "time_scale": Parameter(1.0, 0.25, 4.0, doc="τ over the learned DMP's"),
+        "box_x": Parameter(0.30, 0.2, 0.4, unit="m", doc="the box's forward position"),
+        "box_mass": Parameter(1.5, 0.1, 5.0, unit="kg", doc="the box's mass"),
+        "box_jitter": Parameter(0.0, 0.0, 0.05, unit="m", doc="box_x moved by up to ± this"),
+        "dt": Parameter(1e-3, 2.5e-4, 5e-3, unit="s", doc="simulator step"),
+    },
+    name="ubot_box_pickup",
+)
 
 
 def main(argv: list[str] | None = None) -> None:

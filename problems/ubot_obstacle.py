@@ -38,10 +38,17 @@ Writes to ``out_dir``: ``figure6_left_shoulder.png`` (a, b), ``figure_recovery.p
 b: the post shown, then removed), ``ubot_obstacle_deflection.html`` (scenario d) and
 ``metrics.json``. Run
 ``python -m problems.ubot_obstacle`` or ``cbopt run ubot_obstacle``.
+
+Swept (``cbopt sweep``, :data:`SWEEP`): what the detection settings cost — the post's
+position and removal time × the monitor's ``k`` and ``ε``, one monitored execution each
+(:func:`cell`): the detection delay against false alarms.
 """
 
 from __future__ import annotations
 
+import functools
+import math
+import warnings
 from dataclasses import asdict, replace
 from pathlib import Path
 
@@ -61,6 +68,7 @@ from cbopt.dmp import (
     Supervisor,
 )
 from cbopt.dmp.supervisor import MODES
+from cbopt.errors import FitWarning
 from cbopt.execution import (
     SupervisedRun,
     nominal_forces,
@@ -70,7 +78,8 @@ from cbopt.execution import (
     run_supervised,
 )
 from cbopt.model import RobotModel
-from cbopt.sim import Simulator
+from cbopt.sim import SensorNoise, Simulator
+from cbopt.sweep import Parameter, SweepProblem
 from cbopt.tasks import box
 from cbopt.viz.plots import plot_recovery, save_figure
 from cbopt.viz.scene import Scene
@@ -137,18 +146,25 @@ def execute(
     recovery: PhaseReversal | Deflection | None,
     nominal: NominalOffset | None,
     force_bound: ForceBound | None = None,
+    *,
+    sim: Simulator | None = None,
+    watch: ErrorMonitor | None = None,
+    max_duration: float | None = None,
 ) -> SupervisedRun:
-    """One monitored DMP execution on a fresh simulator of ``world``."""
-    sim = Simulator(robot, world)
-    supervisor = Supervisor(dmp, monitor(), recovery, dt=sim.dt, nominal=nominal,
-                            force_bound=force_bound)  # fmt: skip
-    return run_supervised(supervisor, sim, joints="arms")
+    """One monitored DMP execution on a fresh simulator of ``world`` (or on ``sim``, a
+    simulator of it), by the report's test (or ``watch``)."""
+    sim = Simulator(robot, world) if sim is None else sim
+    supervisor = Supervisor(dmp, monitor() if watch is None else watch, recovery, dt=sim.dt,
+                            nominal=nominal, force_bound=force_bound)  # fmt: skip
+    return run_supervised(supervisor, sim, joints="arms", max_duration=max_duration)
 
 
-def calibrate(robot: RobotModel, dmp: DMP) -> tuple[NominalOffset, SupervisedRun]:
-    """The nominal offset of an unobstructed execution (detections only logged)."""
-    run = execute(robot, dmp, World.ubot_box_task(), None, None)
-    return nominal_offset(run, run.trajectory.t[1] - run.trajectory.t[0]), run
+def calibrate(robot: RobotModel, dmp: DMP, dt: float = 1e-3) -> tuple[NominalOffset, SupervisedRun]:
+    """The nominal offset of an unobstructed execution on a simulator of step ``dt`` (s;
+    detections only logged)."""
+    world = World.ubot_box_task()
+    run = execute(robot, dmp, world, None, None, sim=Simulator(robot, world, dt=dt))
+    return nominal_offset(run, dt), run
 
 
 def deflection(robot: RobotModel) -> Deflection:
@@ -367,6 +383,121 @@ def make_figures(
         "figure_recovery": plot_recovery([panel("c"), panel("d"), panel("e")], label,
                                          title="Escalation, deflection, force bound"),
     }  # fmt: skip
+
+
+# ---------------------------------------------------------------------- the sweep
+@functools.cache
+def learned() -> tuple[RobotModel, DMP]:
+    """The uBot and the DMP learned from the learned program's demonstration, once per
+    process (no cell parameter changes them). Every cell reports the fit's own check
+    (``dmp_reproduces``): its warning would reach only a process's first."""
+    robot = robots.load("ubot")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FitWarning)
+        return robot, demonstrate(robot, quick=False, progress=False)[0]
+
+
+@functools.cache
+def calibrated(dt: float) -> NominalOffset:
+    """The nominal offset of the learned DMP on a simulator of step ``dt``, once per process
+    and step."""
+    robot, dmp = learned()
+    return calibrate(robot, dmp, dt)[0]
+
+
+def post_at(x: float, y: float, remove_at: float) -> Obstacle:
+    """The ``left_post`` moved to ``(x, y)`` on the table (m), removed at ``remove_at``
+    (s; ``inf``: never)."""
+    post = World.ubot_box_task(obstacle=True).obstacle("left_post")
+    return replace(post, pose=(x, y, post.pose.translation[2]),
+                   remove_at=None if math.isinf(remove_at) else remove_at)  # fmt: skip
+
+
+def cell(
+    *,
+    seed: int,
+    obstacle_x: float,
+    obstacle_y: float,
+    remove_at: float,
+    k: int,
+    epsilon: float,
+    tolerance: float,
+    box_mass: float,
+    mass_jitter: float,
+    noise: float,
+    dt: float,
+    max_duration: float,
+) -> dict:
+    """One sweep cell: the learned DMP executed under the error monitor ``(k, ε, δ)`` with
+    phase reversal (:data:`REVERSAL`), the ``left_post`` at ``(obstacle_x, obstacle_y)``
+    (m) removed at ``remove_at`` (s; 0: no post, ``inf``: never), the box's mass
+    ``box_mass`` (kg) changed by up to ``± mass_jitter`` and the joint sensors' noise of
+    standard deviation ``noise`` (rad), both drawn from ``seed``, on a simulator of step
+    ``dt`` (s) for at most ``max_duration`` (s). What it costs to detect: the delay from the
+    left hand's first touch of the post (while present) to the first detection, and
+    whether the monitor fired before any touch — a false alarm (the calibration saw the
+    nominal box, without noise)."""
+    robot, dmp = learned()
+    nominal = calibrated(dt)
+    mass = box_mass + np.random.default_rng(seed).uniform(-mass_jitter, mass_jitter)
+    world = World.ubot_box_task(box_mass=mass)
+    post = post_at(obstacle_x, obstacle_y, remove_at) if remove_at > 0 else None
+    if post is not None:
+        world = world.with_obstacles([post])
+    sim = Simulator(robot, world, dt=dt, seed=seed, noise=SensorNoise(q_std=noise))
+    run = execute(robot, dmp, world, REVERSAL, nominal, sim=sim,
+                  watch=ErrorMonitor(k, epsilon, tolerance=tolerance),
+                  max_duration=None if math.isinf(max_duration) else max_duration)  # fmt: skip
+    t = run.trajectory.t
+    touching = np.zeros(t.size, dtype=bool)
+    if post is not None:
+        present = np.array([post.present_at(time) for time in t])
+        touching = (hand_clearance(robot, run, post) <= 0.0) & present
+    detected = run.events_of("detected")
+    contact = float(t[np.argmax(touching)]) if touching.any() else math.nan
+    detection = detected[0].t if detected else math.nan
+    true_detection = bool(detected) and touching.any() and detection >= contact
+    task = box.task_outcome(run.trajectory, world)
+    return {
+        "dmp_reproduces": bool(dmp.fit_info and dmp.fit_info.reproduces),
+        "box_mass_drawn_kg": mass,
+        "contact": bool(touching.any()),
+        "first_contact_s": contact,
+        "detected": bool(detected),
+        "first_detection_s": detection,
+        "detection_delay_s": detection - contact if true_detection else math.nan,
+        "false_alarm": bool(detected) and not true_detection,
+        "missed": bool(touching.any()) and not detected,
+        "detections": run.detections,
+        "reversals": run.reversals,
+        "retreats": run.retreats,
+        "outcome": run.outcome,
+        "task_success": task.success,
+        "task_completed": task.completed,
+        "max_tilt_deg": task.max_tilt_deg,
+        "duration_s": run.trajectory.duration,
+    }
+
+
+SWEEP = SweepProblem(
+    cell,
+    {
+        "obstacle_x": Parameter(0.30, 0.15, 0.5, unit="m", doc="the post's forward position"),
+        "obstacle_y": Parameter(0.125, -0.35, 0.35, unit="m", doc="the post's lateral position"),
+        "remove_at": Parameter(math.inf, 0.0, math.inf, unit="s",
+                               doc="when the post goes (0: no post, inf: never)"),
+        "k": Parameter(MONITOR["k"], 1, 5000, unit="ticks", doc="the monitor's window"),
+        "epsilon": Parameter(MONITOR["epsilon"], 0.0, 1.0, unit="rad", doc="the rise ε"),
+        "tolerance": Parameter(MONITOR["tolerance"], 0.0, 0.01, unit="rad", doc="step δ"),
+        "box_mass": Parameter(1.5, 0.5, 3.0, unit="kg", doc="the box's nominal mass"),
+        "mass_jitter": Parameter(0.0, 0.0, 0.4, unit="kg", doc="± drawn from the seed"),
+        "noise": Parameter(0.0, 0.0, 0.01, unit="rad", doc="joint sensors' noise (std)"),
+        "dt": Parameter(1e-3, 2.5e-4, 5e-3, unit="s", doc="simulator step = monitor tick"),
+        "max_duration": Parameter(math.inf, 0.1, math.inf, unit="s",
+                                  doc="longest run (inf: 3 τ)"),
+    },
+    name="ubot_obstacle",
+)  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> None:
