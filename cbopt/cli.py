@@ -1,14 +1,20 @@
-"""The ``cbopt`` command: list and run problems, and run the main job (``cbopt demo``)."""
+"""The ``cbopt`` command: list and run problems, run the main job (``cbopt demo``), sweep a
+problem over a grid of parameters (``cbopt sweep SPEC``) and draw a sweep's figures
+(``cbopt sweep-plot RESULTS``)."""
 
 from __future__ import annotations
 
 import argparse
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import problems
-from cbopt.errors import CBOptError
+from cbopt.errors import CBOptError, SpecError
+from cbopt.sweep import SweepProblem, load_spec, run_sweep
+from cbopt.sweep.figures import write_figures
+from cbopt.sweep.problem import ENTRY_ATTRIBUTE
 
 #: The main job of ``make demo``.
 DEMO_PROBLEM = "ubot_box_pickup"
@@ -23,6 +29,35 @@ def _run(name: str, out: Path, quick: bool) -> int:
     return 0
 
 
+def sweep_problem(name: str) -> SweepProblem:
+    """The sweep cell of the problem ``name`` (its module's ``SWEEP``)."""
+    problem = getattr(problems.load(name), ENTRY_ATTRIBUTE, None)
+    if not isinstance(problem, SweepProblem):
+        raise SpecError(f"problem {name!r} has no sweep cell (no {ENTRY_ATTRIBUTE} in its module)")
+    return problem
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    spec = load_spec(args.spec)
+    if args.output is not None:
+        spec = replace(spec, output=args.output)
+    result = run_sweep(spec, resolve=sweep_problem, mode="serial" if args.serial else "distributed",
+                       scheduler=args.scheduler, workers=args.workers,
+                       retry_failed=args.retry_failed, progress=not args.quiet,
+                       timeout=args.timeout)  # fmt: skip
+    print(f"cbopt: {result.total} cells ({result.skipped} already done, {result.computed} run, "
+          f"{result.failed} failed) on {result.workers} workers in {result.wall_time:.1f} s; "
+          f"table {result.path}")  # fmt: skip
+    return 0
+
+
+def _sweep_plot(args: argparse.Namespace) -> int:
+    files = write_figures(args.results, args.out, flag=args.flag, axes=args.map,
+                          versus=args.versus)  # fmt: skip
+    print("\n".join(f"cbopt: wrote {f}" for f in files))
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="cbopt", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -33,16 +68,42 @@ def main(argv: list[str] | None = None) -> int:
     for p in (run, demo):
         p.add_argument("--out", type=Path, default=Path("out"), help="report folder (out/)")
         p.add_argument("--quick", action="store_true", help="small settings (for tests)")
+    sweep = sub.add_parser("sweep", help="run a sweep spec (TOML) on Dask")
+    sweep.add_argument("spec", type=Path, help="the spec (see cbopt.sweep.spec)")
+    sweep.add_argument("--scheduler", help="a Dask scheduler's address, tcp://host:port (default: "
+                       "DASK_SCHEDULER_ADDRESS, else a LocalCluster)")  # fmt: skip
+    sweep.add_argument("--workers", type=int, help="LocalCluster workers (default: the cores)")
+    sweep.add_argument("--serial", action="store_true", help="run the cells here, one by one")
+    sweep.add_argument("--output", type=Path, help="the results table (default: the spec's)")
+    sweep.add_argument("--retry-failed", action="store_true", help="run failed cells again")
+    sweep.add_argument("--timeout", type=float, default=60.0,
+                       help="seconds to start, reach and close the cluster (60)")  # fmt: skip
+    sweep.add_argument("--quiet", action="store_true", help="no progress bar")
+    plot = sub.add_parser("sweep-plot", help="draw the figures of a sweep's results table")
+    plot.add_argument("results", type=Path, help="the results table (.parquet)")
+    plot.add_argument("--out", type=Path, help="figure folder (default: <table>_figures/)")
+    plot.add_argument("--flag", help="the success flag of the map (default: success)")
+    plot.add_argument("--map", nargs=2, metavar=("X", "Y"), help="the map's two parameters")
+    plot.add_argument("--versus", nargs=2, metavar=("PARAMETER", "METRIC"),
+                      help="draw METRIC over PARAMETER")  # fmt: skip
     args = parser.parse_args(argv)
     try:
         if args.command == "list":
             print("\n".join(problems.available()))
             return 0
+        if args.command == "sweep":
+            return _sweep(args)
+        if args.command == "sweep-plot":
+            return _sweep_plot(args)
         name = DEMO_PROBLEM if args.command == "demo" else args.name
         return _run(name, args.out, args.quick)
     except CBOptError as exc:
         print(f"cbopt: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        kept = " (the finished cells are in the table: run it again to resume)"
+        print(f"cbopt: interrupted{kept if args.command == 'sweep' else ''}", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":
