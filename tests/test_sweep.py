@@ -212,10 +212,11 @@ def test_the_detection_tradeoff_figure(tmp_path):
     for k in (25, 100):
         for eps in (0.01, 0.1):
             for seed in range(4):
-                early = k * eps < 1.0 and seed < 2
-                rows.append({"k": k, "epsilon": eps, "seed": seed, "false_alarm": early,
-                             "detection_delay_s": 0.002 * k + eps, "task_success": not early,
-                             "error": None})  # fmt: skip
+                touched, early = seed % 2 == 1, k * eps < 1.0 and seed < 2
+                delay = 0.002 * k + eps if touched else math.nan
+                rows.append({"k": k, "epsilon": eps, "seed": seed, "contact": touched,
+                             "false_alarm": early, "detection_delay_s": delay,
+                             "task_success": not (early or touched), "error": None})  # fmt: skip
     table = ResultsTable(tmp_path / "obstacle.parquet")
     for i, row in enumerate(rows):
         table.write_row({"cell_id": f"{i:04d}", "problem": "synthetic", **row},
@@ -227,5 +228,7 @@ def test_the_detection_tradeoff_figure(tmp_path):
     from cbopt.sweep.summary import detection_tradeoff
 
     points = {(p.k, p.epsilon): p for p in detection_tradeoff(read_results(table.path))}
+    # seed 0 untouched fired early, seed 1 touched: the rate is over the untouched only
     assert points[25, 0.01].false_alarm_rate == 0.5 and points[100, 0.1].false_alarm_rate == 0
     assert math.isclose(points[100, 0.1].median_delay, 0.3)
+    assert (points[25, 0.01].negatives, points[25, 0.01].positives) == (2, 2)

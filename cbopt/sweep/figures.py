@@ -20,7 +20,7 @@ from cbopt.viz.plots import save_figure
 from cbopt.viz.sweeps import plot_detection_tradeoff, plot_profile, plot_rate_map
 
 FLAGS = ("success", "task_success")
-TRADEOFF = ("k", "epsilon", "false_alarm", "detection_delay_s")
+TRADEOFF = ("k", "epsilon", "contact", "false_alarm", "detection_delay_s")
 
 
 def write_figures(
@@ -48,8 +48,9 @@ def write_figures(
         files.append(_rate_map(table, name, flag, axes, out / "success_map.png"))
     if all(column in table for column in TRADEOFF):
         points = detection_tradeoff(table)
-        title = (f"{name}: detection delay vs false alarms over (k, ε), "
-                 f"{sum(p.cells for p in points)} cells")  # fmt: skip
+        title = (f"{name}: detection delay vs false alarms over (k, ε); "
+                 f"{sum(p.negatives for p in points)} cells without contact, "
+                 f"{sum(p.positives for p in points)} contacts detected")  # fmt: skip
         fig = plot_detection_tradeoff([p.k for p in points], [p.epsilon for p in points],
                                       [p.false_alarm_rate for p in points],
                                       [p.median_delay for p in points], title=title)  # fmt: skip
@@ -59,7 +60,9 @@ def write_figures(
     if versus is not None:
         parameter, metric = versus
         line = profile(table, parameter, metric)
-        title = f"{name}: {metric} over {parameter}{_left_out(line.errors)}"
+        title = (
+            f"{name}: {metric} over {parameter}{_pooled(table, parameter)}{_left_out(line.errors)}"
+        )
         fig = plot_profile(*line[:5], x_label=parameter, y_label=metric, title=title)
         files.append(save_figure(fig, out / f"{parameter}_vs_{metric}.png"))
     if not files:
@@ -73,12 +76,15 @@ def write_figures(
 def _rate_map(table: pd.DataFrame, name: str, flag: str, axes: tuple[str, str], path: Path) -> Path:
     x, y = axes
     grid = rate_map(table, x, y, flag)
-    pooled = [p for p in swept(table, table.attrs["parameters"]) if p not in axes]
-    over = f"; pooled over {', '.join(pooled)} and seeds" if pooled else "; over seeds"
-    title = f"{name}: {flag} rate over {x} × {y}{over}{_left_out(grid.errors)}"
+    title = f"{name}: {flag} rate over {x} × {y}{_pooled(table, *axes)}{_left_out(grid.errors)}"
     fig = plot_rate_map(grid.x, grid.y, grid.rate, grid.n, x_label=x, y_label=y,
                         rate_label=f"{flag} rate", title=title)  # fmt: skip
     return save_figure(fig, path)
+
+
+def _pooled(table: pd.DataFrame, *shown: str) -> str:
+    pooled = [p for p in swept(table, table.attrs["parameters"]) if p not in shown]
+    return f"; pooled over {', '.join(pooled)} and seeds" if pooled else "; over seeds"
 
 
 def _left_out(errors: int) -> str:

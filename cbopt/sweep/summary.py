@@ -29,16 +29,17 @@ class RateMap(NamedTuple):
 
 
 class Tradeoff(NamedTuple):
-    """One monitor setting: its ``k`` and ``epsilon``, the fraction of its cells that raised
-    a false alarm, the median detection delay (s) over those that detected a contact (NaN
-    for none), and how many cells each rests on."""
+    """One monitor setting: its ``k`` and ``epsilon``; the fraction of its cells with no
+    contact to detect (``negatives``) in which it fired all the same, and the median delay
+    (s) from the first contact to the detection over the cells that touched the obstacle and
+    detected it after (``positives``; NaN for none)."""
 
     k: float
     epsilon: float
     false_alarm_rate: float
     median_delay: float
-    cells: int
-    detections: int
+    negatives: int
+    positives: int
 
 
 class Profile(NamedTuple):
@@ -93,18 +94,23 @@ def detection_tradeoff(
     *,
     k: str = "k",
     epsilon: str = "epsilon",
+    contact: str = "contact",
     false_alarm: str = "false_alarm",
     delay: str = "detection_delay_s",
 ) -> list[Tradeoff]:
-    """Per monitor setting ``(k, ε)``: the false-alarm rate and the median detection delay
-    (:class:`Tradeoff`), by ``k`` then ``ε``."""
-    ok, _ = _ok(table, k, epsilon, false_alarm, delay)
+    """Per monitor setting ``(k, ε)``: the false-alarm rate over the cells without contact
+    and the median detection delay over those with one (:class:`Tradeoff`, an ROC's two
+    axes), by ``k`` then ``ε``."""
+    ok, _ = _ok(table, k, epsilon, contact, false_alarm, delay)
     points = []
     for (kv, ev), group in ok.groupby([k, epsilon]):
-        delays = group[delay].dropna()
-        points.append(Tradeoff(float(kv), float(ev), float(group[false_alarm].astype(float).mean()),
+        touched = group[contact].astype(bool)
+        negatives = group.loc[~touched, false_alarm].astype(float)
+        delays = group.loc[touched, delay].dropna()
+        points.append(Tradeoff(float(kv), float(ev),
+                               float(negatives.mean()) if len(negatives) else float("nan"),
                                float(delays.median()) if len(delays) else float("nan"),
-                               len(group), len(delays)))  # fmt: skip
+                               len(negatives), len(delays)))  # fmt: skip
     if not points:
         raise SweepError("no cell without an error to draw the detection trade-off from")
     return points

@@ -58,32 +58,35 @@ def plot_detection_tradeoff(
     *,
     title: str = "",
 ) -> Figure:
-    """Median detection delay (s) against the false-alarm rate, one point per monitor
-    setting ``(k, ε)``: a line through the ``ε`` of each ``k``, every point labelled with
-    its ``ε`` (the ROC-like trade-off: the lower left is better). A setting that never
-    detected a contact is drawn on the top edge as a hollow marker."""
-    fig = Figure(figsize=(6.4, 4.4), layout="constrained")
+    """Median detection delay (s, log scale) against the false-alarm rate, one point per
+    monitor setting ``(k, ε)``: a line through the ``ε`` of each ``k``, each point labelled
+    with its ``ε`` (the ROC-like trade-off: the lower left is better). A setting that never
+    detected a contact is drawn hollow on the top edge."""
+    fig = Figure(figsize=(7.0, 4.8), layout="constrained")
     ax = fig.subplots()
     ks, eps = np.asarray(k, dtype=float), np.asarray(epsilon, dtype=float)
     rate, delay = np.asarray(false_alarm_rate, float), np.asarray(median_delay, float)
-    ceiling = 1.1 * np.nanmax(delay) if np.isfinite(delay).any() else 1.0
+    seen_delay = delay[np.isfinite(delay) & (delay > 0)]
+    bottom, top = (seen_delay.min() / 2, seen_delay.max() * 3) if seen_delay.size else (0.1, 10)
     for kv, colour in zip(np.unique(ks), _colours(np.unique(ks).size), strict=True):
         rows = np.flatnonzero(ks == kv)
         rows = rows[np.argsort(eps[rows])]
         seen = rows[np.isfinite(delay[rows])]
         ax.plot(rate[seen], delay[seen], "o-", color=colour, label=f"k = {kv:g}")
         blind = rows[~np.isfinite(delay[rows])]
-        ax.plot(rate[blind], np.full(blind.size, ceiling), "o", mfc="none", color=colour)
+        ax.plot(rate[blind], np.full(blind.size, top / 1.5), "o", mfc="none", color=colour)
         for r in rows:
-            ax.annotate(f"ε={eps[r]:g}", (rate[r], delay[r] if r in seen else ceiling),
-                        textcoords="offset points", xytext=(4, 4), fontsize=7)  # fmt: skip
+            at = delay[r] if np.isfinite(delay[r]) else top / 1.5
+            ax.annotate(f"ε={eps[r]:g}", (rate[r], at), textcoords="offset points",
+                        xytext=(5, -3), fontsize=6, color=colour)  # fmt: skip
+    ax.set_yscale("log")
     ax.set_xlim(-0.05, 1.05)
-    ax.set_ylim(0.0, 1.15 * ceiling)
-    ax.set_xlabel("false-alarm rate (fired before touching the obstacle)")
-    ax.set_ylabel("median detection delay after first contact [s]")
-    ax.grid(True, linewidth=0.3, alpha=0.6)
+    ax.set_ylim(bottom, top)
+    ax.set_xlabel("false-alarm rate (runs without contact in which the monitor fired)")
+    ax.set_ylabel("median delay, first contact → detection [s]")
+    ax.grid(True, which="both", linewidth=0.3, alpha=0.6)
     ax.legend(loc="best", fontsize=8)
-    ax.set_title(title, fontsize=10)
+    ax.set_title(title, fontsize=9)
     return fig
 
 
