@@ -102,9 +102,12 @@ def plot_profile(
     title: str = "",
 ) -> Figure:
     """A metric's mean over a parameter, its interquartile range shaded, each point
-    labelled with its number of cells."""
+    labelled with its number of cells; a positive parameter spanning two decades or more
+    on a log axis."""
     fig = Figure(figsize=(6.4, 3.8), layout="constrained")
     ax = fig.subplots()
+    if x.size > 1 and (x > 0).all() and x.max() >= 100 * x.min():
+        ax.set_xscale("log")
     ax.fill_between(x, low, high, color=DMP_COLOR, alpha=0.2, label="25–75 %")
     ax.plot(x, mean, "o-", color=DMP_COLOR, label="mean")
     for xv, yv, cells in zip(x, mean, n, strict=True):
