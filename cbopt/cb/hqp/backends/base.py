@@ -17,6 +17,8 @@ from collections.abc import Hashable
 from dataclasses import dataclass
 from typing import ClassVar
 
+import numpy as np
+
 from cbopt.checks import FloatArray
 
 
@@ -42,6 +44,17 @@ class LevelQP:
         """Number of variables."""
         return int(self.g.shape[0])
 
+    def objective(self, z: FloatArray) -> float:
+        """``½ zᵀHz + gᵀz`` (0 at the always feasible ``z = 0``)."""
+        return float(0.5 * (z @ self.H @ z) + self.g @ z)
+
+    def violation(self, z: FloatArray) -> float:
+        """Largest violation of ``lower ≤ G z ≤ upper`` (0 when ``z`` is feasible)."""
+        Gz = z if self.G is None else self.G @ z
+        if not Gz.size:
+            return 0.0
+        return max(0.0, float(np.max(np.maximum(self.lower - Gz, Gz - self.upper))))
+
 
 @dataclass(frozen=True, eq=False)
 class LevelResult:
@@ -58,6 +71,11 @@ class Backend(ABC):
 
     name: ClassVar[str]
     """Registry name (``"daqp"``, ``"proxsuite"`` …)."""
+
+    exact: ClassVar[bool] = False
+    """Whether an answer lies on its active constraints to round-off (an active-set
+    method). The cascade polishes the answers of the others
+    (:mod:`cbopt.cb.hqp.polish`)."""
 
     handles_constraints: ClassVar[bool] = True
     """Whether :meth:`solve` accepts constraints. The numpy reference does not: it can only

@@ -4,14 +4,20 @@ An active-set method ends on an exact vertex of the active constraints, so a lev
 optimum is accurate to round-off rather than to an iteration tolerance — what a strict
 hierarchy needs at its active bounds. The level Hessian is only positive *semi*-definite
 (least squares in a null space); DAQP handles that with proximal-point iterations
-``min f(z) + ε/2 ‖z − z_k‖²`` stopped when a step is below ``eta_prox``. On rare
-degenerate problems (many dependent constraints active at ``z = 0``) one proximal weight
-reports false infeasibility where another succeeds, so the weights in ``eps_prox`` are
-tried in turn (measured: no failure left over 12 000 random level QPs).
+``min f(z) + ε/2 ‖z − z_k‖²`` stopped when a step is below ``eta_prox``.
 
-The cascade scales every level QP to unit largest Hessian diagonal, so ``eps_prox`` is
-relative. (DAQP's own hierarchical mode, ``break_points``, was measured too: it did not
-return the lexicographic optimum on random bounded problems, so it is not used.)
+On degenerate levels — more constraints active at the optimum than variables, as when
+several joints sit on their bounds at ``z = 0`` — round-off can leave a vertex a hair
+outside the tightest primal tolerance, and DAQP then reports the (feasible) problem
+infeasible. Measured on 12 698 level QPs of random Panda and uBot stacks: 8 fail at
+``primal_tol = 1e-10`` (among them uBot posture levels, ``H = I``: strictly convex, as in
+the issue), none at 1e-8; another proximal weight rarely helps. So the attempts run
+through ``primal_tol`` (tightest first) and, for each, the weights of ``eps_prox``.
+
+The cascade equilibrates every level QP first (:mod:`cbopt.cb.hqp.scaling`: unit rows,
+gradient and Hessian diagonal at most 1), so these tolerances are relative. (DAQP's own
+hierarchical mode, ``break_points``, was measured too: it did not return the
+lexicographic optimum on random bounded problems, so it is not used.)
 """
 
 from __future__ import annotations
@@ -48,8 +54,9 @@ class DaqpSettings:
     eta_prox: float = 1e-12
     """Stopping tolerance of the proximal-point iterations (1e-14 is below round-off and
     never stops)."""
-    primal_tol: float = 1e-10
-    """Primal feasibility tolerance."""
+    primal_tol: tuple[float, ...] = (1e-10, 1e-9, 1e-8)
+    """Primal feasibility tolerances (distances in ``z``: the rows are unit), tried in turn,
+    tightest first."""
     dual_tol: float = 1e-12
     """Dual feasibility tolerance."""
     iter_limit: int = 2000
@@ -61,14 +68,15 @@ class DaqpBackend(Backend):
     """Level QPs through ``daqp.solve`` (dense; nothing kept between calls)."""
 
     name = "daqp"
+    exact = True
 
     def __init__(self, settings: DaqpSettings | None = None) -> None:
         self.settings = settings or DaqpSettings()
         s = self.settings
         self._options = [
-            dict(eps_prox=eps, eta_prox=s.eta_prox, primal_tol=s.primal_tol,
+            dict(eps_prox=eps, eta_prox=s.eta_prox, primal_tol=tol,
                  dual_tol=s.dual_tol, iter_limit=s.iter_limit)
-            for eps in s.eps_prox
+            for tol in s.primal_tol for eps in s.eps_prox
         ]  # fmt: skip
 
     def solve(self, qp: LevelQP) -> LevelResult:
