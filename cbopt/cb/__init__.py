@@ -42,7 +42,13 @@ from cbopt.cb.controllers import (
     TrajectoryTracking,
 )
 from cbopt.cb.convergence import ConvergencePredicate, ConvergenceSettings, Status
-from cbopt.cb.hierarchical_qp import ControllerReport, HierarchicalQP, HQPSettings, HQPStep
+from cbopt.cb.hierarchical_qp import (
+    ControllerReport,
+    HierarchicalQP,
+    HQPSettings,
+    HQPStep,
+    TickProblem,
+)
 from cbopt.cb.resources import SensorLike, SensorSnapshot, Sigma, Tau
 from cbopt.cb.state import ControlState
 
@@ -70,6 +76,7 @@ __all__ = [
     "Status",
     "TaskRows",
     "Tau",
+    "TickProblem",
     "TrajectoryTracking",
     "hqp",
     "limits",

@@ -56,6 +56,10 @@ class HQPSettings:
 
     backend: str = DEFAULT_BACKEND
     """Level-QP back-end (see :mod:`cbopt.cb.hqp`)."""
+    fallback: tuple[str, ...] | None = None
+    """Back-ends tried in order on a level QP the primary one fails; ``None`` = every
+    other available one (:data:`~cbopt.cb.hqp.backends.FALLBACK_ORDER`), ``()`` = none.
+    ``hqp.last.solution.backend_used`` and ``.fallback`` say who solved each level."""
     position_gain: float = 0.5
     """Fraction of the distance to a position limit one step may cover (0, 1] (of the
     default :class:`~cbopt.cb.limits.PositionLimit`)."""
@@ -116,6 +120,16 @@ class _Run:
         self.residual: float | None = None
 
 
+class TickProblem(NamedTuple):
+    """The lexicographic problem of one tick (:meth:`HierarchicalQP.problem`): the limits'
+    inequality rows then one level per priority that has rows, and the box on the
+    command — the arguments of :func:`~cbopt.cb.hqp.solve_lexicographic`."""
+
+    levels: list[Equality | Inequality]
+    lower: FloatArray
+    upper: FloatArray
+
+
 @dataclass(frozen=True, eq=False)
 class HQPStep:
     """What the last solve did: the command, the lexicographic solution (the limits' rows
@@ -150,7 +164,7 @@ class HierarchicalQP:
     velocity_limit, acceleration_limit
         Per-joint overrides of the default limits, ``(nv,)``.
     backend_settings
-        Settings dataclass of the chosen back-end.
+        Settings dataclass of the primary back-end.
     """
 
     def __init__(
@@ -183,7 +197,9 @@ class HierarchicalQP:
         self._limits: list[Limit] = []
         for limit in limits:
             self.add_limit(limit)
-        self.backend = backends.make(s.backend, backend_settings)
+        self.backends = backends.chain(s.backend, s.fallback, backend_settings)
+        self.backend = self.backends[0]
+        """The primary back-end (:attr:`backends` adds its fall-backs)."""
         if not self.backend.handles_constraints:
             raise InputError(
                 f"the {s.backend!r} back-end cannot honour joint bounds; use "
@@ -323,20 +339,41 @@ class HierarchicalQP:
         a = self._run(state, composite, dt, acceleration=True)
         return self.robot.inverse_dynamics(state.q, state.v, a)
 
+    def problem(
+        self,
+        sensors: object,
+        composite: Composite | Controller,
+        dt: float,
+        *,
+        acceleration: bool = False,
+    ) -> TickProblem:
+        """The lexicographic problem that :meth:`solve` (or, with ``acceleration``,
+        :meth:`solve_acceleration`) would solve at this state, without solving it or
+        touching any predicate: ``solve_lexicographic(*problem, settings=
+        hqp.settings.solver)`` gives the same command, with any back-end."""
+        state = ControlState.of(self.robot, sensors)
+        return self._problem(state, Composite.of(composite), dt, acceleration)[0]
+
     # ------------------------------------------------------------------ one tick
-    def _run(
-        self, sensors: object, composite: Composite | Controller, dt: float, *, acceleration: bool
-    ) -> FloatArray:
+    def _problem(
+        self, state: ControlState, composite: Composite, dt: float, acceleration: bool
+    ) -> tuple[TickProblem, list[tuple[Controller, TaskRows | None]]]:
         dt = positive(dt, "dt")
-        composite = Composite.of(composite)
         if composite.robot is not self.robot:
             raise InputError(
                 f"the composite drives {composite.robot.name!r}, this HQP {self.robot.name!r}"
             )
-        state = ControlState.of(self.robot, sensors)
         levels, used = self._levels(state, composite, acceleration)
         box, rows = self._limit_constraints(state, dt, acceleration)
-        solution = run_cascade([*rows, *levels], box.lower, box.upper, self.backend,
+        return TickProblem([*rows, *levels], box.lower, box.upper), used
+
+    def _run(
+        self, sensors: object, composite: Composite | Controller, dt: float, *, acceleration: bool
+    ) -> FloatArray:
+        composite = Composite.of(composite)
+        state = ControlState.of(self.robot, sensors)
+        problem, used = self._problem(state, composite, dt, acceleration)  # checks dt
+        solution = run_cascade(problem.levels, problem.lower, problem.upper, self.backends,
                                self.settings.solver)  # fmt: skip
         command = solution.x
         velocity = state.v + dt * command if acceleration else command

@@ -1,4 +1,6 @@
-"""The strict lexicographic solver on plain matrices, once per installed back-end."""
+"""The strict lexicographic solver on plain matrices, once per installed back-end (each
+alone: ``fallback=()``; the fall-backs and the issue's problem sets are in
+``test_hqp_backends.py``)."""
 
 from __future__ import annotations
 
@@ -18,9 +20,9 @@ from cbopt.errors import InputError, NonFiniteError, ShapeError, UnknownNameErro
 QP_BACKENDS = [b for b in backends.available() if backends.make(b).handles_constraints]
 # How many of the 200 random stacks each back-end gets (the slow ones fewer, for time).
 SAMPLE = {"daqp": 200, "osqp": 30, "proxsuite": 30}
-# Measured distance to the reference of the iterative back-ends (ADMM / ALM stop at a
-# tolerance; with the settings' defaults): osqp 2e-8, proxsuite 3e-7.
-ACCURACY = {"osqp": 1e-6, "proxsuite": 1e-5}
+# Measured distance to the reference of the iterative back-ends, their answers polished
+# (cbopt.cb.hqp.polish), with the settings' defaults: osqp 3e-9, proxsuite 3e-9.
+ACCURACY = 1e-6
 
 
 def test_all_four_backends_are_registered():
@@ -35,9 +37,9 @@ def test_lower_levels_never_change_a_higher_residual(backend, stacks, record_pro
     tolerance, which is not a leak.)"""
     leak = 0.0
     for levels, lo, hi in stacks[: SAMPLE.get(backend, 30)]:
-        full = solve_lexicographic(levels, lo, hi, backend=backend)
+        full = solve_lexicographic(levels, lo, hi, backend=backend, fallback=())
         for k in range(1, len(levels)):
-            part = solve_lexicographic(levels[:k], lo, hi, backend=backend)
+            part = solve_lexicographic(levels[:k], lo, hi, backend=backend, fallback=())
             leak = max(
                 leak, *(abs(a - b) for a, b in zip(part.residuals, full.residuals[:k], strict=True))
             )
@@ -65,15 +67,15 @@ def test_other_backends_match_the_reference_where_they_solve(
 ):
     failures, worst = 0, 0.0
     for levels, lo, hi in stacks[: SAMPLE.get(backend, 30)]:
-        sol = solve_lexicographic(levels, lo, hi, backend=backend)
+        sol = solve_lexicographic(levels, lo, hi, backend=backend, fallback=())
         if not sol.ok:
             failures += 1
             continue
         worst = max(worst, float(np.abs(sol.x - lexicographic_reference(levels, lo, hi)).max()))
     record_property("failures", failures)
     print(f"{backend}: {failures} failed stacks, largest |Δx| to the reference {worst:.1e}")
-    assert worst <= ACCURACY.get(backend, 1e-5)
-    assert failures <= SAMPLE.get(backend, 30) // 5
+    assert worst <= ACCURACY
+    assert failures == 0
 
 
 def _projector_reference(levels, n):
@@ -93,7 +95,7 @@ def _projector_reference(levels, n):
 @pytest.mark.parametrize("backend", backends.available())
 def test_unbounded_stacks_equal_recursive_projection(backend, stacks):
     for levels, lo, _ in stacks[:50]:
-        sol = solve_lexicographic(levels, backend=backend)
+        sol = solve_lexicographic(levels, backend=backend, fallback=())
         assert np.allclose(sol.x, _projector_reference(levels, lo.size), atol=1e-9)
 
 
@@ -119,7 +121,7 @@ def test_infeasible_inequality_level_gets_its_least_violation(backend):
     """x0 ≤ −1 and x0 ≥ 1 cannot both hold: least violation is x0 = 0 (1 on each row),
     and a lower level asking for x0 = 5 cannot move it."""
     ineq = Inequality(np.array([[1.0, 0.0], [-1.0, 0.0]]), upper=[-1.0, -1.0])
-    sol = solve_lexicographic([ineq, (np.eye(2), [5.0, 2.0])], backend=backend)
+    sol = solve_lexicographic([ineq, (np.eye(2), [5.0, 2.0])], backend=backend, fallback=())
     assert sol.level_status[0] is LevelStatus.RELAXED
     assert str(sol.status) == "relaxed" and sol.ok
     assert np.allclose(sol.x, [0.0, 2.0], atol=1e-6)
@@ -134,6 +136,7 @@ def test_inequality_against_the_box_takes_the_box_first(backend):
         upper=[1.0, 1.0],
         inequalities=Inequality(np.array([[1.0, 0.0]]), lower=[2.0]),
         backend=backend,
+        fallback=(),
     )
     assert np.allclose(sol.x, [1.0, 0.3], atol=1e-6)
     assert sol.residuals[0] == pytest.approx(1.0, abs=1e-6)
@@ -143,7 +146,7 @@ def test_inequality_against_the_box_takes_the_box_first(backend):
 @pytest.mark.parametrize("backend", QP_BACKENDS)
 def test_feasible_inequality_binds_the_levels_below(backend):
     ineq = Inequality(np.array([[1.0, 1.0]]), upper=[1.0], lower=[-1.0])
-    sol = solve_lexicographic([ineq, (np.eye(2), [2.0, 1.0])], backend=backend)
+    sol = solve_lexicographic([ineq, (np.eye(2), [2.0, 1.0])], backend=backend, fallback=())
     assert np.allclose(sol.x, [1.0, 0.0], atol=1e-6)
     assert sol.residuals[0] <= 1e-8 and str(sol.status) == "optimal"
 

@@ -8,17 +8,34 @@
 >>> np.round(sol.x, 6).tolist(), str(sol.status)
 ([1.5, -0.5, 1.5], 'optimal')
 
-Back-ends (``backend=``), one module each in :mod:`cbopt.cb.hqp.backends`:
+Back-ends (``backend=``), one module each in :mod:`cbopt.cb.hqp.backends`. Every level
+QP is equilibrated first (:mod:`.scaling`: unit constraint rows, gradient at most 1 —
+a target 10¹⁵ beyond a bound gives the bound), the answers of the inexact back-ends are
+polished onto their active constraints and certified by a KKT test (:mod:`.polish`), and
+an answer that misses its constraints or is worse than a known feasible point is refused.
+A level QP the back-end fails goes to the next one of ``fallback`` (by default the other
+available back-ends, :data:`~cbopt.cb.hqp.backends.FALLBACK_ORDER`); who solved each
+level is in ``solution.backend_used`` / ``solution.fallback`` and in ``str(solution)``,
+and a level that no back-end solves is ``FAILED`` with its residuals, never a silent ``x``.
 
-- ``"daqp"`` (default): dual active-set. Measured on random rank-deficient problems with
-  active bounds and on Panda/uBot/Talos task stacks (``tests/cb/test_hqp.py``,
-  ``benchmarks/hqp_vs_pink.py``): no failures, level optima equal to an exact bounded
-  least-squares solve to ~1e-12, and the fastest level QP (~10-20 µs against ~80 µs for
-  ProxQP and more for OSQP). An active-set method ends on an exact vertex, which is what
-  a strict hierarchy needs at its active bounds.
-- ``"proxsuite"``: ProxQP dense, one warm-started QP object per level; as robust, slower.
-- ``"osqp"``: ADMM; accurate only to its tolerances (bounds met to ~``eps_abs``).
+- ``"daqp"`` (default): dual active-set; answers on an exact vertex. Measured alone on
+  the problem sets of ``tests/cb/test_hqp_backends.py`` (1000 random bounded Panda and
+  uBot configurations each, at the velocity and the acceleration level, and 300 random
+  rank-deficient bounded problems): no failure, level optima equal to a certified
+  bounded least-squares reference to ≤ 3e-7, no leak beyond 1e-12; and the fastest on
+  the same problems (``benchmarks/hqp_vs_pink.py``: 0.47 ms against 1.06 ms for ProxQP
+  and 1.65 ms for OSQP per Panda tick with binding velocity limits, 0.36 / 0.69 / 1.0 ms
+  per uBot torque-control tick).
+- ``"proxsuite"``: ProxQP dense, one warm-started QP object per level. The design card
+  names it the default; measured, it loses on both counts, so DAQP stays: alone it
+  failed 1 of those 4300 problems (a feasible level it called primal infeasible; DAQP
+  took it as the fall-back) and it is 2× slower per tick with active bounds.
+- ``"osqp"``: ADMM; alone it failed 110 of the 4300 (degenerate levels where ADMM does
+  not reach its 1e-9 tolerance in 2 × 4000 iterations; all solved by the fall-back), and
+  it is the slowest.
 - ``"numpy"``: the closed-form null-space projection reference; equality levels only.
+
+Bounds may be scalars (broadcast to every variable) or ``(n,)`` vectors.
 """
 
 from __future__ import annotations
@@ -37,15 +54,17 @@ from cbopt.cb.hqp.levels import (
     Level,
     as_bounds,
     as_level,
+    bounds_size,
     check_widths,
 )
-from cbopt.cb.hqp.solution import HQPSolution, LevelStatus
+from cbopt.cb.hqp.solution import Attempt, HQPSolution, LevelStatus
 from cbopt.errors import InputError
 
 DEFAULT_BACKEND = "daqp"
 
 __all__ = [
     "DEFAULT_BACKEND",
+    "Attempt",
     "Equality",
     "HQPSolution",
     "Inequality",
@@ -63,6 +82,7 @@ def solve_lexicographic(
     *,
     inequalities: Inequality | Sequence[Inequality] | None = None,
     backend: str | Backend = DEFAULT_BACKEND,
+    fallback: Sequence[str | Backend] | None = None,
     settings: LexicographicSettings | None = None,
     backend_settings: Any = None,
 ) -> HQPSolution:
@@ -71,33 +91,37 @@ def solve_lexicographic(
     Level k minimises ``‖A_k x − b_k‖²`` (an :class:`Equality` or a pair ``(A_k, b_k)``)
     or the squared violation of ``lower_k ≤ C_k x ≤ upper_k`` (an :class:`Inequality`)
     over the optimal set of every level above it, with ``lower ≤ x ≤ upper`` (``±inf``
-    allowed) holding above all levels. ``inequalities`` are inequality levels placed above
-    ``levels``. With ``settings.minimum_norm`` the freedom left at the end gives the
-    minimum-norm ``x``, so the solution is unique.
+    allowed) holding above all levels; a scalar bound is broadcast to every variable.
+    ``inequalities`` are inequality levels placed above ``levels``. With
+    ``settings.minimum_norm`` the freedom left at the end gives the minimum-norm ``x``, so
+    the solution is unique.
 
     An infeasible inequality level gets its least violation (status ``RELAXED``); the
-    solve never fails for infeasibility, because every level QP contains ``z = 0``.
+    solve never fails for infeasibility, because every level QP contains ``z = 0``. A
+    level whose QP no back-end solves is ``FAILED`` (``str(solution)`` names every
+    back-end tried and the residuals); it is never silently taken.
 
     Parameters
     ----------
     backend
         A registered name (``cbopt.cb.hqp.backends.available()``) or a back-end instance
         (reuse one across calls to keep its warm-start workspaces).
+    fallback
+        Back-ends tried in order on a level QP the primary one fails (names or
+        instances); ``None`` = every other available one
+        (:data:`~cbopt.cb.hqp.backends.FALLBACK_ORDER`), ``()`` = none. Who solved what
+        is in ``solution.backend_used`` and ``solution.fallback``.
     backend_settings
         The back-end's settings dataclass, when ``backend`` is a name.
     """
     items = list(inequalities if isinstance(inequalities, Sequence) else [inequalities])
-    stack = [as_level(item, k) for k, item in enumerate([*items, *levels]) if item is not None]
-    n: int | None
-    if stack:
-        n = stack[0].n
-    else:
-        n = next((len(b) for b in (lower, upper) if b is not None), None)  # type: ignore[arg-type]  # a vector bound; as_bounds checks
-        if n is None:
-            raise InputError("give at least one level or the bounds, to know the size of x")
+    given = [item for item in [*items, *levels] if item is not None]
+    stack = [as_level(item, k) for k, item in enumerate(given)]
+    n = stack[0].n if stack else bounds_size(lower, upper)
     check_widths(stack, n)
     lo, hi = as_bounds(lower, upper, n)
-    solver = backends.make(backend, backend_settings)
+    solvers = backends.chain(backend, fallback, backend_settings)
+    solver = solvers[0]
     has_constraints = bool((lo > -float("inf")).any() or (hi < float("inf")).any()) or any(
         isinstance(level, Inequality) for level in stack
     )
@@ -106,4 +130,4 @@ def solve_lexicographic(
             f"the {solver.name!r} back-end solves equality levels without bounds only; "
             f"use one of {[b for b in backends.available() if b != solver.name]}"
         )
-    return run_cascade(stack, lo, hi, solver, settings or LexicographicSettings())
+    return run_cascade(stack, lo, hi, solvers, settings or LexicographicSettings())

@@ -34,7 +34,7 @@ joint) needs no factorisation at all: in the orthonormal basis ``N`` its step is
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import cast
 
@@ -43,7 +43,9 @@ from scipy.linalg import lapack
 
 from cbopt.cb.hqp.backends import Backend, LevelQP
 from cbopt.cb.hqp.levels import Equality, Level
-from cbopt.cb.hqp.solution import HQPSolution, LevelStatus
+from cbopt.cb.hqp.polish import polish
+from cbopt.cb.hqp.scaling import equilibrate
+from cbopt.cb.hqp.solution import Attempt, HQPSolution, LevelStatus
 from cbopt.checks import FloatArray
 
 
@@ -57,6 +59,20 @@ class LexicographicSettings:
     lower level moving ``δ`` along it changes the level's residual by at most ``σ·δ``."""
     feasibility_tolerance: float = 1e-9
     """How far a closed-form step may cross a bound or inequality and still be accepted."""
+    answer_tolerance: float = 1e-6
+    """How far a back-end's answer may cross a bound or inequality (in its units), or rise
+    above the objective at ``z = 0`` (relative to the equilibrated objective, see
+    :mod:`cbopt.cb.hqp.scaling`), and still be taken. Beyond it the answer is refused as
+    a failure and the next back-end is tried. Active-set answers (DAQP) meet bounds to
+    round-off; ADMM and ALM answers (OSQP, ProxQP) to about their ``eps_abs``."""
+    polish_tolerance: float = 1e-5
+    """``τ`` of the polishing of an inexact back-end's answer (:mod:`cbopt.cb.hqp.polish`):
+    a constraint row within ``τ`` of a bound (a distance in the equilibrated rows) starts
+    in the working set. The polished answer must pass the KKT test to
+    ``feasibility_tolerance``. 0 turns polishing off."""
+    row_floor: float = 1e-12
+    """A constraint row of a level QP shorter than ``row_floor · max(1, longest row)`` is
+    round-off and dropped before the rows are equilibrated (:mod:`cbopt.cb.hqp.scaling`)."""
     minimum_norm: bool = True
     """Spend the freedom left after the last level on ``min ‖x‖²`` (unique solution)."""
     damping: float = 0.0
@@ -77,9 +93,10 @@ _NORMAL_EQUATIONS_FLOOR = 1e-3  # σ_min/σ_max above which normal equations los
 
 
 def _dips_below(a: FloatArray, b: FloatArray) -> bool:
-    """Whether some ``a_i < b_i`` (``argmin`` is a C call; ``.any()`` goes through Python)."""
+    """Whether some ``a_i < b_i`` or is NaN (``argmin`` is a C call, and it finds a NaN
+    first; ``.any()`` goes through Python)."""
     d = a - b
-    return bool(d[d.argmin()] < 0.0) if d.size else False
+    return not bool(d[d.argmin()] >= 0.0) if d.size else False
 
 
 _gesdd, _potrf, _potrs, _pocon = lapack.dgesdd, lapack.dpotrf, lapack.dpotrs, lapack.dpocon
@@ -121,7 +138,7 @@ class _Cascade:
         n: int,
         lower: FloatArray,
         upper: FloatArray,
-        backend: Backend,
+        backends: Sequence[Backend],
         settings: LexicographicSettings,
     ) -> None:
         self.n = n
@@ -135,9 +152,10 @@ class _Cascade:
         self.lower, self.upper = lower, upper
         self._tolerance = -settings.feasibility_tolerance
         self.rows: list[tuple[FloatArray, FloatArray, FloatArray]] = []  # (C, lo, hi)
-        self.backend = backend
+        self.backends = backends
         self.settings = settings
         self.qp_solves = 0
+        self.attempts: list[Attempt] = []  # of the current step
 
     @property
     def freedom(self) -> int:
@@ -146,10 +164,10 @@ class _Cascade:
     # ------------------------------------------------------------------ feasibility
     def feasible(self, x: FloatArray) -> bool:
         """Whether ``x`` satisfies the box and the gathered inequality rows, up to the
-        feasibility tolerance."""
+        feasibility tolerance (a NaN, from a step that overflowed, satisfies nothing)."""
         slack = x - self.lower
         np.minimum(slack, self.upper - x, out=slack)
-        if slack[slack.argmin()] < self._tolerance:
+        if slack.size and not slack[slack.argmin()] >= self._tolerance:
             return False
         tol = self.settings.feasibility_tolerance
         for C, lo, hi in self.rows:
@@ -280,14 +298,14 @@ class _Cascade:
         self.rows.append((C, np.minimum(lo, cx), np.maximum(hi, cx)))
         return status
 
-    def minimum_norm(self, key: int) -> None:
+    def minimum_norm(self, key: int) -> LevelStatus:
         """``min ‖x‖²`` over the final optimal set: ``z = −Nᵀx`` unless a bound is hit."""
         if self.freedom == 0:
-            return
+            return _OPTIMAL
         N = self.N
         z = -self.x if N is None else -(N.T @ self.x)
         d = self.freedom
-        self._accept_or_qp(self.move(z), lambda: np.eye(d), lambda: -z, key)
+        return self._accept_or_qp(self.move(z), lambda: np.eye(d), lambda: -z, key)
 
     # ------------------------------------------------------------------ back-end calls
     def _accept_or_qp(
@@ -306,15 +324,59 @@ class _Cascade:
             return _OPTIMAL
         return self._qp(hessian(), gradient(), key)
 
-    def _solve(self, H: FloatArray, g: FloatArray, G, lo, hi, key: int) -> FloatArray | None:
-        """One back-end call, on the QP scaled to unit largest Hessian diagonal (the
-        minimiser is unchanged; back-end tolerances become relative)."""
-        scale = float(np.max(np.diag(H), initial=0.0))
-        if scale > 0.0:
-            H, g = H / scale, g / scale
+    def _solve(
+        self,
+        H: FloatArray,
+        g: FloatArray,
+        G: FloatArray | None,
+        lo: FloatArray,
+        hi: FloatArray,
+        key: int,
+        start: FloatArray | None = None,
+    ) -> FloatArray | None:
+        """The level QP ``min ½ zᵀHz + gᵀz s.t. lo ≤ G z ≤ hi`` by the first back-end whose
+        answer passes :meth:`_refusal` against the feasible point ``start`` (default
+        ``z = 0``), each solving the equilibrated QP
+        (:func:`~cbopt.cb.hqp.scaling.equilibrate`, same minimiser); every try is
+        recorded in :attr:`attempts`. ``None`` when all of them fail."""
         self.qp_solves += 1
-        result = self.backend.solve(LevelQP(H, g, G, lo, hi, key))
-        return result.z if result.ok else None
+        qp = LevelQP(H, g, G, lo, hi, key)
+        if not (np.isfinite(H).all() and np.isfinite(g).all()):
+            self.attempts.append(Attempt("cascade", False, "the QP overflows float64"))
+            return None
+        scaled = equilibrate(qp, self.settings.row_floor)
+        bar = 0.0 if start is None else scaled.objective(start)
+        s = self.settings
+        for backend in self.backends:
+            result = backend.solve(scaled)
+            z, info = result.z, result.info
+            if result.ok and z is not None and not backend.exact and s.polish_tolerance > 0.0:
+                polished = polish(scaled, z, s.polish_tolerance, s.feasibility_tolerance)
+                if polished is not None:
+                    z, info = polished, f"{info}, polished"
+            refusal = self._refusal(qp, scaled, z, bar) if result.ok else info
+            self.attempts.append(Attempt(backend.name, refusal is None, refusal or info))
+            if refusal is None:
+                return z
+        return None
+
+    def _refusal(
+        self, qp: LevelQP, scaled: LevelQP, z: FloatArray | None, bar: float
+    ) -> str | None:
+        """Why a back-end's "solved" answer cannot be taken, or ``None``: it must be finite,
+        meet the constraints to :attr:`~LexicographicSettings.answer_tolerance` and have
+        an (equilibrated) objective no more than that above ``bar``, the objective at a
+        known feasible point."""
+        tol = self.settings.answer_tolerance
+        if z is None or z.shape != qp.g.shape or not np.isfinite(z).all():
+            return "its answer is not a finite vector"
+        violation = qp.violation(z)
+        if violation > tol:
+            return f"its answer violates a constraint by {violation:.1e}"
+        excess = scaled.objective(z) - bar
+        if excess > tol:
+            return f"its answer is worse than a known feasible point by {excess:.1e}"
+        return None
 
     def _qp(self, H: FloatArray, g: FloatArray, key: int) -> LevelStatus:
         G, lo, hi = self.constraints()
@@ -340,7 +402,8 @@ class _Cascade:
         big_hi = np.concatenate([ghi, hi - cx, inf, inf])
         H = np.zeros((d + p, d + p))
         H[d:, d:] = eye
-        z = self._solve(H, np.zeros(d + p), big, big_lo, big_hi, key)
+        start = np.concatenate([np.zeros(d), np.maximum(np.maximum(lo - cx, cx - hi), 0.0)])
+        z = self._solve(H, np.zeros(d + p), big, big_lo, big_hi, key, start)
         if z is None:
             return _FAILED
         self.x = self.move(z[:d])
@@ -352,14 +415,16 @@ def run_cascade(
     levels: list[Level],
     lower: FloatArray,
     upper: FloatArray,
-    backend: Backend,
+    backends: Sequence[Backend],
     settings: LexicographicSettings,
 ) -> HQPSolution:
-    """Solve validated levels (see the module docstring); inputs are not checked here."""
+    """Solve validated levels (see the module docstring); inputs are not checked here.
+    ``backends`` is the primary back-end, then its fall-backs in order."""
     n = lower.shape[0]
-    state = _Cascade(n, lower, upper, backend, settings)
-    statuses, ranks = [], []
+    state = _Cascade(n, lower, upper, backends, settings)
+    statuses, ranks, attempts = [], [], []
     for key, level in enumerate(levels):
+        state.attempts = []
         if isinstance(level, Equality):
             if level.identity:
                 status, rank = state.identity(level.b, key)
@@ -371,17 +436,21 @@ def run_cascade(
             status, rank = state.inequality(level.C, lo, hi, key), 0
         statuses.append(status)
         ranks.append(rank)
+        attempts.append(tuple(state.attempts))
     nullity = state.freedom
-    if settings.minimum_norm:
-        state.minimum_norm(len(levels))
+    state.attempts = []
+    final = state.minimum_norm(len(levels)) if settings.minimum_norm else _OPTIMAL
+    attempts.append(tuple(state.attempts))
     return HQPSolution(
         x=state.x,
         level_status=tuple(statuses),
         ranks=tuple(ranks),
         nullity=nullity,
-        backend=backend.name,
+        backend=backends[0].name,
         qp_solves=state.qp_solves,
         levels=tuple(levels),
         lower=lower,
         upper=upper,
+        attempts=tuple(attempts),
+        minimum_norm_status=final,
     )

@@ -15,7 +15,7 @@ from typing import cast
 import numpy as np
 from numpy.typing import ArrayLike
 
-from cbopt.checks import FloatArray, as_array
+from cbopt.checks import FloatArray, as_array, number
 from cbopt.errors import InputError, ShapeError
 
 
@@ -126,12 +126,34 @@ def as_level(item: object, index: int) -> Level:
     )
 
 
+def _box_side(value: ArrayLike | None, name: str, n: int, missing: float) -> FloatArray:
+    """One side of the box as an ``(n,)`` array: ``None`` → ``missing``, a scalar
+    broadcast, else a vector of length ``n``."""
+    if value is None:
+        return np.full(n, missing)
+    if np.ndim(value) == 0:
+        return np.full(n, number(value, name))
+    return as_array(value, name, (n,), finite=False)
+
+
+def bounds_size(lower: ArrayLike | None, upper: ArrayLike | None) -> int:
+    """``n`` read from the bounds when there is no level: the length of a vector bound."""
+    for name, value in (("lower", lower), ("upper", upper)):
+        if value is not None and np.ndim(value) != 0:
+            return int(as_array(value, name, (None,), finite=False).shape[0])
+    raise InputError(
+        "give at least one level or a vector bound, to know the size of x "
+        "(a scalar bound is broadcast to the size the levels give)"
+    )
+
+
 def as_bounds(
     lower: ArrayLike | None, upper: ArrayLike | None, n: int
 ) -> tuple[FloatArray, FloatArray]:
-    """The box ``lower ≤ x ≤ upper`` as two ``(n,)`` arrays (``None`` → ``∓inf``)."""
-    lo = np.full(n, -np.inf) if lower is None else as_array(lower, "lower", (n,), finite=False)
-    hi = np.full(n, np.inf) if upper is None else as_array(upper, "upper", (n,), finite=False)
+    """The box ``lower ≤ x ≤ upper`` as two ``(n,)`` arrays (``None`` → ``∓inf``; a
+    scalar is broadcast to all ``n`` variables)."""
+    lo = _box_side(lower, "lower", n, -np.inf)
+    hi = _box_side(upper, "upper", n, np.inf)
     if np.isnan(lo).any() or np.isnan(hi).any():
         raise InputError("bounds must not hold NaN (use ±inf for no bound)")
     if (lo > hi).any():

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from enum import StrEnum
 from functools import cached_property
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -23,11 +23,24 @@ class LevelStatus(StrEnum):
     RELAXED = "relaxed"
     """An inequality level could not hold: its least-violation slack was taken."""
     FAILED = "failed"
-    """The back-end did not solve this level's QP; ``x`` was left as the levels above set
-    it (still feasible and optimal for them), and the levels below went on from there."""
+    """No back-end solved this level's QP (each one tried is in
+    :attr:`HQPSolution.attempts`); ``x`` was left as the levels above set it (still
+    feasible and optimal for them), and the levels below went on from there."""
 
     def __str__(self) -> str:
         return self.value
+
+
+class Attempt(NamedTuple):
+    """One back-end's try at one level QP: the back-end's name, whether its answer was
+    taken, and why not (the back-end's status, or the cascade's check that refused it)."""
+
+    backend: str
+    ok: bool
+    info: str
+
+    def __str__(self) -> str:
+        return f"{self.backend}: {self.info}"
 
 
 @dataclass(frozen=True, eq=False)
@@ -47,13 +60,24 @@ class HQPSolution:
         Dimension of the freedom left after the last level (spent on ``min ‖x‖²`` when
         ``minimum_norm`` is on).
     backend
-        Name of the back-end that solved the level QPs.
+        Name of the primary back-end (the first one tried on every level QP).
     qp_solves
-        How many levels needed the back-end's QP (the others had a feasible closed-form
-        least-squares solution).
+        How many steps needed a QP (the others had a feasible closed-form least-squares
+        solution).
+    attempts
+        Per step — each level, then the final ``min ‖x‖²`` — the back-ends tried on its
+        QP, in order (:class:`Attempt`; empty when the closed form was taken). The
+        primary back-end comes first; when it fails, the fall-backs follow until one
+        answer is taken.
+    minimum_norm_status
+        How the final ``min ‖x‖²`` step ended (``FAILED`` leaves ``x`` optimal for every
+        level, but not the minimum-norm one).
 
-    ``residuals`` (per level, ``‖A_k x − b_k‖`` or the norm of an inequality level's
-    violation, in the level's units) and ``bound_violation`` are computed on first use.
+    ``backend_used`` and ``fallback`` say per step who solved it; ``residuals`` (per
+    level, ``‖A_k x − b_k‖`` or the norm of an inequality level's violation, in the
+    level's units) and ``bound_violation`` are computed on first use. ``str()`` is a
+    one-line account: the status, the back-end, every fall-back and every failure with
+    the residuals.
     """
 
     x: FloatArray
@@ -66,6 +90,51 @@ class HQPSolution:
     """The levels solved (for the residuals)."""
     lower: FloatArray | None = field(repr=False, default=None)
     upper: FloatArray | None = field(repr=False, default=None)
+    attempts: tuple[tuple[Attempt, ...], ...] = field(repr=False, default=())
+    minimum_norm_status: LevelStatus = LevelStatus.OPTIMAL
+
+    @property
+    def backend_used(self) -> tuple[str | None, ...]:
+        """Per step (each level, then the final ``min ‖x‖²``), the back-end whose answer
+        was taken; ``None`` where no QP was needed (closed form) or every back-end
+        failed."""
+        return tuple(
+            tried[-1].backend if tried and tried[-1].ok else None for tried in self.attempts
+        )
+
+    @property
+    def fallback(self) -> tuple[bool, ...]:
+        """Per step, whether a fall-back back-end solved it (the primary one failed)."""
+        return tuple(used is not None and used != self.backend for used in self.backend_used)
+
+    def _step_name(self, k: int) -> str:
+        if k == len(self.level_status):
+            return "min ‖x‖²"
+        name = self.levels[k].name if k < len(self.levels) else ""
+        return f"level {k}" if name in ("", f"level {k}") else f"level {k} ({name})"
+
+    def __str__(self) -> str:
+        text = f"{self.status} ({self.backend}"
+        for k, tried in enumerate(self.attempts):
+            failures = [str(a) for a in tried if not a.ok]
+            if not failures:
+                continue
+            used = tried[-1].backend if tried[-1].ok else None
+            outcome = f"solved by {used}" if used else "unsolved"
+            text += f"; {self._step_name(k)} {outcome} after {', '.join(failures)}"
+        text += ")"
+        if not self.ok:
+            text += ", residuals " + ", ".join(f"{r:.3g}" for r in self.residuals)
+        return text
+
+    def __repr__(self) -> str:
+        return (
+            f"HQPSolution(status={str(self.status)!r}, x={self.x!r}, "
+            f"level_status={tuple(str(s) for s in self.level_status)}, ranks={self.ranks}, "
+            f"nullity={self.nullity}, backend={self.backend!r}, "
+            f"backend_used={self.backend_used}, fallback={self.fallback}, "
+            f"qp_solves={self.qp_solves})"
+        )
 
     @cached_property
     def residuals(self) -> tuple[float, ...]:
@@ -81,14 +150,18 @@ class HQPSolution:
 
     @property
     def status(self) -> LevelStatus:
-        """Overall status: ``FAILED`` if any level failed, else ``RELAXED`` if any level
-        was relaxed, else ``OPTIMAL``."""
-        for worst in (LevelStatus.FAILED, LevelStatus.RELAXED):
-            if worst in self.level_status:
-                return worst
+        """Overall status: ``FAILED`` if any level or the final ``min ‖x‖²`` failed, else
+        ``RELAXED`` if any level was relaxed, else ``OPTIMAL``."""
+        if not self.ok:
+            return LevelStatus.FAILED
+        if LevelStatus.RELAXED in self.level_status:
+            return LevelStatus.RELAXED
         return LevelStatus.OPTIMAL
 
     @property
     def ok(self) -> bool:
-        """No level failed (relaxed inequality levels are a valid least-violation answer)."""
-        return LevelStatus.FAILED not in self.level_status
+        """No step failed (relaxed inequality levels are a valid least-violation answer)."""
+        return (
+            LevelStatus.FAILED not in self.level_status
+            and self.minimum_norm_status is not LevelStatus.FAILED
+        )

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import importlib
 import pkgutil
+from collections.abc import Sequence
 from typing import Any
 
 from cbopt.cb.hqp.backends.base import Backend, LevelQP, LevelResult
@@ -18,7 +19,21 @@ from cbopt.errors import InputError, UnknownNameError
 _REGISTRY: dict[str, type[Backend]] = {}
 _LOADED = False
 
-__all__ = ["Backend", "LevelQP", "LevelResult", "available", "make", "register"]
+__all__ = [
+    "FALLBACK_ORDER",
+    "Backend",
+    "LevelQP",
+    "LevelResult",
+    "available",
+    "chain",
+    "make",
+    "register",
+]
+
+FALLBACK_ORDER = ("daqp", "proxsuite", "osqp")
+"""The order in which the other back-ends stand in for a failed one by default (most
+robust first, as measured on the level QPs of ``tests/cb/test_hqp_backends.py``; a
+registered back-end not named here comes after these)."""
 
 
 def register(cls: type[Backend]) -> type[Backend]:
@@ -59,3 +74,26 @@ def make(backend: str | Backend, settings: Any = None) -> Backend:
     except (KeyError, TypeError):
         raise UnknownNameError("HQP back-end", str(backend), available()) from None
     return cls() if settings is None else cls(settings)  # type: ignore[call-arg]  # back-ends take their settings
+
+
+def chain(
+    backend: str | Backend,
+    fallback: Sequence[str | Backend] | None = None,
+    settings: Any = None,
+) -> tuple[Backend, ...]:
+    """The primary back-end (:func:`make` of ``backend`` and ``settings``), then its
+    fall-backs: ``fallback`` in order (names or instances; ``()`` for none), or by default
+    every other available back-end that handles constraints, in :data:`FALLBACK_ORDER`."""
+    primary = make(backend, settings)
+    if fallback is None:
+        names = available()
+        order = [b for b in FALLBACK_ORDER if b in names] + [
+            b for b in names if b not in FALLBACK_ORDER
+        ]
+        fallback = [b for b in order if b != primary.name and _REGISTRY[b].handles_constraints]
+    elif isinstance(fallback, str | Backend):
+        raise InputError(
+            f"fallback must be a sequence of back-ends, e.g. ({fallback!r},), "
+            f"got {type(fallback).__name__}"
+        )
+    return (primary, *(make(b) for b in fallback))
