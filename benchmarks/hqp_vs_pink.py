@@ -12,10 +12,16 @@ setting the new targets:
   posture), 3 levels, against pink's weighted equivalent.
 
 The two loops of a row run step by step in alternation, so the load of a shared machine
-weighs on both alike. It also prints, per cbopt back-end, the Panda 3-level step time and
-what the back-end did (level QPs solved, failures, largest bound violation), once with
-targets in reach and once with a far target at a high gain, where the velocity limits
-bind and the level QPs go to the back-end.
+weighs on both alike.
+
+Then every cbopt back-end on the same problems: the lexicographic problems of the ticks
+of those closed loops (``HierarchicalQP.problem``, recorded once, the default back-end
+driving), plus the Panda with a far target at a high gain (the velocity limits bind and
+the level QPs go to the back-end) and a uBot torque-control loop (acceleration level,
+effort limits as an inequality level). Per back-end and case: the median µs per problem
+(one back-end instance through the sequence, warm-started as in closed loop), the level
+QPs it solved, its failures alone (``fallback=()``), the failures and fall-backs used
+with the default fall-backs, and the largest bound violation.
 
 Run: ``python benchmarks/hqp_vs_pink.py`` (needs the ``bench`` extra for pin-pink).
 """
@@ -40,17 +46,12 @@ WARMUP = 50
 RATE = 5.0  # 1/s: task convergence rate in both libraries (pink's gain = RATE·dt per step)
 
 
-def median_step(step: Callable[[int], object], steps: int = STEPS) -> float:
-    """Median wall time (s) of one closed-loop step over ``steps`` steps, after warm-up."""
-    return paired_median_steps(step, None, steps)[0]
-
-
 def paired_median_steps(
-    ours: Callable[[int], object], peer: Callable[[int], object] | None, steps: int = STEPS
+    ours: Callable[[int], object], peer: Callable[[int], object], steps: int = STEPS
 ) -> tuple[float, float]:
     """Median step times (s) of two closed loops run step by step in alternation, so that
     the load of a shared machine weighs on both alike."""
-    runners = [f for f in (ours, peer) if f is not None]
+    runners = [ours, peer]
     for k in range(WARMUP):
         for f in runners:
             f(k)
@@ -60,8 +61,7 @@ def paired_median_steps(
             start = time.perf_counter()
             f(k)
             record.append(time.perf_counter() - start)
-    medians = [statistics.median(t) for t in times]
-    return medians[0], (medians[1] if peer is not None else float("nan"))
+    return statistics.median(times[0]), statistics.median(times[1])
 
 
 def circle(center: np.ndarray, k: int, radius: float = 0.05, period: float = 2.0) -> np.ndarray:
@@ -76,13 +76,12 @@ class Case:
     ``pink_tasks`` lists ``("frame", name, position_cost, orientation_cost)`` and
     ``("com",)``; ``moving`` maps a task index to the centre of its moving target."""
 
-    def __init__(self, name, robot, composite, movers, pink_tasks, backend="daqp") -> None:
+    def __init__(self, name, robot, composite, movers, pink_tasks, backend=None) -> None:
         self.name, self.robot, self.composite, self.movers = name, robot, composite, movers
         self.pink_tasks = pink_tasks
-        self.hqp = cb.HierarchicalQP(robot, cb.HQPSettings(backend=backend))
+        settings = cb.HQPSettings() if backend is None else cb.HQPSettings(backend=backend)
+        self.hqp = cb.HierarchicalQP(robot, settings)
         self.q = robot.q0.copy()
-        self.qp_solves = self.failures = 0
-        self.bound_violation = 0.0
 
     def step(self, k: int) -> None:
         """One closed-loop step (what is timed)."""
@@ -91,16 +90,19 @@ class Case:
         v = self.hqp.solve(self.q, self.composite, DT)
         self.q = self.robot.integrate(self.q, v * DT)
 
-    def step_and_record(self, k: int) -> None:
-        """A step, then what the back-end did in it (not timed)."""
-        self.step(k)
-        sol = self.hqp.last.solution
-        self.qp_solves += sol.qp_solves
-        self.failures += not sol.ok
-        self.bound_violation = max(self.bound_violation, sol.bound_violation)
+    def problems(self, steps: int = STEPS) -> list[cb.TickProblem]:
+        """The lexicographic problems of ``steps`` closed-loop ticks (recorded, then the
+        tick is run)."""
+        recorded = []
+        for k in range(steps):
+            for controller, center in self.movers:
+                controller.target = circle(center, k)
+            recorded.append(self.hqp.problem(self.q, self.composite, DT))
+            self.step(k)
+        return recorded
 
 
-def panda_case(levels: int, backend: str = "daqp", far: bool = False) -> Case:
+def panda_case(levels: int, backend: str | None = None, far: bool = False) -> Case:
     panda = robots.load("panda")
     start = panda.frame_placement(panda.q0, "panda_hand")
     offset = [0.5, 0.3, -0.3] if far else [0.05, 0.05, -0.05]
@@ -110,7 +112,8 @@ def panda_case(levels: int, backend: str = "daqp", far: bool = False) -> Case:
     posture = cb.Posture(panda, gain=RATE)
     composite = cb.stack((pos, ori), posture) if levels == 2 else cb.stack(pos, ori, posture)
     pink_tasks = {0: ("frame", "panda_hand", 1.0, 1.0, center)}
-    return Case(f"panda {levels} levels", panda, composite, [(pos, center)], pink_tasks, backend)
+    name = f"panda {levels} levels" + (" far" if far else "")
+    return Case(name, panda, composite, [(pos, center)], pink_tasks, backend)
 
 
 def ubot_case() -> Case:
@@ -184,6 +187,53 @@ def pink_step_for(case: Case, solver: str) -> Callable[[int], None]:
     return step
 
 
+def ubot_torque_problems(steps: int = STEPS) -> list[cb.TickProblem]:
+    """The acceleration-level problems of a uBot torque-control loop: both hands to far
+    targets at a high gain ◁ posture, effort limits as an inequality level (recorded,
+    then the tick is run: ``a`` integrated to ``v`` and ``q``)."""
+    ubot = robots.load("ubot")
+    hands = [cb.FramePosition(ubot, f"{side}_hand",
+                              ubot.frame_position(ubot.q0, f"{side}_hand") + [0.25, 0.0, 0.2],
+                              tau=f"{side}_arm", gain=4 * RATE)
+             for side in ("left", "right")]  # fmt: skip
+    composite = cb.stack(tuple(hands), cb.Posture(ubot, gain=RATE))
+    hqp = cb.HierarchicalQP(ubot)
+    q, v, recorded = ubot.q0.copy(), np.zeros(ubot.nv), []
+    for k in range(steps):
+        sensors = cb.SensorSnapshot(k * DT, q, v)
+        recorded.append(hqp.problem(sensors, composite, DT, acceleration=True))
+        v = v + DT * hqp.solve_acceleration(sensors, composite, DT)
+        q = ubot.integrate(q, v * DT)
+    return recorded
+
+
+def backends_on_the_same_problems(cases: dict[str, list[cb.TickProblem]]) -> None:
+    """Print, per case and back-end, the time and the failures on the same problems."""
+    settings = cb.HQPSettings().solver
+    names = [b for b in cb.hqp.backends.available() if b != "numpy"]
+    print(f"{'':<24} {'backend':<10} {'µs/problem':>10} {'level QPs':>9} {'failures alone':>14}"
+          f" {'with fall-back':>14} {'fall-backs':>10} {'bound viol.':>11}")  # fmt: skip
+    for label, problems in cases.items():
+        for backend in names:
+            solver = cb.hqp.backends.make(backend)  # warm-started through the sequence
+            times, qps, failures, violation = [], 0, 0, 0.0
+            for levels, lower, upper in problems:
+                start = time.perf_counter()
+                sol = cb.hqp.solve_lexicographic(levels, lower, upper, backend=solver,
+                                                 fallback=(), settings=settings)  # fmt: skip
+                times.append(time.perf_counter() - start)
+                qps += sol.qp_solves
+                failures += not sol.ok
+                violation = max(violation, sol.bound_violation)
+            chain = cb.hqp.backends.chain(backend)
+            rescued = [cb.hqp.solve_lexicographic(levels, lower, upper, backend=chain[0],
+                                                  fallback=chain[1:], settings=settings)
+                       for levels, lower, upper in problems]  # fmt: skip
+            print(f"{label:<24} {backend:<10} {statistics.median(times) * 1e6:10.1f} {qps:9d} "
+                  f"{failures:14d} {sum(not s.ok for s in rescued):14d} "
+                  f"{sum(sum(s.fallback) for s in rescued):10d} {violation:11.1e}")  # fmt: skip
+
+
 def main() -> None:
     warnings.simplefilter("ignore")  # qpsolvers' sparse-conversion notices for OSQP
     cases = [panda_case(2), panda_case(3), ubot_case(), talos_case()]
@@ -197,19 +247,14 @@ def main() -> None:
             rows.append((f"{case.name} vs pink(proxqp)", *times))
     report(rows, ours="cbopt", peer="pink")
     print()
-    print("panda 3 levels by back-end, targets within reach (bounds idle) and 0.5 m away at")
-    print("a high gain (velocity limits bind: the back-end's QP runs):")
-    print(f"{'':<24} {'µs/step':>8}  level QPs  failures  bound viol.")
-    for backend in cb.hqp.backends.available():
-        if backend == "numpy":
-            continue
-        for label, far in (("idle", False), ("binding", True)):
-            case = panda_case(3, backend, far=far)
-            t = median_step(case.step)
-            for k in range(STEPS):
-                case.step_and_record(k)
-            print(f"{backend + ' ' + label:<24} {t * 1e6:8.1f}  {case.qp_solves:9d}"
-                  f"  {case.failures:8d}  {case.bound_violation:10.1e}")  # fmt: skip
+    print(
+        f"cbopt back-ends on the same problems ({STEPS} closed-loop ticks each; the "
+        f"default is {cb.hqp.DEFAULT_BACKEND!r}):"
+    )
+    recorded = {case.name: case.problems() for case in
+                [panda_case(3), panda_case(3, far=True), ubot_case(), talos_case()]}  # fmt: skip
+    recorded["ubot torque (accel.)"] = ubot_torque_problems()
+    backends_on_the_same_problems(recorded)
 
 
 if __name__ == "__main__":
