@@ -113,7 +113,7 @@ def test_a_sweep_stopped_by_ctrl_c_resumes_with_its_missing_cells(serial, one_wo
     sweep.send_signal(signal.SIGINT)
     _, err = sweep.communicate(timeout=120)
     assert sweep.returncode == 130, err
-    assert "interrupted (the finished cells are in the table" in err
+    assert "interrupted by SIGINT (the finished cells are in the table" in err
     kept = read_results(path)
     assert 3 <= len(kept) < 8 and not table.parts.exists()
     for worker in set(kept["worker"]):  # the cluster's worker processes are gone
