@@ -13,7 +13,7 @@ its derivatives are exactly those of the curve it draws (de Boor 1978, ch. IV).
 from __future__ import annotations
 
 import numpy as np
-from scipy.interpolate import CubicSpline
+from scipy.interpolate import CubicHermiteSpline, CubicSpline
 
 from cbopt import sizes
 from cbopt.checks import FloatArray
@@ -55,3 +55,11 @@ def spline_derivatives(t: FloatArray, y: FloatArray) -> tuple[FloatArray, FloatA
     docstring): derivatives consistent with the positions on any grid."""
     curve = spline(t, y)
     return curve(t, 1), curve(t, 2)
+
+
+def hermite(t: FloatArray, y: FloatArray, dy: FloatArray, at: FloatArray) -> FloatArray:
+    """The samples ``y`` (rows, with their derivatives ``dy``) at ``t`` read at the times
+    ``at`` through the piecewise cubic Hermite interpolant: O(h⁴) between samples where
+    linear interpolation is O(h²) (how a rollout is compared with an uneven
+    demonstration)."""
+    return CubicHermiteSpline(t, y, dy, axis=0)(at)

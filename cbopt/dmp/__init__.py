@@ -87,6 +87,7 @@ from cbopt.dmp.history import DMPState
 from cbopt.dmp.limits import LimitViolation, MotionLimits
 from cbopt.dmp.monitor import ErrorMonitor, ForceBound
 from cbopt.dmp.online import DMPRun, StepResult
+from cbopt.dmp.rollout_fit import RolloutFitSettings
 from cbopt.dmp.subgoals import Subgoal
 from cbopt.dmp.trim import TrimResult, compress_slow, trim_quiescent
 
@@ -120,6 +121,7 @@ __all__ = [
     "MotionLimits",
     "NominalOffset",
     "PhaseReversal",
+    "RolloutFitSettings",
     "StepResult",
     "Subgoal",
     "SubgoalEnforcer",

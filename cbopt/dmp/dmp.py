@@ -20,6 +20,7 @@ from cbopt.checks import (
     positive,
     strictly_increasing,
 )
+from cbopt.dmp.affine import AffineRollout, accelerations, affine_map
 from cbopt.dmp.basis import DEFAULT_ALPHA, DEFAULT_OVERLAP, Basis, phase
 from cbopt.dmp.fitting import (
     FiniteDifference,
@@ -32,8 +33,9 @@ from cbopt.dmp.history import DEFAULT_HISTORY_LENGTH
 from cbopt.dmp.integrate import discretise, integrate
 from cbopt.dmp.limits import TIME_SCALINGS, LimitViolation, MotionLimits, retime_locally
 from cbopt.dmp.online import DMPRun
+from cbopt.dmp.rollout_fit import RolloutFitSettings, solve_rollout, with_rest
 from cbopt.errors import FitWarning, InputError, NumericalError, UnknownNameError
-from cbopt.sampling import is_uniform, spline, uniform_times
+from cbopt.sampling import hermite, is_uniform, spline, uniform_times
 from cbopt.trajectory import Trajectory
 
 #: Default stiffness: ``K = α_z β_z = 25 · 25/4`` with the gains ``α_z = 25``,
@@ -50,7 +52,11 @@ DEFAULT_REPRODUCTION_TOL = 0.1
 #: A DOF's span in that check is at least this fraction of the largest DOF's span.
 SPAN_FLOOR = 0.1
 
-FIT_METHODS = ("lstsq", "gd")
+FIT_METHODS = ("rollout", "lstsq", "gd")
+#: The default fit: least squares on the rollout's positions (:mod:`cbopt.dmp.rollout_fit`),
+#: which reproduced every demonstration measured more closely than the forcing-term fit
+#: (:meth:`DMP.fit`, README "Fits that reproduce").
+DEFAULT_FIT_METHOD = "rollout"
 _FORMAT = "cbopt.dmp.DMP/1"
 
 
@@ -72,34 +78,6 @@ class DMPTrajectory(Trajectory):
         super().__post_init__()
         object.__setattr__(self, "s", as_array(self.s, "s", (self.t.size,)))
         object.__setattr__(self, "violations", tuple(self.violations))
-
-
-@dataclass(frozen=True, eq=False)
-class AffineRollout:
-    """A rollout on a fixed grid as an affine function of the weights ``w``
-    (shape ``(n_dof, n_basis)``)::
-
-        x[:, j] = Sx @ w[j] + ox[:, j]    (likewise ẋ with Sv, ov and ẍ with Sa, oa)
-
-    ``Sx``, ``Sv``, ``Sa`` have shape ``(n_steps, n_basis)`` and are shared by all DOF (they
-    depend only on ``K, D, α, τ``, the basis and the grid); ``ox``, ``ov``, ``oa`` (shape
-    ``(n_steps, n_dof)``) are the motion with ``w = 0``, which carries ``x0``, ``g`` and the
-    initial velocity.
-    """
-
-    t: FloatArray
-    s: FloatArray
-    Sx: FloatArray
-    Sv: FloatArray
-    Sa: FloatArray
-    ox: FloatArray
-    ov: FloatArray
-    oa: FloatArray
-
-    def evaluate(self, weights: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """``(x, ẋ, ẍ)`` of the rollout with ``weights``, each ``(n_steps, n_dof)``."""
-        w = as_array(weights, "weights", (self.ox.shape[1], self.Sx.shape[1]))
-        return self.Sx @ w.T + self.ox, self.Sv @ w.T + self.ov, self.Sa @ w.T + self.oa
 
 
 @dataclass(frozen=True)
@@ -287,10 +265,11 @@ class DMP:
         *,
         xd: ArrayLike | None = None,
         xdd: ArrayLike | None = None,
-        method: str = "lstsq",
+        method: str = DEFAULT_FIT_METHOD,
         ridge: float = 0.0,
         rest_tail: float = DEFAULT_REST_TAIL,
         gd: GDSettings | None = None,
+        rollout: RolloutFitSettings | None = None,
         reproduction_tol: float = DEFAULT_REPRODUCTION_TOL,
     ) -> DMP:
         """Learn the demonstration ``x(t)`` and return ``self``.
@@ -303,16 +282,22 @@ class DMP:
         (:class:`~cbopt.dmp.fitting.FiniteDifference`; ``ẍ`` from ``ẋ``).
 
         Sets ``x0 = x[0]``, ``goal = x[-1]``, ``tau = t[-1] − t[0]``, the initial velocity
-        and the sampling step, then minimises (:mod:`cbopt.dmp.fitting`)::
+        and the sampling step, then minimises one of two costs over the demonstration's
+        samples plus ``rest_tail · τ`` seconds of virtual samples at rest at the goal after
+        ``τ``: a DMP ends at rest, and these samples make the forcing term keep it at the
+        goal after the demonstration instead of extrapolating the last Gaussians
+        (``rest_tail = 0`` fits the demonstration alone).
 
-            J(w) = Σ_k (f_target(s_k) − f(s_k))² + ridge · ‖w‖²
-
-        over the demonstration's samples plus ``rest_tail · τ`` seconds of virtual samples
-        at rest at the goal after ``τ`` (``f_target = (g − x0) s``): a DMP ends at rest,
-        and these samples make the forcing term keep it at the goal after the
-        demonstration instead of extrapolating the last Gaussians (``rest_tail = 0`` fits
-        the demonstration alone). ``method="lstsq"`` solves exactly, ``"gd"`` by gradient
-        descent (:class:`GDSettings`) to the same minimiser.
+        - ``method="rollout"`` (the default, :data:`DEFAULT_FIT_METHOD`): the rollout's own
+          error, ``J(w) = Σ_k ‖x_k(w) − x̂_k‖² (+ λ_v, λ_a terms on τ ẋ and τ² ẍ) +
+          ridge · ‖w‖²``, exactly through the affine map ``x(w) = Sx w + ox``
+          (:mod:`cbopt.dmp.rollout_fit`; ``rollout=RolloutFitSettings(…)`` sets the
+          derivative weights, default 0). Errors in ``ẋ``, ``ẍ`` do not reach the positions.
+        - ``method="lstsq"``: the forcing term's, ``J(w) = Σ_k (f_target(s_k) − f(s_k))² +
+          ridge · ‖w‖²`` (:mod:`cbopt.dmp.fitting`; at rest ``f_target = (g − x0) s``),
+          solved exactly; ``"gd"`` by gradient descent (:class:`GDSettings`) to the same
+          minimiser. Faster (no integration of the features), and exact only as far as
+          ``ẋ``, ``ẍ`` are the derivatives of ``x``.
 
         An uneven grid ``t`` (steps differing by more than 1e-6 of the mean) is first
         resampled uniformly (:func:`cbopt.sampling.uniform_times`: the median step, at
@@ -370,24 +355,39 @@ class DMP:
         sizes.check_count(n_rest, "MAX_SAMPLES", f"the fit's virtual rest samples (rest_tail "
                           f"{rest_tail:g} × τ {tau:g} s / step {dt:g} s)")  # fmt: skip
         sizes.check_elements((n + n_rest) * self.n_basis, "the fit's feature matrix")
-        s = phase(t - t[0], tau, self._alpha)
-        targets = forcing_target(x, xd, xdd, s, x0=x0, goal=goal, tau=tau, K=self._K, D=self._D)
-        if n_rest:
-            s_rest = phase(tau + dt * np.arange(1, n_rest + 1), tau, self._alpha)
-            s = np.concatenate([s, s_rest])
-            targets = np.vstack([targets, np.multiply.outer(s_rest, goal - x0)])
-        phi = self._basis.design(s)
+        v0 = xd[0].copy()
+        if rollout is not None and not isinstance(rollout, RolloutFitSettings):
+            raise InputError(f"rollout must be RolloutFitSettings, got {rollout!r}")
         iterations = 0
-        if method == "lstsq":
-            w = solve_lstsq(phi, targets, ridge)
+        if method == "rollout":
+            grid = dt * np.arange(n + n_rest, dtype=np.float64)
+            affine = affine_map(self._basis, K=self._K, D=self._D, alpha=self._alpha, x0=x0,
+                                goal=goal, v0=v0, tau=tau, t=grid)  # fmt: skip
+            zero = np.zeros(self._n_dof)
+            w, cost, residual = solve_rollout(
+                affine, with_rest(x, goal, n_rest), with_rest(xd, zero, n_rest),
+                with_rest(xdd, zero, n_rest), tau=tau, ridge=ridge, settings=rollout,
+            )  # fmt: skip
         else:
-            w, iterations = solve_gd(phi, targets, ridge, gd)
-        residual = phi @ w - targets
+            s = phase(t - t[0], tau, self._alpha)
+            targets = forcing_target(x, xd, xdd, s, x0=x0, goal=goal, tau=tau, K=self._K,
+                                     D=self._D)  # fmt: skip
+            if n_rest:
+                s_rest = phase(tau + dt * np.arange(1, n_rest + 1), tau, self._alpha)
+                s = np.concatenate([s, s_rest])
+                targets = np.vstack([targets, np.multiply.outer(s_rest, goal - x0)])
+            phi = self._basis.design(s)
+            if method == "lstsq":
+                w = solve_lstsq(phi, targets, ridge)
+            else:
+                w, iterations = solve_gd(phi, targets, ridge, gd)
+            residual = phi @ w - targets
+            cost = float((residual**2).sum() + ridge * (w**2).sum())
         self._weights = np.ascontiguousarray(w.T)
-        self._x0, self._goal, self._tau, self._v0, self._dt = x0, goal, tau, xd[0].copy(), dt
+        self._x0, self._goal, self._tau, self._v0, self._dt = x0, goal, tau, v0, dt
         self.fit_info = FitInfo(
             method=method,
-            cost=float((residual**2).sum() + ridge * (w**2).sum()),
+            cost=cost,
             rms_residual=float(np.sqrt((residual[:n] ** 2).mean())),
             n_samples=n,
             n_rest=n_rest,
@@ -400,13 +400,12 @@ class DMP:
 
     def _reproduction(self, t: FloatArray, x: FloatArray, info: FitInfo, tol: float) -> FitInfo:
         """``info`` with the reproduction error of the fit's own rollout, sampled at the
-        demonstration's times ``t`` (linear interpolation of the uniform rollout); a
+        demonstration's times ``t`` (cubic Hermite interpolation of the uniform rollout's
+        positions and velocities, :func:`cbopt.sampling.hermite`); a
         :class:`~cbopt.errors.FitWarning` when it exceeds ``tol`` (:meth:`fit`)."""
         rollout = self.rollout()
         times = t - t[0]
-        error = np.column_stack(
-            [np.interp(times, rollout.t, rollout.q[:, j]) - x[:, j] for j in range(self._n_dof)]
-        )
+        error = hermite(rollout.t, rollout.q, rollout.v, times) - x
         span = np.ptp(x, axis=0)
         span = np.maximum(span, max(SPAN_FLOOR * float(span.max()), 1e-12))
         relative = float((np.abs(error).max(axis=0) / span).max())
@@ -479,13 +478,6 @@ class DMP:
         sizes.check_elements((n_steps + 1) * max(self.n_basis, 3 * self._n_dof),
                              f"the rollout's {n_steps + 1:,} samples")  # fmt: skip
         return dt * np.arange(n_steps + 1, dtype=np.float64), dt
-
-    def _accelerations(self, u: FloatArray, x: FloatArray, v: FloatArray, tau: float) -> FloatArray:
-        """``ẍ = (K (u − x) − D τ ẋ) / τ²`` of the transformation system."""
-        a = u - x
-        a *= self._K / tau**2
-        a -= (self._D / tau) * v
-        return a
 
     def rollout(
         self,
@@ -568,7 +560,7 @@ class DMP:
             u += np.multiply.outer(s, run.x0 - run.goal)
             u += run.goal
             x, v = integrate(disc, run.x0, run.v0, u)
-            a = self._accelerations(u, x, v, run.tau)
+            a = accelerations(u, x, v, self._K, self._D, run.tau)
         if not (np.isfinite(x).all() and np.isfinite(v).all() and np.isfinite(a).all()):
             raise NumericalError(
                 f"the rollout with τ = {run.tau:g} s and dt = {dt:g} s overflows (its "
@@ -592,17 +584,9 @@ class DMP:
         it is: ``x = Sx w + ox`` (:class:`AffineRollout`); ``evaluate(self.weights)``
         equals :meth:`rollout` to rounding."""
         run = self._request(x0, goal, tau, v0)
-        t, dt = self._grid(run.tau, dt, duration)
-        s = phase(t, run.tau, self._alpha)
-        disc = discretise(self._K, self._D, run.tau, dt)
-        phi = self._basis.design(s)
-        zero = np.zeros(phi.shape[1])
-        sx, sv = integrate(disc, zero, zero, phi)
-        u0 = np.multiply.outer(s, run.x0 - run.goal) + run.goal
-        ox, ov = integrate(disc, run.x0, run.v0, u0)
-        sa = self._accelerations(phi, sx, sv, run.tau)
-        oa = self._accelerations(u0, ox, ov, run.tau)
-        return AffineRollout(t, s, sx, sv, sa, ox, ov, oa)
+        t, _ = self._grid(run.tau, dt, duration)
+        return affine_map(self._basis, K=self._K, D=self._D, alpha=self._alpha, x0=run.x0,
+                          goal=run.goal, v0=run.v0, tau=run.tau, t=t)  # fmt: skip
 
     # ----------------------------------------------------------------- online
     def start(

@@ -13,8 +13,10 @@ exact::
 
 (all three from one 4×4 matrix exponential, after Van Loan 1978). The only approximation
 is the linear interpolation of ``u`` within a step, an O(h²) error: ~1e-6 rad RMS at 1 kHz
-on a 1 s, 1 rad reach, a tenth of what its 50-Gaussian basis leaves (tested in
-``tests/dmp``), so the reproduction error of a DMP is that of its basis. A negative ``h``
+on a 1 s, 1 rad reach, a tenth of what its 50-Gaussian basis leaves after the
+forcing-term fit (tested in ``tests/dmp``), so the reproduction error of a DMP is that of
+its basis; the rollout fit (:mod:`cbopt.dmp.rollout_fit`) fits the discrete rollout
+itself, so on its own grid it absorbs even this error. A negative ``h``
 runs the same system exactly backwards in time: ``Φ(−h) = Φ(h)⁻¹``, and a step back undoes
 a step forward up to rounding.
 

@@ -82,7 +82,7 @@ def test_other_arguments(data):
     for kwargs, pattern in (
         (
             {"method": "sgd"},
-            r"unknown fit method 'sgd'; did you mean 'gd'\? expected one of: lstsq, gd",
+            r"unknown fit method 'sgd'; did you mean 'gd'\? expected one of: rollout, lstsq, gd",
         ),
         ({"ridge": -1.0}, "ridge must be finite and ≥ 0"),
         ({"rest_tail": -0.1}, "rest_tail must be finite and ≥ 0"),

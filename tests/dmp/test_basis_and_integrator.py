@@ -104,13 +104,14 @@ def test_vectorised_integration_equals_the_step_by_step_recursion(rng):
         np.testing.assert_allclose(vs, v[:n], atol=1e-15)
 
 
-def test_rollout_error_is_the_basis_not_the_integrator(demo, fitted):
+def test_rollout_error_is_the_basis_not_the_integrator(demo):
     """Against a tight adaptive integration of the continuous DMP (forcing term evaluated
     at the exact phase) the rollout's only error is the linear interpolation of the
     attractor within a step: second order in dt, and at 1 kHz a tenth of the reproduction
-    error, which is the basis's."""
-    x = demo[1]
-    dmp = fitted
+    error of the forcing-term fit, which is the basis's. (The rollout fit, the default,
+    fits the discrete rollout itself and absorbs this error on its own grid.)"""
+    t, x = demo[0], demo[1]
+    dmp = DMP(7).fit(t, x, method="lstsq")
     w, x0, g, tau, K, D = dmp.weights, dmp.x0, dmp.goal, dmp.tau, dmp.K, dmp.D
 
     def rhs(time, z):

@@ -1,4 +1,5 @@
-"""Fitting: least squares solves J exactly, gradient descent reaches the same weights."""
+"""The forcing-term fit: least squares solves J exactly, gradient descent reaches the same
+weights."""
 
 from __future__ import annotations
 
@@ -24,7 +25,7 @@ def raw_problem(dmp: DMP, t, x):
 
 def test_lstsq_solves_the_reports_objective_exactly(demo):
     t, x, _, _ = demo
-    dmp = DMP(7).fit(t, x, rest_tail=0.0)
+    dmp = DMP(7).fit(t, x, method="lstsq", rest_tail=0.0)
     phi, target = raw_problem(dmp, t, x)
     reference = np.linalg.lstsq(phi, target, rcond=None)[0].T
     np.testing.assert_allclose(
@@ -39,7 +40,7 @@ def test_lstsq_solves_the_reports_objective_exactly(demo):
 def test_gradient_descent_reaches_the_same_weights(demo):
     t, x, _, _ = demo
     for ridge in (0.0, 1e-3):
-        ls = DMP(7).fit(t, x, ridge=ridge)
+        ls = DMP(7).fit(t, x, method="lstsq", ridge=ridge)
         gd = DMP(7).fit(t, x, method="gd", ridge=ridge)
         assert gd.fit_info.method == "gd" and gd.fit_info.iterations > 1
         scale = np.abs(ls.weights).max()
@@ -59,13 +60,13 @@ def test_gradient_descent_reports_non_convergence(demo):
 
 def test_ridge_trades_fit_for_smaller_weights(demo):
     t, x, _, _ = demo
-    plain, ridged = DMP(7).fit(t, x), DMP(7).fit(t, x, ridge=0.1)
+    plain, ridged = DMP(7).fit(t, x, method="lstsq"), DMP(7).fit(t, x, method="lstsq", ridge=0.1)
     assert np.abs(ridged.weights).sum() < np.abs(plain.weights).sum()
     assert ridged.fit_info.rms_residual > plain.fit_info.rms_residual
     assert ridged.fit_info.ridge == 0.1
     # a ridge so strong that the movement leaves its demonstration is said so
     with pytest.warns(FitWarning, match="does not reproduce its demonstration"):
-        strong = DMP(7).fit(t, x, ridge=1.0)
+        strong = DMP(7).fit(t, x, method="lstsq", ridge=1.0)
     assert not strong.fit_info.reproduces and strong.fit_info.reproduction_error > 0.1
 
 
