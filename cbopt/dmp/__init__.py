@@ -80,6 +80,7 @@ primitives: learning attractor models for motor behaviors. Neural Computation 25
 import importlib
 from typing import Any
 
+from cbopt.dmp.coupling import Coupling, CouplingState, PhaseStopping, SphereObstacle
 from cbopt.dmp.detection import ContactRecord, DetectionSettings, detect_subgoals
 from cbopt.dmp.dmp import DMP, AffineRollout, DMPTrajectory, FitInfo
 from cbopt.dmp.fitting import GDSettings
@@ -103,6 +104,8 @@ __all__ = [
     "DMP",
     "AffineRollout",
     "ContactRecord",
+    "Coupling",
+    "CouplingState",
     "DMPRun",
     "DMPState",
     "DMPTrajectory",
@@ -121,7 +124,9 @@ __all__ = [
     "MotionLimits",
     "NominalOffset",
     "PhaseReversal",
+    "PhaseStopping",
     "RolloutFitSettings",
+    "SphereObstacle",
     "StepResult",
     "Subgoal",
     "SubgoalEnforcer",

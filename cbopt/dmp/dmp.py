@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from typing import Any, NamedTuple
 
@@ -22,6 +22,7 @@ from cbopt.checks import (
 )
 from cbopt.dmp.affine import AffineRollout, accelerations, affine_map
 from cbopt.dmp.basis import DEFAULT_ALPHA, DEFAULT_OVERLAP, Basis, phase
+from cbopt.dmp.coupling import Coupling, couplings_of
 from cbopt.dmp.fitting import (
     FiniteDifference,
     GDSettings,
@@ -491,6 +492,7 @@ class DMP:
         limits: MotionLimits | None = None,
         time_scaling: str = "none",
         max_rate_change: float | None = None,
+        coupling: Coupling | Sequence[Coupling] | None = None,
     ) -> DMPTrajectory:
         """The whole movement from ``x0`` to ``goal`` with time scale ``tau`` on the uniform
         grid ``t = 0, dt, …`` up to ``duration`` (default ``τ``; longer shows the DMP
@@ -506,19 +508,28 @@ class DMP:
         bounds: ``"uniform"`` (``τ`` stretched; ``duration`` is then of the stretched
         movement, default its ``τ``), ``"local"`` (the phase slowed only where a bound
         binds, its rate changing by at most ``max_rate_change`` per second of the
-        movement's clock; default ``min(4/τ, ½ min ā/v̄)``) or ``"none"``."""
+        movement's clock; default ``min(4/τ, ½ min ā/v̄)``) or ``"none"``.
+
+        With ``coupling`` (one or several :class:`~cbopt.dmp.coupling.Coupling` s) the
+        movement is that of an online run (:meth:`start`) stepped over the grid, each step
+        with the couplings' terms (:mod:`cbopt.dmp.coupling`); limits are then checked, not
+        kept (``time_scaling="none"``)."""
         if time_scaling not in TIME_SCALINGS:
             raise UnknownNameError("time scaling", str(time_scaling), TIME_SCALINGS)
         run = self._request(x0, goal, tau, v0)
+        couplings = couplings_of(coupling)
+        if couplings and time_scaling != "none":
+            raise InputError("a rollout with couplings checks limits but cannot keep them: "
+                             "give time_scaling='none'")  # fmt: skip
         if limits is None:
             if time_scaling != "none":
                 raise InputError(f"time_scaling={time_scaling!r} needs limits")
-            return self._rollout(run, dt, duration)
+            return self._rollout(run, dt, duration, couplings)
         if not isinstance(limits, MotionLimits) or limits.n_dof != self._n_dof:
             raise InputError(f"limits must be MotionLimits of {self._n_dof} DOF, got {limits!r}")
         limits.check_positions(run.x0, "x0")
         limits.check_positions(run.goal, "goal")
-        nominal = self._rollout(run, dt, duration)
+        nominal = self._rollout(run, dt, duration, couplings)
         if time_scaling == "uniform":
             scale = 1.0
             for _ in range(3):  # the stretched grid samples the peaks elsewhere: re-check
@@ -550,9 +561,17 @@ class DMP:
             traj, scale = nominal, 1.0
         return replace(traj, time_scale=scale, violations=limits.violations(traj))
 
-    def _rollout(self, run: _Run, dt: float | None, duration: float | None) -> DMPTrajectory:
+    def _rollout(
+        self,
+        run: _Run,
+        dt: float | None,
+        duration: float | None,
+        couplings: tuple[Coupling, ...] = (),
+    ) -> DMPTrajectory:
         """The rollout of one validated request (:meth:`rollout`)."""
         t, dt = self._grid(run.tau, dt, duration)
+        if couplings:
+            return self._stepped(run, t, dt, couplings)
         s = phase(t, run.tau, self._alpha)
         disc = discretise(self._K, self._D, run.tau, dt)
         with np.errstate(over="ignore", invalid="ignore"):
@@ -568,6 +587,23 @@ class DMP:
                 "the weights and the span from x0 to the goal); expected a τ, a goal and "
                 "weights of the demonstration's order of magnitude"
             )
+        return DMPTrajectory(t, x, v, a, s=s)
+
+    def _stepped(
+        self, run: _Run, t: FloatArray, dt: float, couplings: tuple[Coupling, ...]
+    ) -> DMPTrajectory:
+        """The movement of an online run with ``couplings`` stepped over the grid ``t``."""
+        online = DMPRun(self._basis, self._weights, K=self._K, D=self._D, alpha=self._alpha,
+                        x0=run.x0, goal=run.goal, tau=run.tau, v0=run.v0, history_length=1,
+                        coupling=couplings)  # fmt: skip
+        x, v, a = (np.empty((t.size, self._n_dof)) for _ in range(3))
+        s = np.empty(t.size)
+        x[0], v[0], s[0] = run.x0, run.v0, 1.0
+        f1 = self._basis.design(np.ones(1))[0] @ self._weights.T  # u(1) = x0 + f(1)
+        a[0] = accelerations(run.x0 + f1, run.x0, run.v0, self._K, self._D, run.tau)
+        for k in range(1, t.size):
+            x[k], v[k], a[k] = online.step(dt)
+            s[k] = online.s
         return DMPTrajectory(t, x, v, a, s=s)
 
     def affine_rollout(
@@ -598,6 +634,7 @@ class DMP:
         v0: ArrayLike | None = None,
         history_length: int = DEFAULT_HISTORY_LENGTH,
         limits: MotionLimits | None = None,
+        coupling: Coupling | Sequence[Coupling] | None = None,
     ) -> DMPRun:
         """A new online run (:class:`~cbopt.dmp.online.DMPRun`) from ``x0`` towards
         ``goal`` with time scale ``tau`` (defaults as in :meth:`rollout`), at phase
@@ -610,6 +647,8 @@ class DMP:
         :meth:`DMPRun.state_at` and :meth:`DMPRun.restore`. With ``limits`` the start and
         the goal must lie within the position limits, and every step's phase rate is capped
         to keep the speed and acceleration bounds (:class:`~cbopt.dmp.online.DMPRun`).
+        ``coupling`` (one or several :class:`~cbopt.dmp.coupling.Coupling` s) adds their
+        terms to every step (:mod:`cbopt.dmp.coupling`).
         """
         run = self._request(x0, goal, tau, v0)
         if limits is not None:
@@ -631,6 +670,7 @@ class DMP:
             v0=run.v0,
             history_length=history_length,
             limits=limits,
+            coupling=couplings_of(coupling),
         )
 
     # ----------------------------------------------------------------- copies and parts

@@ -29,6 +29,7 @@ import numpy as np
 
 from cbopt.checks import FloatArray, number, positive
 from cbopt.dmp.basis import Basis
+from cbopt.dmp.coupling import Coupling, CouplingState, couplings_of
 from cbopt.dmp.history import DMPState, History
 from cbopt.dmp.integrate import Discretisation, discretise
 from cbopt.dmp.limits import MotionLimits
@@ -66,6 +67,10 @@ class DMPRun:
     (:class:`~cbopt.dmp.limits.MotionLimits`) every step's rate is capped so that the
     wall-time velocity ``ρ ẋ`` and acceleration ``ρ² ẍ`` at the current state stay within
     the bounds (the phase slows where they bind; the path is the movement's own).
+    :attr:`couplings` (:mod:`cbopt.dmp.coupling`) are evaluated at the start of every step:
+    their rate factors multiply the step's rate (before the limits cap it), their
+    accelerations are added to ``ẍ`` over the step (held; exact as an attractor shift
+    ``τ² a / K``); :meth:`observe` hands them the measured positions.
 
     Per step the work is three small products and four vector operations: the features
     ``φ(s)`` (:meth:`Basis.features_into`: a product, ``exp``, a sum and a scaling),
@@ -89,9 +94,11 @@ class DMPRun:
         v0: FloatArray,
         history_length: int,
         limits: MotionLimits | None = None,
+        coupling: Coupling | tuple[Coupling, ...] | None = None,
     ) -> None:
         n_dof, n_basis = weights.shape
         self.limits = limits
+        self.couplings = couplings_of(coupling)
         self._basis = basis
         self._K, self._D, self._tau = K, D, tau
         self._x0, self._goal = x0.copy(), goal.copy()
@@ -220,6 +227,22 @@ class DMPRun:
         ``0 ≤ k < len(states)``."""
         return self._history.state(k)
 
+    @property
+    def couplings(self) -> tuple[Coupling, ...]:
+        """The coupling terms of this run (:mod:`cbopt.dmp.coupling`); assign one, several
+        or ``None`` to change them."""
+        return self._couplings
+
+    @couplings.setter
+    def couplings(self, value: Coupling | tuple[Coupling, ...] | None) -> None:
+        self._couplings = couplings_of(value)
+
+    def observe(self, measured: FloatArray) -> None:
+        """Hand the measured positions ``(n_dof,)`` to every coupling (phase stopping reads
+        them at the next step)."""
+        for coupling in self._couplings:
+            coupling.observe(measured)
+
     # ------------------------------------------------------------------ stepping
     def step(self, dt: float, rate: float | None = None) -> StepResult:
         """Advance by ``dt`` seconds of wall time at phase rate ``rate`` (default
@@ -240,6 +263,9 @@ class DMPRun:
             rate = number(rate, "rate")
             if not math.isfinite(rate):
                 raise InputError(f"rate must be finite, got {rate!r}")
+        push = None
+        if self._couplings:
+            rate, push = self._coupled(rate)
         if self.limits is not None and rate != 0.0:
             rate = self._limited(rate, dt)
         h = rate * dt
@@ -259,6 +285,8 @@ class DMPRun:
         parity = self._parity
         self._attractor_into(s, 3 - parity)
         xva = np.dot(disc.step_matrix_swapped if parity else disc.step_matrix, self._buf)
+        if push is not None:
+            self._pushed(xva, disc, push, self._rows[3 - parity])
         self._state[...] = xva[:2]
         xva.flags.writeable = False
         self._s, self._parity = s, 1 - parity
@@ -267,6 +295,47 @@ class DMPRun:
         if rate == 1.0:
             return _new_tuple(StepResult, (xva[0], xva[1], xva[2]))
         return StepResult(xva[0], rate * xva[1], (rate * rate) * xva[2])
+
+    def _coupled(self, rate: float) -> tuple[float, FloatArray | None]:
+        """The couplings at the current state: ``rate`` times their rate factors, and the
+        sum of their accelerations (``None`` when none gives one)."""
+        buf = self._buf
+        state = CouplingState(self._t, self._s, buf[0].copy(), buf[1].copy())
+        state.x.flags.writeable = state.v.flags.writeable = False
+        push: FloatArray | None = None
+        for coupling in self._couplings:
+            returned = coupling.rate(state)
+            try:
+                factor = float(returned)
+            except (TypeError, ValueError):
+                factor = math.nan
+            if not (math.isfinite(factor) and factor >= 0):
+                raise InputError(
+                    f"{coupling!r}.rate() must return a finite number ≥ 0, got {returned!r}"
+                )
+            rate *= factor
+            a = coupling.acceleration(state)
+            if a is not None:
+                a = np.asarray(a, dtype=np.float64)
+                if a.shape != (self.n_dof,) or not np.isfinite(a).all():
+                    raise InputError(
+                        f"{coupling!r}.acceleration() must return {self.n_dof} finite "
+                        f"values or None, got {a!r}"
+                    )
+                push = a.copy() if push is None else push + a
+        return rate, push
+
+    def _pushed(self, xva: FloatArray, disc: Discretisation, a: FloatArray, u: FloatArray) -> None:
+        """Add a coupling acceleration ``a`` held over the step to its result ``xva``: the
+        attractor shifted by ``δ = τ² a / K`` in both of the step's samples moves the state
+        by ``(β0 + β1) δ``; ``ẍ`` at the new sample is the model's with the shift (``u``:
+        the attractor there)."""
+        shift = (self._tau * self._tau / self._K) * a
+        total = disc.b0 + disc.b1
+        xva[0] += total[0] * shift
+        xva[1] += total[1] * shift
+        k, d = self._K / self._tau**2, self._D / self._tau
+        xva[2] = k * (u + shift - xva[0]) - d * xva[1]
 
     def _limited(self, rate: float, dt: float) -> float:
         """``rate`` lowered (keeping its sign) so that over the step the wall-time velocity
