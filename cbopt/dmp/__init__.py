@@ -80,6 +80,8 @@ primitives: learning attractor models for motor behaviors. Neural Computation 25
 import importlib
 from typing import Any
 
+from cbopt.dmp.cartesian import CartesianDMP
+from cbopt.dmp.cartesian_online import CartesianDMPRun
 from cbopt.dmp.coupling import Coupling, CouplingState, PhaseStopping, SphereObstacle
 from cbopt.dmp.detection import ContactRecord, DetectionSettings, detect_subgoals
 from cbopt.dmp.dmp import DMP, AffineRollout, DMPTrajectory, FitInfo
@@ -88,6 +90,7 @@ from cbopt.dmp.history import DMPState
 from cbopt.dmp.limits import LimitViolation, MotionLimits
 from cbopt.dmp.monitor import ErrorMonitor, ForceBound
 from cbopt.dmp.online import DMPRun, StepResult
+from cbopt.dmp.pose import PoseStep, PoseTrajectory, pose_error
 from cbopt.dmp.rollout_fit import RolloutFitSettings
 from cbopt.dmp.subgoals import Subgoal
 from cbopt.dmp.trim import TrimResult, compress_slow, trim_quiescent
@@ -103,6 +106,8 @@ _LAZY = {
 __all__ = [
     "DMP",
     "AffineRollout",
+    "CartesianDMP",
+    "CartesianDMPRun",
     "ContactRecord",
     "Coupling",
     "CouplingState",
@@ -125,6 +130,8 @@ __all__ = [
     "NominalOffset",
     "PhaseReversal",
     "PhaseStopping",
+    "PoseStep",
+    "PoseTrajectory",
     "RolloutFitSettings",
     "SphereObstacle",
     "StepResult",
@@ -135,6 +142,7 @@ __all__ = [
     "compress_slow",
     "detect_subgoals",
     "optimize_energy",
+    "pose_error",
     "trim_quiescent",
 ]
 
