@@ -20,6 +20,8 @@ rules, subgoal enforcement), :mod:`cbopt.sim` simulates. This package joins them
   monitor and recovered by phase reversal or deflection);
 - :mod:`~cbopt.execution.enforcement`: :func:`run_enforced` (a DMP whose phase is held at
   each subgoal until its predicate holds);
+- :mod:`~cbopt.execution.cartesian`: :func:`run_pose` (a Cartesian DMP's run as the pose
+  reference of a frame, followed through the hierarchical QP);
 - :mod:`~cbopt.execution.demonstration`: the CB → DMP join — :func:`retime` (what a DMP
   learns from a demonstration), :func:`demonstration_subgoals`, :func:`achieved_subgoals`.
 
@@ -30,6 +32,7 @@ rules, subgoal enforcement), :mod:`cbopt.sim` simulates. This package joins them
 ... # doctest: +SKIP
 """
 
+from cbopt.execution.cartesian import PoseReference, PoseRun, pose_tracking_step, run_pose
 from cbopt.execution.demonstration import (
     Retimed,
     RetimeSettings,
@@ -61,6 +64,8 @@ __all__ = [
     "EnforcedReference",
     "EnforcedRun",
     "JointReference",
+    "PoseReference",
+    "PoseRun",
     "ReferenceSource",
     "ReferenceTracking",
     "RetimeSettings",
@@ -75,8 +80,10 @@ __all__ = [
     "follow",
     "nominal_forces",
     "nominal_offset",
+    "pose_tracking_step",
     "retime",
     "run_enforced",
+    "run_pose",
     "run_program",
     "run_supervised",
 ]

@@ -10,12 +10,15 @@ kind                      error ``e``                 σ (reads)
 :class:`CenterOfMass`     ``c − c*`` (m)              the centre of mass
 :class:`Squeeze`          ``c·(s − s*)`` (m)          both hands and their contact forces
 :class:`TrajectoryTracking` ``q ⊖ q*(t)`` on τ        joint encoders and a reference
+:class:`FramePositionTracking` ``p − p*(t)`` (m)     a frame and a reference
+:class:`FrameOrientationTracking` ``log₃(R*(t)ᵀR)``  a frame and a reference
 ========================  ==========================  ==================================
 """
 
 from cbopt.cb.controllers.base import Controller, TaskRows
 from cbopt.cb.controllers.com import CenterOfMass
 from cbopt.cb.controllers.frame import FrameOrientation, FramePosition
+from cbopt.cb.controllers.frame_tracking import FrameOrientationTracking, FramePositionTracking
 from cbopt.cb.controllers.joint_space import JointLimits, Posture
 from cbopt.cb.controllers.squeeze import Squeeze
 from cbopt.cb.controllers.tracking import Reference, SampledReference, TrajectoryTracking
@@ -24,7 +27,9 @@ __all__ = [
     "CenterOfMass",
     "Controller",
     "FrameOrientation",
+    "FrameOrientationTracking",
     "FramePosition",
+    "FramePositionTracking",
     "JointLimits",
     "Posture",
     "Reference",

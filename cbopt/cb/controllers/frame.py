@@ -38,6 +38,11 @@ class _FrameController(TargetController):
     def sigma(self) -> Sigma:
         return Sigma(frames=(self.frame,))
 
+    def _target_at(self, state: ControlState) -> FloatArray:
+        """The target at this tick: the fixed one (a tracking controller reads its
+        reference instead, :mod:`cbopt.cb.controllers.frame_tracking`)."""
+        return self._required_target()
+
 
 class FramePosition(_FrameController):
     """Bring a frame's origin to a world position (``target``, m, shape ``(3,)``).
@@ -67,7 +72,7 @@ class FramePosition(_FrameController):
         return as_vector(value, f"{self.name} target", 3).copy()  # type: ignore[arg-type]  # as_vector checks it
 
     def _error(self, state: ControlState) -> FloatArray:
-        return (state.kinematics.position(self.frame) - self._required_target())[self._axes]
+        return (state.kinematics.position(self.frame) - self._target_at(state))[self._axes]
 
     def _jacobian(self, state: ControlState) -> FloatArray:
         return state.kinematics.jacobian(self.frame)[self._axes]
@@ -130,22 +135,22 @@ class FrameOrientation(_FrameController):
         return R
 
     def _relative(self, state: ControlState) -> tuple[FloatArray, FloatArray]:
-        """``(e, M)``: the kept rows of the error and of the map ``M`` from the frame's
+        """``(e, M)`` over all three axes: the error and the map ``M`` from the frame's
         world angular velocity to ``ė`` (``Jlog₃(E) Rᵀ``, times ``R*`` in the world
         frame), once per tick."""
         R = state.kinematics.rotation(self.frame)
-        target = self._required_target()
+        target = self._target_at(state)
         E = target.T @ R
         e, M = pin.log3(E), pin.Jlog3(E) @ R.T
         if self.expressed_in == "world":
             e, M = target @ e, target @ M
-        return e[self._axes], M[self._axes]
+        return e, M
 
     def _error(self, state: ControlState) -> FloatArray:
-        return self._once(state, self._relative)[0]
+        return self._once(state, self._relative)[0][self._axes]
 
     def _map(self, state: ControlState) -> FloatArray:
-        return self._once(state, self._relative)[1]
+        return self._once(state, self._relative)[1][self._axes]
 
     def _jacobian(self, state: ControlState) -> FloatArray:
         return self._map(state) @ state.kinematics.jacobian(self.frame)[3:]
