@@ -83,6 +83,7 @@ from typing import Any
 from cbopt.dmp.cartesian import CartesianDMP
 from cbopt.dmp.cartesian_online import CartesianDMPRun
 from cbopt.dmp.coupling import Coupling, CouplingState, PhaseStopping, SphereObstacle
+from cbopt.dmp.demonstrations import ConditionedDMP, DMPDistribution
 from cbopt.dmp.detection import ContactRecord, DetectionSettings, detect_subgoals
 from cbopt.dmp.dmp import DMP, AffineRollout, DMPTrajectory, FitInfo
 from cbopt.dmp.fitting import GDSettings
@@ -92,6 +93,7 @@ from cbopt.dmp.monitor import ErrorMonitor, ForceBound
 from cbopt.dmp.online import DMPRun, StepResult
 from cbopt.dmp.pose import PoseStep, PoseTrajectory, pose_error
 from cbopt.dmp.rollout_fit import RolloutFitSettings
+from cbopt.dmp.sequence import DMPSequence, SequenceRun
 from cbopt.dmp.subgoals import Subgoal
 from cbopt.dmp.trim import TrimResult, compress_slow, trim_quiescent
 
@@ -108,10 +110,13 @@ __all__ = [
     "AffineRollout",
     "CartesianDMP",
     "CartesianDMPRun",
+    "ConditionedDMP",
     "ContactRecord",
     "Coupling",
     "CouplingState",
+    "DMPDistribution",
     "DMPRun",
+    "DMPSequence",
     "DMPState",
     "DMPTrajectory",
     "Deflection",
@@ -133,6 +138,7 @@ __all__ = [
     "PoseStep",
     "PoseTrajectory",
     "RolloutFitSettings",
+    "SequenceRun",
     "SphereObstacle",
     "StepResult",
     "Subgoal",
