@@ -213,13 +213,26 @@ class DMPReference:
     """A reference source stepping a DMP's online run (:meth:`cbopt.dmp.DMP.start`) by
     ``dt`` per tick: the first tick gives the run's start (at rest in acceleration), each
     later one the state one ``dt`` further along, so tick ``k`` is the movement at
-    ``k · dt``. Finished once the movement has reached its ``τ``."""
+    ``k · dt``. Finished once the movement has reached its ``τ``.
 
-    def __init__(self, run: DMPRun, dt: float) -> None:
+    ``measured`` (``sensors ↦`` the DMP's DOF as measured, e.g. ``lambda s: s.q[idx]``)
+    hands the measurement to the run's couplings before every step
+    (:meth:`cbopt.dmp.DMPRun.observe`: phase stopping on the tracking error)."""
+
+    def __init__(
+        self,
+        run: DMPRun,
+        dt: float,
+        *,
+        measured: Callable[[Sensors], ArrayLike] | None = None,
+    ) -> None:
         if not isinstance(run, DMPRun):
             raise InputError(f"run must be a DMPRun (DMP.start()), got {type(run).__name__}")
+        if measured is not None and not callable(measured):
+            raise InputError(f"measured must be a callable of the sensors, got {measured!r}")
         self.run = run
         self.dt = positive(dt, "dt")
+        self.measured = measured
         self._started = False
         self.failure: str | None = None
 
@@ -235,4 +248,6 @@ class DMPReference:
             self._started = True
             state = self.run.state
             return state.x, state.v, np.zeros(self.run.n_dof)
+        if self.measured is not None:
+            self.run.observe(np.asarray(self.measured(sensors), dtype=np.float64))
         return self.run.step(self.dt)
