@@ -44,7 +44,7 @@ def test_the_learned_program_completes_the_box_task(report):
     assert program == ["reach", "squeeze", "lift", "place", "release"]
 
 
-@pytest.mark.parametrize("run", ["cb", "dmp", "goal+5deg", "time x0.5", "time x2"])
+@pytest.mark.parametrize("run", ["cb", "dmp", "goal+5deg", "time x0.5", "time x1.5"])
 def test_the_box_stays_level_while_it_is_carried(report, run):
     """The CB program and every DMP variant: the box within 10° of level from the grasp
     to the release (measured 1.9–2.7°; 43° and 35° before the hands' orientation was held),
@@ -80,17 +80,19 @@ def test_the_dmp_reproduction_completes_faster_and_smoother(report):
     assert m["dmp"]["jerk_dmp"] < m["dmp"]["jerk_demo"]
     assert run["reference_error_max"] < 0.05  # the joint-limit level barely bends it
     # the DMP follows the (re-timed) demonstration but smooths the CB's velocity steps
-    assert m["dmp"]["rmse_to_demo"] < 0.06
+    # (rollout fit, 50 Gaussians: measured RMSE 2.1e-3 rad, max 0.029 rad)
+    assert m["dmp"]["fit_method"] == "rollout" and m["dmp"]["reproduces"]
+    assert m["dmp"]["rmse_to_demo"] < 5e-3 and m["dmp"]["max_error_to_demo"] < 0.05
 
 
-@pytest.mark.parametrize("variant", ["goal+5deg", "time x0.5", "time x2"])
+@pytest.mark.parametrize("variant", ["goal+5deg", "time x0.5", "time x1.5"])
 def test_generalised_movements_complete(report, variant):
     _, m = report
     run = m["executions"][variant]
     assert run["completed"], run["outcome"]
 
 
-@pytest.mark.parametrize("variant", ["goal+5deg", "time x0.5", "time x2"])
+@pytest.mark.parametrize("variant", ["goal+5deg", "time x0.5", "time x1.5"])
 def test_generalised_movements_keep_their_shape(report, variant):
     """The joints go where the unconstrained generalisation goes (to 1e-2 rad at every
     phase); unless the limits slowed it, also with its speed profile."""
@@ -101,7 +103,7 @@ def test_generalised_movements_keep_their_shape(report, variant):
         assert run["shape_correlation_to_dmp"] >= 0.95
 
 
-@pytest.mark.parametrize("variant", ["dmp", "goal+5deg", "time x0.5", "time x2"])
+@pytest.mark.parametrize("variant", ["dmp", "goal+5deg", "time x0.5", "time x1.5"])
 def test_every_variant_keeps_the_joint_speed_limits(report, variant):
     """No variant leaves a limit of the 3 rad/s arms; one whose unconstrained rollout asks
     for more has its phase slowed where the limit binds. (Time ×0.5 asked for 5.2 rad/s
@@ -122,7 +124,7 @@ def test_time_scaling_changes_the_duration(report):
     _, m = report
     ex = m["executions"]
     assert ex["time x0.5"]["completion_time"] < ex["dmp"]["completion_time"]
-    assert ex["time x2"]["completion_time"] > ex["dmp"]["completion_time"]
+    assert ex["time x1.5"]["completion_time"] > ex["dmp"]["completion_time"]
 
 
 def test_figures_show_what_their_captions_say(report):

@@ -32,7 +32,7 @@ class TaskOutcome:
     @property
     def kept_level(self) -> bool:
         """Whether the box stayed within ``TILT`` (10°) of level while it was carried."""
-        return self.max_tilt_deg <= np.rad2deg(TILT)
+        return bool(self.max_tilt_deg <= np.rad2deg(TILT))
 
     @property
     def completed(self) -> bool:
