@@ -22,7 +22,9 @@ model's Box primitives (4 per finger), the other links as the convex hulls of th
    (The learned program ends with a second ``reach``: back up above the box, the retreat.)
 2. **Demonstrate.** The learned program in the simulator: lift, placement error, release.
 3. **Learn the DMP** of all 9 joints from the re-timed motor command
-   (:func:`cbopt.execution.retime`) and execute it with the plain reference follower
+   (:func:`cbopt.execution.retime`; the rollout fit, which follows the fingers' step closure
+   to 6 mm where the forcing-term fit through the recording's velocities missed it by
+   2.5 cm) and execute it with the plain reference follower
    (:func:`cbopt.execution.follow` of a :class:`~cbopt.execution.DMPReference`, fingers at
    kp 10⁴/s², arm 900/s²): the finger reference must go past the joint limit to squeeze.
 4. **Generalise**: the box 3 cm further along y, the DMP goal moved there by the hand's
@@ -173,6 +175,7 @@ def run(out_dir: Path, *, quick: bool = False, progress: bool = True) -> dict:
             for name, w, g in (("dmp", world, None), ("new_goal", moved, goal))}  # fmt: skip
     metrics["dmp"] = {
         "n_basis": N_BASIS,
+        "fit_method": model.fit_info.method,
         "tau_s": model.tau,
         "retiming_saved_s": shown.saved,
         "rmse_to_demo_rad": float(np.sqrt(np.mean(error**2))),

@@ -13,11 +13,6 @@ from cbopt.cb.learning import TableEnvironment, learn_program
 from cbopt.tasks import panda
 from problems import panda_pick_place
 
-#: The Panda's DMP does not reproduce the fingers' step closure (its rollout holds the
-#: fingers 2.5 cm beyond the demonstration, measured): the fit says so with a FitWarning,
-#: which is expected here, and the metrics carry it (see the DMP issue, position-space fit).
-pytestmark = pytest.mark.filterwarnings("default::cbopt.errors.FitWarning")
-
 
 @pytest.fixture(scope="module")
 def report(quick_report):
@@ -51,10 +46,12 @@ def test_the_dmp_reproduction_completes_the_task(report):
     assert outcome["success"], outcome
     assert outcome["max_lift_m"] >= panda.LIFTED and outcome["placement_error_m"] <= 0.02
     assert m["dmp"]["duration_s"] < m["cb"]["duration_s"]  # the CB's pauses are cut
-    assert m["dmp"]["rmse_to_demo_rad"] < 0.03
-    # the fit's own verdict is in the metrics and matches its measured error
+    # the rollout fit reproduces the demonstration, the fingers' step closure included
+    # (measured RMSE 2.2e-4, max 6.1e-3; the forcing-term fit missed the fingers by 2.5 cm)
     fit = m["dmp"]
-    assert fit["reproduces"] == (fit["reproduction_error_of_span"] <= 0.1)
+    assert fit["fit_method"] == "rollout" and fit["reproduces"]
+    assert fit["reproduction_error_of_span"] <= 0.1
+    assert fit["rmse_to_demo_rad"] < 1e-3 and fit["max_error_to_demo_rad"] < 0.02
 
 
 def test_the_dmp_at_a_new_goal_completes_the_task_there(report):
