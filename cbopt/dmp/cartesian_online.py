@@ -17,7 +17,7 @@ from cbopt.dmp import quaternion as quat
 from cbopt.dmp.coupling import Coupling
 from cbopt.dmp.history import DMPState
 from cbopt.dmp.online import DMPRun
-from cbopt.dmp.pose import PoseStep, errors_of, orientation_of, pose_of
+from cbopt.dmp.pose import PoseStep, errors_of, orientation_of, pose_step
 
 
 class CartesianDMPRun:
@@ -102,7 +102,7 @@ class CartesianDMPRun:
         """Advance by ``dt`` s at phase rate ``rate`` (:meth:`cbopt.dmp.DMPRun.step`) and
         return the pose with its wall-time derivatives."""
         x, v, a = self.run.step(dt, rate)
-        return PoseStep(*pose_of(self._goal_q, x, v, a))
+        return pose_step(self._goal_q, x, v, a)
 
     def restore(self, k: int) -> tuple[FloatArray, FloatArray]:
         """Return bit for bit to the state ``k`` steps back (:meth:`cbopt.dmp.DMPRun.restore`);

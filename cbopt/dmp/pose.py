@@ -16,6 +16,7 @@ back, and measures a pose against another for the error monitor (:func:`pose_err
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -104,6 +105,47 @@ def pose_of(
     omega = quat.angular_velocity(-e, -ed)
     omega_dot = quat.angular_acceleration(-e, -ed, -edd)
     return (z[..., :3], orientation_of(goal, e), zd[..., :3], omega, zdd[..., :3], omega_dot)
+
+
+def pose_step(goal: FloatArray, z: FloatArray, zd: FloatArray, zdd: FloatArray) -> PoseStep:
+    """:func:`pose_of` for one sample ``(6,)``, as a :class:`PoseStep`: the same formulas
+    on Python floats (an online step's few dozen operations cost less than the array calls
+    they would take; equal to :func:`pose_of` to rounding)."""
+    rx, ry, rz = -float(z[3]), -float(z[4]), -float(z[5])
+    dx, dy, dz = -float(zd[3]), -float(zd[4]), -float(zd[5])
+    ax, ay, az = -float(zdd[3]), -float(zdd[4]), -float(zdd[5])
+    theta = math.sqrt(rx * rx + ry * ry + rz * rz)
+    t2 = theta * theta
+    if theta < quat.SMALL_ANGLE:
+        half = 0.5 - t2 / 48.0 + t2 * t2 / 3840.0  # sin(θ/2)/θ
+        a = 0.5 - t2 / 24 + t2 * t2 / 720
+        b = 1 / 6 - t2 / 120 + t2 * t2 / 5040
+        da = -1 / 12 + t2 / 180 - t2 * t2 / 6720
+        db = -1 / 60 + t2 / 1260 - t2 * t2 / 60480
+    else:
+        sin, cos = math.sin(theta), math.cos(theta)
+        half = math.sin(0.5 * theta) / theta
+        a = (1 - cos) / t2
+        b = (theta - sin) / (t2 * theta)
+        da = sin / (t2 * theta) - 2 * (1 - cos) / (t2 * t2)
+        db = (1 - cos) / (t2 * t2) - 3 * (theta - sin) / (t2 * t2 * theta)
+    pw, px, py, pz = math.cos(0.5 * theta), half * rx, half * ry, half * rz
+    gw, gx, gy, gz = float(goal[0]), float(goal[1]), float(goal[2]), float(goal[3])
+    q = (pw * gw - px * gx - py * gy - pz * gz, pw * gx + px * gw + py * gz - pz * gy,
+         pw * gy - px * gz + py * gw + pz * gx, pw * gz + px * gy - py * gx + pz * gw)  # fmt: skip
+    cx, cy, cz = ry * dz - rz * dy, rz * dx - rx * dz, rx * dy - ry * dx  # r × ṙ
+    wx, wy, wz = ry * cz - rz * cy, rz * cx - rx * cz, rx * cy - ry * cx  # r × (r × ṙ)
+    omega = (dx + a * cx + b * wx, dy + a * cy + b * wy, dz + a * cz + b * wz)
+    rate = rx * dx + ry * dy + rz * dz
+    ux, uy, uz = ry * az - rz * ay, rz * ax - rx * az, rx * ay - ry * ax  # r × r̈
+    vx, vy, vz = ry * uz - rz * uy, rz * ux - rx * uz, rx * uy - ry * ux  # r × (r × r̈)
+    sx, sy, sz = dy * cz - dz * cy, dz * cx - dx * cz, dx * cy - dy * cx  # ṙ × (r × ṙ)
+    ka, kb = da * rate, db * rate
+    omega_dot = (ax + a * ux + b * vx + ka * cx + kb * wx + b * sx,
+                 ay + a * uy + b * vy + ka * cy + kb * wy + b * sy,
+                 az + a * uz + b * vz + ka * cz + kb * wz + b * sz)  # fmt: skip
+    return PoseStep(z[:3].copy(), np.array(q), zd[:3].copy(), np.array(omega), zdd[:3].copy(),
+                    np.array(omega_dot))  # fmt: skip
 
 
 def errors_of(goal: FloatArray, q: FloatArray, near: FloatArray | None = None) -> FloatArray:

@@ -37,7 +37,7 @@ from cbopt.errors import InputError
 #: Quaternions in the input must have ``| ‖q‖ − 1 | ≤`` this (they are then normalised).
 UNIT_TOLERANCE = 1e-6
 #: Below this angle (rad) the Jacobian's coefficients come from their Taylor series.
-_SMALL = 1e-2
+SMALL_ANGLE = 1e-2
 
 
 def multiply(p: FloatArray, q: FloatArray) -> FloatArray:
@@ -155,9 +155,9 @@ def to_matrix(q: FloatArray) -> FloatArray:
 
 def _coefficients(theta: FloatArray) -> tuple[FloatArray, ...]:
     """``a, b`` of the left Jacobian and ``a'/θ, b'/θ`` (their derivatives over ``θ``),
-    by Taylor series below :data:`_SMALL`."""
+    by Taylor series below :data:`SMALL_ANGLE`."""
     t2 = theta * theta
-    small = theta < _SMALL
+    small = theta < SMALL_ANGLE
     safe = np.where(small, 1.0, theta)
     s, c = np.sin(safe), np.cos(safe)
     a = np.where(small, 0.5 - t2 / 24 + t2 * t2 / 720, (1 - c) / safe**2)

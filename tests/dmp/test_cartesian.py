@@ -10,6 +10,7 @@ import pytest
 
 from cbopt.dmp import CartesianDMP, ErrorMonitor, SphereObstacle, pose_error
 from cbopt.dmp import quaternion as quat
+from cbopt.dmp.pose import pose_of, pose_step
 from cbopt.errors import CBOptError, InputError
 
 TURN = np.deg2rad(170.0)
@@ -196,3 +197,13 @@ def test_bad_input_is_named(demo, cartesian):
         CartesianDMP.from_dict({"format": "cbopt.dmp.CartesianDMP/1"})
     with pytest.raises(InputError, match="goal_orientation"):
         cartesian.rollout(goal_orientation=[1.0, 0.0, 0.0, 0.5])
+
+
+@pytest.mark.parametrize("scale", [0.0, 1e-4, 1e-2, 0.5, 2.5])
+def test_an_online_steps_pose_is_the_rollouts_formula(scale, rng):
+    """The per-step pose (floats) and the rollout's (arrays) are one formula."""
+    goal = quat.exp(rng.normal(size=3))
+    z, zd, zdd = rng.normal(size=(3, 6))
+    z[3:] *= scale / np.linalg.norm(z[3:])
+    for a, b in zip(pose_step(goal, z, zd, zdd), pose_of(goal, z, zd, zdd), strict=True):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-14)
