@@ -359,6 +359,8 @@ class DMP:
         v0 = xd[0].copy()
         if rollout is not None and not isinstance(rollout, RolloutFitSettings):
             raise InputError(f"rollout must be RolloutFitSettings, got {rollout!r}")
+        if rollout is not None and method != "rollout":
+            raise InputError(f"rollout= sets the rollout fit's weights; method is {method!r}")
         iterations = 0
         if method == "rollout":
             grid = dt * np.arange(n + n_rest, dtype=np.float64)

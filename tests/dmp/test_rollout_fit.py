@@ -116,3 +116,5 @@ def test_bad_rollout_settings_are_named(demo):
             RolloutFitSettings(**bad)
     with pytest.raises(CBOptError, match="rollout must be RolloutFitSettings"):
         DMP(7).fit(t, x, rollout={"velocity_weight": 1.0})
+    with pytest.raises(InputError, match="method is 'lstsq'"):
+        DMP(7).fit(t, x, method="lstsq", rollout=RolloutFitSettings(velocity_weight=1.0))
