@@ -11,20 +11,40 @@ one (reported, uniformly slowed, slowed where a bound binds).
 Peers run in their documented DMP form closest to ours: movement_primitives'
 ``DMP(smooth_scaling=True)`` is Pastor et al.'s (2009) goal term, integrated with its
 default step function (RK4, Cython when built); pydmps 0.2's ``DMPs_discrete`` is Schaal's
-form with the ``(g − y0)`` scaling. Run: ``python benchmarks/dmp_vs_peers.py``.
+form with the ``(g − y0)`` scaling.
+
+Then three sections added with issue 15, each timed by interleaved rounds (every round
+times each contender once, medians reported) with BLAS pinned to one thread for all:
+
+- the Cartesian DMP (a 1 s pose path turning 170°, 1001 samples, 50 Gaussians) beside
+  movement_primitives' ``CartesianDMP(smooth_scaling=True)`` (Ude et al.'s quaternion
+  DMP): fit, rollout, online step, and the reproduction's position and orientation
+  errors (aim: rollout ≥ 10× faster, errors no larger);
+- the time of the rollout fit (the default) beside the forcing-term fit's;
+- the reproduction RMSE of each fit method on the uBot box task's Control Basis
+  demonstration (8 joints, 9.8 s, re-timed as the DMP learns it, run in the simulator
+  first) beside movement_primitives' DMP.
+
+Run: ``python benchmarks/dmp_vs_peers.py``.
 """
 
 from __future__ import annotations
 
-import math
-import warnings
-from collections.abc import Callable
-from dataclasses import dataclass
+import os
 
-import numpy as np
-from _timing import best_time  # benchmarks/ is on sys.path when run as a script
+for _variable in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_variable, "1")  # before numpy loads: one BLAS thread for all
 
-from cbopt.dmp import DMP, MotionLimits
+import math  # noqa: E402
+import warnings  # noqa: E402
+from collections.abc import Callable  # noqa: E402
+from dataclasses import dataclass  # noqa: E402
+
+import numpy as np  # noqa: E402
+from _timing import best_time, interleaved  # noqa: E402  # benchmarks/ is on sys.path
+
+from cbopt.dmp import DMP, CartesianDMP, MotionLimits  # noqa: E402
+from cbopt.dmp import quaternion as quat  # noqa: E402
 
 N_SAMPLES, N_BASIS, DURATION = 1000, 50, 1.0
 GOAL_SHIFT, TAU_SCALE = 0.1, 2.0
@@ -185,7 +205,7 @@ ROWS = (  # (label, attribute, unit scale, unit); lower is better in every row
 
 
 def fmt(value: float, scale: float, unit: str) -> str:
-    if unit == "rad":
+    if unit in ("rad", "m"):
         return f"{value:9.2e}"
     return f"{value * scale:7.2f}{unit}"
 
@@ -265,6 +285,141 @@ def main() -> None:
         shown = f"{value:.2e} rad" if unit == "rad" else f"{value * scale:.3g} {unit}"
         print(f"  {label:22} {'met' if value <= limit else 'MISSED':7} ({shown})")
     limit_checked(Case(7))
+    cartesian()
+    fit_times()
+    ubot_reproduction()
+
+
+def pose_demonstration(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A 1 s reach that turns the frame 170° about a tilted axis (with a detour about z)
+    while its origin moves along an arc, at rest at both ends: positions and quaternions."""
+    r = t / t[-1]
+    mj = 10 * r**3 - 15 * r**4 + 6 * r**5
+    bump = np.sin(np.pi * r) ** 2
+    axis = np.array([1.0, 2.0, -0.5]) / np.linalg.norm([1.0, 2.0, -0.5])
+    turn = np.deg2rad(170.0) * np.outer(mj, axis) + 0.4 * np.outer(bump, [0.0, 0.0, 1.0])
+    q = quat.multiply(quat.exp(turn), quat.exp(np.array([0.3, -0.2, 0.1])))
+    return np.stack([0.4 * mj, 0.1 * bump, 0.3 + 0.2 * mj], axis=1), q
+
+
+def cartesian() -> None:
+    """The Cartesian DMP beside movement_primitives' CartesianDMP (module docstring)."""
+    from movement_primitives.dmp import CartesianDMP as MPCartesianDMP
+
+    t = np.linspace(0.0, DURATION, 1001)
+    dt = float(t[1])
+    p, q = pose_demonstration(t)
+    y = np.hstack([p, q])
+
+    def ours_fit() -> CartesianDMP:
+        return CartesianDMP(N_BASIS).fit(t, p, q)
+
+    def theirs_fit() -> MPCartesianDMP:
+        dmp = MPCartesianDMP(execution_time=DURATION, dt=dt, n_weights_per_dim=N_BASIS,
+                             int_dt=dt, smooth_scaling=True)  # fmt: skip
+        dmp.imitate(t, y)
+        dmp.configure(start_y=y[0], goal_y=y[-1])
+        return dmp
+
+    ours, theirs = ours_fit(), theirs_fit()
+    runs = [ours.start()]
+
+    def ours_movement() -> None:
+        runs[0] = ours.start()
+        for _ in range(t.size - 1):
+            runs[0].step(dt)
+
+    def theirs_movement() -> None:
+        theirs.reset()
+        state, rate = y[0].copy(), np.zeros(6)
+        for _ in range(t.size - 1):
+            state, rate = theirs.step(state, rate)
+
+    times = interleaved({"ours fit": ours_fit, "theirs fit": theirs_fit,
+                         "ours rollout": ours.rollout, "theirs rollout": theirs.open_loop},
+                        number=5, repeat=11)  # fmt: skip
+    steps = interleaved({"ours step": ours_movement, "theirs step": theirs_movement},
+                        number=1, repeat=7)  # fmt: skip
+    mine = ours.rollout()
+    _, their_y = theirs.open_loop()
+    n = min(len(their_y), t.size)
+    rows = [
+        ("fit", times["ours fit"], times["theirs fit"], 1e3, "ms"),
+        ("rollout (1000 steps)", times["ours rollout"], times["theirs rollout"], 1e3, "ms"),
+        ("online step", steps["ours step"] / (t.size - 1), steps["theirs step"] / (t.size - 1),
+         1e6, "µs"),
+        ("position RMSE", rmse(mine.position, p), rmse(their_y[:n, :3], p[:n]), 1.0, "m"),
+        ("orientation RMSE", float(np.sqrt(np.mean(quat.angle(mine.orientation, q) ** 2))),
+         float(np.sqrt(np.mean(quat.angle(their_y[:n, 3:], q[:n]) ** 2))), 1.0, "rad"),
+        ("orientation max", float(quat.angle(mine.orientation, q).max()),
+         float(quat.angle(their_y[:n, 3:], q[:n]).max()), 1.0, "rad"),
+    ]  # fmt: skip
+    print(f"\n== Cartesian DMP: 1 s pose path turning 170°, {t.size} samples, {N_BASIS} basis "
+          "(medians of interleaved rounds)")  # fmt: skip
+    print(f"{'':24}{'cbopt':>11}  {'movement_primitives':>20} {'peer/cbopt':>10}")
+    for label, mine_value, theirs_value, scale, unit in rows:
+        ratio = theirs_value / mine_value if mine_value else math.inf
+        print(f"{label:24}{fmt(mine_value, scale, unit):>11}  "
+              f"{fmt(theirs_value, scale, unit):>20} {ratio:9.3g}×")  # fmt: skip
+
+
+def fit_times() -> None:
+    """The rollout fit's time beside the forcing-term fit's (7 DOF, 1000 samples)."""
+    case = Case(7)
+    times = interleaved({method: (lambda m=method: DMP(7, N_BASIS).fit(case.t, case.x, method=m))
+                         for method in ("rollout", "lstsq")}, number=10, repeat=15)  # fmt: skip
+    print(f"\n== fit time, 7 DOF, {N_SAMPLES} samples, {N_BASIS} basis (medians, each fit "
+          "includes its own reproduction check)")  # fmt: skip
+    for method, seconds in times.items():
+        ratio = seconds / times["lstsq"]
+        print(f"  {method:8} {seconds * 1e3:7.2f} ms  {ratio:5.2f}× the forcing-term fit's")
+
+
+def ubot_reproduction() -> None:
+    """Each fit method's reproduction of the uBot CB demonstration beside
+    movement_primitives' DMP (module docstring); 50 and 100 Gaussians."""
+    from movement_primitives.dmp import DMP as MPDMP
+
+    import robots
+    from cbopt.execution import retime, run_program
+    from cbopt.sim import Simulator
+    from cbopt.tasks import box
+    from cbopt.world import World
+
+    robot, world = robots.load("ubot"), World.ubot_box_task()
+    demo = run_program(box.BoxTask(robot, world).program(), Simulator(robot, world))
+    shown = retime(demo, robot, "arms", box.RETIME).trajectory
+    t, x = shown.t - shown.t[0], shown.q
+    print(f"\n== uBot box task CB demonstration: {shown.n_dof} joints, {shown.duration:.2f} s, "
+          f"{shown.n_steps} samples (uneven); reproduction at the samples, rad")  # fmt: skip
+    print(f"{'':36}{'RMSE':>10}  {'max':>8}  {'fit time':>9}")
+    n_dof = shown.n_dof
+    fits: dict[str, Callable[[int], DMP]] = {
+        "cbopt rollout fit": lambda k: DMP(n_dof, k).fit(shown, reproduction_tol=10.0),
+        "cbopt forcing fit, recorded ẋ ẍ": lambda k: DMP(n_dof, k).fit(
+            shown, method="lstsq", reproduction_tol=10.0),
+        "cbopt forcing fit, spline ẋ ẍ": lambda k: DMP(n_dof, k).fit(
+            shown.t, shown.q, method="lstsq", reproduction_tol=10.0),
+    }  # fmt: skip
+    for n_basis in (50, 100):
+        for label, fit in fits.items():
+            seconds = interleaved({"fit": lambda f=fit, k=n_basis: f(k)}, number=1, repeat=3)
+            roll = fit(n_basis).rollout(dt=1e-3)
+            error = np.column_stack([np.interp(t, roll.t, c) for c in roll.x.T]) - x
+            print(f"{label + f', {n_basis}':36}{np.sqrt(np.mean(error**2)):10.2e}  "
+                  f"{np.abs(error).max():8.3f}  {seconds['fit'] * 1e3:7.1f}ms")  # fmt: skip
+
+        def peer(k=n_basis) -> MPDMP:
+            dmp = MPDMP(n_dims=shown.n_dof, execution_time=float(t[-1]), dt=1e-3,
+                        n_weights_per_dim=k, smooth_scaling=True)  # fmt: skip
+            dmp.imitate(t, x)
+            return dmp
+
+        seconds = interleaved({"fit": peer}, number=1, repeat=3)["fit"]
+        times, y = peer().open_loop()
+        error = np.column_stack([np.interp(t, times, c) for c in y.T]) - x
+        print(f"{f'movement_primitives DMP, {n_basis}':36}{np.sqrt(np.mean(error**2)):10.2e}  "
+              f"{np.abs(error).max():8.3f}  {seconds * 1e3:7.1f}ms")  # fmt: skip
 
 
 if __name__ == "__main__":
