@@ -40,13 +40,29 @@ Written for ``x`` alone, the transformation system is a critically damped spring
 Everything that depends on the weights enters through ``u`` and the integrator is linear,
 so a rollout on a fixed grid is exactly affine in ``w`` (:meth:`DMP.affine_rollout`).
 
-Learning from a demonstration ``x(t)`` minimises ``J = Σ_t (f_target(s(t)) − f(s(t)))²``
-with ``f_target = (τ v̇ + D v)/K − (g − x) + (g − x0) s = (τ² ẍ + D τ ẋ)/K − (g − x) +
-(g − x0) s`` (:mod:`cbopt.dmp.fitting`).
+Learning from a demonstration ``x̂(t)`` minimises, by default, the rollout's own error
+``J = Σ_t ‖x(t; w) − x̂(t)‖²`` through that affine map (:mod:`cbopt.dmp.rollout_fit`), or
+the forcing term's, ``J = Σ_t (f_target(s(t)) − f(s(t)))²`` with ``f_target = (τ v̇ + D v)/K
+− (g − x) + (g − x0) s = (τ² ẍ + D τ ẋ)/K − (g − x) + (g − x0) s``
+(:mod:`cbopt.dmp.fitting`).
+
+A coupling term ``C`` (:mod:`cbopt.dmp.coupling`) adds an acceleration to the
+transformation system and a factor to the canonical system's rate; a Cartesian DMP
+(:mod:`cbopt.dmp.cartesian`) runs the same system on a frame's position and on the
+logarithmic-map error ``e = 2 log(g ∗ q̄)`` of its orientation quaternion ``q``.
 
 Modules: :mod:`~cbopt.dmp.basis` (canonical system, Gaussian basis),
 :mod:`~cbopt.dmp.integrate` (exact discretisation of the spring–damper),
-:mod:`~cbopt.dmp.fitting` (targets, least squares, gradient descent),
+:mod:`~cbopt.dmp.affine` (a rollout as the affine map of its weights),
+:mod:`~cbopt.dmp.rollout_fit` (least squares on the rollout, the default fit),
+:mod:`~cbopt.dmp.fitting` (forcing targets, least squares, gradient descent),
+:mod:`~cbopt.dmp.coupling` (coupling terms: the interface, phase stopping, a sphere's
+potential field), :mod:`~cbopt.dmp.quaternion` (unit quaternions, rotation vectors,
+angular velocity), :mod:`~cbopt.dmp.pose` (poses and the Cartesian coordinates),
+:mod:`~cbopt.dmp.cartesian` and :mod:`~cbopt.dmp.cartesian_online` (the
+:class:`CartesianDMP` and its online run), :mod:`~cbopt.dmp.demonstrations` (one DMP from
+several demonstrations: the weights' distribution, a DMP conditioned on the goal),
+:mod:`~cbopt.dmp.sequence` (DMPs one after the other),
 :mod:`~cbopt.dmp.online` (:class:`DMPRun`, one online run: phase forwards, held, backwards),
 :mod:`~cbopt.dmp.history` (the online state record and its bounded history),
 :mod:`~cbopt.dmp.limits` (a movement's position, speed and acceleration bounds, its
@@ -75,6 +91,9 @@ skills by learning from demonstration. ICRA 2009, 763–768.
 A. J. Ijspeert, J. Nakanishi, H. Hoffmann, P. Pastor, S. Schaal (2013). Dynamical movement
 primitives: learning attractor models for motor behaviors. Neural Computation 25(2),
 328–373.
+
+A. Ude, B. Nemec, T. Petrič, J. Morimoto (2014). Orientation in Cartesian space dynamic
+movement primitives. ICRA 2014, 2997–3004.
 """
 
 import importlib

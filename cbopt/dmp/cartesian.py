@@ -39,7 +39,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike
 
-from cbopt.checks import FloatArray, as_array, as_vector
+from cbopt.checks import FloatArray, as_array, as_vector, positive
 from cbopt.dmp import quaternion as quat
 from cbopt.dmp.basis import DEFAULT_ALPHA, DEFAULT_OVERLAP
 from cbopt.dmp.cartesian_online import CartesianDMPRun
@@ -206,13 +206,16 @@ class CartesianDMP:
         goal_orientation: ArrayLike | None,
         v0: ArrayLike | None,
         omega0: ArrayLike | None,
+        tau: float | None,
     ) -> _Request:
         """Coordinates of a request. A changed start or goal orientation starts from the
         error ``e0 = log(g' ∗ q̄0)`` of the sign nearest the demonstration's ``e0``; the
-        initial angular velocity (default the demonstration's) is re-expressed at it."""
+        initial angular velocity (default the demonstration's, scaled to ``tau``) is
+        re-expressed at it."""
         z0_demo, goal_demo = self._fitted()
-        v0_demo = self._dmp.v0
-        assert v0_demo is not None
+        v0_demo, tau_demo = self._dmp.v0, self._dmp.tau
+        assert v0_demo is not None and tau_demo is not None
+        v0_demo = v0_demo * (1.0 if tau is None else tau_demo / positive(tau, "tau"))
         p0 = z0_demo[:3] if x0 is None else as_vector(x0, "x0", 3)
         pg = self.goal if goal is None else as_vector(goal, "goal", 3)
         g = goal_demo if goal_orientation is None else quat.as_quaternions(
@@ -251,7 +254,7 @@ class CartesianDMP:
         are the initial linear and angular velocities (default the demonstration's,
         scaled to ``tau`` when the start and the goal are its own). Couplings act on
         ``z`` (:mod:`cbopt.dmp.coupling`)."""
-        request = self._request(x0, q0, goal, goal_orientation, v0, omega0)
+        request = self._request(x0, q0, goal, goal_orientation, v0, omega0, tau)
         traj = self._dmp.rollout(request.z0, request.goal, tau, dt, duration,
                                  v0=request.v0, coupling=coupling)  # fmt: skip
         p, q, v, omega, a, omega_dot = pose_of(request.goal_orientation, traj.x, traj.v, traj.a)
@@ -273,7 +276,7 @@ class CartesianDMP:
     ) -> CartesianDMPRun:
         """A new online run (:class:`~cbopt.dmp.cartesian_online.CartesianDMPRun`) with the
         arguments of :meth:`rollout` and :meth:`cbopt.dmp.DMP.start`."""
-        request = self._request(x0, q0, goal, goal_orientation, v0, omega0)
+        request = self._request(x0, q0, goal, goal_orientation, v0, omega0, tau)
         run = self._dmp.start(request.z0, request.goal, tau, v0=request.v0,
                               history_length=history_length, coupling=coupling)  # fmt: skip
         return CartesianDMPRun(run, request.goal_orientation)

@@ -21,8 +21,9 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
+from numpy.typing import ArrayLike
 
-from cbopt.checks import FloatArray, as_array
+from cbopt.checks import FloatArray, as_array, as_vector
 from cbopt.dmp import quaternion as quat
 from cbopt.dmp.dmp import DMPTrajectory
 from cbopt.errors import ShapeError
@@ -162,11 +163,14 @@ def errors_of(goal: FloatArray, q: FloatArray, near: FloatArray | None = None) -
 
 
 def pose_error(
-    position: FloatArray, orientation: FloatArray, position_ref: FloatArray,
-    orientation_ref: FloatArray,
+    position: ArrayLike, orientation: ArrayLike, position_ref: ArrayLike,
+    orientation_ref: ArrayLike,
 ) -> FloatArray:  # fmt: skip
     """The error ``[p − p_ref, log(q ∗ q̄_ref)]`` ``(6,)`` (m, rad; the shortest rotation)
     of a measured pose against a reference: what :class:`~cbopt.dmp.ErrorMonitor` watches
     for a Cartesian DMP (``update_difference``)."""
-    turn = quat.log(quat.canonical(quat.multiply(orientation, quat.conjugate(orientation_ref))))
-    return np.concatenate([np.asarray(position) - position_ref, turn])
+    p, p_ref = as_vector(position, "position", 3), as_vector(position_ref, "position_ref", 3)
+    q = quat.as_quaternions(orientation, "orientation")
+    q_ref = quat.as_quaternions(orientation_ref, "orientation_ref")
+    turn = quat.log(quat.canonical(quat.multiply(q, quat.conjugate(q_ref))))
+    return np.concatenate([p - p_ref, turn])

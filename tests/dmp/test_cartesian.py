@@ -76,6 +76,17 @@ def test_ends_at_its_goal_and_reaches_a_new_one(demo, cartesian):
     assert quat.angle(moved.orientation[early], q[early]).max() < 0.05
 
 
+def test_a_new_goal_and_time_scale_together(cartesian, demo):
+    """A new goal orientation starts with the demonstration's angular velocity, scaled to
+    the new τ as a joint DMP's velocity is."""
+    _, _, q = demo
+    goal = quat.multiply(quat.exp(np.array([0.2, 0.0, 0.0])), q[-1])
+    slow = cartesian.rollout(goal_orientation=goal, tau=2 * cartesian.tau)
+    own = cartesian.rollout().angular_velocity[0]
+    np.testing.assert_allclose(slow.angular_velocity[0], own / 2, rtol=1e-9, atol=1e-15)
+    assert quat.angle(slow.orientation[0], q[0]) < 1e-12
+
+
 def test_a_new_time_scale_plays_the_same_path(cartesian):
     """Twice as slow: the same poses at twice the times (the default step scales with τ),
     at half the angular velocity."""
@@ -197,6 +208,10 @@ def test_bad_input_is_named(demo, cartesian):
         CartesianDMP.from_dict({"format": "cbopt.dmp.CartesianDMP/1"})
     with pytest.raises(InputError, match="goal_orientation"):
         cartesian.rollout(goal_orientation=[1.0, 0.0, 0.0, 0.5])
+    with pytest.raises(CBOptError, match="position"):
+        pose_error([0.0, 0.0], q[0], p[0], q[0])
+    with pytest.raises(InputError, match="orientation_ref"):
+        pose_error(p[0], q[0], p[0], [2.0, 0.0, 0.0, 0.0])
 
 
 @pytest.mark.parametrize("scale", [0.0, 1e-4, 1e-2, 0.5, 2.5])
