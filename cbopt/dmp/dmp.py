@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from typing import Any, NamedTuple
 
@@ -20,7 +20,9 @@ from cbopt.checks import (
     positive,
     strictly_increasing,
 )
+from cbopt.dmp.affine import AffineRollout, accelerations, affine_map
 from cbopt.dmp.basis import DEFAULT_ALPHA, DEFAULT_OVERLAP, Basis, phase
+from cbopt.dmp.coupling import Coupling, couplings_of
 from cbopt.dmp.fitting import (
     FiniteDifference,
     GDSettings,
@@ -32,8 +34,9 @@ from cbopt.dmp.history import DEFAULT_HISTORY_LENGTH
 from cbopt.dmp.integrate import discretise, integrate
 from cbopt.dmp.limits import TIME_SCALINGS, LimitViolation, MotionLimits, retime_locally
 from cbopt.dmp.online import DMPRun
+from cbopt.dmp.rollout_fit import RolloutFitSettings, solve_rollout, with_rest
 from cbopt.errors import FitWarning, InputError, NumericalError, UnknownNameError
-from cbopt.sampling import is_uniform, spline, uniform_times
+from cbopt.sampling import hermite, is_uniform, spline, uniform_times
 from cbopt.trajectory import Trajectory
 
 #: Default stiffness: ``K = α_z β_z = 25 · 25/4`` with the gains ``α_z = 25``,
@@ -50,7 +53,11 @@ DEFAULT_REPRODUCTION_TOL = 0.1
 #: A DOF's span in that check is at least this fraction of the largest DOF's span.
 SPAN_FLOOR = 0.1
 
-FIT_METHODS = ("lstsq", "gd")
+FIT_METHODS = ("rollout", "lstsq", "gd")
+#: The default fit: least squares on the rollout's positions (:mod:`cbopt.dmp.rollout_fit`),
+#: which reproduced every demonstration measured more closely than the forcing-term fit
+#: (:meth:`DMP.fit`, README "Fits that reproduce").
+DEFAULT_FIT_METHOD = "rollout"
 _FORMAT = "cbopt.dmp.DMP/1"
 
 
@@ -72,34 +79,6 @@ class DMPTrajectory(Trajectory):
         super().__post_init__()
         object.__setattr__(self, "s", as_array(self.s, "s", (self.t.size,)))
         object.__setattr__(self, "violations", tuple(self.violations))
-
-
-@dataclass(frozen=True, eq=False)
-class AffineRollout:
-    """A rollout on a fixed grid as an affine function of the weights ``w``
-    (shape ``(n_dof, n_basis)``)::
-
-        x[:, j] = Sx @ w[j] + ox[:, j]    (likewise ẋ with Sv, ov and ẍ with Sa, oa)
-
-    ``Sx``, ``Sv``, ``Sa`` have shape ``(n_steps, n_basis)`` and are shared by all DOF (they
-    depend only on ``K, D, α, τ``, the basis and the grid); ``ox``, ``ov``, ``oa`` (shape
-    ``(n_steps, n_dof)``) are the motion with ``w = 0``, which carries ``x0``, ``g`` and the
-    initial velocity.
-    """
-
-    t: FloatArray
-    s: FloatArray
-    Sx: FloatArray
-    Sv: FloatArray
-    Sa: FloatArray
-    ox: FloatArray
-    ov: FloatArray
-    oa: FloatArray
-
-    def evaluate(self, weights: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """``(x, ẋ, ẍ)`` of the rollout with ``weights``, each ``(n_steps, n_dof)``."""
-        w = as_array(weights, "weights", (self.ox.shape[1], self.Sx.shape[1]))
-        return self.Sx @ w.T + self.ox, self.Sv @ w.T + self.ov, self.Sa @ w.T + self.oa
 
 
 @dataclass(frozen=True)
@@ -287,10 +266,11 @@ class DMP:
         *,
         xd: ArrayLike | None = None,
         xdd: ArrayLike | None = None,
-        method: str = "lstsq",
+        method: str = DEFAULT_FIT_METHOD,
         ridge: float = 0.0,
         rest_tail: float = DEFAULT_REST_TAIL,
         gd: GDSettings | None = None,
+        rollout: RolloutFitSettings | None = None,
         reproduction_tol: float = DEFAULT_REPRODUCTION_TOL,
     ) -> DMP:
         """Learn the demonstration ``x(t)`` and return ``self``.
@@ -303,16 +283,22 @@ class DMP:
         (:class:`~cbopt.dmp.fitting.FiniteDifference`; ``ẍ`` from ``ẋ``).
 
         Sets ``x0 = x[0]``, ``goal = x[-1]``, ``tau = t[-1] − t[0]``, the initial velocity
-        and the sampling step, then minimises (:mod:`cbopt.dmp.fitting`)::
+        and the sampling step, then minimises one of two costs over the demonstration's
+        samples plus ``rest_tail · τ`` seconds of virtual samples at rest at the goal after
+        ``τ``: a DMP ends at rest, and these samples make the forcing term keep it at the
+        goal after the demonstration instead of extrapolating the last Gaussians
+        (``rest_tail = 0`` fits the demonstration alone).
 
-            J(w) = Σ_k (f_target(s_k) − f(s_k))² + ridge · ‖w‖²
-
-        over the demonstration's samples plus ``rest_tail · τ`` seconds of virtual samples
-        at rest at the goal after ``τ`` (``f_target = (g − x0) s``): a DMP ends at rest,
-        and these samples make the forcing term keep it at the goal after the
-        demonstration instead of extrapolating the last Gaussians (``rest_tail = 0`` fits
-        the demonstration alone). ``method="lstsq"`` solves exactly, ``"gd"`` by gradient
-        descent (:class:`GDSettings`) to the same minimiser.
+        - ``method="rollout"`` (the default, :data:`DEFAULT_FIT_METHOD`): the rollout's own
+          error, ``J(w) = Σ_k ‖x_k(w) − x̂_k‖² (+ λ_v, λ_a terms on τ ẋ and τ² ẍ) +
+          ridge · ‖w‖²``, exactly through the affine map ``x(w) = Sx w + ox``
+          (:mod:`cbopt.dmp.rollout_fit`; ``rollout=RolloutFitSettings(…)`` sets the
+          derivative weights, default 0). Errors in ``ẋ``, ``ẍ`` do not reach the positions.
+        - ``method="lstsq"``: the forcing term's, ``J(w) = Σ_k (f_target(s_k) − f(s_k))² +
+          ridge · ‖w‖²`` (:mod:`cbopt.dmp.fitting`; at rest ``f_target = (g − x0) s``),
+          solved exactly; ``"gd"`` by gradient descent (:class:`GDSettings`) to the same
+          minimiser. Faster (no integration of the features), and exact only as far as
+          ``ẋ``, ``ẍ`` are the derivatives of ``x``.
 
         An uneven grid ``t`` (steps differing by more than 1e-6 of the mean) is first
         resampled uniformly (:func:`cbopt.sampling.uniform_times`: the median step, at
@@ -370,24 +356,41 @@ class DMP:
         sizes.check_count(n_rest, "MAX_SAMPLES", f"the fit's virtual rest samples (rest_tail "
                           f"{rest_tail:g} × τ {tau:g} s / step {dt:g} s)")  # fmt: skip
         sizes.check_elements((n + n_rest) * self.n_basis, "the fit's feature matrix")
-        s = phase(t - t[0], tau, self._alpha)
-        targets = forcing_target(x, xd, xdd, s, x0=x0, goal=goal, tau=tau, K=self._K, D=self._D)
-        if n_rest:
-            s_rest = phase(tau + dt * np.arange(1, n_rest + 1), tau, self._alpha)
-            s = np.concatenate([s, s_rest])
-            targets = np.vstack([targets, np.multiply.outer(s_rest, goal - x0)])
-        phi = self._basis.design(s)
+        v0 = xd[0].copy()
+        if rollout is not None and not isinstance(rollout, RolloutFitSettings):
+            raise InputError(f"rollout must be RolloutFitSettings, got {rollout!r}")
+        if rollout is not None and method != "rollout":
+            raise InputError(f"rollout= sets the rollout fit's weights; method is {method!r}")
         iterations = 0
-        if method == "lstsq":
-            w = solve_lstsq(phi, targets, ridge)
+        if method == "rollout":
+            grid = dt * np.arange(n + n_rest, dtype=np.float64)
+            affine = affine_map(self._basis, K=self._K, D=self._D, alpha=self._alpha, x0=x0,
+                                goal=goal, v0=v0, tau=tau, t=grid)  # fmt: skip
+            zero = np.zeros(self._n_dof)
+            w, cost, residual = solve_rollout(
+                affine, with_rest(x, goal, n_rest), with_rest(xd, zero, n_rest),
+                with_rest(xdd, zero, n_rest), tau=tau, ridge=ridge, settings=rollout,
+            )  # fmt: skip
         else:
-            w, iterations = solve_gd(phi, targets, ridge, gd)
-        residual = phi @ w - targets
+            s = phase(t - t[0], tau, self._alpha)
+            targets = forcing_target(x, xd, xdd, s, x0=x0, goal=goal, tau=tau, K=self._K,
+                                     D=self._D)  # fmt: skip
+            if n_rest:
+                s_rest = phase(tau + dt * np.arange(1, n_rest + 1), tau, self._alpha)
+                s = np.concatenate([s, s_rest])
+                targets = np.vstack([targets, np.multiply.outer(s_rest, goal - x0)])
+            phi = self._basis.design(s)
+            if method == "lstsq":
+                w = solve_lstsq(phi, targets, ridge)
+            else:
+                w, iterations = solve_gd(phi, targets, ridge, gd)
+            residual = phi @ w - targets
+            cost = float((residual**2).sum() + ridge * (w**2).sum())
         self._weights = np.ascontiguousarray(w.T)
-        self._x0, self._goal, self._tau, self._v0, self._dt = x0, goal, tau, xd[0].copy(), dt
+        self._x0, self._goal, self._tau, self._v0, self._dt = x0, goal, tau, v0, dt
         self.fit_info = FitInfo(
             method=method,
-            cost=float((residual**2).sum() + ridge * (w**2).sum()),
+            cost=cost,
             rms_residual=float(np.sqrt((residual[:n] ** 2).mean())),
             n_samples=n,
             n_rest=n_rest,
@@ -400,13 +403,12 @@ class DMP:
 
     def _reproduction(self, t: FloatArray, x: FloatArray, info: FitInfo, tol: float) -> FitInfo:
         """``info`` with the reproduction error of the fit's own rollout, sampled at the
-        demonstration's times ``t`` (linear interpolation of the uniform rollout); a
+        demonstration's times ``t`` (cubic Hermite interpolation of the uniform rollout's
+        positions and velocities, :func:`cbopt.sampling.hermite`); a
         :class:`~cbopt.errors.FitWarning` when it exceeds ``tol`` (:meth:`fit`)."""
         rollout = self.rollout()
         times = t - t[0]
-        error = np.column_stack(
-            [np.interp(times, rollout.t, rollout.q[:, j]) - x[:, j] for j in range(self._n_dof)]
-        )
+        error = hermite(rollout.t, rollout.q, rollout.v, times) - x
         span = np.ptp(x, axis=0)
         span = np.maximum(span, max(SPAN_FLOOR * float(span.max()), 1e-12))
         relative = float((np.abs(error).max(axis=0) / span).max())
@@ -480,13 +482,6 @@ class DMP:
                              f"the rollout's {n_steps + 1:,} samples")  # fmt: skip
         return dt * np.arange(n_steps + 1, dtype=np.float64), dt
 
-    def _accelerations(self, u: FloatArray, x: FloatArray, v: FloatArray, tau: float) -> FloatArray:
-        """``ẍ = (K (u − x) − D τ ẋ) / τ²`` of the transformation system."""
-        a = u - x
-        a *= self._K / tau**2
-        a -= (self._D / tau) * v
-        return a
-
     def rollout(
         self,
         x0: ArrayLike | None = None,
@@ -499,6 +494,7 @@ class DMP:
         limits: MotionLimits | None = None,
         time_scaling: str = "none",
         max_rate_change: float | None = None,
+        coupling: Coupling | Sequence[Coupling] | None = None,
     ) -> DMPTrajectory:
         """The whole movement from ``x0`` to ``goal`` with time scale ``tau`` on the uniform
         grid ``t = 0, dt, …`` up to ``duration`` (default ``τ``; longer shows the DMP
@@ -514,19 +510,28 @@ class DMP:
         bounds: ``"uniform"`` (``τ`` stretched; ``duration`` is then of the stretched
         movement, default its ``τ``), ``"local"`` (the phase slowed only where a bound
         binds, its rate changing by at most ``max_rate_change`` per second of the
-        movement's clock; default ``min(4/τ, ½ min ā/v̄)``) or ``"none"``."""
+        movement's clock; default ``min(4/τ, ½ min ā/v̄)``) or ``"none"``.
+
+        With ``coupling`` (one or several :class:`~cbopt.dmp.coupling.Coupling` s) the
+        movement is that of an online run (:meth:`start`) stepped over the grid, each step
+        with the couplings' terms (:mod:`cbopt.dmp.coupling`); limits are then checked, not
+        kept (``time_scaling="none"``)."""
         if time_scaling not in TIME_SCALINGS:
             raise UnknownNameError("time scaling", str(time_scaling), TIME_SCALINGS)
         run = self._request(x0, goal, tau, v0)
+        couplings = couplings_of(coupling)
+        if couplings and time_scaling != "none":
+            raise InputError("a rollout with couplings checks limits but cannot keep them: "
+                             "give time_scaling='none'")  # fmt: skip
         if limits is None:
             if time_scaling != "none":
                 raise InputError(f"time_scaling={time_scaling!r} needs limits")
-            return self._rollout(run, dt, duration)
+            return self._rollout(run, dt, duration, couplings)
         if not isinstance(limits, MotionLimits) or limits.n_dof != self._n_dof:
             raise InputError(f"limits must be MotionLimits of {self._n_dof} DOF, got {limits!r}")
         limits.check_positions(run.x0, "x0")
         limits.check_positions(run.goal, "goal")
-        nominal = self._rollout(run, dt, duration)
+        nominal = self._rollout(run, dt, duration, couplings)
         if time_scaling == "uniform":
             scale = 1.0
             for _ in range(3):  # the stretched grid samples the peaks elsewhere: re-check
@@ -558,9 +563,17 @@ class DMP:
             traj, scale = nominal, 1.0
         return replace(traj, time_scale=scale, violations=limits.violations(traj))
 
-    def _rollout(self, run: _Run, dt: float | None, duration: float | None) -> DMPTrajectory:
+    def _rollout(
+        self,
+        run: _Run,
+        dt: float | None,
+        duration: float | None,
+        couplings: tuple[Coupling, ...] = (),
+    ) -> DMPTrajectory:
         """The rollout of one validated request (:meth:`rollout`)."""
         t, dt = self._grid(run.tau, dt, duration)
+        if couplings:
+            return self._stepped(run, t, dt, couplings)
         s = phase(t, run.tau, self._alpha)
         disc = discretise(self._K, self._D, run.tau, dt)
         with np.errstate(over="ignore", invalid="ignore"):
@@ -568,7 +581,7 @@ class DMP:
             u += np.multiply.outer(s, run.x0 - run.goal)
             u += run.goal
             x, v = integrate(disc, run.x0, run.v0, u)
-            a = self._accelerations(u, x, v, run.tau)
+            a = accelerations(u, x, v, self._K, self._D, run.tau)
         if not (np.isfinite(x).all() and np.isfinite(v).all() and np.isfinite(a).all()):
             raise NumericalError(
                 f"the rollout with τ = {run.tau:g} s and dt = {dt:g} s overflows (its "
@@ -576,6 +589,23 @@ class DMP:
                 "the weights and the span from x0 to the goal); expected a τ, a goal and "
                 "weights of the demonstration's order of magnitude"
             )
+        return DMPTrajectory(t, x, v, a, s=s)
+
+    def _stepped(
+        self, run: _Run, t: FloatArray, dt: float, couplings: tuple[Coupling, ...]
+    ) -> DMPTrajectory:
+        """The movement of an online run with ``couplings`` stepped over the grid ``t``."""
+        online = DMPRun(self._basis, self._weights, K=self._K, D=self._D, alpha=self._alpha,
+                        x0=run.x0, goal=run.goal, tau=run.tau, v0=run.v0, history_length=1,
+                        coupling=couplings)  # fmt: skip
+        x, v, a = (np.empty((t.size, self._n_dof)) for _ in range(3))
+        s = np.empty(t.size)
+        x[0], v[0], s[0] = run.x0, run.v0, 1.0
+        f1 = self._basis.design(np.ones(1))[0] @ self._weights.T  # u(1) = x0 + f(1)
+        a[0] = accelerations(run.x0 + f1, run.x0, run.v0, self._K, self._D, run.tau)
+        for k in range(1, t.size):
+            x[k], v[k], a[k] = online.step(dt)
+            s[k] = online.s
         return DMPTrajectory(t, x, v, a, s=s)
 
     def affine_rollout(
@@ -592,17 +622,9 @@ class DMP:
         it is: ``x = Sx w + ox`` (:class:`AffineRollout`); ``evaluate(self.weights)``
         equals :meth:`rollout` to rounding."""
         run = self._request(x0, goal, tau, v0)
-        t, dt = self._grid(run.tau, dt, duration)
-        s = phase(t, run.tau, self._alpha)
-        disc = discretise(self._K, self._D, run.tau, dt)
-        phi = self._basis.design(s)
-        zero = np.zeros(phi.shape[1])
-        sx, sv = integrate(disc, zero, zero, phi)
-        u0 = np.multiply.outer(s, run.x0 - run.goal) + run.goal
-        ox, ov = integrate(disc, run.x0, run.v0, u0)
-        sa = self._accelerations(phi, sx, sv, run.tau)
-        oa = self._accelerations(u0, ox, ov, run.tau)
-        return AffineRollout(t, s, sx, sv, sa, ox, ov, oa)
+        t, _ = self._grid(run.tau, dt, duration)
+        return affine_map(self._basis, K=self._K, D=self._D, alpha=self._alpha, x0=run.x0,
+                          goal=run.goal, v0=run.v0, tau=run.tau, t=t)  # fmt: skip
 
     # ----------------------------------------------------------------- online
     def start(
@@ -614,6 +636,7 @@ class DMP:
         v0: ArrayLike | None = None,
         history_length: int = DEFAULT_HISTORY_LENGTH,
         limits: MotionLimits | None = None,
+        coupling: Coupling | Sequence[Coupling] | None = None,
     ) -> DMPRun:
         """A new online run (:class:`~cbopt.dmp.online.DMPRun`) from ``x0`` towards
         ``goal`` with time scale ``tau`` (defaults as in :meth:`rollout`), at phase
@@ -626,6 +649,8 @@ class DMP:
         :meth:`DMPRun.state_at` and :meth:`DMPRun.restore`. With ``limits`` the start and
         the goal must lie within the position limits, and every step's phase rate is capped
         to keep the speed and acceleration bounds (:class:`~cbopt.dmp.online.DMPRun`).
+        ``coupling`` (one or several :class:`~cbopt.dmp.coupling.Coupling` s) adds their
+        terms to every step (:mod:`cbopt.dmp.coupling`).
         """
         run = self._request(x0, goal, tau, v0)
         if limits is not None:
@@ -647,6 +672,7 @@ class DMP:
             v0=run.v0,
             history_length=history_length,
             limits=limits,
+            coupling=couplings_of(coupling),
         )
 
     # ----------------------------------------------------------------- copies and parts
