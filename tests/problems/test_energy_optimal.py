@@ -15,12 +15,6 @@ GRID = 1e-6
 SIMULATED = 1e-3
 
 
-#: The uBot box DMP misses its re-timed demonstration by ≈ 12 % of the right shoulder roll's
-#: span (0.042 rad at 1.87 s, measured): its fit says so with a FitWarning, expected here
-#: until the DMP issue's position-space fit lands; the metrics carry the verdict.
-pytestmark = pytest.mark.filterwarnings("default::cbopt.errors.FitWarning")
-
-
 @pytest.fixture(scope="module")
 def report(quick_report):
     return quick_report("run", "energy_optimal")
