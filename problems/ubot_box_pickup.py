@@ -240,8 +240,7 @@ def run(out_dir: Path, *, quick: bool = False, progress: bool = True) -> dict:
         "seconds_saved_by_retiming": shown.saved,
         "rmse_to_demo": float(np.sqrt(np.mean((at_demo_times - trimmed.q) ** 2))),
         "max_error_to_demo": float(np.abs(at_demo_times - trimmed.q).max()),
-        "reproduces": bool(dmp.fit_info and dmp.fit_info.reproduces),
-        "reproduction_error_of_span": dmp.fit_info.reproduction_error if dmp.fit_info else None,
+        "reproduction_error_of_span": dmp.fit_info.reproduction_error,
     }
     stages.update()
 
