@@ -113,13 +113,14 @@ FORCE_BOUND, FORCE_WINDOW = 10.0, 3
 #: Scenario (b): the post goes halfway through the hold after the second back-up.
 REMOVE_AFTER = 2
 JOINT = "left_shoulder_roll"
-#: False-alarm checks: unobstructed runs that differ from the calibration's. The heavier box
-#: stays within what the arms can hold: gripped above its centre with the hands held level,
-#: from 1.6 kg on the shoulder rolls saturate through the carry (measured), the arm then
-#: truly fails to follow, and the test rightly fires. Each check reports its saturated steps.
+#: False-alarm checks: unobstructed runs that differ from the calibration's. Gripped above
+#: its centre with the hands held level, the box is near what the arms can hold: at 1.55 kg
+#: the shoulder rolls saturate during the carry (946 saturated steps; none at 1.52 kg,
+#: measured), the arm then truly fails to follow and the test rightly fires. Each check
+#: reports its saturated steps, so a detection is told from a false alarm.
 CHECKS = {"box 1.55 kg": {"box_mass": 1.55}, "box 1.0 kg": {"box_mass": 1.0},
           "box 1 cm further": {"box_x": 0.31}}  # fmt: skip
-QUICK_CHECKS = ("box 1.55 kg",)
+QUICK_CHECKS = ("box 1.55 kg", "box 1.0 kg")
 
 
 # ---------------------------------------------------------------------- stages

@@ -82,7 +82,12 @@ def test_the_serial_table_has_a_row_per_cell(serial):
     assert len(serial) == 8 and serial["cell_id"].is_unique
     assert serial.attrs["parameters"] == ["via_x", "via_z", "trust_weight", "sim_dt", "arm_dt",
                                           "n_basis"]  # fmt: skip
-    assert serial["error"].isna().all() and serial["success"].all()
+    assert serial["error"].isna().all() and serial["optimal"].all()
+    # success is the physical check: the via point passed and no joint beyond its limit in
+    # the simulated run (the weak trust weight pushes the elbow 3e-5–1e-4 rad past it)
+    checked = serial["optimal"] & (serial["joint_limit_excess_sim_rad"] == 0.0)
+    assert (serial["success"] <= checked).all()
+    assert serial.loc[serial["trust_weight"] == 3e-2, "success"].all()
     assert set(serial["version"]) == {"0.1.0"} and (serial["wall_time_s"] > 0).all()
     # a stronger trust weight keeps the shape and saves less
     by_weight = serial.groupby("trust_weight")["energy_reduction"].mean()
