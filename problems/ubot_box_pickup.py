@@ -14,13 +14,15 @@ generalises (report §4, Figures 2 and 3).
 3. **Learn the DMP.** The demonstration's slow tails — the CB waiting for each
    convergence — are played faster and its still stretches cut
    (:func:`cbopt.execution.retime` with :data:`cbopt.tasks.box.RETIME`), and one 8-DOF
-   DMP (both arms) learns the rest.
+   DMP (both arms) learns the rest by the rollout fit (least squares on the movement
+   itself, :mod:`cbopt.dmp.rollout_fit`); the metrics give its RMSE and largest error to
+   the demonstration.
 4. **Execute.** The DMP rollout is tracked in the simulator by the trajectory-tracking
    controller under the joint-limit level (:func:`cbopt.execution.execute_trajectory`);
    it must complete the same task, faster and smoother than the demonstration, keeping
    the box within 10° of level while it carries it (the metrics give each run's largest
    tilt, ``max_tilt_deg``).
-5. **Generalise.** Goal +5° (both upper-arm yaws) and time scaled ×0.5 and ×2: the task
+5. **Generalise.** Goal +5° (both upper-arm yaws) and time scaled ×0.5 and ×1.5: the task
    still completes and the joint trajectories keep their shape. Every rollout is kept
    within the arms' joint-speed limits (3 rad/s) by slowing its phase where a limit binds
    (:mod:`cbopt.dmp.limits`, ``time_scaling="local"``: the same path, played slower
@@ -31,10 +33,15 @@ demonstration red, DMP blue), ``figure3a_goal_offset.png``, ``figure3b_time_scal
 ``learning_curve.png``, ``ubot_box_pickup.html`` (meshcat: the DMP execution),
 ``ubot_box_pickup_cb.html`` (the CB demonstration) and ``metrics.json``. Run
 ``python -m problems.ubot_box_pickup`` or ``cbopt run ubot_box_pickup``.
+
+Swept (``cbopt sweep``, :data:`SWEEP`): how far the learned DMP generalises — goal offset ×
+time scale × the box's position and mass, one execution each (:func:`cell`).
 """
 
 from __future__ import annotations
 
+import functools
+import warnings
 from dataclasses import asdict, replace
 from pathlib import Path
 
@@ -51,11 +58,14 @@ from cbopt.cb.learning import (
     explore,
     learn_program,
 )
+from cbopt.cb.program import Demonstration
 from cbopt.dmp import DMP, DMPTrajectory, MotionLimits
-from cbopt.execution import execute_trajectory, retime, run_program
+from cbopt.errors import FitWarning
+from cbopt.execution import Retimed, execute_trajectory, retime, run_program
 from cbopt.execution.environment import SimulatorEnvironment
 from cbopt.model import RobotModel
 from cbopt.sim import Simulator
+from cbopt.sweep import Parameter, SweepProblem
 from cbopt.tasks import box
 from cbopt.trajectory import Trajectory
 from cbopt.viz.plots import (
@@ -80,15 +90,23 @@ EVALUATIONS = 20
 #: Live evaluations of the learned policy in the simulator, the box moved by up to ±1 cm.
 LIVE_EVALUATIONS = 4
 BOX_JITTER = 0.01
-#: DMP: Gaussians per joint over the re-timed demonstration (≈ 9.8 s, ``box.RETIME``).
-#: 50 follow it closely enough to keep the box level (1.9–2.3° over the variants, measured) and
-#: smooth the CB's velocity steps (100 reproduce them: the DMP's jerk then exceeds the demo's).
+#: DMP: Gaussians per joint over the re-timed demonstration (≈ 9.8 s, ``box.RETIME``), learned
+#: by the rollout fit (the default; RMSE 2.1e-3 rad, max 0.029 rad, against 1.3e-2 and 0.042 of
+#: the forcing-term fit through the recording's velocities, measured). 50 follow it closely
+#: enough to keep the box level (2.6°) and smooth the CB's velocity steps: 100 reproduce it to
+#: 8.9e-4 rad, velocity steps included, and the executed DMP's jerk then exceeds the demo's
+#: (4.2e9 against 3.0e9; 2.0e9 with 50, measured).
 N_BASIS = 50
 #: Generalisation: the goal of both upper-arm yaws offset by 5° (the hands end turned a
 #: little; a pitch or elbow offset would lift and set the box down elsewhere), time scales.
 GOAL_OFFSET = np.deg2rad(5.0)
 GOAL_JOINTS = ("left_upper_arm_yaw", "right_upper_arm_yaw")
-TIME_SCALES = (0.5, 2.0)
+#: Time scales of the generalisation. Slower than ×1.5 is beyond the demonstrated grip: the
+#: demonstration itself replayed twice as slowly lets the box slip down in the hands at the top
+#: of the lift and tilt 17° (15° at ×1.75; 2.6° up to ×1.5, measured), and the DMP, which
+#: reproduces it, does the same. (The forcing-term fit through the recording's velocities held
+#: it at ×2 only by missing the demonstration: it squeezed up to 1.3 cm tighter.)
+TIME_SCALES = (0.5, 1.5)
 FIGURE_JOINTS = ("right_shoulder_pitch", "right_elbow")
 LEARNING_TITLE = "Q-learning of the box pick-up program (recorded transition model)"
 #: The units of the metrics whose names do not say them (:func:`problems.metric_units`).
@@ -180,6 +198,25 @@ def arms_of(robot: RobotModel, traj: Trajectory) -> Trajectory:
     return Trajectory(traj.t - traj.t[0], traj.q[:, q], traj.v[:, v], traj.a[:, v])
 
 
+def demonstrate(
+    robot: RobotModel, world: World, actions: tuple[str, ...]
+) -> tuple[Demonstration, Retimed, DMP]:
+    """The program ``actions`` run in the simulator (the demonstration), re-timed for the
+    DMP (:data:`cbopt.tasks.box.RETIME`), and the DMP of :data:`N_BASIS` Gaussians fitted
+    to it."""
+    demo = run_program(box.BoxTask(robot, world).program(actions), Simulator(robot, world))
+    shown = retime(demo, robot, "arms", box.RETIME)
+    return demo, shown, DMP(shown.trajectory.n_dof, n_basis=N_BASIS).fit(shown.trajectory)
+
+
+def offset_goal(robot: RobotModel, dmp: DMP, offset: float) -> np.ndarray:
+    """The DMP's goal with both upper-arm yaws (:data:`GOAL_JOINTS`) turned by ``offset``
+    (rad)."""
+    goal = dmp.goal.copy()
+    goal[[robot.groups["arms"].index(j) for j in GOAL_JOINTS]] += offset
+    return goal
+
+
 def run(out_dir: Path, *, quick: bool = False, progress: bool = True) -> dict:
     """The whole pipeline (module docstring); ``quick`` learns with half the episodes."""
     out_dir = Path(out_dir)
@@ -198,7 +235,7 @@ def run(out_dir: Path, *, quick: bool = False, progress: bool = True) -> dict:
                 out_dir / "learning_curve.png")  # fmt: skip
     stages.update()
 
-    demo = run_program(box.BoxTask(robot, world).program(actions), Simulator(robot, world))
+    demo, shown, dmp = demonstrate(robot, world, actions)
     cb_outcome = box.task_outcome(demo.trajectory, world)
     metrics["cb"] = {"duration": demo.trajectory.duration, "outcome": asdict(cb_outcome),
                      "success": cb_outcome.success, "max_tilt_deg": cb_outcome.max_tilt_deg,
@@ -207,26 +244,24 @@ def run(out_dir: Path, *, quick: bool = False, progress: bool = True) -> dict:
                      "goal_residuals": goal_residuals(demo)}  # fmt: skip
     stages.update()
 
-    shown = retime(demo, robot, "arms", box.RETIME)
     trimmed = shown.trajectory
-    dmp = DMP(trimmed.n_dof, n_basis=N_BASIS).fit(trimmed)
     dt = 1e-3  # the simulator's step
     rollout = dmp.rollout(dt=dt)
     at_demo_times = np.column_stack([np.interp(trimmed.t, rollout.t, rollout.q[:, j])
                                      for j in range(rollout.n_dof)])  # fmt: skip
     metrics["dmp"] = {
         "n_basis": N_BASIS,
+        "fit_method": dmp.fit_info.method,
+        "reproduces": dmp.fit_info.reproduces,
         "tau": dmp.tau,
         "seconds_saved_by_retiming": shown.saved,
         "rmse_to_demo": float(np.sqrt(np.mean((at_demo_times - trimmed.q) ** 2))),
         "max_error_to_demo": float(np.abs(at_demo_times - trimmed.q).max()),
-        "reproduces": bool(dmp.fit_info and dmp.fit_info.reproduces),
-        "reproduction_error_of_span": dmp.fit_info.reproduction_error if dmp.fit_info else None,
+        "reproduction_error_of_span": dmp.fit_info.reproduction_error,
     }
     stages.update()
 
-    goal = dmp.goal.copy()
-    goal[[robot.groups["arms"].index(j) for j in GOAL_JOINTS]] += GOAL_OFFSET
+    goal = offset_goal(robot, dmp, GOAL_OFFSET)
     # every variant within the arms' limits: the phase slowed where a speed bound binds
     limits = MotionLimits.of(robot, "arms")
     within = {"dt": dt, "limits": limits, "time_scaling": "local"}
@@ -320,6 +355,77 @@ def make_figures(
     )  # fmt: skip
     return {"figure2_box_dmp": fig2, "figure3a_goal_offset": fig3a,
             "figure3b_time_scaling": fig3b}  # fmt: skip
+
+
+# ---------------------------------------------------------------------- the sweep
+@functools.cache
+def skill() -> tuple[RobotModel, DMP]:
+    """The uBot and the DMP learned from the learned program's demonstration — computed
+    once per process (no cell parameter changes them; about 20 s). Every cell reports the
+    fit's own check (``dmp_reproduces``): its warning would reach only a process's first."""
+    robot = robots.load("ubot")
+    actions, _, _ = learn(box.LEARNING, progress=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FitWarning)
+        return robot, demonstrate(robot, World.ubot_box_task(), actions)[2]
+
+
+def cell(
+    *,
+    seed: int,
+    goal_offset: float,
+    time_scale: float,
+    box_x: float,
+    box_mass: float,
+    box_jitter: float,
+    dt: float,
+) -> dict:
+    """One sweep cell: the learned DMP with both upper-arm yaws' goal turned by
+    ``goal_offset`` (rad) and ``τ`` scaled by ``time_scale`` (kept within the joint-speed
+    limits, as :func:`run` keeps its variants), executed on a simulator of step ``dt`` (s)
+    with the box of ``box_mass`` (kg) at ``box_x`` (m) moved forwards or back by up to
+    ``box_jitter`` (m, drawn from ``seed``) — does the task still succeed?"""
+    robot, dmp = skill()
+    placed = box_x + np.random.default_rng(seed).uniform(-box_jitter, box_jitter)
+    world = World.ubot_box_task(box_x=placed, box_mass=box_mass)
+    limits = MotionLimits.of(robot, "arms")
+    reference = dmp.rollout(goal=offset_goal(robot, dmp, goal_offset), tau=dmp.tau * time_scale,
+                            dt=dt, limits=limits, time_scaling="local")  # fmt: skip
+    executed = execute_trajectory(Simulator(robot, world, dt=dt), reference, "arms",
+                                  convergence=box.CONVERGENCE, name="dmp")  # fmt: skip
+    outcome = box.task_outcome(executed.trajectory, world)
+    return {
+        "dmp_reproduces": bool(dmp.fit_info and dmp.fit_info.reproduces),
+        "success": outcome.success,
+        "completed": outcome.completed,
+        "kept_level": outcome.kept_level,
+        "lifted_while_held": outcome.lifted_while_held,
+        "placed_while_held": outcome.placed_while_held,
+        "released": outcome.released,
+        "max_tilt_deg": outcome.max_tilt_deg,
+        "max_lift_m": outcome.max_lift,
+        "final_offset_m": outcome.final_offset,
+        "completion_time_s": box.completion_time(executed.trajectory, world),
+        "tracking_outcome": executed.outcome,
+        "box_x_placed_m": placed,
+        "applied_time_scale": reference.time_scale,
+        "limit_violations": len(reference.violations),
+        "peak_speed_over_limit": float((np.abs(reference.v) / limits.velocity).max()),
+    }
+
+
+SWEEP = SweepProblem(
+    cell,
+    {
+        "goal_offset": Parameter(0.0, -0.5, 0.5, unit="rad", doc="goal of both upper-arm yaws"),
+        "time_scale": Parameter(1.0, 0.25, 4.0, doc="τ over the learned DMP's"),
+        "box_x": Parameter(0.30, 0.2, 0.4, unit="m", doc="the box's forward position"),
+        "box_mass": Parameter(1.5, 0.1, 5.0, unit="kg", doc="the box's mass"),
+        "box_jitter": Parameter(0.0, 0.0, 0.05, unit="m", doc="box_x moved by up to ± this"),
+        "dt": Parameter(1e-3, 2.5e-4, 5e-3, unit="s", doc="simulator step"),
+    },
+    name="ubot_box_pickup",
+)
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -32,7 +32,9 @@ from cbopt.cb.controllers import (
     CenterOfMass,
     Controller,
     FrameOrientation,
+    FrameOrientationTracking,
     FramePosition,
+    FramePositionTracking,
     JointLimits,
     Posture,
     Reference,
@@ -42,7 +44,13 @@ from cbopt.cb.controllers import (
     TrajectoryTracking,
 )
 from cbopt.cb.convergence import ConvergencePredicate, ConvergenceSettings, Status
-from cbopt.cb.hierarchical_qp import ControllerReport, HierarchicalQP, HQPSettings, HQPStep
+from cbopt.cb.hierarchical_qp import (
+    ControllerReport,
+    HierarchicalQP,
+    HQPSettings,
+    HQPStep,
+    TickProblem,
+)
 from cbopt.cb.resources import SensorLike, SensorSnapshot, Sigma, Tau
 from cbopt.cb.state import ControlState
 
@@ -55,7 +63,9 @@ __all__ = [
     "ConvergencePredicate",
     "ConvergenceSettings",
     "FrameOrientation",
+    "FrameOrientationTracking",
     "FramePosition",
+    "FramePositionTracking",
     "HQPSettings",
     "HQPStep",
     "HierarchicalQP",
@@ -70,6 +80,7 @@ __all__ = [
     "Status",
     "TaskRows",
     "Tau",
+    "TickProblem",
     "TrajectoryTracking",
     "hqp",
     "limits",
