@@ -463,6 +463,17 @@ class RobotModel:
                     "pinocchio.normalize(robot.model, q)"
                 )
 
+    def _state(
+        self, q: ArrayLike, v: ArrayLike, w: ArrayLike, w_name: str
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """``(q, v, w)`` checked as by :meth:`check_q` and :meth:`check_v`, with one fast
+        path for ready float64 vectors (the dynamics' per-tick calls)."""
+        if is_ready(q, self._q_shape) and is_ready(v, self._v_shape) and is_ready(w, self._v_shape):
+            if self._unit_parts and not pin.isNormalized(self.model, q, NORM_TOLERANCE):
+                self._raise_unnormalised(q, "q")
+            return q, v, w
+        return self.check_q(q), self.check_v(v), self.check_v(w, w_name)
+
     def check_v(self, v: ArrayLike, name: str = "v") -> FloatArray:
         """``v`` (or ``a``, ``τ``) as a finite float64 vector of shape ``(nv,)``."""
         if is_ready(v, self._v_shape):
@@ -672,7 +683,7 @@ class RobotModel:
             return _finite(tau, "inverse dynamics τ", "v and a")
         if np.ndim(q) != 1:
             raise ShapeError(f"q must have shape (nq,) or (n_steps, nq), got {np.shape(q)}")
-        q, v, a = self.check_q(q), self.check_v(v), self.check_v(a, "a")
+        q, v, a = self._state(q, v, a, "a")
         return _finite(pin.rnea(m, self.data, q, v, a), "inverse dynamics τ", "v and a")
 
     def inverse_dynamics_derivatives(
@@ -743,7 +754,7 @@ class RobotModel:
 
     def forward_dynamics(self, q: ArrayLike, v: ArrayLike, tau: ArrayLike) -> FloatArray:
         """``a = M(q)⁻¹ (τ − C(q, v) v − g(q))`` (ABA), shape ``(nv,)``."""
-        q, v, tau = self.check_q(q), self.check_v(v), self.check_v(tau, "tau")
+        q, v, tau = self._state(q, v, tau, "tau")
         return _finite(pin.aba(self.model, self.data, q, v, tau), "forward dynamics a", "v and τ")
 
     def __repr__(self) -> str:
@@ -792,7 +803,7 @@ def _urdf_number(text: str | None, what: str) -> float:
 def _finite(value: FloatArray, what: str, inputs: str) -> FloatArray:
     """``value`` if every entry is finite, else a :class:`NumericalError` saying that the
     (finite) ``inputs`` are too large for ``what`` to be represented."""
-    if not math.isfinite(value.sum()) and not np.isfinite(value).all():
+    if not math.isfinite(sum(value.ravel().tolist())) and not np.isfinite(value).all():
         raise NumericalError(
             f"{what} is not finite (overflow): {inputs} are too large for float64 "
             f"(largest |{what.split()[-1]}| would exceed 1.8e308); expected physical magnitudes"
