@@ -208,6 +208,23 @@ class RobotModel:
         if (m.velocityLimit < 0).any() or (m.effortLimit < 0).any():
             raise ModelError(f"{self.name}: negative velocity or effort limit")
 
+    def with_payload(
+        self, frame: str, mass: float, com: ArrayLike, inertia: ArrayLike
+    ) -> RobotModel:
+        """A copy of this robot carrying a rigid body at ``frame``: ``mass`` (kg), centre of
+        mass ``com`` (m, frame coordinates) and rotational inertia ``inertia`` about it
+        (kg·m², frame axes) appended to the frame's parent joint at the frame's placement
+        (``pinocchio.Model.appendBodyToJoint``: the body's spatial inertia is added to the
+        joint's, ``I_j ← I_j + X_f I_p``). Groups, frames and home posture are kept."""
+        f = self.model.frames[self._frame_id(frame)]
+        model = pin.Model(self.model)
+        body = pin.Inertia(float(mass), np.asarray(com, dtype=np.float64),
+                           np.asarray(inertia, dtype=np.float64))  # fmt: skip
+        model.appendBodyToJoint(f.parentJoint, body, f.placement)
+        groups = {g: j for g, j in self.groups.items() if g != "all"}
+        return RobotModel(model, self.collision_model, self.visual_model, name=self.name,
+                          groups=groups, frames=self.frames, q0=self._q0)  # fmt: skip
+
     # ------------------------------------------------------------------ sizes and limits
     @property
     def nq(self) -> int:

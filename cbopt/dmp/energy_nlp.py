@@ -207,9 +207,20 @@ def _dynamics(problem: EnergyProblem, settings: EnergySettings) -> Any:
 
 
 def _linear_part(problem: EnergyProblem, w: ca.MX) -> tuple[ca.MX, FloatArray, FloatArray]:
-    """The linear groups as ``A w + b`` with their bounds."""
+    """The linear groups as ``A w + b`` with their bounds, rows that are the same function
+    of ``w`` merged into one with the intersection of their bounds (the trust region and
+    the joint limits bound the same ``X[k, j]``: one QP row, not two). When merged bounds
+    cross (the request is infeasible) the rows stay apart, so the solve ends outside
+    them and the elastic LP names the groups that conflict."""
     rows = problem.linear_rows
-    return ca.sparsify(ca.DM(rows.A)) @ w + ca.DM(rows.b), rows.lower, rows.upper
+    unique, inverse = np.unique(np.c_[rows.A, rows.b], axis=0, return_inverse=True)
+    lower, upper = np.full(len(unique), -np.inf), np.full(len(unique), np.inf)
+    np.maximum.at(lower, inverse.ravel(), rows.lower)
+    np.minimum.at(upper, inverse.ravel(), rows.upper)
+    A, b = unique[:, :-1], unique[:, -1]
+    if (lower > upper).any():
+        A, b, lower, upper = rows.A, rows.b, rows.lower, rows.upper
+    return ca.sparsify(ca.DM(A)) @ w + ca.DM(b), lower, upper
 
 
 def _run(

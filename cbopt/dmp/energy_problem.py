@@ -25,7 +25,10 @@ the movement, near the learned ones. The constraints, each a named group of
   ``x = g``, ``ẋ = 0`` and ``ẍ = 0`` (the DMP arrives at rest, its attractor at the goal);
 - ``joint limits`` and ``velocity limits`` of the driven joints at every sample after the
   first (the first is the fixed start ``x0``, ``ẋ(0)``);
-- ``torque limits`` of the torque joints at every sample.
+- ``torque limits`` of the torque joints at every sample;
+- ``path deviation`` (the trust region, when ``max_deviation`` is finite): every driven
+  coordinate within ``δ`` rad of the learned movement at every sample after the first,
+  ``|X[k, j] − X₀[k, j]| ≤ δ`` — the optimised movement keeps the learned one's shape.
 
 Constraints hold on the grid only: execute the optimised DMP with the same step ``dt``
 (its rollout and online steps integrate exactly the same way; see
@@ -49,6 +52,7 @@ from cbopt.checks import FloatArray, as_vector, positive
 from cbopt.dmp.dmp import DMP, AffineRollout
 from cbopt.dmp.subgoals import Subgoal
 from cbopt.dynamics import DrivenJoints
+from cbopt.dynamics.payload import Payload
 from cbopt.errors import InputError, ShapeError
 
 OBJECTIVES = ("torque", "power")
@@ -56,6 +60,8 @@ OBJECTIVES = ("torque", "power")
 #: Names of the constraint groups other than the subgoals.
 GOAL_GROUPS = ("goal position", "goal velocity", "goal acceleration")
 LIMIT_GROUPS = ("joint limits", "velocity limits", "torque limits")
+#: The trust region's group: the path stays near the learned one.
+DEVIATION_GROUP = "path deviation"
 
 #: Slack on the time of a subgoal at the very end of the movement (s).
 _TIME_SLACK = 1e-9
@@ -320,10 +326,14 @@ def build_problem(
     smoothing: float,
     trust_weight: float,
     samples_per_basis: int,
+    max_deviation: float = math.inf,
+    payload: Payload | None = None,
 ) -> EnergyProblem:
     """Validate a request and build its :class:`EnergyProblem` (arguments as for
     :func:`~cbopt.dmp.optimize.optimize_energy`; ``smoothing`` is relative to the mean
-    absolute power of the unoptimised DMP; ``dt=None`` is :func:`default_step`)."""
+    absolute power of the unoptimised DMP; ``dt=None`` is :func:`default_step`;
+    ``max_deviation`` is the trust region's ``δ`` in rad, ``inf`` for none; a ``payload``
+    makes ``joints`` carry it over its interval, :meth:`DrivenJoints.carrying`)."""
     if not isinstance(dmp, DMP):
         raise InputError(f"dmp must be a DMP, got {type(dmp).__name__}")
     if not dmp.is_fitted:
@@ -341,6 +351,8 @@ def build_problem(
     if amap.t.size < 3:
         raise InputError(f"dt = {dt} leaves {amap.t.size} samples; the grid needs at least 3")
     goal = cast(FloatArray, dmp.goal) if goal is None else as_vector(goal, "goal", dmp.n_dof)
+    if payload is not None:
+        joints = joints.carrying(payload, amap.t, max(tau, float(amap.t[-1])))
     step = float(amap.t[1] - amap.t[0])
     effort = _effort_limits(joints, torque_limits)
     subgoals = _check_subgoals(subgoals, dmp.n_dof, tau)
@@ -351,6 +363,7 @@ def build_problem(
         *(_subgoal_group(sg, amap.t) for sg in subgoals),
         *_goal_groups(goal),
         *_limit_groups(joints, effort[joints.torque_index], n),
+        *_deviation_group(amap, dmp.weights.T, max_deviation),
     )
     held_load, held_problems = _held_loads(joints, effort)
     weights = dmp.weights.T.copy()
@@ -426,7 +439,7 @@ def _check_subgoals(subgoals: Sequence[Subgoal], n_dof: int, tau: float) -> list
     if isinstance(subgoals, Subgoal):
         subgoals = [subgoals]
     checked: list[Subgoal] = []
-    reserved = {*GOAL_GROUPS, *LIMIT_GROUPS}
+    reserved = {*GOAL_GROUPS, *LIMIT_GROUPS, DEVIATION_GROUP}
     for i, sg in enumerate(subgoals):
         if not isinstance(sg, Subgoal):
             raise InputError(f"subgoals[{i}] must be a Subgoal, got {type(sg).__name__}")
@@ -503,6 +516,19 @@ def _every_sample(
     return Bounded(name, value, lo, hi, unit, linear=signal != "tau", columns=tuple(columns))
 
 
+def _deviation_group(amap: AffineRollout, W0: FloatArray, delta: float) -> tuple[Bounded, ...]:
+    """The trust region ``X₀[k, j] − δ ≤ X[k, j] ≤ X₀[k, j] + δ`` for ``k ≥ 1`` and every
+    DOF, ``X₀ = Sx W₀ + ox`` the learned movement on the grid (none for ``δ = inf``)."""
+    if not math.isfinite(delta):
+        return ()
+    learned = np.ravel((amap.Sx @ W0 + amap.ox)[1:], order="F")
+
+    def value(s: Signals) -> Any:
+        return s.x[1:, :]
+
+    return (Bounded(DEVIATION_GROUP, value, learned - delta, learned + delta, "rad"),)
+
+
 # ---------------------------------------------------------------------- obvious infeasibility
 def _held_loads(joints: DrivenJoints, effort: FloatArray) -> tuple[float, list[str]]:
     """Static torques of the held one-DOF joints that are not torque joints (constant
@@ -510,6 +536,8 @@ def _held_loads(joints: DrivenJoints, effort: FloatArray) -> tuple[float, list[s
     (a free-flyer base) have no actuator."""
     model = joints.model
     load = np.abs(model.gravity(joints.posture))
+    if joints.loaded is not None:  # the held joints' load while the payload is held too
+        load = np.maximum(load, np.abs(joints.loaded.gravity(joints.posture)))
     excess, problems = 0.0, []
     for name in model.joint_names:
         index = model.v_indices(name)
@@ -567,9 +595,8 @@ def _obvious_problems(
                 f"{sg.violation(problem.goal):.3g} rad"
             )
     # at rest at the goal (ẋ = ẍ = 0) the torque joints carry their static load
-    model = joints.model
     at_goal = joints.configurations(problem.goal[None, :])[0]
-    load = np.abs(model.gravity(at_goal))[joints.torque_index]
+    load = np.abs(joints.model_at(-1).gravity(at_goal))[joints.torque_index]
     limit = effort[joints.torque_index]
     found += [
         f"torque limits: at rest at the goal, {n} needs {need:.4g} N·m, its limit is {lim:.4g} N·m"

@@ -55,12 +55,16 @@ from cbopt.dmp.energy_nlp import restore_torque_limits, solve
 from cbopt.dmp.energy_problem import OBJECTIVES, EnergyProblem, build_problem, numpy_ops
 from cbopt.dmp.subgoals import Subgoal
 from cbopt.dynamics import DrivenJoints
+from cbopt.dynamics.payload import Payload
 from cbopt.errors import InputError, UnknownNameError
 from cbopt.model import RobotModel
 
 DYNAMICS = ("pinocchio", "symbolic")
 SOLVERS = ("auto", "sqp", "ipopt")
 QP_SOLVERS = ("daqp", "qpoases")
+#: The default trust region ``δ`` (rad): every driven joint stays this close to the learned
+#: movement at every grid sample (:data:`~cbopt.dmp.energy_problem.DEVIATION_GROUP`).
+DEFAULT_DEVIATION = 0.3
 
 
 @dataclass(frozen=True)
@@ -100,6 +104,7 @@ class EnergySettings:
 
     objective: str = "torque"
     trust_weight: float = 1e-4
+    max_deviation: float = DEFAULT_DEVIATION
     power_smoothing: float = 0.1
     dynamics: str = "pinocchio"
     solver: str = "auto"
@@ -128,6 +133,11 @@ class EnergySettings:
             if getattr(self, name) not in known:
                 raise UnknownNameError(f"EnergySettings.{name}", str(getattr(self, name)), known)
         positive(self.trust_weight, "EnergySettings.trust_weight", allow_zero=True)
+        if not (isinstance(self.max_deviation, int | float) and self.max_deviation > 0):
+            raise InputError(
+                "EnergySettings.max_deviation must be a number > 0 rad (inf: no trust "
+                f"region), got {self.max_deviation!r}"
+            )
         positive(self.power_smoothing, "EnergySettings.power_smoothing")
         positive(self.tolerance, "EnergySettings.tolerance")
         positive(self.feasibility_tolerance, "EnergySettings.feasibility_tolerance")
@@ -226,6 +236,7 @@ def optimize_energy(
     tau: float | None = None,
     dt: float | None = None,
     settings: EnergySettings | None = None,
+    payload: Payload | None = None,
 ) -> EnergyResult:
     """Optimise the weights of ``dmp`` for energy on ``model`` (module docstring).
 
@@ -254,7 +265,14 @@ def optimize_energy(
         Execute the result with the same ``dt`` (module docstring; the result's DMP has it
         as its step).
     settings
-        :class:`EnergySettings` (objective, trust weight, solver …).
+        :class:`EnergySettings` (objective, trust region, solver …).
+    payload
+        A known load held over part of the movement
+        (:class:`~cbopt.dynamics.payload.Payload`): its weight and inertia are in the
+        torques minimised and limited over its interval (the body appended to a copy of
+        the Pinocchio model). An unknown frame raises
+        :class:`~cbopt.errors.UnknownNameError`, an interval outside the movement
+        :class:`~cbopt.errors.InputError`; ``dynamics="symbolic"`` does not model one.
 
     Returns an :class:`EnergyResult`. An infeasible request — a subgoal, the start or the
     goal outside the joint limits, limits below the static load at the goal or of a held
@@ -271,6 +289,10 @@ def optimize_energy(
     if not isinstance(model, RobotModel):
         raise InputError(f"model must be a RobotModel, got {type(model).__name__}")
     driven = DrivenJoints.of(model, joints, posture=posture)
+    if payload is not None and settings.dynamics != "pinocchio":
+        raise InputError(
+            f"a payload needs dynamics='pinocchio'; the {settings.dynamics} RNEA does not model one"
+        )
     problem = build_problem(
         dmp,
         driven,
@@ -284,6 +306,8 @@ def optimize_energy(
         smoothing=settings.power_smoothing,
         trust_weight=settings.trust_weight,
         samples_per_basis=settings.samples_per_basis,
+        max_deviation=settings.max_deviation,
+        payload=payload,
     )
     if problem.problems:
         message = "infeasible before solving: " + "; ".join(problem.problems)

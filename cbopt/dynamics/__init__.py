@@ -12,15 +12,20 @@ with the same signature ``(X, Ẋ, Ẍ) → T`` (columns are samples):
 - :func:`symbolic_inverse_dynamics` (:mod:`~cbopt.dynamics.symbolic`): the RNEA written
   in CasADi SX from the model's numbers (revolute, continuous and prismatic joints), with
   exact derivatives of every order: the cross-check of the first, and exact Hessians.
+
+A known held load (:class:`Payload`: a rigid body at a frame over a time interval) is in
+the first one's torques over its interval (:meth:`DrivenJoints.carrying`).
 """
 
 from cbopt.dynamics.callback import InverseDynamicsCallback
 from cbopt.dynamics.joints import DrivenJoints
+from cbopt.dynamics.payload import Payload
 from cbopt.dynamics.symbolic import symbolic_inverse_dynamics, symbolic_rnea
 
 __all__ = [
     "DrivenJoints",
     "InverseDynamicsCallback",
+    "Payload",
     "symbolic_inverse_dynamics",
     "symbolic_rnea",
 ]

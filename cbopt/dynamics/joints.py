@@ -8,18 +8,23 @@ driven joints and the held joints that carry them, whose torques the motion chan
 (:meth:`~cbopt.model.RobotModel.supporting_joints`), one-DOF joints only — a multi-DOF joint
 (a free-flyer base) has no actuator; the torque of any other held joint is its constant
 static load.
+
+A :class:`~cbopt.dynamics.payload.Payload` held over part of a sampled trajectory
+(:meth:`DrivenJoints.carrying`) makes the torques of those samples the loaded robot's
+(:meth:`~cbopt.model.RobotModel.with_payload`).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from cbopt.checks import FloatArray, as_array
-from cbopt.errors import InputError
+from cbopt.dynamics.payload import Payload
+from cbopt.errors import InputError, ShapeError
 from cbopt.model import RobotModel
 
 IntArray = NDArray[np.intp]
@@ -38,7 +43,8 @@ class DrivenJoints:
     ``torque_joints`` the joints whose torques :meth:`torques` returns (in model order).
     ``q_index``/``v_index`` give each coordinate's entry of ``q`` and ``v``, ``continuous``
     which coordinates are continuous joints, ``torque_index`` the torque joints' entries of
-    ``τ``.
+    ``τ``. ``loaded`` is the robot with the :attr:`payload` appended and ``held`` the samples
+    of the trajectory it is held at (``None`` without a payload: :meth:`carrying`).
     """
 
     model: RobotModel
@@ -49,6 +55,9 @@ class DrivenJoints:
     v_index: IntArray
     continuous: NDArray[np.bool_]
     torque_index: IntArray
+    payload: Payload | None = None
+    loaded: RobotModel | None = None
+    held: NDArray[np.bool_] | None = None
 
     @classmethod
     def of(
@@ -83,6 +92,27 @@ class DrivenJoints:
         torque_index = model.v_indices(torques) if torques else np.zeros(0, dtype=np.intp)
         return cls(model, tuple(names), posture, torques, q_index, v_index, continuous,
                    torque_index)  # fmt: skip
+
+    def carrying(self, payload: Payload, t: FloatArray, duration: float) -> DrivenJoints:
+        """These joints on trajectories sampled at ``t`` (s) whose samples in the payload's
+        interval (:meth:`~cbopt.dynamics.payload.Payload.held`, ``duration`` the
+        movement's) carry ``payload``. An unknown frame raises
+        :class:`~cbopt.errors.UnknownNameError`, an interval outside the movement
+        :class:`~cbopt.errors.InputError`."""
+        if not isinstance(payload, Payload):
+            raise InputError(f"payload must be a Payload, got {type(payload).__name__}")
+        loaded = self.model.with_payload(payload.frame, payload.mass, payload.com,
+                                         payload.inertia)  # fmt: skip
+        held = payload.held(np.asarray(t, dtype=np.float64), duration)
+        return replace(self, payload=payload, loaded=loaded, held=held)
+
+    def model_at(self, k: int) -> RobotModel:
+        """The robot at sample ``k`` of the trajectory (the loaded one while it is held)."""
+        return (
+            self.loaded
+            if self.loaded is not None and self.held is not None and self.held[k]
+            else self.model
+        )
 
     # ------------------------------------------------------------------ sizes and limits
     @property
@@ -147,10 +177,8 @@ class DrivenJoints:
     def torques(self, x: ArrayLike, xd: ArrayLike, xdd: ArrayLike) -> FloatArray:
         """The torque joints' torques ``τ``, shape ``(n_steps, n_tau)``, along the
         trajectory (RNEA, :meth:`~cbopt.model.RobotModel.inverse_dynamics`)."""
-        tau = self.model.inverse_dynamics(
-            self.configurations(x), self.velocities(xd), self.velocities(xdd, "xdd")
-        )
-        return tau[:, self.torque_index]
+        tau = self._per_sample(RobotModel.inverse_dynamics, x, xd, xdd)
+        return tau[0][:, self.torque_index]
 
     def torque_derivatives(
         self, x: ArrayLike, xd: ArrayLike, xdd: ArrayLike
@@ -159,11 +187,35 @@ class DrivenJoints:
         ``(n_steps, n_tau, n_dof)`` (analytical, :meth:`~cbopt.model.RobotModel.
         inverse_dynamics_derivatives`; a continuous joint's column is the derivative with
         respect to its angle)."""
-        derivatives = self.model.inverse_dynamics_derivatives(
-            self.configurations(x), self.velocities(xd), self.velocities(xdd, "xdd")
-        )
+        derivatives = self._per_sample(RobotModel.inverse_dynamics_derivatives, x, xd, xdd)
         rows, cols = self.torque_index[:, None], self.v_index[None, :]
         return tuple(d[:, rows, cols] for d in derivatives)  # type: ignore[return-value]  # 3 in, 3 out
+
+    def _per_sample(
+        self, method: Callable[..., object], x: ArrayLike, xd: ArrayLike, xdd: ArrayLike
+    ) -> tuple[FloatArray, ...]:
+        """``method`` of the robot (one array or a tuple of arrays, samples first) at the
+        samples of ``x, ẋ, ẍ``, the held ones on the loaded robot."""
+        q, v, a = self.configurations(x), self.velocities(xd), self.velocities(xdd, "xdd")
+
+        def call(model: RobotModel, rows: slice | NDArray[np.bool_]) -> tuple[FloatArray, ...]:
+            out = method(model, q[rows], v[rows], a[rows])
+            return out if isinstance(out, tuple) else (out,)
+
+        if self.loaded is None or self.held is None:
+            return call(self.model, slice(None))
+        if q.shape[0] != self.held.size:
+            raise ShapeError(
+                f"the payload is held on a grid of {self.held.size} samples; got {q.shape[0]}"
+            )
+        pairs = ((self.model, ~self.held), (self.loaded, self.held))
+        parts = [(rows, call(m, rows)) for m, rows in pairs if rows.any()]
+        first = parts[0][1]
+        out = tuple(np.empty((q.shape[0], *p.shape[1:])) for p in first)
+        for rows, values in parts:
+            for target, value in zip(out, values, strict=True):
+                target[rows] = value
+        return out
 
 
 def _one_dof(model: RobotModel, names: Sequence[str], expected: str) -> None:

@@ -8,8 +8,15 @@ import numpy as np
 import pytest
 
 from cbopt.dmp import DMP
-from cbopt.dmp.energy_problem import GOAL_GROUPS, LIMIT_GROUPS, default_step
-from cbopt.dmp.optimize import EnergyResult, EnergySettings, EnergyStatus, optimize_energy
+from cbopt.dmp.energy_problem import DEVIATION_GROUP, GOAL_GROUPS, LIMIT_GROUPS, default_step
+from cbopt.dmp.optimize import (
+    DEFAULT_DEVIATION,
+    EnergyResult,
+    EnergySettings,
+    EnergyStatus,
+    optimize_energy,
+)
+from cbopt.errors import InputError
 from tests.dmp.energy_cases import DT, reach, two_link, ubot_arm
 
 QUIET = EnergySettings(progress=False)
@@ -61,7 +68,7 @@ def test_energy_falls_by_a_tenth_and_every_constraint_holds_on_the_grid(arm_resu
     assert arm_result.energy_after < 0.9 * arm_result.energy_before
     assert set(arm_result.violations) == {"via", "pre-grasp", "goal position", "goal velocity",
                                           "goal acceleration", "joint limits", "velocity limits",
-                                          "torque limits"}  # fmt: skip
+                                          "torque limits", DEVIATION_GROUP}  # fmt: skip
     assert max(arm_result.violations.values()) <= 1e-6
     with pytest.raises(TypeError):
         arm_result.violations["via"] = 0.0  # read-only, like the rest of the result
@@ -157,7 +164,7 @@ def test_a_new_goal_and_time_scale():
     goal = case.dmp.goal + np.array([0.1, -0.15])
     result = _optimise(case, subgoals=(), goal=goal, tau=1.2)
     assert result.success and result.reduction > 0
-    assert tuple(result.violations) == (*GOAL_GROUPS, *LIMIT_GROUPS)
+    assert tuple(result.violations) == (*GOAL_GROUPS, *LIMIT_GROUPS, DEVIATION_GROUP)
     np.testing.assert_allclose(result.dmp.rollout().x[-1], goal, atol=1e-9)
     assert result.dmp.tau == 1.2 and result.trajectory.t[-1] == pytest.approx(1.2)
 
@@ -184,3 +191,26 @@ def test_the_default_grid_resolves_the_gaussians():
     t, x = reach(case.robot.q0, np.array([0.4, 1.4]), np.array([0.3, -0.4]), 1.0)
     coarse = DMP(2).fit(t[::20], x[::20])  # a 50 Hz demonstration keeps its own step
     assert default_step(coarse, 1.0, 4) == pytest.approx(0.02)
+
+
+def test_the_default_trust_region_keeps_the_shape_and_still_saves_a_tenth(arm_result):
+    """Default settings: every joint within ``max_deviation`` of the learned movement at
+    every grid sample, and at least 10 % less energy."""
+    bound = arm_result.settings.max_deviation
+    assert bound == DEFAULT_DEVIATION
+    deviation = np.abs(arm_result.trajectory.x - arm_result.trajectory_before.x)
+    assert deviation.max() <= bound + 1e-6
+    assert arm_result.reduction >= 0.10
+    # without the trust region the same problem moves farther and saves more
+    free = _optimise(two_link(), settings=EnergySettings(progress=False, max_deviation=np.inf))
+    assert free.success and free.violations.keys() == arm_result.violations.keys() - {
+        DEVIATION_GROUP
+    }
+    assert np.abs(free.trajectory.x - free.trajectory_before.x).max() > bound
+    assert free.reduction > arm_result.reduction
+
+
+@pytest.mark.parametrize("bad", [0.0, -0.1, float("nan"), "0.3"])
+def test_a_bad_trust_region(bad):
+    with pytest.raises(InputError, match="max_deviation"):
+        EnergySettings(max_deviation=bad)
