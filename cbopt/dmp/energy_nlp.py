@@ -3,12 +3,13 @@
 The decision variables are the weights ``w = vec(W)`` (``n_dof · n_basis``); the formulas
 are those of :mod:`cbopt.dmp.energy_problem`, evaluated on CasADi expressions, the linear
 groups as one constant sparse matrix, the torques from
-:class:`~cbopt.dynamics.InverseDynamicsCallback` or the symbolic RNEA. The Hessian of the
-Lagrangian is, for the torque objective with Pinocchio's dynamics, the Gauss–Newton one
-(:class:`_GaussNewtonHessian`: positive definite, one convex QP per ``sqpmethod``
-iteration); otherwise CasADi's — exact for the symbolic RNEA, without the torques' second
-derivatives through the callback — which is indefinite: IPOPT handles that, ``sqpmethod``
-convexifies it by eigenvalue clipping. :func:`solve` runs from the learned weights;
+:class:`~cbopt.dynamics.InverseDynamicsCallback` or the symbolic RNEA: the general NLP, for
+IPOPT, the symbolic dynamics and the power objective (the torque objective with Pinocchio's
+dynamics and ``sqpmethod`` has its own, structured NLP: :mod:`cbopt.dmp.energy_gn`). The
+Hessian of the Lagrangian is CasADi's — exact for the symbolic RNEA, without the torques'
+second derivatives through the callback (Gauss–Newton for the torque objective) — which is
+indefinite for the power objective: IPOPT handles that, ``sqpmethod`` convexifies it by
+eigenvalue clipping. :func:`solve` runs from the learned weights;
 :func:`restore_torque_limits` is the feasibility restoration used when a solve ends
 outside the torque limits.
 """
@@ -24,7 +25,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from cbopt.checks import FloatArray
-from cbopt.dmp.energy_problem import EnergyProblem, Ops, Signals, numpy_ops
+from cbopt.dmp.energy_problem import EnergyProblem, Ops, numpy_ops
 from cbopt.dynamics import InverseDynamicsCallback, symbolic_inverse_dynamics
 
 if TYPE_CHECKING:
@@ -40,6 +41,11 @@ CONVEXIFY_MARGIN = 1e-4
 #: its scaled rows, and its default 1e-6 left 4e-5 rad/s velocity-limit violations on the
 #: uBot arm.
 DAQP_TIGHTER = 1e-3
+
+
+#: ``sqpmethod``'s backtracking steps per line search (its default 3 is too few for the
+#: Gauss–Newton steps on a 7-DOF Panda, which then alternate between two points forever).
+LINE_SEARCH_STEPS = 20
 
 
 class NlpOutcome(NamedTuple):
@@ -122,6 +128,7 @@ def _solver_options(settings: EnergySettings) -> tuple[str, dict]:
         "qpsol": settings.qp_solver,
         "qpsol_options": qp_options,
         "max_iter": settings.max_iterations,
+        "max_iter_ls": LINE_SEARCH_STEPS,
         "tol_du": settings.tolerance,
         "tol_pr": settings.feasibility_tolerance,
         "print_header": settings.verbose,
@@ -132,72 +139,6 @@ def _solver_options(settings: EnergySettings) -> tuple[str, dict]:
     }
 
 
-class _GaussNewtonHessian(ca.Callback):
-    """``(X, Ẋ, Ẍ) → 2 Jᵀ diag(c) J / E(w₀)``, the Gauss–Newton Hessian of the torque
-    energy in the weights, with ``J = ∂vec(T)/∂w`` assembled from the RNEA derivatives of
-    ``torques`` (the Pinocchio sweep its Jacobian already made at these inputs) and the
-    affine map::
-
-        ∂T[k, i]/∂W[b, j] = ∂τ_i/∂x_j Sx[k, b] + ∂τ_i/∂ẋ_j Sv[k, b] + ∂τ_i/∂ẍ_j Sa[k, b]
-    """
-
-    def __init__(self, problem: EnergyProblem, torques: InverseDynamicsCallback) -> None:
-        ca.Callback.__init__(self)
-        self._torques = torques
-        amap = problem.amap
-        self._maps = (amap.Sx, amap.Sv, amap.Sa)
-        self._root_weights = np.sqrt(2.0 * problem.quadrature / problem.energy_scale)
-        self._n = problem.n_weights
-        self.construct("gauss_newton_hessian", {})
-
-    def get_n_in(self) -> int:
-        return 3
-
-    def get_n_out(self) -> int:
-        return 1
-
-    def get_sparsity_in(self, i: int) -> ca.Sparsity:
-        return self._torques.sparsity_in(i)
-
-    def get_sparsity_out(self, i: int) -> ca.Sparsity:
-        return ca.Sparsity.dense(self._n, self._n)
-
-    def eval(self, arg: Sequence[ca.DM]) -> list[FloatArray]:
-        blocks = self._torques.torque_derivatives(arg)
-        jac = sum(np.einsum("kij,kb->kijb", d, S) for d, S in zip(blocks, self._maps, strict=True))
-        jac *= self._root_weights[:, None, None, None]
-        jac = jac.reshape(-1, self._n)
-        return [jac.T @ jac]
-
-
-def _trust_hessian(problem: EnergyProblem) -> ca.DM:
-    """Hessian of the trust term, ``2 λ / (n_dof n_basis) I``."""
-    return ca.DM.eye(problem.n_weights) * (2.0 * problem.trust_weight / problem.n_weights)
-
-
-def _hessian_option(
-    problem: EnergyProblem,
-    torques: InverseDynamicsCallback,
-    w: ca.MX,
-    signals: Signals,
-    n_g: int,
-    ipopt: bool,
-) -> tuple[ca.Function, _GaussNewtonHessian]:
-    """The ``hess_lag`` option ``σ (H_GN + H_trust)`` (the constraints add no curvature)
-    and the callback it calls (keep a reference to it); IPOPT takes the upper triangle."""
-    callback = _GaussNewtonHessian(problem, torques)
-    sigma, lam_g, p = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", n_g), ca.MX.sym("p", 0)
-    hess = sigma * (callback(*(e.T for e in signals[:3])) + _trust_hessian(problem))
-    if ipopt:
-        hess, name = ca.triu(hess), "triu:hess:gamma:x:x"
-    else:
-        name = "hess:gamma:x:x"
-    function = ca.Function(
-        "hess_lag", [w, p, sigma, lam_g], [hess], ["x", "p", "lam:f", "lam:g"], [name]
-    )
-    return function, callback
-
-
 def _dynamics(problem: EnergyProblem, settings: EnergySettings) -> Any:
     """The torques as a CasADi function of the trajectory, per ``settings.dynamics``."""
     n_samples = problem.amap.t.size
@@ -206,20 +147,27 @@ def _dynamics(problem: EnergyProblem, settings: EnergySettings) -> Any:
     return InverseDynamicsCallback(problem.joints, n_samples)
 
 
-def _linear_part(problem: EnergyProblem, w: ca.MX) -> tuple[ca.MX, FloatArray, FloatArray]:
-    """The linear groups as ``A w + b`` with their bounds, rows that are the same function
-    of ``w`` merged into one with the intersection of their bounds (the trust region and
-    the joint limits bound the same ``X[k, j]``: one QP row, not two). When merged bounds
-    cross (the request is infeasible) the rows stay apart, so the solve ends outside
-    them and the elastic LP names the groups that conflict."""
+def merged_linear_rows(problem: EnergyProblem) -> tuple[Any, ...]:
+    """The linear groups as ``(A, b, lower, upper)``, ``lower ≤ A w + b ≤ upper``, rows that
+    are the same function of ``w`` merged into one with the intersection of their bounds
+    (the trust region and the joint limits bound the same ``X[k, j]``: one QP row, not
+    two). When merged bounds cross (the request is infeasible) the rows stay apart, so the
+    solve ends outside them and the elastic LP names the groups that conflict;
+    ``source[i]`` is the merged row of original row ``i``."""
     rows = problem.linear_rows
     unique, inverse = np.unique(np.c_[rows.A, rows.b], axis=0, return_inverse=True)
+    source = inverse.ravel()
     lower, upper = np.full(len(unique), -np.inf), np.full(len(unique), np.inf)
-    np.maximum.at(lower, inverse.ravel(), rows.lower)
-    np.minimum.at(upper, inverse.ravel(), rows.upper)
-    A, b = unique[:, :-1], unique[:, -1]
+    np.maximum.at(lower, source, rows.lower)
+    np.minimum.at(upper, source, rows.upper)
     if (lower > upper).any():
-        A, b, lower, upper = rows.A, rows.b, rows.lower, rows.upper
+        return rows.A, rows.b, rows.lower, rows.upper, np.arange(rows.b.size)
+    return unique[:, :-1], unique[:, -1], lower, upper, source
+
+
+def _linear_part(problem: EnergyProblem, w: ca.MX) -> tuple[ca.MX, FloatArray, FloatArray]:
+    """:func:`merged_linear_rows` as the CasADi expression ``A w + b`` and its bounds."""
+    A, b, lower, upper, _ = merged_linear_rows(problem)
     return ca.sparsify(ca.DM(A)) @ w + ca.DM(b), lower, upper
 
 
@@ -265,10 +213,9 @@ def solve(
 
     The linear groups enter as ``A w + b`` with the exact ``A`` of
     :meth:`~cbopt.dmp.energy_problem.EnergyProblem.linear_constraints`, the torque limits
-    through the dynamics. The torque objective with Pinocchio's dynamics gets the
-    Gauss–Newton Hessian (:class:`_GaussNewtonHessian`); otherwise CasADi differentiates
-    the Lagrangian (exactly for the symbolic dynamics; for the callback, without the
-    torques' second derivatives), and ``sqpmethod`` convexifies it.
+    through the dynamics. CasADi differentiates the Lagrangian (exactly for the symbolic
+    dynamics; for the callback, without the torques' second derivatives), and
+    ``sqpmethod`` convexifies it.
     """
     torques = _dynamics(problem, settings)
     ops = casadi_ops(torques)
@@ -283,19 +230,13 @@ def solve(
     ubg = np.concatenate([upper, *(c.upper for c in nonlinear)])
     nlp = {"x": w, "f": problem.cost(W, signals, ops), "g": g}
     plugin, options = _solver_options(settings)
-    hessian = None  # CasADi does not own Python callbacks: keep it alive for the solve
-    if settings.dynamics == "pinocchio" and settings.objective == "torque":
-        options["hess_lag"], hessian = _hessian_option(
-            problem, torques, w, signals, g.shape[0], ipopt=plugin == "ipopt"
-        )
-    elif plugin == "sqpmethod":
+    if plugin == "sqpmethod":
         options["convexify_strategy"] = "eigen-clip"
         options["convexify_margin"] = CONVEXIFY_MARGIN
     start = problem.weights if start is None else start
     z, stats = _run(
         nlp, plugin, options, start.T.ravel(), {"lbg": lbg, "ubg": ubg}, settings, "energy"
     )
-    del hessian
     return _outcome(z, stats, problem)
 
 

@@ -51,7 +51,8 @@ from numpy.typing import ArrayLike
 
 from cbopt.checks import FloatArray, positive
 from cbopt.dmp.dmp import DMP, DMPTrajectory
-from cbopt.dmp.energy_nlp import restore_torque_limits, solve
+from cbopt.dmp.energy_gn import solve_gauss_newton
+from cbopt.dmp.energy_nlp import NlpOutcome, restore_torque_limits, solve
 from cbopt.dmp.energy_problem import OBJECTIVES, EnergyProblem, build_problem, numpy_ops
 from cbopt.dmp.subgoals import Subgoal
 from cbopt.dynamics import DrivenJoints
@@ -77,7 +78,13 @@ class EnergySettings:
     - ``trust_weight`` ``λ`` of the trust term ``λ ‖w − w₀‖² / (n_dof n_basis)`` (rad⁻²,
       against an energy of 1 for the unoptimised DMP): larger keeps the movement closer to
       the learned one; ``1e-4`` trades a weight change of 0.1 rad RMS for 1e-6 of the
-      energy.
+      energy. A regulariser: the shape is kept by the trust region.
+    - ``max_deviation`` ``δ`` (rad) of the trust region on the joint-space path: every
+      driven joint stays within ``δ`` of the learned movement at every grid sample
+      (``inf``: none). The default :data:`DEFAULT_DEVIATION` = 0.3 rad keeps the movement
+      qualitatively the learned one without per-problem tuning (the tests' two-link swing:
+      −12 % energy within it, −17 % free at up to 0.76 rad away; the uBot arm −36 % within
+      it); ``energy_optimal`` plots the trade-off (``energy_pareto.png``).
     - ``power_smoothing``: ``ε`` as a fraction of the unoptimised DMP's mean ``|τ_j q̇_j|``.
     - ``dynamics``: ``"pinocchio"`` (a ``casadi.Callback`` over Pinocchio's RNEA, analytical
       Jacobian, Gauss–Newton Hessian; any one-DOF joint) or ``"symbolic"`` (the RNEA in
@@ -98,6 +105,10 @@ class EnergySettings:
       Gaussian of the movement, ``dt = τ / (samples_per_basis · n_basis)`` (5 ms for a
       1 s movement with 50 Gaussians), or the DMP's own step if coarser. The NLP grows
       with the samples (on the uBot arm: 1 s at 10 ms, 3 s at 5 ms, 15 s at 1 ms).
+    - ``screening``: the Gauss–Newton SQP (torque objective, Pinocchio, ``sqp``) puts in its
+      QPs the equalities and the rows within this fraction of their bound width of a bound,
+      adding the rows a solution breaks and solving again (:mod:`cbopt.dmp.energy_gn`; the
+      optimum is the unscreened one's); ``1`` keeps every row.
     - ``progress`` shows a tqdm bar of the iterations when a solve lasts over 0.5 s;
       ``verbose`` prints the solver's own log.
     """
@@ -113,6 +124,7 @@ class EnergySettings:
     tolerance: float = 1e-6
     feasibility_tolerance: float = 1e-7
     samples_per_basis: int = 4
+    screening: float = 0.25
     progress: bool = True
     verbose: bool = False
 
@@ -141,6 +153,10 @@ class EnergySettings:
         positive(self.power_smoothing, "EnergySettings.power_smoothing")
         positive(self.tolerance, "EnergySettings.tolerance")
         positive(self.feasibility_tolerance, "EnergySettings.feasibility_tolerance")
+        if not (isinstance(self.screening, int | float) and 0.0 < self.screening <= 1.0):
+            raise InputError(
+                f"EnergySettings.screening must be a fraction in (0, 1], got {self.screening!r}"
+            )
         for name in ("max_iterations", "samples_per_basis"):
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
@@ -332,6 +348,17 @@ def _violated(problem: EnergyProblem, weights: FloatArray, tolerance: float) -> 
     return {k: v for k, v in problem.violations(signals).items() if v > tolerance}
 
 
+def _solve_nlp(
+    problem: EnergyProblem, settings: EnergySettings, start: FloatArray | None = None
+) -> NlpOutcome:
+    """The structured Gauss–Newton SQP for the torque objective with Pinocchio's dynamics
+    and ``sqp`` (:mod:`cbopt.dmp.energy_gn`), the general NLP otherwise."""
+    structured = (settings.nlp_solver, settings.dynamics, settings.objective)
+    if structured == ("sqp", "pinocchio", "torque"):
+        return solve_gauss_newton(problem, settings, start)
+    return solve(problem, settings, start)
+
+
 def _solve(problem: EnergyProblem, settings: EnergySettings) -> tuple[FloatArray, _Verdict]:
     """Solve, and when the solution breaks a constraint, find out why:
 
@@ -341,7 +368,7 @@ def _solve(problem: EnergyProblem, settings: EnergySettings) -> tuple[FloatArray
        the energy NLP is solved again from the restored weights.
     """
     tol = settings.feasibility_tolerance
-    outcome = solve(problem, settings)
+    outcome = _solve_nlp(problem, settings)
     iterations = outcome.iterations
     if not np.isfinite(outcome.weights).all():
         return problem.weights, _Verdict(
@@ -359,7 +386,7 @@ def _solve(problem: EnergyProblem, settings: EnergySettings) -> tuple[FloatArray
             if not restored.outcome.success:
                 message += f" (the restoration stopped: {restored.outcome.status})"
             return restored.outcome.weights, _Verdict(EnergyStatus.INFEASIBLE, message, iterations)
-        outcome = solve(problem, settings, start=restored.outcome.weights)
+        outcome = _solve_nlp(problem, settings, start=restored.outcome.weights)
         iterations += outcome.iterations
         violated = _violated(problem, outcome.weights, tol)
     summary = f"solver: {outcome.status} after {iterations} iterations"

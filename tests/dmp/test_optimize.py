@@ -214,3 +214,20 @@ def test_the_default_trust_region_keeps_the_shape_and_still_saves_a_tenth(arm_re
 def test_a_bad_trust_region(bad):
     with pytest.raises(InputError, match="max_deviation"):
         EnergySettings(max_deviation=bad)
+
+
+def test_screening_reaches_the_unscreened_optimum(arm_result):
+    """The screened Gauss–Newton SQP (the default) ends where the SQP with every row does,
+    and every row holds there, the ones it left out of its QPs too."""
+    case = ubot_arm()
+    screened = _optimise(case)
+    full = _optimise(case, settings=EnergySettings(progress=False, screening=1.0))
+    assert screened.status is EnergyStatus.OPTIMAL and full.status is EnergyStatus.OPTIMAL
+    assert screened.energy_after == pytest.approx(full.energy_after, rel=1e-4)
+    assert max(screened.violations.values()) <= 1e-6
+
+
+@pytest.mark.parametrize("bad", [0.0, 1.5, float("nan")])
+def test_a_bad_screening_fraction(bad):
+    with pytest.raises(InputError, match="screening"):
+        EnergySettings(screening=bad)
