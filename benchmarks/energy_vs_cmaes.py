@@ -1,13 +1,17 @@
 """cbopt's energy optimiser against CMA-ES (dmpbbo's black-box anchor) on the same problem.
 
-Two cases: the two-link arm swinging up past two subgoals, and the uBot's right arm (4 DOF,
-the other joints held) reaching past a pre-grasp subgoal; 50 Gaussians per DOF, a 10 ms
-grid. Both optimisers minimise the same cost, ``E(w)/E(w₀) + λ ‖w − w₀‖²/n_w`` with ``E``
-the torque energy from Pinocchio's RNEA (:mod:`cbopt.dmp.energy_problem`), under the same
-constraints:
+Three cases: the two-link arm swinging up past two subgoals, the uBot's right arm (4 DOF,
+the other joints held) reaching past a pre-grasp subgoal, and the Panda's 7-DOF arm past
+two subgoals (cbopt only: CMA-ES in 350 dimensions does not come near in its budget); 50
+Gaussians per DOF, a 10 ms grid, the default trust region (every joint within 0.3 rad of
+the learned movement). Both optimisers minimise the same cost,
+``E(w)/E(w₀) + λ ‖w − w₀‖²/n_w`` with ``E`` the torque energy from Pinocchio's RNEA
+(:mod:`cbopt.dmp.energy_problem`), under the same constraints:
 
-- cbopt: :func:`cbopt.dmp.optimize.optimize_energy` (sqpmethod + DAQP, Gauss–Newton);
-  its optimum ``J*`` is the reference.
+- cbopt: :func:`cbopt.dmp.optimize.optimize_energy` (sqpmethod + DAQP, Gauss–Newton, the
+  limit rows screened: :mod:`cbopt.dmp.energy_gn`); its optimum ``J*`` is the reference.
+  Beside it the same SQP with every row in every QP (``screening=1``, the solver as it was
+  before screening): the same optimum (the gap printed), and its time.
 - CMA-ES (``cma``): the goal equalities (position, velocity, acceleration at the end) are
   removed by searching in the null space of their linear constraints, ``w = w_p + N z``;
   the subgoal boxes and the joint, velocity and torque limits are quadratic penalties
@@ -17,20 +21,22 @@ For each optimiser: time and rollouts (cost evaluations along the whole trajecto
 cbopt, its SQP iterations, each one rollout with derivatives) until the cost is within
 10 %, 5 % and 1 % of ``J*`` at a point whose constraint violations are all below
 ``FEASIBLE`` (1e-3, in rad, rad/s or N·m — cbopt's solution meets them to 1e-7; cbopt's
-row is its whole solve). CMA-ES gets a budget of rollouts; when it runs out before 1 %, the
-speed-up printed is a lower bound. Aims: ≤ 0.2 s on the
-two-link arm, ≤ 2 s on the uBot arm, ≥ 30× faster than CMA-ES.
+row is its whole solve: the full-solve time is its time to 1 %). Times are medians of 5
+solves, cbopt's variants interleaved. CMA-ES gets a budget of rollouts; when it runs out
+before 1 %, the speed-up printed is a lower bound. Aims: ≤ 0.2 s on the two-link arm,
+≤ 1 s on the uBot arm, ≤ 5 s and ``optimal`` on the Panda, ≥ 30× faster than CMA-ES.
 Run: ``python benchmarks/energy_vs_cmaes.py``.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import statistics
 import time
 from typing import NamedTuple
 
 import cma
 import numpy as np
-from _timing import best_time  # benchmarks/ is on sys.path when run as a script
 from scipy.linalg import null_space
 
 import robots
@@ -52,6 +58,8 @@ FEASIBLE = 1e-3
 WITHIN = 0.01
 MILESTONES = (0.10, 0.05, WITHIN)  # gaps to J* reported on the way
 SETTINGS = EnergySettings(progress=False)
+UNSCREENED = dataclasses.replace(SETTINGS, screening=1.0)
+REPEAT = 5
 PENALTY = 1e4  # ρ: a violation of 0.01 costs 1 (the learned movement's energy)
 SIGMA0 = 0.3  # CMA-ES initial step in the null-space coordinates (rad, like the weights)
 
@@ -82,6 +90,13 @@ def cases() -> list[Case]:
     ubot = robots.load("ubot")
     start = ubot.q0[ubot.q_indices("right_arm")]
     tu, xu = _reach(start, np.array([-0.6, 0.35, 0.3, 1.3]), np.array([0.2, -0.15, 0.2, 0.3]), 1.5)
+    panda = robots.load("panda")
+    q0 = panda.q0[panda.q_indices("arm")]
+    goal = q0 + np.array([0.6, 0.4, -0.3, 0.5, 0.3, -0.4, 0.5])
+    tp, xp = _reach(q0, goal, np.array([0.2, -0.2, 0.2, 0.3, -0.2, 0.2, 0.1]), 2.0)
+    panda_subgoals = tuple(
+        Subgoal(s, xp[round(s * 1000)], 0.02, name=n) for n, s in (("via", 0.6), ("pre-grasp", 1.4))
+    )
     return [
         Case("two-link arm", arm, DMP(2).fit(t, x), arm_subgoals, None, 50_000),
         Case(
@@ -92,24 +107,44 @@ def cases() -> list[Case]:
             "right_arm",
             30_000,
         ),
+        Case("Panda arm", panda, DMP(7).fit(tp, xp), panda_subgoals, "arm", 0),
     ]
 
 
-def ours(case: Case) -> tuple[float, int, float]:
-    """cbopt's time (best of 5), iterations and optimal cost ``J*``."""
+class Ours(NamedTuple):
+    """cbopt's median seconds, iterations, status and optimal cost ``J*``, and the same for
+    the unscreened SQP."""
 
-    def run():
-        return optimize_energy(
-            case.dmp, case.robot, case.subgoals, joints=case.joints, dt=DT, settings=SETTINGS
-        )
+    seconds: float
+    iterations: int
+    status: str
+    optimum: float
+    unscreened_seconds: float
+    unscreened_optimum: float
 
-    result = run()
-    assert result.success, result.message
-    seconds = best_time(run, number=1, repeat=5)
+
+def ours(case: Case) -> Ours:
+    """cbopt (screened and unscreened, interleaved, ``REPEAT`` times each): medians."""
     problem = _problem(case)
     ops = numpy_ops(problem.joints)
-    W = result.dmp.weights.T
-    return seconds, result.iterations, float(problem.cost(W, problem.signals(W, ops), ops))
+    times: dict[EnergySettings, list[float]] = {SETTINGS: [], UNSCREENED: []}
+    last = {}
+    for _ in range(REPEAT):
+        for settings in times:
+            start = time.perf_counter()
+            result = optimize_energy(case.dmp, case.robot, case.subgoals, joints=case.joints,
+                                     dt=DT, settings=settings)  # fmt: skip
+            times[settings].append(time.perf_counter() - start)
+            assert result.success, result.message
+            last[settings] = result
+
+    def cost(settings: EnergySettings) -> float:
+        W = last[settings].dmp.weights.T
+        return float(problem.cost(W, problem.signals(W, ops), ops))
+
+    result = last[SETTINGS]
+    return Ours(statistics.median(times[SETTINGS]), result.iterations, str(result.status),
+                cost(SETTINGS), statistics.median(times[UNSCREENED]), cost(UNSCREENED))  # fmt: skip
 
 
 def _problem(case: Case) -> EnergyProblem:
@@ -127,6 +162,7 @@ def _problem(case: Case) -> EnergyProblem:
         smoothing=SETTINGS.power_smoothing,
         trust_weight=SETTINGS.trust_weight,
         samples_per_basis=SETTINGS.samples_per_basis,
+        max_deviation=SETTINGS.max_deviation,
     )
 
 
@@ -199,27 +235,40 @@ def cmaes(case: Case, target: float) -> Run:
 
 def main() -> None:
     print(
-        f"{'case':<15} {'optimiser':<7} {'J':>8}  "
+        f"{'case':<15} {'optimiser':<10} {'J':>8}  "
         + "  ".join(f"{f'within {g:.0%}':>17}" for g in MILESTONES)
         + "  speed-up at 1 %"
     )
     for case in cases():
-        seconds, iterations, optimum = ours(case)
-        run = cmaes(case, optimum)
-        ours_cell = f"{seconds:7.3f}s {iterations:7d}"
+        mine = ours(case)
+        ours_cell = f"{mine.seconds:7.3f}s {mine.iterations:7d}"
         print(
-            f"{case.name:<15} {'cbopt':<7} {optimum:8.5f}  "
+            f"{case.name:<15} {'cbopt':<10} {mine.optimum:8.5f}  "
             + "  ".join(f"{ours_cell:>17}" for _ in MILESTONES)
+            + f"  ({mine.status})"
         )
+        gap = mine.unscreened_optimum / mine.optimum - 1
+        print(
+            f"{'':<15} {'unscreened':<10} {mine.unscreened_optimum:8.5f}  "
+            + f"{mine.unscreened_seconds:7.3f}s full solve, J gap {gap:+.1e}, "
+            + f"screening {mine.unscreened_seconds / mine.seconds:.1f}× faster"
+        )
+        if not case.budget:
+            print(f"{'':<15} {'CMA-ES':<10} not run ({case.dmp.weights.size} weights)")
+            continue
+        run = cmaes(case, mine.optimum)
         cells = [
             f"{r[0]:7.2f}s {r[1]:7d}" if r else f"> {run.rollouts} (budget)"
             for r in run.reached.values()
         ]
         done = run.reached[WITHIN]
         t_peer, n_peer, bound = (*done, "") if done else (run.seconds, run.rollouts, "≥ ")
-        speed = f"{bound}{t_peer / seconds:.0f}× time, {bound}{n_peer / iterations:.0f}× rollouts"
+        speed = (
+            f"{bound}{t_peer / mine.seconds:.0f}× time, "
+            f"{bound}{n_peer / mine.iterations:.0f}× rollouts"
+        )
         print(
-            f"{'':<15} {'CMA-ES':<7} {run.best:8.5f}  "
+            f"{'':<15} {'CMA-ES':<10} {run.best:8.5f}  "
             + "  ".join(f"{c:>17}" for c in cells)
             + f"  {speed}"
         )

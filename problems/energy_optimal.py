@@ -15,7 +15,7 @@ limits:
    through a via point to the target; the DMP learns the recorded joints, their quiescent
    tail cut; the via point's convergence is the subgoal. Both DMPs are executed in the
    simulator by the computed-torque tracker (:func:`cbopt.execution.follow`).
-2. **uBot right arm in the box task.** The learned program's demonstration and its
+2. **uBot right arm in the box task, without the box in the dynamics** (the comparison). The learned program's demonstration and its
    8-DOF DMP (as ``ubot_box_pickup`` learns them); subgoals pre-grasp, grasp, lifted,
    placed, released and the convergences in between, and — as the optimiser knows neither
    the box nor the table — the grip's whole course (``holding k``) and a ±0.1 rad tube
@@ -30,11 +30,24 @@ limits:
    (:func:`cbopt.execution.run_enforced`), the phase waits at each subgoal until its
    predicate holds.
 
-Both optimised DMPs are executed on their optimisation grid (the reference's samples are
+3. **uBot right arm with the box in the dynamics.** The same DMP optimised with the share
+   of the box its hand carries in the inverse dynamics while held (:func:`box_payload`: half
+   the box's mass and inertia at the pose the demonstration held it in, from the first
+   sample both hands press on it to the last; a :class:`~cbopt.dynamics.Payload`), the
+   grip's course as subgoals and a 0.1 rad trust region on the joint path instead of the
+   tube. It is executed in the simulator with the real box, must complete the task, and
+   its energy is recomputed from the torques the simulated robot applied
+   (:func:`simulated_energy`), beside the learned DMP's and case 2's.
+
+The two-link arm's energy–deviation trade-off (the Pareto curve: the cut against the
+trust region's bound ``max_deviation``) is solved again for each bound of :data:`PARETO`.
+
+All optimised DMPs are executed on their optimisation grid (the reference's samples are
 the grid's, interpolated linearly between them by the tracker).
 
-Writes to ``out_dir``: ``two_link_energy.png`` and ``ubot_arm_energy.png`` (joint angles
-with the subgoals' tolerance boxes, and torques, before and after), ``energy_bars.png``,
+Writes to ``out_dir``: ``two_link_energy.png``, ``ubot_arm_energy.png`` and
+``ubot_arm_loaded_energy.png`` (joint angles with the subgoals' tolerance boxes, and
+torques, before and after), ``energy_bars.png``, ``energy_pareto.png``,
 ``energy_optimal.html`` (meshcat: the uBot executing the optimised DMP),
 ``two_link_energy.html`` and ``metrics.json``. Run ``python -m problems.energy_optimal``
 or ``cbopt run energy_optimal`` (``--quick``: coarser grids, half the learning).
@@ -51,6 +64,7 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
+import pinocchio as pin
 from matplotlib.figure import Figure
 from tqdm.auto import tqdm
 
@@ -64,6 +78,7 @@ from cbopt.dmp.detection import detect_subgoals
 from cbopt.dmp.enforce import EnforcementReport, EnforcementSettings, SubgoalEnforcer
 from cbopt.dmp.optimize import EnergyResult, EnergySettings, optimize_energy
 from cbopt.dmp.subgoals import tube
+from cbopt.dynamics import Payload
 from cbopt.errors import InputError
 from cbopt.execution import (
     TimedReference,
@@ -96,11 +111,12 @@ TABLE = Path(__file__).resolve().parent / "data" / "ubot_box_transitions.json"
 N_BASIS = 100
 
 
-#: The optimisers' settings. On the two-link arm a trust weight of 3e-2 (the default is
-#: 1e-4) keeps the shape — the arm hangs lower before it rises through the via point (37 %
-#: less energy; 1e-4 cuts 83 % by swinging the arm to and fro like a pendulum, up to 1.7
-#: rad from the learned path). The uBot arm keeps the default and its tube (``tube``).
-ARM_ENERGY = EnergySettings(trust_weight=3e-2, progress=False)
+#: The optimisers' settings: the defaults, whose trust region keeps every joint within
+#: ``max_deviation`` (0.3 rad) of the learned movement (without it the two-link arm swings
+#: to and fro like a pendulum, up to 1.7 rad from the learned path).
+ARM_ENERGY = EnergySettings(progress=False)
+#: The allowed deviations of the two-link arm's Pareto curve (rad; ``inf``: none).
+PARETO = (0.05, 0.1, 0.2, 0.3, 0.5, 1.0, float("inf"))
 #: The two-link arm's reaches (the tip in its x–z plane): at 1.5/s the first command stays
 #: within the elbow's 20 N·m; the reach converges once its potential is flat to 5e-8 of its
 #: start over 20 control ticks (a tip error of about 1 mm).
@@ -108,7 +124,12 @@ ARM_REACH = ReachSettings(gain=1.5, limit_margin=0.05, axes="xz",
                           convergence=cb.ConvergenceSettings(window=20, tolerance=5e-8,
                                                              floor=1e-6))  # fmt: skip
 ARM_JOINTS = ("shoulder", "elbow")
-UBOT_ENERGY = EnergySettings(progress=False)
+UBOT_ENERGY = EnergySettings(progress=False, max_deviation=float("inf"))
+#: The uBot arm with the box in its dynamics: a trust region of 0.1 rad (the tube's
+#: tolerance) instead of the tube's 139 subgoals; at the default 0.3 rad the carry broke.
+UBOT_LOADED = EnergySettings(progress=False, max_deviation=0.1)
+#: The hand of each uBot arm (where it carries its share of the box).
+HAND = {"right_arm": "right_hand", "left_arm": "left_hand"}
 ENFORCEMENT = EnforcementSettings()
 #: The units of the metrics whose names do not say them (:func:`problems.metric_units`):
 #: a subgoal's violation is in rad, the limits' in theirs.
@@ -119,7 +140,9 @@ UNITS = {
     "velocity limits": "rad/s", "goal velocity": "rad/s", "goal acceleration": "rad/s²",
     "grid_violation_max": "rad, rad/s, rad/s² or N·m (the worst group's)",
     "subgoals": "rad", "goal": "rad", "joint_limits": "rad", "saturation_events": "1",
-    "max_lift": "m", "final_offset": "m",
+    "max_lift": "m", "final_offset": "m", "max_deviation_rad": "rad", "payload_kg": "kg",
+    "simulated_energy_before": "N²·m²·s", "simulated_energy_after": "N²·m²·s",
+    "simulated_reduction": "1", "path deviation": "rad", "max_tilt_deg": "deg",
 }  # fmt: skip
 
 
@@ -150,6 +173,10 @@ class Settings:
     """The uBot arm whose DOF are optimised."""
     arm_energy: EnergySettings = ARM_ENERGY
     ubot_energy: EnergySettings = UBOT_ENERGY
+    """The uBot arm without the box in its dynamics, fenced by the tube (as before the
+    payload existed: the comparison)."""
+    ubot_loaded: EnergySettings = UBOT_LOADED
+    """The uBot arm with the box in its dynamics (:func:`box_payload`)."""
     enforcement: EnforcementSettings = ENFORCEMENT
     holding: bool = True
     """Keep the grip's whole course as subgoals (:data:`cbopt.tasks.box.HOLDING`):
@@ -252,6 +279,39 @@ class UbotCase(NamedTuple):
     rollout, bent by the joint-limit level where it must)."""
     enforced: SimTrajectory
     enforcement: EnforcementReport
+    loaded: Case
+    """The optimisation with the carried box in the dynamics (:func:`box_payload`), the
+    grip's course and the default trust region instead of the tube; its ``after`` is the
+    run of the whole DMP in the simulator with the real box."""
+    payload: Payload
+    outcome_loaded: dict
+
+
+def box_payload(
+    demo_run: SimTrajectory, robot: RobotModel, world: World, clock, hand: str
+) -> Payload:
+    """The share of the box ``hand`` carries, as a :class:`~cbopt.dynamics.Payload`: half its
+    mass and inertia (the two hands squeeze it between them), its centre and axes where the
+    demonstration held it when both hands first pressed on it, held from then until they
+    let go (times on the DMP's ``clock``)."""
+    assert world.box is not None and demo_run.box_pose is not None
+    both = np.flatnonzero(box.hands_pressing(demo_run).all(axis=0))
+    first, last = int(both[0]), int(both[-1])
+    pose = demo_run.box_pose[first]
+    box_in_world = pin.XYZQUATToSE3(pose)
+    box_in_hand = robot.frame_placement(demo_run.q[first], hand).actInv(box_in_world)
+    R = box_in_hand.rotation
+    inertia = R @ np.asarray(world.box.inertia().inertia) @ R.T
+    start, end = (float(v) for v in clock(demo_run.t[[first, last]]))
+    return Payload(hand, world.box.mass / 2, box_in_hand.translation.copy(), inertia / 2,
+                   start=start, end=end, name="half the box")  # fmt: skip
+
+
+def simulated_energy(run: SimTrajectory, joints: tuple[str, ...], robot: RobotModel) -> float:
+    """``∫ Σ_j τ_j² dt`` (trapezoid) of the torques the simulated robot applied at ``joints``
+    (the optimisation's torque joints), N²·m²·s."""
+    tau = run.tau[:, robot.v_indices(joints)]
+    return float(np.trapezoid((tau**2).sum(axis=1), run.t))
 
 
 def ubot_arm(settings: Settings, *, progress: bool = False) -> UbotCase:
@@ -287,14 +347,27 @@ def ubot_arm(settings: Settings, *, progress: bool = False) -> UbotCase:
         outcome = box.task_outcome(run.trajectory, world)
         outcomes[name] = {**asdict(outcome), "completed": outcome.completed,
                           "success": outcome.success}  # fmt: skip
+    payload = box_payload(demo.trajectory, robot, world, shown.clock, HAND[settings.ubot_arm])
+    holding = tuple(sg.select(index) for sg in subgoals)
+    loaded = optimize_energy(arm, robot, holding, joints=settings.ubot_arm, dt=settings.ubot_dt,
+                             settings=settings.ubot_loaded, payload=payload)  # fmt: skip
+    with_load = dmp.replace_dof(index, loaded.dmp).copy(dt=loaded.dt)
+    runs["loaded"] = execute_trajectory(Simulator(robot, world), with_load.rollout(), "arms",
+                                        convergence=box.CONVERGENCE, name="dmp")  # fmt: skip
+    outcome = box.task_outcome(runs["loaded"].trajectory, world)
+    outcomes["loaded"] = {**asdict(outcome), "completed": outcome.completed,
+                          "success": outcome.success, "kept_level": outcome.kept_level}  # fmt: skip
     enforcer = SubgoalEnforcer(after, demonstrated, settings.enforcement)
     enforced = run_enforced(enforcer, Simulator(robot, world), joints="arms", kp=box.DRIVER.kp)
     columns = robot.q_indices(settings.ubot_arm)
     labels = tuple(robot.groups[settings.ubot_arm])
     case = Case("ubot_arm", robot, arm, arm_subgoals, result, runs["before"].trajectory,
                 runs["after"].trajectory, columns, labels)  # fmt: skip
+    loaded_case = Case("ubot_arm_loaded", robot, arm, holding, loaded, runs["before"].trajectory,
+                       runs["loaded"].trajectory, columns, labels)  # fmt: skip
     return UbotCase(case, world, before, after, demonstrated, outcomes["before"], outcomes["after"],
-                    runs["after"].reference, enforced.trajectory, enforced.report)  # fmt: skip
+                    runs["after"].reference, enforced.trajectory, enforced.report, loaded_case,
+                    payload, outcomes["loaded"])  # fmt: skip
 
 
 def _minor(sg: Subgoal) -> bool:
@@ -347,12 +420,79 @@ def _optimisation(case: Case) -> dict:
         "grid_violations": dict(r.violations),
         "grid_violation_max": max(r.violations.values()),
         "max_change_rad": float(np.abs(r.trajectory.x - r.trajectory_before.x).max()),
+        "max_deviation_rad": None
+        if np.isinf(r.settings.max_deviation)
+        else r.settings.max_deviation,
     }
+
+
+def _bound(delta: float) -> float | None:
+    """A trust region's bound for the metrics (``None``: no bound)."""
+    return None if np.isinf(delta) else float(delta)
+
+
+def pareto(case: Case, settings: EnergySettings, deviations=PARETO) -> list[dict]:
+    """The energy–deviation trade-off of ``case``: optimised again with each allowed
+    deviation ``δ`` (rad, ``inf``: none) — the energy cut, the largest deviation reached
+    and the solve time."""
+    points = []
+    for delta in deviations:
+        r = optimize_energy(case.dmp, case.robot, case.subgoals, dt=case.result.dt,
+                            settings=replace(settings, max_deviation=delta))  # fmt: skip
+        points.append({
+            "max_deviation_rad": _bound(delta),
+            "status": str(r.status),
+            "reduction": r.reduction,
+            "reached_deviation_rad": float(np.abs(r.trajectory.x - r.trajectory_before.x).max()),
+            "solve_time_s": r.solve_time,
+        })  # fmt: skip
+    return points
+
+
+def pareto_figure(points: list[dict], default: float) -> Figure:
+    """Energy cut against the allowed path deviation (the Pareto front of the two-link
+    arm); no bound at the right, the default marked."""
+    fig = Figure(figsize=(6.4, 3.6), layout="constrained")
+    ax = fig.subplots()
+    bounded = [p for p in points if p["max_deviation_rad"] is not None]
+    x = [p["max_deviation_rad"] for p in bounded]
+    ax.plot(x, [100 * p["reduction"] for p in bounded], "o-", color=AFTER, label="energy cut")
+    free = [p for p in points if p["max_deviation_rad"] is None]
+    if free:
+        reached = free[0]["reached_deviation_rad"]
+        ax.axhline(100 * free[0]["reduction"], color="0.5", linestyle="--", linewidth=0.8,
+                   label=f"no bound (reaches {reached:.2f} rad)")  # fmt: skip
+    ax.axvline(
+        default, color="black", linestyle=":", linewidth=0.8, label=f"default δ = {default} rad"
+    )
+    ax.set_xscale("log")
+    ax.set_xlabel("allowed path deviation δ [rad]")
+    ax.set_ylabel("energy cut [%]")
+    ax.grid(True, linewidth=0.3, alpha=0.6)
+    ax.legend(loc="lower right", fontsize=8)
+    ax.set_title("two-link arm: energy saved against the trust region's bound")
+    return fig
 
 
 def measure(arm: Case, ubot: UbotCase) -> dict:
     """The problem's metrics (energies in N²·m²·s, angles in rad, times in s)."""
-    metrics = {"two_link": _optimisation(arm), "ubot_arm": _optimisation(ubot.case)}
+    metrics = {"two_link": _optimisation(arm), "ubot_arm": _optimisation(ubot.case),
+               "ubot_arm_loaded": _optimisation(ubot.loaded)}  # fmt: skip
+    torque_joints = ubot.loaded.result.joints.torque_joints
+    energies = [simulated_energy(run, torque_joints, ubot.case.robot)
+                for run in (ubot.loaded.before, ubot.loaded.after, ubot.case.after)]  # fmt: skip
+    metrics["ubot_arm"].update(simulated_energy_before=energies[0],
+                               simulated_energy_after=energies[2],
+                               simulated_reduction=1.0 - energies[2] / energies[0])  # fmt: skip
+    payload = ubot.payload
+    metrics["ubot_arm_loaded"].update(
+        payload={"frame": payload.frame, "payload_kg": payload.mass, "start_s": payload.start,
+                 "end_s": payload.end},
+        outcome_after=ubot.outcome_loaded,
+        simulated_energy_before=energies[0],
+        simulated_energy_after=energies[1],
+        simulated_reduction=1.0 - energies[1] / energies[0],
+    )  # fmt: skip
     metrics["two_link"]["simulated"] = executed_errors(arm, arm.after.q)
     free = tuple(sg for sg in ubot.case.subgoals if sg.predicate is None and not _minor(sg))
     report = ubot.enforcement
@@ -488,11 +628,16 @@ def run(out_dir: Path, *, quick: bool = False, progress: bool = True) -> dict:
     ubot = ubot_arm(settings, progress=progress)
     stages.update()
     metrics = measure(arm, ubot)
+    metrics["two_link"]["pareto"] = pareto(arm, settings.arm_energy)
     files = [
+        save_figure(pareto_figure(metrics["two_link"]["pareto"], settings.arm_energy.max_deviation),
+                    out_dir / "energy_pareto.png"),
         save_figure(case_figure(arm, "two-link arm"), out_dir / "two_link_energy.png"),
         save_figure(case_figure(ubot.case, "uBot right arm, box task"),
                     out_dir / "ubot_arm_energy.png"),
-        save_figure(energy_bars([arm, ubot.case]), out_dir / "energy_bars.png"),
+        save_figure(case_figure(ubot.loaded, "uBot right arm, box in the dynamics"),
+                    out_dir / "ubot_arm_loaded_energy.png"),
+        save_figure(energy_bars([arm, ubot.case, ubot.loaded]), out_dir / "energy_bars.png"),
     ]  # fmt: skip
     named = [sg for sg in ubot.case.subgoals if not _minor(sg)]
     with Scene(ubot.case.robot, world=ubot.world) as scene:
@@ -513,7 +658,7 @@ def run(out_dir: Path, *, quick: bool = False, progress: bool = True) -> dict:
     stages.update()
     stages.close()
     if progress:
-        for name in ("two_link", "ubot_arm"):
+        for name in ("two_link", "ubot_arm", "ubot_arm_loaded"):
             m = metrics[name]
             print(f"  {name}: energy −{100 * m['reduction']:.1f} % in {m['solve_time_s']:.2f} s"
                   f" ({m['status']})")  # fmt: skip

@@ -25,10 +25,11 @@ def test_the_report_is_written(report):
     for name in m["files"]:
         assert (folder / name).stat().st_size > 1000, name
     assert {"two_link_energy.png", "ubot_arm_energy.png", "energy_bars.png",
-            "energy_optimal.html"} <= set(m["files"])  # fmt: skip
+            "energy_optimal.html", "energy_pareto.png",
+            "ubot_arm_loaded_energy.png"} <= set(m["files"])  # fmt: skip
 
 
-@pytest.mark.parametrize("case", ["two_link", "ubot_arm"])
+@pytest.mark.parametrize("case", ["two_link", "ubot_arm", "ubot_arm_loaded"])
 def test_energy_falls_and_every_constraint_holds_on_the_grid(report, case):
     m = report[1][case]
     assert m["status"] == "optimal"
@@ -43,6 +44,8 @@ def test_energy_falls_and_every_constraint_holds_on_the_grid(report, case):
 def test_two_link_arm(report):
     m = report[1]["two_link"]
     assert m["reduction"] >= 0.10
+    # the default trust region keeps every joint near the learned movement
+    assert m["max_deviation_rad"] == 0.3 and m["max_change_rad"] <= 0.3 + GRID
     assert m["subgoals"] == ["via 1 converged"]
     sim = m["simulated"]  # the optimised DMP tracked in the simulator
     assert sim["subgoals"] <= SIMULATED and sim["goal"] <= SIMULATED
@@ -65,6 +68,32 @@ def test_ubot_arm_keeps_the_box_task(report):
     enforced = m["enforced"]  # the optimised DMP with its subgoals enforced
     assert {"grasp", "lifted"} <= set(enforced["reached"])
     assert enforced["outcome"]["placed_while_held"] and enforced["outcome"]["released"]
+
+
+def test_the_pareto_curve_trades_energy_for_deviation(report):
+    points = report[1]["two_link"]["pareto"]
+    bounded = [p for p in points if p["max_deviation_rad"] is not None]
+    assert len(bounded) >= 4 and points[-1]["max_deviation_rad"] is None
+    for p in points:
+        assert p["status"] == "optimal"
+        if p["max_deviation_rad"] is not None:
+            assert p["reached_deviation_rad"] <= p["max_deviation_rad"] + GRID
+    cuts = [p["reduction"] for p in points]  # a looser bound never saves less
+    assert all(b >= a - 1e-6 for a, b in zip(cuts, cuts[1:], strict=False))
+    assert cuts[-1] > cuts[0] > 0
+
+
+def test_ubot_arm_with_the_box_in_the_dynamics(report):
+    """The box's share in the right hand's dynamics while held: the optimised DMP, run in
+    the simulator with the real box, still completes the task and costs less there."""
+    m = report[1]["ubot_arm_loaded"]
+    assert m["payload"]["frame"] == "right_hand" and m["payload"]["payload_kg"] == 0.75
+    assert 0 < m["payload"]["start_s"] < m["payload"]["end_s"]
+    assert m["n_tube_subgoals"] == 0  # the trust region instead of the tube
+    after = m["outcome_after"]
+    assert after["max_lift"] >= 0.1 and after["final_offset"] <= 0.02
+    assert after["kept_level"] and after["success"]
+    assert m["simulated_energy_after"] < m["simulated_energy_before"]
 
 
 @pytest.mark.parametrize(
