@@ -15,21 +15,20 @@ limits:
    through a via point to the target; the DMP learns the recorded joints, their quiescent
    tail cut; the via point's convergence is the subgoal. Both DMPs are executed in the
    simulator by the computed-torque tracker (:func:`cbopt.execution.follow`).
-2. **uBot right arm in the box task, without the box in the dynamics** (the comparison). The learned program's demonstration and its
-   8-DOF DMP (as ``ubot_box_pickup`` learns them); subgoals pre-grasp, grasp, lifted,
-   placed, released and the convergences in between, and — as the optimiser knows neither
-   the box nor the table — the grip's whole course (``holding k``) and a ±0.1 rad tube
-   around the learned movement (``tube k``, :func:`cbopt.dmp.subgoals.tube`); their
-   positions are the learned DMP's own at those moments
-   (:func:`cbopt.execution.demonstration_subgoals`). The right arm's four DOF are optimised
-   (the other joints hold their posture in the dynamics model; the carried box is not in
-   it). The DMP with the optimised right arm is executed in the simulator as the pick-up
-   problem executes its DMP (``tracking ◁ joint limits``,
+2. **uBot right arm in the box task, without the box in the dynamics** (the comparison). The
+   learned program's demonstration and its 8-DOF DMP (as ``ubot_box_pickup`` learns them);
+   subgoals pre-grasp, grasp, lifted, placed, released and the convergences in between, and
+   — as this optimisation knows neither the box nor the table — the grip's whole course
+   (``holding k``) and a ±0.1 rad tube around the learned movement (``tube k``,
+   :func:`cbopt.dmp.subgoals.tube`); their positions are the learned DMP's own at those
+   moments (:func:`cbopt.execution.demonstration_subgoals`). The right arm's four DOF are
+   optimised (the other joints hold their posture in the dynamics model; the carried box is
+   not in it). The DMP with the optimised right arm is executed in the simulator as the
+   pick-up problem executes its DMP (``tracking ◁ joint limits``,
    :func:`cbopt.execution.execute_trajectory`) and must still complete the task
    (:func:`cbopt.tasks.box.task_outcome`); run again with its subgoals enforced
    (:func:`cbopt.execution.run_enforced`), the phase waits at each subgoal until its
    predicate holds.
-
 3. **uBot right arm with the box in the dynamics.** The same DMP optimised with the share
    of the box its hand carries in the inverse dynamics while held (:func:`box_payload`: half
    the box's mass and inertia at the pose the demonstration held it in, from the first

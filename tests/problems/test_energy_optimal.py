@@ -4,6 +4,7 @@ re-simulated (1e-3 rad), and the optimised uBot DMP still completes the box task
 
 from __future__ import annotations
 
+import itertools
 import re
 
 import pytest
@@ -79,7 +80,7 @@ def test_the_pareto_curve_trades_energy_for_deviation(report):
         if p["max_deviation_rad"] is not None:
             assert p["reached_deviation_rad"] <= p["max_deviation_rad"] + GRID
     cuts = [p["reduction"] for p in points]  # a looser bound never saves less
-    assert all(b >= a - 1e-6 for a, b in zip(cuts, cuts[1:], strict=False))
+    assert all(b >= a - 1e-6 for a, b in itertools.pairwise(cuts))
     assert cuts[-1] > cuts[0] > 0
 
 
