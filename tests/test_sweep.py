@@ -89,9 +89,11 @@ def test_the_serial_table_has_a_row_per_cell(serial):
     assert (serial["success"] <= checked).all()
     assert serial.loc[serial["trust_weight"] == 3e-2, "success"].all()
     assert set(serial["version"]) == {"0.1.0"} and (serial["wall_time_s"] > 0).all()
-    # a stronger trust weight keeps the shape and saves less
+    # a stronger trust weight keeps the shape and saves less (within the default trust
+    # region of 0.3 rad, still over a tenth)
     by_weight = serial.groupby("trust_weight")["energy_reduction"].mean()
-    assert by_weight[1e-3] > by_weight[3e-2] > 0.3
+    assert by_weight[1e-3] > by_weight[3e-2] > 0.1
+    assert (serial["max_change_rad"] <= 0.3 + 1e-6).all()
 
 
 def test_two_workers_give_the_serial_rows(serial, tmp_path):
