@@ -13,10 +13,14 @@ with ``τ`` from Pinocchio's inverse dynamics along the rollout — the torques 
 joints and of the held joints that carry them (an arm's torso), whose effort the movement
 changes — and the rollout exactly affine in the weights on a fixed grid
 (:meth:`~cbopt.dmp.DMP.affine_rollout`): the subgoal, goal and limit constraints are
-linear and only the torques are nonlinear. The NLP is solved by CasADi's ``sqpmethod``
-with the DAQP active-set QP solver and a Gauss–Newton Hessian from Pinocchio's analytical
-RNEA derivatives (:mod:`cbopt.dmp.energy_nlp`): ~0.15 s on a two-link arm, ~1 s on a
-4-DOF uBot arm (10 ms grid), hundreds of times faster than CMA-ES
+linear and only the torques are nonlinear. A trust region keeps every driven joint within
+``settings.max_deviation`` of the learned path (the movement keeps its shape), and a known
+held load (:class:`~cbopt.dynamics.Payload`) is in the torques over its interval. The NLP
+is solved by CasADi's ``sqpmethod`` with the DAQP active-set QP solver, a Gauss–Newton
+Hessian from Pinocchio's analytical RNEA derivatives and the limit rows screened out of the
+QPs while far from their bounds (:mod:`cbopt.dmp.energy_gn`): 0.08 s on a two-link arm,
+0.7 s on a 4-DOF uBot arm, 20 s on a 7-DOF Panda with two subgoals (10 ms grid, medians on
+a shared 2-core machine), hundreds of times faster than CMA-ES
 (``benchmarks/energy_vs_cmaes.py``).
 
 An impossible request is a result, not an exception: ``status == "infeasible"`` and the
