@@ -123,14 +123,18 @@ class _Run:
         self.residual: float | None = None
 
 
+@documented
 class TickProblem(NamedTuple):
     """The lexicographic problem of one tick (:meth:`HierarchicalQP.problem`): the limits'
     inequality rows then one level per priority that has rows, and the box on the
     command — the arguments of :func:`~cbopt.cb.hqp.solve_lexicographic`."""
 
     levels: list[Equality | Inequality]
+    """The limits' inequality rows, then one level per priority that has rows."""
     lower: FloatArray
+    """The command's lower bound (the box)."""
     upper: FloatArray
+    """The command's upper bound (the box)."""
 
 
 @dataclass(frozen=True, eq=False)

@@ -22,8 +22,10 @@ from numpy.typing import ArrayLike
 from cbopt.checks import FloatArray, as_array
 from cbopt.dmp.basis import Basis, phase
 from cbopt.dmp.integrate import discretise, integrate
+from cbopt.fields import documented
 
 
+@documented
 @dataclass(frozen=True, eq=False)
 class AffineRollout:
     """A rollout on a fixed grid as an affine function of the weights ``w``
@@ -38,7 +40,9 @@ class AffineRollout:
     """
 
     t: FloatArray
+    """The grid's times (s), shape ``(n_steps,)``."""
     s: FloatArray
+    """The phase on the grid, ``s(t) = exp(−α t/τ)``, shape ``(n_steps,)``."""
     Sx: FloatArray
     Sv: FloatArray
     Sa: FloatArray

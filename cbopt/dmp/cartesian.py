@@ -70,8 +70,9 @@ class _Request(NamedTuple):
 
 
 class CartesianDMP:
-    """A DMP of one frame's pose (module docstring): ``n_basis`` Gaussians per coordinate
-    and the gains of :class:`~cbopt.dmp.DMP` (same defaults).
+    """A DMP of one frame's pose (module docstring): ``n_basis`` Gaussians per coordinate;
+    the gains ``K`` (stiffness), ``D`` (damping, default ``2√K``), the phase decay
+    ``alpha`` and the basis ``overlap`` are :class:`~cbopt.dmp.DMP`'s (same defaults).
 
     Learn with :meth:`fit` (times, positions ``(n, 3)``, orientations ``(n, 4)``
     quaternions ``(w, x, y, z)`` or ``(n, 3, 3)`` rotation matrices), generate with

@@ -145,8 +145,12 @@ class _Demonstrations:
 
 
 class DMPDistribution(_Demonstrations):
-    """The mean and spread of the weights of ``N ≥ 2`` demonstrations (module docstring);
-    the constructor takes :class:`~cbopt.dmp.DMP`'s (same defaults)."""
+    """The mean and spread of the weights of ``N ≥ 2`` demonstrations (module docstring).
+
+    ``n_dof``, ``n_basis``, ``K``, ``D``, ``alpha`` and ``overlap``: as for
+    :class:`~cbopt.dmp.DMP` (the DOF, the Gaussians per DOF, the gains, the phase decay and
+    the basis overlap; same defaults).
+    """
 
     FORMAT = "cbopt.dmp.DMPDistribution/1"
 
@@ -219,7 +223,12 @@ class DMPDistribution(_Demonstrations):
 
 class ConditionedDMP(_Demonstrations):
     """Weights, start, goal and duration as a linear regression on a task parameter
-    (module docstring); the constructor takes :class:`~cbopt.dmp.DMP`'s (same defaults)."""
+    (module docstring).
+
+    ``n_dof``, ``n_basis``, ``K``, ``D``, ``alpha`` and ``overlap``: as for
+    :class:`~cbopt.dmp.DMP` (the DOF, the Gaussians per DOF, the gains, the phase decay and
+    the basis overlap; same defaults).
+    """
 
     FORMAT = "cbopt.dmp.ConditionedDMP/1"
 

@@ -49,7 +49,8 @@ class PoseTrajectory(DMPTrajectory):
     position and the orientation quaternion ``(n_steps, 7)`` = ``[p | w x y z]``, ``v``
     the velocity and the world angular velocity ``[ṗ | ω]`` and ``a`` ``[p̈ | ω̇]``
     ``(n_steps, 6)``; ``s`` is the phase. ``z`` holds the DMP's own coordinates
-    ``[p | e]`` (module docstring)."""
+    ``[p | e]`` (module docstring). ``t`` (s), ``events``, ``time_scale`` and
+    ``violations`` are :class:`~cbopt.dmp.DMPTrajectory`'s."""
 
     z: FloatArray
 

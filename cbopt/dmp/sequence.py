@@ -28,9 +28,9 @@ _FORMAT = "cbopt.dmp.DMPSequence/1"
 
 
 class DMPSequence:
-    """Fitted DMPs of the same ``n_dof`` played one after the other (module docstring),
-    each handing over after ``switch`` of its ``τ`` (> 0, default 1; the last plays its
-    whole ``τ``)."""
+    """Fitted DMPs of the same ``n_dof`` played one after the other (module docstring):
+    ``dmps`` (one or more fitted :class:`~cbopt.dmp.DMP`), each handing over after
+    ``switch`` of its ``τ`` (> 0, default 1; the last plays its whole ``τ``)."""
 
     def __init__(self, dmps: Sequence[DMP], *, switch: float = 1.0) -> None:
         items = tuple(dmps)
@@ -104,9 +104,10 @@ def _without_first(part: DMPTrajectory) -> DMPTrajectory:
 
 
 class SequenceRun:
-    """An online run of a :class:`DMPSequence`: :meth:`step` steps the current DMP's
-    :class:`~cbopt.dmp.DMPRun` (:attr:`run`) and starts the next one from its state once
-    the current movement's clock has reached ``switch · τ`` (:attr:`segment` counts)."""
+    """An online run of the :class:`DMPSequence` ``sequence``: :meth:`step` steps the
+    current DMP's :class:`~cbopt.dmp.DMPRun` (``run``, the first DMP's when made by
+    :meth:`DMPSequence.start`) and starts the next one from its state once the current
+    movement's clock has reached ``switch · τ`` (:attr:`segment` counts)."""
 
     def __init__(self, sequence: DMPSequence, run: DMPRun) -> None:
         self.sequence = sequence

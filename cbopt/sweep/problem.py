@@ -83,7 +83,8 @@ class Parameter:
 class SweepProblem:
     """A problem's cell function, its parameters and an optional check of a whole cell's
     parameters (``validate(params)`` raises a :class:`~cbopt.errors.CBOptError`, e.g. for a
-    via point out of the arm's reach), run on every cell before any runs."""
+    via point out of the arm's reach), run on every cell before any runs; ``name`` (default
+    the cell function's module) labels the sweep in tables and figures."""
 
     cell: Cell
     parameters: Mapping[str, Parameter]

@@ -45,7 +45,7 @@ Resolver = Callable[[str], SweepProblem]
 class SweepResult:
     """What a run did: the table's ``path``, the spec's ``total`` cells, those ``skipped``
     (already in the table), ``computed`` now and of those ``failed``; the ``workers`` that
-    ran them (1 when serial) and the run's wall time (s)."""
+    ran them (1 when serial) and the run's ``wall_time`` (s)."""
 
     path: Path
     total: int

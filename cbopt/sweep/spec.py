@@ -53,7 +53,10 @@ class RandomSamples:
 @dataclass(frozen=True)
 class SweepSpec:
     """A sweep (module docstring): ``problem`` is a name, an entry ``"module:ATTRIBUTE"`` or
-    the :class:`SweepProblem` itself; ``output`` the Parquet table."""
+    the :class:`SweepProblem` itself; ``output`` the Parquet table. The cells are the
+    product of the ``grid`` lists (parameter → values), times the ``zip`` lists taken
+    side by side (same lengths), times the ``random`` samples; ``fixed`` sets parameters
+    for every cell, and each cell runs once per seed in ``seeds``."""
 
     problem: str | SweepProblem
     output: Path

@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from cbopt.cb.controllers.frame import FrameOrientation, FramePosition
+from cbopt.cb.convergence import ConvergenceSettings
 from cbopt.cb.state import ControlState
 from cbopt.checks import FloatArray, as_vector, positive
 from cbopt.errors import InputError
@@ -93,8 +94,12 @@ class _Tracking:
 
 
 class FramePositionTracking(_Tracking, FramePosition):
-    """A frame's origin follows ``reference`` ``t ↦ (p*, v*, a*)`` (module docstring);
-    ``axes`` as :class:`~cbopt.cb.FramePosition`'s."""
+    """A frame's origin follows ``reference`` ``t ↦ (p*, v*, a*)`` (module docstring).
+
+    ``robot``, ``frame``, ``tau``, ``axes``, ``gain``, ``damping_ratio``, ``name``,
+    ``convergence`` and ``tolerance`` as :class:`~cbopt.cb.FramePosition`'s;
+    ``settle_speed`` (m/s): the reference speed below which it counts as stopped.
+    """
 
     kind = "position tracking"
 
@@ -107,9 +112,15 @@ class FramePositionTracking(_Tracking, FramePosition):
         *,
         axes: str = "xyz",
         settle_speed: float = 1e-6,
-        **options: Any,
+        gain: float = 1.0,
+        damping_ratio: float = 1.0,
+        name: str | None = None,
+        convergence: ConvergenceSettings | None = None,
+        tolerance: float | None = None,
     ) -> None:
-        super().__init__(robot, frame, None, tau, axes=axes, **options)
+        super().__init__(robot, frame, None, tau, axes=axes, gain=gain,
+                         damping_ratio=damping_ratio, name=name, convergence=convergence,
+                         tolerance=tolerance)  # fmt: skip
         self._init_reference(reference, settle_speed)
 
     def _checked(self, sample: Sequence[Any]) -> tuple[FloatArray, ...]:
@@ -123,7 +134,13 @@ class FramePositionTracking(_Tracking, FramePosition):
 
 class FrameOrientationTracking(_Tracking, FrameOrientation):
     """A frame's orientation follows ``reference`` ``t ↦ (R*, ω*, ω̇*)`` (module
-    docstring); ``axes`` and ``expressed_in`` as :class:`~cbopt.cb.FrameOrientation`'s."""
+    docstring).
+
+    ``robot``, ``frame``, ``tau``, ``axes``, ``expressed_in``, ``gain``,
+    ``damping_ratio``, ``name``, ``convergence`` and ``tolerance`` as
+    :class:`~cbopt.cb.FrameOrientation`'s; ``settle_speed`` (rad/s): the reference's
+    angular speed below which it counts as stopped.
+    """
 
     kind = "orientation tracking"
 
@@ -137,10 +154,15 @@ class FrameOrientationTracking(_Tracking, FrameOrientation):
         axes: str = "xyz",
         expressed_in: str = "target",
         settle_speed: float = 1e-6,
-        **options: Any,
+        gain: float = 1.0,
+        damping_ratio: float = 1.0,
+        name: str | None = None,
+        convergence: ConvergenceSettings | None = None,
+        tolerance: float | None = None,
     ) -> None:
         super().__init__(robot, frame, None, tau, axes=axes, expressed_in=expressed_in,
-                         **options)  # fmt: skip
+                         gain=gain, damping_ratio=damping_ratio, name=name,
+                         convergence=convergence, tolerance=tolerance)  # fmt: skip
         self._init_reference(reference, settle_speed)
 
     def _checked(self, sample: Sequence[Any]) -> tuple[FloatArray, ...]:

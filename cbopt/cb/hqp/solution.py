@@ -32,13 +32,17 @@ class LevelStatus(StrEnum):
         return self.value
 
 
+@documented
 class Attempt(NamedTuple):
-    """One back-end's try at one level QP: the back-end's name, whether its answer was
-    taken, and why not (the back-end's status, or the cascade's check that refused it)."""
+    """One back-end's try at one level QP."""
 
     backend: str
+    """The back-end's name."""
     ok: bool
+    """Whether its answer was taken."""
     info: str
+    """Why not, or how it ended: the back-end's status, or the cascade's check that
+    refused the answer."""
 
     def __str__(self) -> str:
         return f"{self.backend}: {self.info}"
@@ -91,7 +95,9 @@ class HQPSolution:
     levels: tuple[Level, ...] = field(repr=False, default=())
     """The levels solved (for the residuals)."""
     lower: FloatArray | None = field(repr=False, default=None)
+    """The box's lower bound on ``x`` (``None``: unbounded below)."""
     upper: FloatArray | None = field(repr=False, default=None)
+    """The box's upper bound on ``x`` (``None``: unbounded above)."""
     attempts: tuple[tuple[Attempt, ...], ...] = field(repr=False, default=())
     minimum_norm_status: LevelStatus = LevelStatus.OPTIMAL
 
