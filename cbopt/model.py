@@ -884,6 +884,10 @@ class Kinematics:
             self._pass()
         return self._oMf[fid]
 
+    def placement(self, frame: str) -> pin.SE3:
+        """World placement of a frame (a copy)."""
+        return pin.SE3(self._placement(frame))
+
     def position(self, frame: str) -> FloatArray:
         """World position of a frame, shape ``(3,)``."""
         return self._placement(frame).translation.copy()

@@ -21,23 +21,26 @@ hierarchical QP.
 Modules: :mod:`.resources` (σ, τ, sensor snapshots), :mod:`.controllers` (the kinds),
 :mod:`.composite` (``subject_to``, :func:`stack`), :mod:`.convergence` (X / − / 0 / 1),
 :mod:`.limits` (the QP's limits as objects), :mod:`.hierarchical_qp` (:class:`HierarchicalQP`) and
-:mod:`.hqp` (the strict lexicographic solver on plain matrices, and its back-ends).
+:mod:`.hqp` (the strict lexicographic solver on plain matrices, and its back-ends),
+:mod:`.ik` (:func:`solve_ik`, one step; :func:`inverse_kinematics`, a whole solve).
 """
 
 from __future__ import annotations
 
 from cbopt.cb import hqp, limits
-from cbopt.cb.composite import Composite, stack
+from cbopt.cb.composite import Composite, Weighted, stack
 from cbopt.cb.controllers import (
     CenterOfMass,
     Controller,
     FrameOrientation,
     FrameOrientationTracking,
+    FramePose,
     FramePosition,
     FramePositionTracking,
     JointLimits,
     Posture,
     Reference,
+    RelativeFramePose,
     SampledReference,
     Squeeze,
     TaskRows,
@@ -51,6 +54,7 @@ from cbopt.cb.hierarchical_qp import (
     HQPStep,
     TickProblem,
 )
+from cbopt.cb.ik import IKResult, IKStatus, inverse_kinematics, solve_ik
 from cbopt.cb.resources import SensorLike, SensorSnapshot, Sigma, Tau
 from cbopt.cb.state import ControlState
 
@@ -64,14 +68,18 @@ __all__ = [
     "ConvergenceSettings",
     "FrameOrientation",
     "FrameOrientationTracking",
+    "FramePose",
     "FramePosition",
     "FramePositionTracking",
     "HQPSettings",
     "HQPStep",
     "HierarchicalQP",
+    "IKResult",
+    "IKStatus",
     "JointLimits",
     "Posture",
     "Reference",
+    "RelativeFramePose",
     "SampledReference",
     "SensorLike",
     "SensorSnapshot",
@@ -82,7 +90,10 @@ __all__ = [
     "Tau",
     "TickProblem",
     "TrajectoryTracking",
+    "Weighted",
     "hqp",
+    "inverse_kinematics",
     "limits",
+    "solve_ik",
     "stack",
 ]

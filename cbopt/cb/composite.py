@@ -3,32 +3,61 @@
 ``φ2 ◁ φ1`` (φ2 *subject to* φ1) is ``phi2.subject_to(phi1)``; chains nest:
 ``phi3.subject_to(phi2.subject_to(phi1))`` equals ``stack(phi1, phi2, phi3)``, which lists
 the highest priority first. Controllers given together, ``stack((left, right), posture)``,
-share one priority level (their rows are solved together, least squares between them).
+share one priority level (their rows are solved together, least squares between them);
+``stack((Weighted(left, 1.0), Weighted(right, 4.0)), posture)`` weighs them: that level
+then minimises ``Σ_i w_i ‖J_i v − b_i‖²`` (its rows scaled by ``√w_i``), while the
+priorities between levels stay strict. Weights matter only between controllers that
+share a level: a lone controller's optimum does not depend on its weight.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
 from typing import TypeAlias
 
 from cbopt.cb.controllers.base import Controller
+from cbopt.checks import positive
 from cbopt.errors import InputError
+from cbopt.fields import documented
+
+
+@documented
+@dataclass(frozen=True)
+class Weighted:
+    """A controller with its weight ``w_i > 0`` among the controllers of its level (module
+    docstring)."""
+
+    controller: Controller
+    """The controller."""
+    weight: float = 1.0
+    """``w_i`` (unitless; only ratios between the controllers of one level matter)."""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.controller, Controller):
+            raise InputError(f"Weighted holds a controller, got {type(self.controller).__name__}")
+        object.__setattr__(self, "weight", positive(self.weight, f"{self.controller.name} weight"))
+
 
 #: What stack() and subject_to() take.
-Item: TypeAlias = "Controller | Sequence[Controller] | Composite"
+Item: TypeAlias = "Controller | Weighted | Sequence[Controller | Weighted] | Composite"
 
 
 class Composite:
-    """A priority stack: ``levels[0]`` first; each level a tuple of controllers."""
+    """A priority stack: ``levels[0]`` first; each level a tuple of controllers, each
+    given bare or as :class:`Weighted` (``weights`` gives theirs, 1 for a bare one)."""
 
-    def __init__(self, levels: Sequence[Sequence[Controller]]) -> None:
+    def __init__(self, levels: Sequence[Sequence[Controller | Weighted]]) -> None:
         checked: list[tuple[Controller, ...]] = []
+        weights: list[tuple[float, ...]] = []
         seen: set[int] = set()
         robot = None
-        for k, level in enumerate(levels):
-            level = tuple(level)
-            if not level:
+        for k, items in enumerate(levels):
+            items = tuple(items)
+            if not items:
                 raise InputError(f"priority level {k} of a composite is empty")
+            level = tuple(i.controller if isinstance(i, Weighted) else i for i in items)
+            weights.append(tuple(i.weight if isinstance(i, Weighted) else 1.0 for i in items))
             for c in level:
                 if not isinstance(c, Controller):
                     raise InputError(
@@ -46,6 +75,8 @@ class Composite:
         if not checked:
             raise InputError("a composite needs at least one controller")
         self.levels: tuple[tuple[Controller, ...], ...] = tuple(checked)
+        self.weights: tuple[tuple[float, ...], ...] = tuple(weights)
+        """Each controller's weight within its level, in the order of :attr:`levels`."""
         self._controllers = tuple(c for level in self.levels for c in level)
 
     @classmethod
@@ -54,7 +85,7 @@ class Composite:
         composite (returned as is)."""
         if isinstance(item, Composite):
             return item
-        if isinstance(item, Controller):
+        if isinstance(item, Controller | Weighted):
             return cls([(item,)])
         if isinstance(item, Sequence) and not isinstance(item, str):
             return cls([tuple(item)])
@@ -65,10 +96,14 @@ class Composite:
 
     def then(self, *items: Item) -> Composite:
         """This stack with ``items`` appended below it (lower priority, in order)."""
-        levels = list(self.levels)
+        levels = self._weighted()
         for item in items:
-            levels.extend(Composite.of(item).levels)
+            levels.extend(Composite.of(item)._weighted())
         return Composite(levels)
+
+    def _weighted(self) -> list[tuple[Weighted, ...]]:
+        return [tuple(map(Weighted, level, ws)) for level, ws in zip(self.levels, self.weights,
+                                                                      strict=True)]  # fmt: skip
 
     def subject_to(self, other: Item) -> Composite:
         """``self ◁ other``: the whole stack acts in the null space of ``other``."""
@@ -91,11 +126,13 @@ class Composite:
         return iter(self.levels)
 
     def __str__(self) -> str:
-        def text(level: tuple[Controller, ...]) -> str:
-            names = ", ".join(c.name for c in level)
+        def text(level: tuple[Controller, ...], weights: tuple[float, ...]) -> str:
+            names = ", ".join(c.name if w == 1.0 else f"{w:g}·{c.name}"
+                              for c, w in zip(level, weights, strict=True))  # fmt: skip
             return names if len(level) == 1 else f"({names})"
 
-        return " ◁ ".join(text(level) for level in reversed(self.levels))
+        pairs = zip(self.levels, self.weights, strict=True)
+        return " ◁ ".join(text(level, ws) for level, ws in reversed(list(pairs)))
 
     def __repr__(self) -> str:
         return f"Composite({self})"

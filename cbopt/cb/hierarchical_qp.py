@@ -6,7 +6,9 @@ Velocity level, :meth:`HierarchicalQP.solve`::
     subject to                 the limits (:mod:`cbopt.cb.limits`)
 
 where level k stacks the rows ``J v = −k e − ∂e/∂t`` of the controllers at priority k
-(:mod:`cbopt.cb.controllers.base`). Acceleration level, :meth:`solve_acceleration`: the
+(:mod:`cbopt.cb.controllers.base`), each scaled by the square root of its weight within the
+level (:class:`~cbopt.cb.composite.Weighted`), so the level minimises
+``Σ_i w_i ‖J_i v − b_i‖²``. Acceleration level, :meth:`solve_acceleration`: the
 rows ``J a = −k²e − 2ζk ė − J̇v − ∂²e/∂t²``. :meth:`solve_torque` returns ``τ = M a + h``
 for torque control (RNEA via :meth:`RobotModel.inverse_dynamics`).
 
@@ -393,21 +395,24 @@ class HierarchicalQP:
         without a reference add no rows (predicate ``−``)."""
         levels: list[Equality | Inequality] = []
         used: list[tuple[Controller, TaskRows | None]] = []
-        for level in composite.levels:
-            rows = []
-            for controller in level:
+        for level, weights in zip(composite.levels, composite.weights, strict=True):
+            rows, scales = [], []
+            for controller, weight in zip(level, weights, strict=True):
                 if controller.has_reference():
                     r = controller.rows(state, acceleration=acceleration)
                     rows.append(r)
+                    scales.append(np.sqrt(weight))
                     used.append((controller, r))
                 else:
                     used.append((controller, None))
             if len(rows) == 1:
                 identity = len(level) == 1 and level[0].jacobian_is_identity()
                 levels.append(Equality.trusted(rows[0].A, rows[0].b, identity=identity))
-            elif rows:
-                A = np.vstack([r.A for r in rows])
-                levels.append(Equality.trusted(A, np.concatenate([r.b for r in rows])))
+            elif rows:  # Σ_i w_i ‖J_i v − b_i‖²: each controller's rows scaled by √w_i
+                pairs = list(zip(scales, rows, strict=True))
+                A = np.vstack([s * r.A if s != 1.0 else r.A for s, r in pairs])
+                b = np.concatenate([s * r.b if s != 1.0 else r.b for s, r in pairs])
+                levels.append(Equality.trusted(A, b))
         return levels, used
 
     def _drop_left(self, composite: Composite) -> None:

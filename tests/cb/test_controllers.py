@@ -335,3 +335,84 @@ def test_bad_input_is_named(ubot):
         cb.TrajectoryTracking(ubot, "head", reference=[1, 2])
     with pytest.raises(InputError, match="RobotModel"):
         cb.Posture("ubot")
+
+
+# ---------------------------------------------------------------------- SE(3) pose kinds
+def _pose(robot, q, frame):
+    return robot.frame_placement(q, frame)
+
+
+@pytest.mark.parametrize("expressed_in", ["local", "world"])
+def test_frame_pose_jacobian_on_se3_equals_finite_differences(panda, talos, expressed_in):
+    """``J = Jlog₆(E) J_loc`` against central differences of ``log₆(T*⁻¹T(q ⊕ h eᵢ))`` on
+    the Panda and on Talos (whose floating base makes the tangent space SE(3) × ℝⁿ), with
+    unequal per-axis weights, and for a pose relative to another frame."""
+    rng = np.random.default_rng(3)
+    for robot, frame, other in ((panda, "panda_hand", "panda_link3"),
+                                (talos, "gripper_left_base_link", "torso_2_link")):  # fmt: skip
+        q = robot.random_configuration(rng, margin=0.01)
+        target = _pose(robot, robot.random_configuration(rng, margin=0.01), frame)
+        weights = {"position_weight": [1.0, 4.0, 0.0], "orientation_weight": 0.25}
+        kinds = [
+            cb.FramePose(robot, frame, target, expressed_in=expressed_in),
+            cb.FramePose(robot, frame, target, expressed_in=expressed_in, **weights),
+            cb.RelativeFramePose(robot, frame, other, target, expressed_in=expressed_in),
+        ]
+        for c in kinds:
+            assert_jacobian_matches(c, q, atol=2e-6)
+
+
+def test_frame_pose_error_is_the_se3_log_and_its_weights_scale_rows(panda):
+    rng = np.random.default_rng(4)
+    q = panda.random_configuration(rng, margin=0.01)
+    T = _pose(panda, q, "panda_hand")
+    target = T * pin.exp6(np.array([0.01, -0.02, 0.03, 0.1, 0.0, -0.05]))
+    plain = cb.FramePose(panda, "panda_hand", target)
+    assert np.allclose(plain.error(q), pin.log6(target.inverse() * T).vector)
+    world = cb.FramePose(panda, "panda_hand", target, expressed_in="world")
+    R = target.rotation
+    e = plain.error(q)
+    assert np.allclose(world.error(q), np.concatenate([R @ e[:3], R @ e[3:]]))
+    assert world.residual(q) == pytest.approx(plain.residual(q))
+    weighted = cb.FramePose(panda, "panda_hand", target, position_weight=[4.0, 0.0, 1.0])
+    assert np.allclose(weighted.error(q), [2.0 * e[0], e[2], *e[3:]])  # √w, axis y dropped
+    assert np.allclose(weighted.jacobian(q)[0], 2.0 * plain.jacobian(q)[0])
+    assert weighted.residual(q) == pytest.approx(np.linalg.norm([e[0], e[2], *e[3:]]))
+    distance, angle = plain.displacement(q)
+    assert distance == pytest.approx(np.linalg.norm(T.translation - target.translation))
+    assert angle == pytest.approx(np.linalg.norm(pin.log3(target.rotation.T @ T.rotation)))
+    at_goal = cb.FramePose(panda, "panda_hand", T)
+    assert at_goal.residual(q) < 1e-12 and at_goal.reached(q)
+
+
+def test_relative_pose_is_the_pose_in_the_reference_frame(panda):
+    rng = np.random.default_rng(5)
+    q = panda.random_configuration(rng, margin=0.01)
+    relative = _pose(panda, q, "panda_link3").actInv(_pose(panda, q, "panda_hand"))
+    c = cb.RelativeFramePose(panda, "panda_hand", "panda_link3", relative)
+    assert c.residual(q) < 1e-12
+    moved = panda.integrate(q, np.r_[1.0, np.zeros(panda.nv - 1)])  # joint 1 moves both alike
+    assert c.residual(moved) < 1e-9
+
+
+def test_pose_bad_input_is_named(panda):
+    T = pin.SE3.Identity()
+    with pytest.raises(InputError, match="position_weight"):
+        cb.FramePose(panda, "panda_hand", T, position_weight=-1.0)
+    with pytest.raises(ShapeError, match="orientation_weight"):
+        cb.FramePose(panda, "panda_hand", T, orientation_weight=[1.0, 2.0])
+    with pytest.raises(InputError, match="at least one axis"):
+        cb.FramePose(panda, "panda_hand", T, position_weight=0.0, orientation_weight=0.0)
+    with pytest.raises(InputError, match="expressed_in"):
+        cb.FramePose(panda, "panda_hand", T, expressed_in="target")
+    with pytest.raises(InputError, match="orthonormal"):
+        cb.FramePose(panda, "panda_hand", 2.0 * np.eye(4) - np.diag([0, 0, 0, 1.0]))
+    with pytest.raises(UnknownNameError):
+        cb.FramePose(panda, "no_such_frame", T)
+    with pytest.raises(InputError, match="two frames"):
+        cb.RelativeFramePose(panda, "panda_hand", "panda_hand", T)
+    relative = cb.RelativeFramePose(panda, "panda_hand", "panda_link3", T)
+    with pytest.raises(InputError, match="velocity-level"):
+        relative.acceleration_task(cb.SensorSnapshot.at(panda, panda.q0, np.zeros(panda.nv)))
+    with pytest.raises(InputError, match="no reference"):
+        cb.FramePose(panda, "panda_hand").error(panda.q0)

@@ -88,6 +88,14 @@ class LexicographicSettings:
     stay strict: no lower level can change the level's residual."""
     damping_threshold: float = 0.0
     """``ε``: the conditioning ``σ_min/σ_max`` below which damping starts."""
+    constrained_damping: float = 0.0
+    """``μ/σ_max``, 0 = none: an equality level whose least-squares step crosses a
+    constraint (so that its QP is solved) minimises ``‖A_k x − b_k‖² + μ²‖x_k‖²`` instead.
+    Near an active barrier the constrained optimum can sit on a far vertex of the box,
+    bought with large joint velocities for a vanishing gain (the barrier's rows nearly
+    parallel to the task's); this keeps that step small, as the singularity damping does
+    for an unconstrained level. The null space handed down is not damped: priorities
+    stay strict. Steps inside every constraint are exact."""
 
 
 _OPTIMAL, _RELAXED, _FAILED = LevelStatus.OPTIMAL, LevelStatus.RELAXED, LevelStatus.FAILED
@@ -239,6 +247,9 @@ class _Cascade:
                 H = M.T @ M
                 if damping:
                     H += damping * (V[:, :rank] @ V[:, :rank].T)
+                if self.settings.constrained_damping:
+                    mu = self.settings.constrained_damping * values[0]
+                    H[np.diag_indices_from(H)] += mu * mu
                 return H
 
             status = self._accept_or_qp(x, hessian, lambda: -(M.T @ r), key)

@@ -1,0 +1,254 @@
+"""One-call IK, weights inside a level, joint limits from outside, collision avoidance."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import robots
+from cbopt import cb
+from cbopt.errors import InputError, UnknownNameError
+from cbopt.world import Obstacle
+
+DT = 0.01
+
+
+def _near_home(robot, rng, spread):
+    """A configuration around the home posture, within the limits."""
+    q = robot.q0.copy()
+    arm = robot.q_indices("arm")
+    q[arm] += rng.uniform(-spread, spread, arm.size)
+    return robot.clip_to_limits(q, "start")[0]
+
+
+# ---------------------------------------------------------------------- inverse_kinematics
+def test_a_reachable_pose_is_reached_from_twenty_random_starts(panda):
+    """Checked on Pinocchio's own placement, not on the controller's residual."""
+    rng = np.random.default_rng(7)
+    target = panda.frame_placement(_near_home(panda, rng, 0.5), "panda_hand")
+    pose = cb.FramePose(panda, "panda_hand", target, "arm", tolerance=1e-7)
+    posture = cb.Posture(panda, tau="arm")
+    for _ in range(20):
+        result = cb.inverse_kinematics(panda, _near_home(panda, rng, 0.7), [pose, posture])
+        assert result.status is cb.IKStatus.REACHED and result.success, result
+        assert result.goals == (True, False) and result.reached[0]
+        reached = panda.frame_placement(result.q, "panda_hand")
+        assert np.linalg.norm(reached.translation - target.translation) <= 1e-6
+        assert np.linalg.norm(pin.log3(target.rotation.T @ reached.rotation)) <= 1e-6
+        assert panda.check_limits(result.q, "IK solution") is not None
+        assert result.residuals[0] == pytest.approx(pose.residual(result.q))
+
+
+def test_an_unreachable_pose_ends_stalled_with_its_residual(panda):
+    far = cb.FramePose(panda, "panda_hand", pin.SE3(np.eye(3), np.array([2.0, 0.0, 0.5])), "arm")
+    result = cb.inverse_kinematics(panda, panda.q0, [far, cb.Posture(panda, tau="arm")])
+    assert result.status is cb.IKStatus.STALLED and not result.success
+    assert not result.reached[0]
+    assert result.residuals[0] == pytest.approx(far.residual(result.q))
+    # about as close as the stretched-out arm gets: 2 m away, it reaches under 1 m
+    assert 1.0 < result.residuals[0] < 2.1
+    assert result.iterations < 200
+
+
+def test_solve_ik_is_one_step_of_the_hierarchical_qp(panda):
+    lift = pin.SE3(np.eye(3), np.array([0, 0, 0.05]))
+    target = panda.frame_placement(panda.q0, "panda_hand") * lift
+    pose, posture = cb.FramePose(panda, "panda_hand", target, "arm"), cb.Posture(panda)
+    v = cb.solve_ik(panda, panda.q0, [pose, posture], DT)
+    expected = cb.HierarchicalQP(panda).solve(panda.q0, cb.stack(pose, posture), DT)
+    assert np.allclose(v, expected, atol=1e-12)
+
+
+def test_ik_bad_input_is_named(panda, ubot):
+    pose = cb.FramePose(panda, "panda_hand", pin.SE3.Identity())
+    with pytest.raises(InputError, match="drive 'panda'"):
+        cb.inverse_kinematics(ubot, ubot.q0, [pose])
+    with pytest.raises(InputError, match="max_iterations"):
+        cb.inverse_kinematics(panda, panda.q0, [pose], max_iterations=2.5)
+    with pytest.raises(InputError, match="goals"):
+        cb.inverse_kinematics(panda, panda.q0, [pose], goals=[cb.Posture(panda)])
+    with pytest.raises(InputError, match="dt"):
+        cb.solve_ik(panda, panda.q0, [pose], 0.0)
+    with pytest.raises(InputError, match="HierarchicalQP of 'panda'"):
+        cb.solve_ik(panda, panda.q0, [pose], DT, qp=cb.HierarchicalQP(ubot))
+
+
+# ---------------------------------------------------------------------- weights in a level
+def test_a_weighted_level_is_the_weighted_least_squares_optimum(panda):
+    """Two conflicting targets of one frame share a level under a strict height task:
+    the level's optimum is the closed-form weighted least squares in the null space of
+    the level above, and that level keeps its own residual (no leak)."""
+    q = panda.q0
+    hand = panda.frame_position(q, "panda_hand")
+    height = cb.FramePosition(panda, "panda_hand", hand + [0, 0, 0.01], "arm", axes="z")
+    left = cb.FramePosition(panda, "panda_hand", hand + [0.0, 0.02, 0.0], "arm")
+    right = cb.FramePosition(panda, "panda_hand", hand + [0.01, -0.02, 0.0], "arm")
+    w_left, w_right = 1.0, 9.0
+    exact = cb.HQPSettings(solver=cb.hqp.LexicographicSettings())
+    hqp = cb.HierarchicalQP(panda, exact)
+    level = (cb.Weighted(left, w_left), cb.Weighted(right, w_right))
+    v = hqp.solve(q, cb.stack(height, level), DT)
+
+    A1, b1 = height.velocity_task(q)[:2]
+    rows = [(np.sqrt(w) * c.velocity_task(q).A, np.sqrt(w) * c.velocity_task(q).b)
+            for c, w in ((left, w_left), (right, w_right))]  # fmt: skip
+    A2, b2 = np.vstack([r[0] for r in rows]), np.concatenate([r[1] for r in rows])
+    x1 = np.linalg.pinv(A1) @ b1
+    _, s, Vt = np.linalg.svd(A1)
+    N = Vt[int(np.sum(s > 1e-10)) :].T
+    z = np.linalg.pinv(A2 @ N, rcond=1e-10) @ (b2 - A2 @ x1)
+    assert np.allclose(v, x1 + N @ z, atol=1e-9)
+    alone = cb.HierarchicalQP(panda, exact).solve(q, height, DT)
+    assert abs(np.linalg.norm(A1 @ v - b1) - np.linalg.norm(A1 @ alone - b1)) <= 1e-9
+    unweighted = cb.HierarchicalQP(panda, exact).solve(q, cb.stack(height, (left, right)), DT)
+    assert np.abs(v - unweighted).max() > 1e-3  # the weights matter
+    assert "9·position(panda_hand)" in str(cb.stack(height, level))
+
+
+def test_weighted_bad_input_is_named(panda):
+    with pytest.raises(InputError, match="weight"):
+        cb.Weighted(cb.Posture(panda), 0.0)
+    with pytest.raises(InputError, match="controller"):
+        cb.Weighted("posture", 1.0)
+
+
+# ---------------------------------------------------------------------- joint limits
+def test_a_start_outside_the_joint_limits_is_pushed_back_inside(panda):
+    """Joint 4 starts 0.2 rad beyond its upper limit: every step moves it back (never an
+    infeasible QP), at most at the speed limit, until it is inside; then it stays."""
+    q = panda.q0.copy()
+    (i,) = panda.q_indices("panda_joint4")
+    upper = panda.upper[i]
+    q[i] = upper + 0.2
+    target = panda.frame_placement(panda.q0, "panda_hand")
+    hqp = cb.HierarchicalQP(panda)
+    composite = cb.stack(cb.FramePose(panda, "panda_hand", target, "arm"), cb.Posture(panda))
+    outside = []
+    for _ in range(60):
+        v = cb.solve_ik(panda, q, composite, DT, qp=hqp)
+        assert hqp.last.solution.ok, hqp.last.solution
+        q = panda.integrate(q, v * DT)
+        outside.append(q[i] - upper)
+    beyond = [d for d in outside if d > 0]
+    assert all(b < a for a, b in zip([0.2, *beyond], beyond, strict=False))
+    assert outside[-1] <= 0.0 and all(d <= 1e-12 for d in outside[len(beyond) :])
+    assert panda.check_limits(q, "after the return") is not None
+
+
+# ---------------------------------------------------------------------- collision avoidance
+@pytest.fixture(scope="module")
+def ball_scene():
+    panda = robots.load("panda")
+    hand = panda.frame_position(panda.q0, "panda_hand")
+    ball = Obstacle.sphere("ball", 0.06, hand + [0.15, 0.0, -0.05])
+    return panda, ball
+
+
+def _exact_barrier_qp(robot, barrier):
+    settings = cb.HQPSettings(solver=cb.hqp.LexicographicSettings(constrained_damping=0.2))
+    hqp = cb.HierarchicalQP(robot, settings)
+    hqp.add_limit(barrier)
+    return hqp
+
+
+def test_the_panda_never_comes_closer_than_the_safety_distance(ball_scene):
+    """The hand aims at the centre of a sphere: sampled every step, no pair gets more than
+    1 mm inside the safety distance, and the arm comes to rest against the sphere (the
+    closest reachable pose: the hand as near the centre as the safety distance allows)."""
+    panda, ball = ball_scene
+    d_s = 0.02
+    barrier = cb.limits.CollisionAvoidance(panda, [ball], safety_distance=d_s,
+                                           influence_distance=0.08)  # fmt: skip
+    hqp = _exact_barrier_qp(panda, barrier)
+    reach = cb.FramePosition(panda, "panda_hand", ball.pose.translation, "arm", gain=2.0)
+    composite = cb.stack(reach, cb.Posture(panda, tau="arm"))
+    q, closest, speeds = panda.q0, np.inf, []
+    for _ in range(500):
+        v = cb.solve_ik(panda, q, composite, DT, qp=hqp)
+        assert hqp.last.solution.ok
+        q = panda.integrate(q, v * DT)
+        closest = min(closest, *barrier.distances(q).values())
+        speeds.append(float(np.linalg.norm(v)))
+    assert closest >= d_s - 1e-3
+    assert max(speeds[-20:]) < 0.05  # at rest
+    report = hqp.report(reach)
+    assert not report.reached and report.residual > ball.dims[0]
+    assert min(barrier.distances(q).values()) == pytest.approx(d_s, abs=2e-3)  # against it
+
+
+def test_levels_below_an_active_barrier_leave_it_alone(ball_scene):
+    """While the dampers bind, the barrier rows hold and the pose level keeps the residual
+    it has without the posture below it (≤ 1e-9): strictness is kept."""
+    panda, ball = ball_scene
+    barrier = cb.limits.CollisionAvoidance(panda, [ball], safety_distance=0.02,
+                                           influence_distance=0.08)  # fmt: skip
+    hqp, alone = _exact_barrier_qp(panda, barrier), _exact_barrier_qp(panda, barrier)
+    reach = cb.FramePosition(panda, "panda_hand", ball.pose.translation, "arm", gain=2.0)
+    posture = cb.Posture(panda, tau="arm", gain=5.0)
+    q, active = panda.q0, 0
+    for _ in range(150):
+        v = hqp.solve(q, cb.stack(reach, posture), DT)
+        solution = hqp.last.solution
+        rows = [lv for lv in solution.levels if isinstance(lv, cb.hqp.Inequality)]
+        if rows:
+            C, lower = rows[0].C, rows[0].lower
+            assert np.all(C @ v >= lower - 1e-9)  # the barrier holds
+            active += bool(np.any(np.isclose(C @ v, lower, atol=1e-9)))
+            alone.solve(q, reach, DT)
+            assert abs(solution.residuals[1] - alone.last.solution.residuals[1]) <= 1e-9
+        q = panda.integrate(q, v * DT)
+    assert active >= 20  # the barrier really bound
+
+
+def test_the_damper_row_is_the_distance_rate(ball_scene):
+    """``C v`` equals ``ḋ`` by central differences of coal's distances along ``v``."""
+    panda, ball = ball_scene
+    barrier = cb.limits.CollisionAvoidance(panda, [ball], influence_distance=0.1)
+    rng = np.random.default_rng(0)
+    q = panda.integrate(panda.q0, rng.normal(size=panda.nv) * 0.1)
+    rows = barrier.velocity(cb.ControlState(panda, q), DT)
+    assert rows is not None and rows.C.shape[0] >= 3
+    near = [pair for pair, d in barrier.last_distances.items() if d < 0.1]
+    v, h = rng.normal(size=panda.nv), 1e-6
+    ahead, behind = (
+        barrier.distances(panda.integrate(q, v * h)),
+        barrier.distances(panda.integrate(q, -v * h)),
+    )
+    rate = np.array([(ahead[p] - behind[p]) / (2 * h) for p in near])
+    assert np.allclose(rows.C @ v, rate, atol=1e-5)
+
+
+def test_a_humanoid_arm_crossing_its_torso_stays_apart():
+    """Talos's left arm is driven through its torso (the hand's target is on the far
+    side): with the self-collision pair (arm, torso) the distance stays above d_s."""
+    talos = robots.load("talos")
+    d_s = 0.02
+    links = ("arm_left_5_link", "torso_2_link")
+    barrier = cb.limits.CollisionAvoidance(talos, self_pairs=[links], safety_distance=d_s,
+                                           influence_distance=0.06)  # fmt: skip
+    hqp = _exact_barrier_qp(talos, barrier)
+    torso = talos.frame_position(talos.q0, "torso_2_link")
+    reach = cb.FramePosition(talos, "arm_left_5_link", torso + [0.0, -0.1, 0.0], "left_arm")
+    q, closest = talos.q0, np.inf
+    for _ in range(300):
+        v = cb.solve_ik(talos, q, [reach, cb.Posture(talos, tau="left_arm")], DT, qp=hqp)
+        assert hqp.last.solution.ok
+        q = talos.integrate(q, v * DT)
+        closest = min(closest, *barrier.distances(q).values())
+    assert closest >= d_s - 1e-3
+    assert min(barrier.distances(q).values()) < 0.06  # it did press against the torso
+
+
+def test_collision_bad_input_is_named(ball_scene, arm):
+    panda, ball = ball_scene
+    with pytest.raises(InputError, match="influence_distance"):
+        cb.limits.CollisionAvoidance(panda, [ball], safety_distance=0.1, influence_distance=0.05)
+    with pytest.raises(UnknownNameError):
+        cb.limits.CollisionAvoidance(panda, [ball], links=["no_link"])
+    with pytest.raises(InputError, match="two different links"):
+        cb.limits.CollisionAvoidance(panda, self_pairs=[("panda_link1", "panda_link1")])
+    with pytest.raises(InputError, match="'model'"):
+        cb.limits.CollisionAvoidance(panda, self_pairs="all")
+    with pytest.raises(InputError, match="gain"):
+        cb.limits.CollisionAvoidance(panda, [ball], gain=2.0)
