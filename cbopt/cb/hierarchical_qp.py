@@ -45,12 +45,16 @@ from cbopt.cb.controllers.base import Controller, TaskRows
 from cbopt.cb.convergence import ConvergencePredicate, Status
 from cbopt.cb.hqp import DEFAULT_BACKEND, Equality, HQPSolution, Inequality, backends
 from cbopt.cb.hqp.cascade import LexicographicSettings, run_cascade
+from cbopt.cb.hqp.daqp_hierarchy import solve_daqp_hierarchy
 from cbopt.cb.limits import Box, Limit, Rows, default_limits, merge_boxes
 from cbopt.cb.state import ControlState
 from cbopt.checks import FloatArray, positive
 from cbopt.errors import InputError, UnknownNameError
 from cbopt.fields import documented
 from cbopt.model import RobotModel
+
+HIERARCHIES = ("cascade", "daqp")
+"""The solvers of a whole hierarchy (:attr:`HQPSettings.hierarchy`)."""
 
 
 @documented
@@ -60,6 +64,12 @@ class HQPSettings:
 
     backend: str = DEFAULT_BACKEND
     """Level-QP back-end (see :mod:`cbopt.cb.hqp`)."""
+    hierarchy: str = "cascade"
+    """How the whole hierarchy is solved: ``"cascade"``, the null-space cascade of
+    :mod:`cbopt.cb.hqp.cascade` (level QPs by ``backend``), or ``"daqp"``, one call of
+    DAQP's hierarchical mode (:mod:`cbopt.cb.hqp.daqp_hierarchy`: the same solution where
+    every level is attained or has rows of one norm, the row-normalised one elsewhere;
+    no damping). A tick the DAQP hierarchy fails is solved by the cascade."""
     fallback: tuple[str, ...] | None = None
     """Back-ends tried in order on a level QP the primary one fails; ``None`` = every
     other available one (:data:`~cbopt.cb.hqp.backends.FALLBACK_ORDER`), ``()`` = none.
@@ -203,6 +213,10 @@ class HierarchicalQP:
         self._limits: list[Limit] = []
         for limit in limits:
             self.add_limit(limit)
+        if s.hierarchy not in HIERARCHIES:
+            raise InputError(
+                f"hierarchy must be one of {', '.join(map(repr, HIERARCHIES))}, got {s.hierarchy!r}"
+            )
         self.backends = backends.chain(s.backend, s.fallback, backend_settings)
         self.backend = self.backends[0]
         """The primary back-end (:attr:`backends` adds its fall-backs)."""
@@ -379,14 +393,23 @@ class HierarchicalQP:
         composite = Composite.of(composite)
         state = ControlState.of(self.robot, sensors)
         problem, used = self._problem(state, composite, dt, acceleration)  # checks dt
-        solution = run_cascade(problem.levels, problem.lower, problem.upper, self.backends,
-                               self.settings.solver)  # fmt: skip
+        solution = self._solve_problem(problem)
         command = solution.x
         velocity = state.v + dt * command if acceleration else command
         self._drop_left(composite)
         self._observe(state, used, velocity, dt)
         self.last = HQPStep(command, solution, composite, self.statuses)
         return command
+
+    def _solve_problem(self, problem: TickProblem) -> HQPSolution:
+        s = self.settings
+        if s.hierarchy == "daqp":
+            solution = solve_daqp_hierarchy(problem.levels, problem.lower, problem.upper,
+                                            minimum_norm=s.solver.minimum_norm)  # fmt: skip
+            if solution.ok:
+                return solution
+        return run_cascade(problem.levels, problem.lower, problem.upper, self.backends,
+                           s.solver)  # fmt: skip
 
     def _levels(
         self, state: ControlState, composite: Composite, acceleration: bool

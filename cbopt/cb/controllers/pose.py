@@ -36,6 +36,7 @@ from cbopt.model import RobotModel
 from cbopt.world import as_pose
 
 _FRAMES = ("local", "world")
+_I3 = np.eye(3)
 
 
 def _axis_weights(value: ArrayLike, name: str) -> FloatArray:
@@ -47,8 +48,29 @@ def _axis_weights(value: ArrayLike, name: str) -> FloatArray:
 
 
 def _blockdiag(R: FloatArray, M: FloatArray) -> FloatArray:
-    """``diag(R, R) M`` for ``M`` of 6 rows."""
-    return np.vstack((R @ M[:3], R @ M[3:]))
+    """``diag(R, R) M`` for ``M`` of 6 rows (a 6-vector or a 6 × n matrix)."""
+    out = np.empty_like(M)
+    np.matmul(R, M[:3], out=out[:3])
+    np.matmul(R, M[3:], out=out[3:])
+    return out
+
+
+def _checked_pose(value: object, name: str) -> pin.SE3:
+    """``value`` as an SE3 (:func:`~cbopt.world.as_pose`), with a fast path for an
+    ``SE3`` (the per-tick case of a moving target): the same checks, finite and
+    ``‖RᵀR − I‖_max ≤ 1e-9`` with ``det R > 0``, without ``numpy.allclose``'s overhead."""
+    if isinstance(value, pin.SE3):
+        R = value.rotation
+        H = value.homogeneous
+        if np.isfinite(H).all() and np.abs(R.T @ R - _I3).max() <= 1e-9:
+            det = (
+                R[0, 0] * (R[1, 1] * R[2, 2] - R[1, 2] * R[2, 1])
+                - R[0, 1] * (R[1, 0] * R[2, 2] - R[1, 2] * R[2, 0])
+                + R[0, 2] * (R[1, 0] * R[2, 1] - R[1, 1] * R[2, 0])
+            )
+            if det > 0:
+                return pin.SE3(value)
+    return as_pose(value, name)
 
 
 class _PoseController(TargetController):
@@ -102,7 +124,7 @@ class _PoseController(TargetController):
         return Sigma(frames=self.frames)
 
     def _check_target(self, value: object) -> FloatArray:
-        pose = as_pose(value, f"{self.name} target")
+        pose = _checked_pose(value, f"{self.name} target")
         self._target_inverse = pose.inverse()
         return pose.homogeneous.copy()
 
@@ -126,7 +148,7 @@ class _PoseController(TargetController):
         e, Jlog = pin.log6(E).vector, pin.Jlog6(E)
         if self.expressed_in == "world":
             R = self._target_inverse.rotation.T
-            e, Jlog = np.concatenate((R @ e[:3], R @ e[3:])), _blockdiag(R, Jlog)
+            e, Jlog = _blockdiag(R, e), _blockdiag(R, Jlog)
         return e, Jlog, self._local_jacobian(state, T)
 
     def _parts(self, state: ControlState) -> tuple[FloatArray, FloatArray, FloatArray]:

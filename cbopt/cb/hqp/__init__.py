@@ -35,6 +35,11 @@ and a level that no back-end solves is ``FAILED`` with its residuals, never a si
   it is the slowest.
 - ``"numpy"``: the closed-form null-space projection reference; equality levels only.
 
+Apart from the back-ends of the cascade's level QPs, :mod:`.daqp_hierarchy` solves a whole
+hierarchy in one call of DAQP's own hierarchical mode (``HQPSettings(hierarchy="daqp")``
+in :class:`~cbopt.cb.HierarchicalQP`); its module docstring states what that solves
+(rows normalised within a level) and where it equals the cascade.
+
 Bounds may be scalars (broadcast to every variable) or ``(n,)`` vectors.
 """
 
@@ -48,6 +53,7 @@ from numpy.typing import ArrayLike
 from cbopt.cb.hqp import backends
 from cbopt.cb.hqp.backends import Backend
 from cbopt.cb.hqp.cascade import LexicographicSettings, run_cascade
+from cbopt.cb.hqp.daqp_hierarchy import DaqpHierarchySettings, solve_daqp_hierarchy
 from cbopt.cb.hqp.levels import (
     Equality,
     Inequality,
@@ -65,12 +71,14 @@ DEFAULT_BACKEND = "daqp"
 __all__ = [
     "DEFAULT_BACKEND",
     "Attempt",
+    "DaqpHierarchySettings",
     "Equality",
     "HQPSolution",
     "Inequality",
     "LevelStatus",
     "LexicographicSettings",
     "backends",
+    "solve_daqp_hierarchy",
     "solve_lexicographic",
 ]
 

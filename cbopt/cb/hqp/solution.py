@@ -57,10 +57,11 @@ class HQPSolution:
         Per level, a :class:`LevelStatus`.
     ranks
         Per level, how many directions it fixed (the rank of ``A_k`` restricted to the null
-        space of the levels above; 0 for inequality levels).
+        space of the levels above; 0 for inequality levels); ``None`` from a solver that
+        does not factor the levels (:mod:`~cbopt.cb.hqp.daqp_hierarchy`).
     nullity
         Dimension of the freedom left after the last level (spent on ``min ‖x‖²`` when
-        ``minimum_norm`` is on).
+        ``minimum_norm`` is on); ``None`` as for ``ranks``.
     backend
         Name of the primary back-end (the first one tried on every level QP).
     qp_solves
@@ -84,8 +85,8 @@ class HQPSolution:
 
     x: FloatArray
     level_status: tuple[LevelStatus, ...]
-    ranks: tuple[int, ...]
-    nullity: int
+    ranks: tuple[int, ...] | None
+    nullity: int | None
     backend: str
     qp_solves: int
     levels: tuple[Level, ...] = field(repr=False, default=())

@@ -68,8 +68,8 @@ def merge_boxes(boxes: Sequence[Box], n: int) -> Box:
     """The boxes merged in order (module docstring): each clipped into the intersection
     of those before it, so the result is never empty and an earlier box always holds."""
     lower, upper = np.full(n, -np.inf), np.full(n, np.inf)
-    for box in boxes:
-        lo = np.clip(box.lower, lower, upper)
-        hi = np.clip(box.upper, lower, upper)
+    for box in boxes:  # np.minimum/np.maximum: np.clip's Python wrapper costs more
+        lo = np.minimum(np.maximum(box.lower, lower), upper)
+        hi = np.minimum(np.maximum(box.upper, lower), upper)
         lower, upper = lo, np.maximum(hi, lo)
     return Box(lower, upper)
