@@ -23,7 +23,19 @@ effort limits as an inequality level). Per back-end and case: the median µs per
 QPs it solved, its failures alone (``fallback=()``), the failures and fall-backs used
 with the default fall-backs, and the largest bound violation.
 
-Run: ``python benchmarks/hqp_vs_pink.py`` (needs the ``bench`` extra for pin-pink).
+First, the IK table (:func:`ik_table`): the Panda and Talos with 1–4 strict levels (Panda:
+hand pose; pose ◁ posture; position ◁ orientation ◁ posture; and the elbow's height as a
+third level; Talos: both feet and the left hand; feet ◁ posture; feet ◁ CoM ◁ posture; and
+the hand as a third level), one moving target, each closed loop timed over 1000 interleaved
+steps: cbopt's cascade with every back-end, cbopt with DAQP's hierarchical mode, pink's
+``solve_ik`` (the same tasks weighted, a posture at cost 1e-3) with every solver
+qpsolvers has here, and the floor — FK and the tasks' frame Jacobians in Pinocchio alone;
+and the Panda pose ◁ posture with self-collision avoidance, cbopt's
+:class:`~cbopt.cb.limits.CollisionAvoidance` on the model's pairs against pink's
+``SelfCollisionBarrier`` on the same pairs.
+
+Run: ``python benchmarks/hqp_vs_pink.py`` (needs the ``bench`` extra for pin-pink); pin BLAS
+to one thread (``OMP_NUM_THREADS=1``).
 """
 
 from __future__ import annotations
@@ -234,8 +246,203 @@ def backends_on_the_same_problems(cases: dict[str, list[cb.TickProblem]]) -> Non
                   f"{sum(sum(s.fallback) for s in rescued):10d} {violation:11.1e}")  # fmt: skip
 
 
+# ---------------------------------------------------------------------- the IK table
+IK_STEPS = 1000  # timed steps per runner (after WARMUP), medians printed
+
+
+def paired_medians(runners: dict[str, Callable[[int], object]], steps: int) -> dict[str, float]:
+    """Median step time (s) of each closed loop, all run step by step in alternation."""
+    for k in range(WARMUP):
+        for f in runners.values():
+            f(k)
+    times: dict[str, list[float]] = {name: [] for name in runners}
+    for k in range(WARMUP, WARMUP + steps):
+        for name, f in runners.items():
+            start = time.perf_counter()
+            f(k)
+            times[name].append(time.perf_counter() - start)
+    return {name: statistics.median(values) for name, values in times.items()}
+
+
+class IKCase:
+    """A robot and ``levels`` strict levels of pose-type tasks over a posture, one moving
+    target (the first task's frame on a circle), for cbopt; the same tasks weighted for
+    pink (``pink_specs``: ``(frame, position_cost, orientation_cost)`` or ``("com",)``);
+    ``frames``: what the floor computes (FK and one Jacobian per frame)."""
+
+    def __init__(self, robot_name: str, levels: int, *, barrier: bool = False) -> None:
+        robot = robots.load(robot_name)
+        self.robot, self.levels, self.barrier = robot, levels, barrier
+        if robot_name == "panda":
+            hand, elbow = "panda_hand", "panda_link4"
+            self.moving_frame = hand
+            start = robot.frame_placement(robot.q0, hand)
+            pose = cb.FramePose(robot, hand, start, "arm", gain=RATE)
+            position = cb.FramePosition(robot, hand, start.translation, "arm", gain=RATE)
+            orientation = cb.FrameOrientation(robot, hand, start.rotation, "arm", gain=RATE)
+            height = cb.FramePosition(robot, elbow, robot.frame_position(robot.q0, elbow),
+                                      "arm", axes="z", gain=RATE)  # fmt: skip
+            posture = cb.Posture(robot, tau="arm", gain=RATE)
+            stacks = {1: [pose], 2: [pose, posture], 3: [position, orientation, posture],
+                      4: [position, orientation, height, posture]}  # fmt: skip
+            specs = {1: [(hand, 1.0, 1.0)], 2: [(hand, 1.0, 1.0)], 3: [(hand, 1.0, 1.0)],
+                     4: [(hand, 1.0, 1.0), (elbow, [0.0, 0.0, 0.1], 0.0)]}  # fmt: skip
+            self.movers = [pose if levels <= 2 else position]
+        else:
+            feet = []
+            for sole in ("left_sole_link", "right_sole_link"):
+                T = robot.frame_placement(robot.q0, sole)
+                feet.append(cb.FramePose(robot, sole, T, gain=RATE))
+            c0 = robot.com(robot.q0) + np.array([0.0, 0.0, -0.03])
+            com = cb.CenterOfMass(robot, c0, gain=RATE)
+            hand = "gripper_left_base_link"
+            self.moving_frame = hand
+            reach = cb.FramePose(robot, hand, robot.frame_placement(robot.q0, hand),
+                                 "left_arm", gain=RATE)  # fmt: skip
+            posture = cb.Posture(robot, gain=RATE)
+            both = tuple(feet)
+            stacks = {1: [(*feet, reach)], 2: [both, posture], 3: [both, com, posture],
+                      4: [both, com, reach, posture]}  # fmt: skip
+            sole_specs = [("left_sole_link", 1.0, 1.0), ("right_sole_link", 1.0, 1.0)]
+            grip = (hand, 1.0, 1.0)
+            specs = {1: [*sole_specs, grip], 2: sole_specs, 3: [*sole_specs, ("com",)],
+                     4: [*sole_specs, ("com",), grip]}  # fmt: skip
+            self.movers = [reach] if levels in (1, 4) else [com]
+        self.composite = cb.stack(*stacks[levels])
+        self.pink_specs = specs[levels]
+        self.frames = sorted({spec[0] for spec in self.pink_specs if spec[0] != "com"})
+        self.name = f"{robot_name} {levels} level{'s' if levels > 1 else ''}" + (
+            " + self-collision" if barrier else "")  # fmt: skip
+
+    def target(self, controller: cb.Controller, k: int) -> object:
+        """The moving target of ``controller`` at step ``k`` (a circle of 5 cm)."""
+        if isinstance(controller, cb.FramePose):
+            start = self.robot.frame_placement(self.robot.q0, controller.frame)
+            return pin.SE3(start.rotation, circle(start.translation, k))
+        if isinstance(controller, cb.CenterOfMass):
+            return circle(self.robot.com(self.robot.q0) + np.array([0, 0, -0.03]), k, 0.02)
+        return circle(self.robot.frame_position(self.robot.q0, self.moving_frame), k)
+
+    def cbopt_step(self, settings: cb.HQPSettings) -> Callable[[int], None]:
+        robot = self.robot
+        hqp = cb.HierarchicalQP(robot, settings)
+        if self.barrier:
+            hqp.add_limit(cb.limits.CollisionAvoidance(robot, self_pairs="model"))
+        targets = {c: [self.target(c, k) for k in range(WARMUP + IK_STEPS)] for c in self.movers}
+        state = {"q": robot.q0.copy()}
+
+        def step(k: int) -> None:
+            for controller, path in targets.items():
+                controller.target = path[k]
+            v = hqp.solve(state["q"], self.composite, DT)
+            state["q"] = robot.integrate(state["q"], v * DT)
+
+        return step
+
+    def pink_step(self, solver: str) -> Callable[[int], None]:
+        import pink
+        from pink.barriers import SelfCollisionBarrier
+        from pink.tasks import ComTask, FrameTask, PostureTask
+
+        robot = self.robot
+        extra = {}
+        if self.barrier:
+            extra = {"collision_model": robot.collision_model,
+                     "collision_data": robot.collision_model.createData()}  # fmt: skip
+        config = pink.Configuration(robot.model, robot.model.createData(), robot.q0.copy(),
+                                    **extra)  # fmt: skip
+        gain = RATE * DT
+        tasks, movers = [], []
+        for spec in self.pink_specs:
+            if spec[0] == "com":
+                task = ComTask(cost=1.0, gain=gain)
+                task.set_target(robot.com(robot.q0) + np.array([0, 0, -0.03]))
+                if any(isinstance(c, cb.CenterOfMass) for c in self.movers):
+                    movers.append(("com", task))
+            else:
+                frame, position_cost, orientation_cost = spec
+                task = FrameTask(frame, position_cost=position_cost,
+                                 orientation_cost=orientation_cost, gain=gain)  # fmt: skip
+                task.set_target(robot.frame_placement(robot.q0, frame))
+                if frame == self.moving_frame and not any(
+                    isinstance(c, cb.CenterOfMass) for c in self.movers
+                ):
+                    movers.append((frame, task))
+            tasks.append(task)
+        posture = PostureTask(cost=1e-3, gain=gain)
+        posture.set_target(robot.q0)
+        tasks.append(posture)
+        barriers = []
+        if self.barrier:
+            pairs = len(robot.collision_model.collisionPairs)
+            barriers = [SelfCollisionBarrier(n_collision_pairs=pairs, d_min=0.01)]
+        state = {"q": robot.q0.copy()}
+
+        def step(k: int) -> None:
+            for which, task in movers:
+                if which == "com":
+                    task.set_target(circle(robot.com(robot.q0) + np.array([0, 0, -0.03]), k, 0.02))
+                else:
+                    start = robot.frame_placement(robot.q0, which)
+                    task.set_target(pin.SE3(start.rotation, circle(start.translation, k)))
+            config.update(state["q"])
+            v = pink.solve_ik(config, tasks, DT, solver=solver, barriers=barriers or None,
+                              safety_break=False)  # fmt: skip
+            state["q"] = pin.integrate(robot.model, state["q"], v * DT)
+
+        return step
+
+    def floor_step(self) -> Callable[[int], None]:
+        """FK and the frame Jacobians of the tasks' frames (and the CoM Jacobian)."""
+        model = self.robot.model
+        data = model.createData()
+        ids = [model.getFrameId(f) for f in self.frames]
+        com = any(spec[0] == "com" for spec in self.pink_specs)
+        q = self.robot.q0.copy()
+
+        def step(k: int) -> None:
+            pin.computeJointJacobians(model, data, q)
+            pin.updateFramePlacements(model, data)
+            for i in ids:
+                pin.getFrameJacobian(model, data, i, pin.LOCAL_WORLD_ALIGNED)
+            if com:
+                pin.jacobianCenterOfMass(model, data, q, False)
+
+        return step
+
+
+def ik_table() -> None:
+    """µs per closed-loop control step (targets, task build, solve, integration), medians
+    of IK_STEPS interleaved steps, per case: cbopt's cascade with each back-end and DAQP's
+    hierarchy, pink's solve_ik with each solver, and the FK + Jacobian floor; ratios to
+    pink's fastest solver."""
+    import qpsolvers
+
+    backends = [b for b in cb.hqp.backends.available() if b != "numpy"]
+    pink_solvers = [s for s in ("daqp", "proxqp", "osqp", "quadprog")
+                    if s in qpsolvers.available_solvers]  # fmt: skip
+    cases = [IKCase(robot, levels) for robot in ("panda", "talos") for levels in (1, 2, 3, 4)]
+    cases += [IKCase("panda", 2, barrier=True)]
+    print(f"control steps, µs (medians of {IK_STEPS} interleaved steps); ratio = / pink's fastest")
+    for case in cases:
+        runners: dict[str, Callable[[int], object]] = {}
+        for backend in backends:
+            runners[f"cbopt {backend}"] = case.cbopt_step(cb.HQPSettings(backend=backend))
+        runners["cbopt daqp-hierarchy"] = case.cbopt_step(cb.HQPSettings(hierarchy="daqp"))
+        for solver in pink_solvers:
+            runners[f"pink {solver}"] = case.pink_step(solver)
+        runners["floor (FK + J)"] = case.floor_step()
+        medians = paired_medians(runners, IK_STEPS)
+        fastest_pink = min(t for name, t in medians.items() if name.startswith("pink"))
+        cells = "  ".join(f"{name} {t * 1e6:7.1f} ({t / fastest_pink:4.2f}×)"
+                          for name, t in medians.items())  # fmt: skip
+        print(f"{case.name:<26} {cells}")
+
+
 def main() -> None:
     warnings.simplefilter("ignore")  # qpsolvers' sparse-conversion notices for OSQP
+    ik_table()
+    print()
     cases = [panda_case(2), panda_case(3), ubot_case(), talos_case()]
     rows = []
     for case in cases:
