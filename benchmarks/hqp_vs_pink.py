@@ -40,6 +40,7 @@ to one thread (``OMP_NUM_THREADS=1``).
 
 from __future__ import annotations
 
+import logging
 import statistics
 import time
 import warnings
@@ -251,13 +252,16 @@ IK_STEPS = 1000  # timed steps per runner (after WARMUP), medians printed
 
 
 def paired_medians(runners: dict[str, Callable[[int], object]], steps: int) -> dict[str, float]:
-    """Median step time (s) of each closed loop, all run step by step in alternation."""
+    """Median step time (s) of each closed loop, all run step by step in alternation, the
+    order rotated every step (the runner after a heavy one finds the caches cold)."""
     for k in range(WARMUP):
         for f in runners.values():
             f(k)
     times: dict[str, list[float]] = {name: [] for name in runners}
+    order = list(runners.items())
     for k in range(WARMUP, WARMUP + steps):
-        for name, f in runners.items():
+        shift = k % len(order)
+        for name, f in order[shift:] + order[:shift]:
             start = time.perf_counter()
             f(k)
             times[name].append(time.perf_counter() - start)
@@ -441,6 +445,7 @@ def ik_table() -> None:
 
 def main() -> None:
     warnings.simplefilter("ignore")  # qpsolvers' sparse-conversion notices for OSQP
+    logging.getLogger().setLevel(logging.ERROR)  # pink's notices of q a hair past a limit
     ik_table()
     print()
     cases = [panda_case(2), panda_case(3), ubot_case(), talos_case()]

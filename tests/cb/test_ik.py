@@ -252,3 +252,18 @@ def test_collision_bad_input_is_named(ball_scene, arm):
         cb.limits.CollisionAvoidance(panda, self_pairs="all")
     with pytest.raises(InputError, match="gain"):
         cb.limits.CollisionAvoidance(panda, [ball], gain=2.0)
+
+
+def test_a_velocity_rate_limit_bounds_the_change_of_the_command(panda):
+    """Fed its last command as the measured velocity, a far target's command ramps up by
+    at most ā dt per step instead of jumping to the speed limits."""
+    hqp = cb.HierarchicalQP(panda)
+    rate = 5.0  # rad/s²
+    hqp.add_limit(cb.limits.VelocityRateLimit(panda, rate))
+    far = cb.FramePosition(panda, "panda_hand", [0.3, 0.5, 0.3], "arm", gain=20.0)
+    q, v = panda.q0, np.zeros(panda.nv)
+    for k in range(30):
+        command = hqp.solve(cb.SensorSnapshot(k * DT, q, v), far, DT)
+        assert np.all(np.abs(command - v) <= rate * DT + 1e-9)
+        q, v = panda.integrate(q, command * DT), command
+    assert np.abs(v).max() > 10 * rate * DT  # it did speed up, step by step

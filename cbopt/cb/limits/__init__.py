@@ -4,10 +4,11 @@
 :class:`Box` on the command or :class:`Rows` of inequalities, at the velocity and/or the
 acceleration level) and how boxes are merged; :mod:`~cbopt.cb.limits.joints` the robot's
 own: :class:`PositionLimit`, :class:`VelocityLimit`, :class:`AccelerationLimit`,
-:class:`EffortLimit` and :func:`default_limits`; :mod:`~cbopt.cb.limits.collision` the
-velocity dampers of :class:`CollisionAvoidance` (obstacles and self-collision). A user's
-limit (a minimum height of a frame, a keep-out plane …) subclasses :class:`Limit` and is
-added with :meth:`cbopt.cb.HierarchicalQP.add_limit`.
+:class:`EffortLimit`, :class:`VelocityRateLimit` and :func:`default_limits`;
+:mod:`~cbopt.cb.limits.collision` the velocity dampers of :class:`CollisionAvoidance`
+(obstacles and self-collision). A user's limit (a minimum height of a frame, a keep-out
+plane …) subclasses :class:`Limit` and is added with
+:meth:`cbopt.cb.HierarchicalQP.add_limit`.
 """
 
 from cbopt.cb.limits.base import Box, Limit, Rows, merge_boxes
@@ -17,6 +18,7 @@ from cbopt.cb.limits.joints import (
     EffortLimit,
     PositionLimit,
     VelocityLimit,
+    VelocityRateLimit,
     default_limits,
 )
 
@@ -29,6 +31,7 @@ __all__ = [
     "PositionLimit",
     "Rows",
     "VelocityLimit",
+    "VelocityRateLimit",
     "default_limits",
     "merge_boxes",
 ]

@@ -26,6 +26,9 @@ and floating bases have none), ``v̄`` the speed limits, ``ā`` the acceleration
   (v̄ − v)/dt``.
 - :class:`AccelerationLimit` — acceleration level ``−ā ≤ a ≤ ā`` (no velocity-level
   constraint).
+- :class:`VelocityRateLimit` — velocity level, the acceleration that the new command
+  implies from the measured velocity, ``|v − v_meas| ≤ ā dt`` (opt-in: a kinematic
+  controller whose sensed ``v`` is its last command changes it smoothly).
 - :class:`EffortLimit` — acceleration level, the torques of the rigid-body dynamics
   within the effort limits, ``−τ̄ − h(q, v) ≤ M(q) a ≤ τ̄ − h(q, v)`` (:class:`Rows`: the
   least violation when gravity alone exceeds them), on the joints with a finite limit.
@@ -93,6 +96,21 @@ class AccelerationLimit(Limit):
 
     def acceleration(self, state: ControlState, dt: float) -> Box:
         return Box(-self.limit, self.limit)
+
+
+class VelocityRateLimit(Limit):
+    """``v_meas − ā dt ≤ v ≤ v_meas + ā dt`` (module docstring) on ``robot``'s joints;
+    ``limit``: ``ā``, a scalar or ``(nv,)`` (rad/s², m/s²). With a bare ``q`` the measured
+    velocity is zero, so each step's speed is at most ``ā dt``."""
+
+    name = "velocity rate limits"
+
+    def __init__(self, robot: RobotModel, limit: ArrayLike = 20.0) -> None:
+        self.limit = _per_dof(limit, "velocity rate limit", robot.nv)
+
+    def velocity(self, state: ControlState, dt: float) -> Box:
+        step = self.limit * dt
+        return Box(state.v - step, state.v + step)
 
 
 class PositionLimit(Limit):
