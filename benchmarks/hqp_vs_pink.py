@@ -425,14 +425,18 @@ def ik_table() -> None:
     backends = [b for b in cb.hqp.backends.available() if b != "numpy"]
     pink_solvers = [s for s in ("daqp", "proxqp", "osqp", "quadprog")
                     if s in qpsolvers.available_solvers]  # fmt: skip
-    cases = [IKCase(robot, levels) for robot in ("panda", "talos") for levels in (1, 2, 3, 4)]
-    cases += [IKCase("panda", 2, barrier=True)]
+    specs = [(robot, levels, False) for robot in ("panda", "talos") for levels in (1, 2, 3, 4)]
+    specs += [("panda", 2, True)]
     print(f"control steps, µs (medians of {IK_STEPS} interleaved steps); ratio = / pink's fastest")
-    for case in cases:
-        runners: dict[str, Callable[[int], object]] = {}
-        for backend in backends:
-            runners[f"cbopt {backend}"] = case.cbopt_step(cb.HQPSettings(backend=backend))
-        runners["cbopt daqp-hierarchy"] = case.cbopt_step(cb.HQPSettings(hierarchy="daqp"))
+    for robot, levels, barrier in specs:
+        case = IKCase(robot, levels, barrier=barrier)
+        settings = {f"cbopt {b}": cb.HQPSettings(backend=b) for b in backends}
+        settings["cbopt daqp-hierarchy"] = cb.HQPSettings(hierarchy="daqp")
+        runners: dict[str, Callable[[int], object]] = {
+            # each its own robot and controllers: no shared Pinocchio data between loops
+            name: IKCase(robot, levels, barrier=barrier).cbopt_step(s)
+            for name, s in settings.items()
+        }
         for solver in pink_solvers:
             runners[f"pink {solver}"] = case.pink_step(solver)
         runners["floor (FK + J)"] = case.floor_step()

@@ -18,6 +18,10 @@ hierarchical QP.
 >>> bool(reach.potential(q) < 1e-6), str(hqp.status(reach))
 (True, '1')
 
+Controllers that share a level may be weighed (:class:`Weighted`: the level minimises
+``Σ_i w_i ‖J_i v − b_i‖²``, strict between levels); :func:`solve_ik` and
+:func:`inverse_kinematics` are the one-call IK (:mod:`.ik`).
+
 Modules: :mod:`.resources` (σ, τ, sensor snapshots), :mod:`.controllers` (the kinds),
 :mod:`.composite` (``subject_to``, :func:`stack`), :mod:`.convergence` (X / − / 0 / 1),
 :mod:`.limits` (the QP's limits as objects), :mod:`.hierarchical_qp` (:class:`HierarchicalQP`) and

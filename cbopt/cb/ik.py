@@ -157,8 +157,10 @@ def inverse_kinematics(
     ``max_iterations`` the budget, ``step_tolerance`` the ``‖v‖ dt`` (rad, m) below which
     the solve has stalled, ``goals`` the controllers that must be reached (default: the
     module docstring's), ``qp`` a QP to reuse (as for :func:`solve_ik`; a new one has the
-    default limits and damps only levels conditioned worse than 0.01, so that the
-    Gauss–Newton steps keep converging fast close to the goal)."""
+    default limits, damps only levels conditioned worse than 0.01, so that the
+    Gauss–Newton steps keep converging fast close to the goal, and damps the levels whose
+    step meets a constraint with ``constrained_damping = 0.2``, against chatter at the
+    limits and barriers: :class:`~cbopt.cb.hqp.LexicographicSettings`)."""
     composite = _composite(tasks)
     hqp = _qp(robot, composite, qp, _IK_SETTINGS)
     is_goal = _goals(composite, goals)

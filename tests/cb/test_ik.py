@@ -267,3 +267,10 @@ def test_a_velocity_rate_limit_bounds_the_change_of_the_command(panda):
         assert np.all(np.abs(command - v) <= rate * DT + 1e-9)
         q, v = panda.integrate(q, command * DT), command
     assert np.abs(v).max() > 10 * rate * DT  # it did speed up, step by step
+
+
+def test_the_barrier_refuses_the_acceleration_level(ball_scene):
+    panda, ball = ball_scene
+    hqp = _exact_barrier_qp(panda, cb.limits.CollisionAvoidance(panda, [ball]))
+    with pytest.raises(InputError, match="velocity-level limit"):
+        hqp.solve_acceleration(panda.q0, cb.Posture(panda), DT)

@@ -140,6 +140,15 @@ class CollisionAvoidance(Limit):
         self.last_distances: dict[tuple[str, str], float] = {}
         """The narrow-phase distances (m) of the pairs within ``d_i`` at the last call."""
 
+    def acceleration(self, state: ControlState, dt: float) -> Rows | None:
+        """Not modelled: a velocity damper constrains ``v``; at the acceleration level it
+        would need ``d̈``. Raises :class:`~cbopt.errors.InputError` rather than leave the
+        pairs unguarded."""
+        raise InputError(
+            f"{self.name} is a velocity-level limit: use HierarchicalQP.solve, not the "
+            "acceleration or torque level"
+        )
+
     def distances(self, q: object) -> dict[tuple[str, str], float]:
         """Every pair's distance (m) at ``q`` (no broad phase: for checks and plots)."""
         q = self.robot.check_q(q)  # type: ignore[arg-type]  # check_q checks it
