@@ -407,6 +407,12 @@ def test_pose_bad_input_is_named(panda):
         cb.FramePose(panda, "panda_hand", T, expressed_in="target")
     with pytest.raises(InputError, match="orthonormal"):
         cb.FramePose(panda, "panda_hand", 2.0 * np.eye(4) - np.diag([0, 0, 0, 1.0]))
+    pose = cb.FramePose(panda, "panda_hand", T)
+    for bad, words in ((pin.SE3(2.0 * np.eye(3), np.zeros(3)), "orthonormal"),
+                       (pin.SE3(np.diag([1.0, 1.0, -1.0]), np.zeros(3)), "reflection"),
+                       (pin.SE3(np.eye(3), np.array([np.nan, 0.0, 0.0])), "finite")):  # fmt: skip
+        with pytest.raises(InputError, match=words):
+            pose.target = bad
     with pytest.raises(UnknownNameError):
         cb.FramePose(panda, "no_such_frame", T)
     with pytest.raises(InputError, match="two frames"):

@@ -19,6 +19,7 @@ height only …) are meant. ``‖e_w‖ = ‖e‖``.
 
 from __future__ import annotations
 
+import math
 from abc import abstractmethod
 from collections.abc import Sequence
 
@@ -36,7 +37,6 @@ from cbopt.model import RobotModel
 from cbopt.world import as_pose
 
 _FRAMES = ("local", "world")
-_I3 = np.eye(3)
 
 
 def _axis_weights(value: ArrayLike, name: str) -> FloatArray:
@@ -57,19 +57,21 @@ def _blockdiag(R: FloatArray, M: FloatArray) -> FloatArray:
 
 def _checked_pose(value: object, name: str) -> pin.SE3:
     """``value`` as an SE3 (:func:`~cbopt.world.as_pose`), with a fast path for an
-    ``SE3`` (the per-tick case of a moving target): the same checks, finite and
-    ``‖RᵀR − I‖_max ≤ 1e-9`` with ``det R > 0``, without ``numpy.allclose``'s overhead."""
+    ``SE3`` (the per-tick case of a moving target): the same checks — finite, ``RᵀR = I``
+    to 1e-9 per entry, ``det R > 0`` — on Python floats, without ``numpy.allclose``'s
+    overhead."""
     if isinstance(value, pin.SE3):
-        R = value.rotation
-        H = value.homogeneous
-        if np.isfinite(H).all() and np.abs(R.T @ R - _I3).max() <= 1e-9:
-            det = (
-                R[0, 0] * (R[1, 1] * R[2, 2] - R[1, 2] * R[2, 1])
-                - R[0, 1] * (R[1, 0] * R[2, 2] - R[1, 2] * R[2, 0])
-                + R[0, 2] * (R[1, 0] * R[2, 1] - R[1, 1] * R[2, 0])
-            )
-            if det > 0:
-                return pin.SE3(value)
+        (a, b, c), (d, e, f), (g, h, i) = value.rotation.tolist()
+        x, y, z = value.translation.tolist()
+        gram_error = max(
+            abs(a * a + d * d + g * g - 1.0), abs(b * b + e * e + h * h - 1.0),
+            abs(c * c + f * f + i * i - 1.0), abs(a * b + d * e + g * h),
+            abs(a * c + d * f + g * i), abs(b * c + e * f + h * i),
+        )  # fmt: skip
+        determinant = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+        # a NaN entry makes the determinant NaN, an inf one the Gram error inf: both fail
+        if gram_error <= 1e-9 and determinant > 0 and math.isfinite(x + y + z):
+            return pin.SE3(value)
     return as_pose(value, name)
 
 
