@@ -174,7 +174,10 @@ def inverse_kinematics(
     status, iterations = IKStatus.MAX_ITERATIONS, 0
     state = ControlState(robot, q)
     residuals, reached = _residuals(composite, state)
-    done = lambda: all(r for r, g in zip(reached, is_goal, strict=True) if g)  # noqa: E731
+
+    def done() -> bool:
+        return all(r for r, g in zip(reached, is_goal, strict=True) if g)
+
     level_of = [k for k, level in enumerate(composite.levels) for _ in level]
     costs = _costs(residuals, is_goal, level_of)
     while not done() and iterations < max_iterations:
