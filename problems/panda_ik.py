@@ -204,7 +204,7 @@ def scene(result: PandaIK) -> Scene:
         frame["markers"]["target"].set_transform(T)
 
     view.add_frame_drawer(move_target)
-    view.set_camera(np.array([0.45, 0.0, 0.35]), np.array([1.6, -1.1, 0.9]))
+    view.set_camera(np.array([0.45, 0.0, 0.35]), np.array([1.25, -0.8, 0.75]))
     view.animate(
         Trajectory(t, result.q, result.v, np.zeros_like(result.v)), fps=result.settings.fps
     )
