@@ -1,0 +1,62 @@
+"""The simulator's speed work keeps the algorithm: a short closed-loop run of the uBot box
+task (the box resting and falling asleep, the ball hands approaching and waking it, the
+soft-finger squeeze and the lift: box–table, hand–box and torsion contacts) gives the same
+trajectory as the one stored in ``tests/data/ubot_squeeze_lift.npz``, recorded from the
+code before the optimisations.
+
+The comparison is exact (same operations in the same order give the same floating-point
+numbers); to re-record after a deliberate change of the algorithm, run this file as a
+script: ``python tests/sim/test_reference_run.py``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+import robots
+from cbopt.sim import Simulator
+from cbopt.sim.recording import SimTrajectory
+from cbopt.sim.scripted import box_task_script
+from cbopt.world import World
+
+REFERENCE = Path(__file__).resolve().parent.parent / "data" / "ubot_squeeze_lift.npz"
+FIELDS = ("q", "v", "tau", "box_pose", "box_velocity", "forces")
+#: Every ``EVERY``-th sample is stored (a difference anywhere propagates to the later ones).
+EVERY = 10
+
+
+def _run(sim: Simulator | None = None) -> dict[str, np.ndarray]:
+    """The reference run (1.05 s, 1050 steps: approach, squeeze, lift with soft fingers),
+    every ``EVERY``-th sample."""
+    ubot, world = robots.load("ubot"), World.ubot_box_task()
+    script = box_task_script(ubot, world, move_time=0.3, squeeze_time=0.2, hold_time=0.05)
+    sim = Simulator(ubot, world) if sim is None else sim
+    traj: SimTrajectory = sim.run(script.tracker(ubot), script.phases["lift"] + 0.1)
+    assert traj.box_pose is not None and traj.box_velocity is not None
+    forces = np.stack([traj.contact_forces[link] for link in sim.link_names], axis=1)
+    record = {
+        "q": traj.q,
+        "v": traj.v,
+        "tau": traj.tau,
+        "box_pose": traj.box_pose,
+        "box_velocity": traj.box_velocity,
+        "forces": forces,
+    }
+    return {name: values[::EVERY] for name, values in record.items()}
+
+
+def test_the_run_is_the_stored_one():
+    stored = np.load(REFERENCE)
+    run = _run()
+    for name in FIELDS:
+        np.testing.assert_array_equal(run[name], stored[name], err_msg=name)
+    # and it is the run it claims to be: the box lifted by the squeeze
+    z = run["box_pose"][:, 2]
+    assert z[-1] > z[0] + 0.14
+
+
+if __name__ == "__main__":
+    np.savez_compressed(REFERENCE, **_run())
+    print(f"wrote {REFERENCE}")
