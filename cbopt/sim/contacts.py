@@ -381,13 +381,13 @@ class ContactDynamics:
         joints = [(pairs[k].joint1, pairs[k].joint2) for k in balls]
         T = torsion.rows(self.model, self.data, joints, normals[balls])
         MT = minv @ T.T
-        G, JMT = T @ MT, J @ MT
+        G, JMT = torsion.scaled(T @ MT), J @ MT
         x = np.zeros(balls.size)
         for k in range(self.settings.torsion_passes):
             if k:
                 impulses = self._coulomb(chol, g + JMT @ x, impulses)
                 v_coulomb = v_free + minv @ (J.T @ impulses)
-            x = torsion.impulses(G, T @ v_coulomb, impulses[2::3][balls])
+            x = torsion.solve(G, T @ v_coulomb, impulses[2::3][balls])
         self._torques[balls] = x / self._dt
         return impulses, v_coulomb + MT @ x
 

@@ -43,8 +43,7 @@ one more warm-started ADMM solve while a ball presses on something.
 
 from __future__ import annotations
 
-from ctypes import c_int
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 import daqp
 import numpy as np
@@ -52,8 +51,6 @@ import pinocchio as pin
 
 from cbopt.checks import FloatArray, positive
 from cbopt.errors import InputError, SimulationError
-
-_WORLD = pin.ReferenceFrame.WORLD
 
 
 @dataclass(frozen=True)
@@ -103,36 +100,70 @@ class TorsionalFriction:
             raise InputError(
                 f"settings must be TorsionSolverSettings, got {type(self.settings).__name__}"
             )
+        self._options = asdict(self.settings)  # DAQP's keyword names
+        self._empty: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._signs_model: pin.Model | None = None
+        self._signs: dict[tuple[int, int], FloatArray] = {}
 
     def rows(
         self, model: pin.Model, data: pin.Data, joints: list[tuple[int, int]], normals: FloatArray
     ) -> FloatArray:
         """``T`` (m × nv): the spin of each contact's second joint relative to its first
         about its normal (``joints``: (first, second) joint ids, 0 = the world; ``normals``
-        (m, 3), world frame), from the joint Jacobians in ``data.J`` (after ``crba``)."""
-        T = np.zeros((len(joints), model.nv))
-        for k, (first, second) in enumerate(joints):
-            for joint, sign in ((second, 1.0), (first, -1.0)):
-                if joint:
-                    T[k] += sign * (normals[k] @ pin.getJointJacobian(model, data, joint,
-                                                                      _WORLD)[3:])  # fmt: skip
+        (m, 3), world frame), from the joint Jacobians in ``data.J`` (after ``crba``):
+        ``T_k = n_kᵀ J_ω (s₂ − s₁)`` column by column, where ``s_j`` is 1 on the columns
+        of joint ``j``'s support (its chain to the root) and 0 elsewhere."""
+        if model is not self._signs_model:
+            self._signs_model, self._signs = model, {}
+        # world-aligned angular rows (a joint's Jacobian is their support's columns), in
+        # the row-major layout of pinocchio.getJointJacobian's copy: the same products
+        omega = np.ascontiguousarray(data.J[3:])
+        T = np.empty((len(joints), model.nv))
+        for k, pair in enumerate(joints):
+            signs = self._signs.get(pair)
+            if signs is None:
+                signs = self._signs[pair] = _support(model, pair[1]) - _support(model, pair[0])
+            np.multiply(normals[k] @ omega, signs, out=T[k])
         return T
 
     def impulses(self, G: FloatArray, spin: FloatArray, normal_impulses: FloatArray) -> FloatArray:
         """The torsional impulses ``x`` of (2) (N·m·s) for the Delassus block ``G``, the
         spins ``w`` (rad/s) and the normal impulses ``λ_n`` (N·s, ≥ 0)."""
+        return self.solve(self.scaled(G), spin, normal_impulses)
+
+    @staticmethod
+    def scaled(G: FloatArray) -> tuple[FloatArray, float]:
+        """``(G / s, s)`` with ``s`` the largest diagonal entry of ``G`` (0 when no joint
+        can spin any contact): what :meth:`solve` takes, made once for several spins."""
+        scale = float(G.diagonal().max()) if G.size else 0.0
+        return (np.ascontiguousarray(G / scale) if scale > 0.0 else G), scale
+
+    def solve(
+        self, scaled: tuple[FloatArray, float], spin: FloatArray, normal_impulses: FloatArray
+    ) -> FloatArray:
+        """:meth:`impulses` for ``scaled = scaled(G)``."""
+        H, scale = scaled
         bound = self.coefficient * np.maximum(normal_impulses, 0.0)
         m = bound.size
-        scale = float(np.max(np.diag(G), initial=0.0))
         if scale <= 0.0:  # no joint can spin any of the contacts
             return np.zeros(m)
-        s = self.settings
+        empty = self._empty.get(m)
+        if empty is None:  # the constraint-free rows and senses of DAQP, per size
+            empty = self._empty[m] = (np.zeros((0, m)), np.zeros(m, dtype=np.intc))
         x, _, flag, _ = daqp.solve(
-            np.ascontiguousarray(G / scale), np.ascontiguousarray(spin / scale),
-            np.zeros((0, m)), bound, -bound, np.zeros(m, dtype=c_int),
-            primal_tol=s.primal_tol, dual_tol=s.dual_tol, iter_limit=s.iter_limit,
-            eps_prox=s.eps_prox, eta_prox=s.eta_prox,
+            H, np.ascontiguousarray(spin / scale), empty[0], bound, -bound, empty[1],
+            **self._options,
         )  # fmt: skip
         if flag <= 0:
             raise SimulationError(f"the torsional-friction QP was not solved (DAQP flag {flag})")
         return np.asarray(x, dtype=np.float64)
+
+
+def _support(model: pin.Model, joint: int) -> FloatArray:
+    """1.0 on the velocity columns of ``joint``'s chain to the root (none for the world)."""
+    mask = np.zeros(model.nv)
+    while joint > 0:
+        start = model.idx_vs[joint]
+        mask[start : start + model.nvs[joint]] = 1.0
+        joint = model.parents[joint]
+    return mask
