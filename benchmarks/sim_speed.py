@@ -1,52 +1,81 @@
-"""Simulator speed on the uBot box scene (dt = 1 ms, the joint tracker running), beside a
-loop of bare ``pinocchio.aba`` calls on the same model (the floor of any simulator built
-on it): steps per second, real-time factor, and the ratio of a simulator step to one ABA.
+"""Simulator speed on the uBot box scene (dt = 1 ms, the joint tracker in the loop), beside
+a loop of bare ``pinocchio.aba`` calls on the same model (the floor of any simulator built
+on it) and beside MuJoCo running the same scene (:mod:`mujoco_ubot`: the project's URDF
+through MuJoCo's URDF compiler, the same world, dt, μ and soft fingers) driven by the same
+tracker: µs per step, real-time factor, the ratio of a step to one ABA and to MuJoCo's.
 
 Cases: the box resting on the table, hands free — asleep (the default: nothing moves near
 it, so its contacts are not solved) and with sleeping off (4 box–table contacts solved
 every step) —, the box grasped and held up by the two ball hands (2 hand–box contacts;
 soft fingers, the default, and plain point contacts: the cost of the torsional-friction
 passes), and the whole scripted box task (approach, squeeze, lift, put back, release).
-Aim: ≥ 10× real time on one core.
-Run: ``python benchmarks/sim_speed.py [--quick]``.
+Every case runs cbopt and MuJoCo in turn, ``--repeat`` times, and reports medians (a
+shared machine's slow spells fall on both alike). MuJoCo's time is given twice: its whole
+loop (the same Python tracker, Pinocchio's RNEA, plus ``mj_step``) — the like-for-like
+figure — and ``mj_step`` alone. Then the box height of the whole task in each simulator:
+does MuJoCo lift the box with the same control law too?
+
+Aims of issue 16 (one core): the whole task ≥ 20× real time, a held box ≤ 60 µs/step.
+Run: ``python benchmarks/sim_speed.py [--quick] [--repeat N]`` (MuJoCo is the ``bench``
+extra; without it the MuJoCo columns are left out).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import statistics
 import time
 
-import numpy as np
-import pinocchio as pin
-from _timing import best_time  # benchmarks/ is on sys.path when run as a script
+for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_name, "1")  # one core (before numpy is imported)
 
-import robots
-from cbopt.sim import ContactSettings, JointTracker, Simulator
-from cbopt.sim.scripted import box_task_script
-from cbopt.world import World
+import numpy as np  # noqa: E402
+import pinocchio as pin  # noqa: E402
+from _timing import best_time  # noqa: E402  # benchmarks/ is on sys.path as a script
+
+import robots  # noqa: E402
+from cbopt.sim import ContactSettings, JointTracker, Simulator  # noqa: E402
+from cbopt.sim.scripted import box_task_script  # noqa: E402
+from cbopt.world import World  # noqa: E402
+
+try:
+    from mujoco_ubot import MujocoScene
+except ImportError:  # the bench extra is not installed
+    MujocoScene = None  # type: ignore[assignment, misc]
 
 
-def _time_run(sim: Simulator, controller, duration: float, repeat: int, prepare) -> float:
-    """Best wall time per step over ``repeat`` runs of ``duration`` s after ``prepare()``."""
-    best = np.inf
-    for _ in range(repeat):
-        prepare()
-        start = time.perf_counter()
-        traj = sim.run(controller, duration)
-        best = min(best, (time.perf_counter() - start) / traj.n_steps)
-    return best
+def _cbopt(sim: Simulator, controller, duration: float, prepare) -> tuple[float, np.ndarray]:
+    """Wall time per step of one run of ``duration`` s after ``prepare()``, and the box
+    height after each step."""
+    prepare()
+    start = time.perf_counter()
+    traj = sim.run(controller, duration)
+    elapsed = (time.perf_counter() - start) / traj.n_steps
+    z = np.append(traj.box_pose[1:, 2], sim.box_pose.translation[2])
+    return elapsed, z
+
+
+def _mujoco(scene, controller, duration: float, prepare) -> tuple[float, float, np.ndarray]:
+    """Wall time per step of the whole loop and of ``mj_step`` alone, and the box height."""
+    prepare()
+    start = time.perf_counter()
+    z, stepping = scene.run(controller, duration)
+    return (time.perf_counter() - start) / z.size, stepping / z.size, z
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--quick", action="store_true", help="short runs (for a smoke test)")
+    parser.add_argument("--repeat", type=int, default=5, help="rounds per case (median)")
     args = parser.parse_args()
-    # many short runs, best of them: the least disturbed by other work on a shared machine
-    duration, repeat = (0.2, 1) if args.quick else (0.25, 20)
+    duration, repeat = (0.1, 1) if args.quick else (0.25, args.repeat)
     ubot = robots.load("ubot")
     world = World.ubot_box_task()
     sim = Simulator(ubot, world, dt=1e-3)
+    dt = sim.dt
     script = box_task_script(ubot, world)
+    scene = None if MujocoScene is None else MujocoScene(ubot, world, dt)
 
     # the floor: bare ABA on the simulator's own model (robot + free box)
     model = sim.full_model
@@ -55,48 +84,92 @@ def main() -> None:
     v, tau = np.zeros(model.nv), np.zeros(model.nv)
     t_aba = best_time(lambda: pin.aba(model, data, q, v, tau), number=2000)
 
-    rows = []
     hold = JointTracker(ubot)
-    awake = Simulator(ubot, world, contact=ContactSettings(sleep=False))
-    for label, simulator in (("box resting (asleep)", sim), ("box resting (sleep off)", awake)):
-
-        def settle(simulator=simulator):
-            simulator.reset()
-            simulator.run(hold, 0.3)  # long enough to fall asleep
-
-        rows.append((label, _time_run(simulator, hold, duration, repeat, settle)))
-
     tracker = script.tracker(ubot)
-    sim.reset()
-    sim.run(tracker, script.phases["lift"])  # squeeze and lift, not timed
-    lifted = (sim.q, sim.v, sim.box_pose, sim.box_velocity)
+    task = script.reference.duration
+    lift = script.phases["lift"]
     held = JointTracker(ubot, kp=script.kp, joints="arms",
                         reference=script.postures["lift"][ubot.q_indices("arms")])  # fmt: skip
+    sim.run(tracker, lift)  # squeeze and lift, not timed
+    lifted = (sim.q, sim.v, sim.box_pose, sim.box_velocity)
+    mj_reset = mj_grasp = None
+    if scene is not None:
+        scene.reset()
+        scene.run(tracker, lift)
+        mj_lifted = scene.snapshot()
+        mj_reset = scene.reset
 
+        def mj_grasp() -> None:
+            scene.restore(mj_lifted)
+
+    awake = Simulator(ubot, world, contact=ContactSettings(sleep=False))
     point = Simulator(ubot, world, contact=ContactSettings(torsional_friction=0.0))
-    for label, simulator in (("box grasped (held up)", sim), ("  … point contacts", point)):
 
-        def grasp(simulator=simulator):
-            simulator.set_state(lifted[0], lifted[1], box_pose=lifted[2],
-                                box_velocity=lifted[3])  # fmt: skip
+    def settle(simulator: Simulator) -> None:
+        simulator.reset()
+        simulator.run(hold, 0.3)  # long enough to fall asleep
 
-        rows.append((label, _time_run(simulator, held, duration, repeat, grasp)))
-        z = simulator.box_pose.translation[2]
-        assert z > world.box.pose.translation[2] + 0.1, "dropped the box"
-    task = script.reference.duration
-    rows.append(
-        ("whole box task", _time_run(sim, tracker, task, 1 if args.quick else 3, sim.reset))
-    )
+    def grasp(simulator: Simulator) -> None:
+        simulator.set_state(lifted[0], lifted[1], box_pose=lifted[2], box_velocity=lifted[3])
 
-    dt = sim.dt
-    width = max(len(r[0]) for r in rows)
-    print(f"uBot box scene, dt = {dt * 1e3:g} ms; bare pinocchio.aba on the same model: "
-          f"{t_aba * 1e6:.2f} µs/call ({1 / t_aba:,.0f} calls/s)")  # fmt: skip
-    print(f"{'case':<{width}}  {'µs/step':>8}  {'steps/s':>9}  {'× real time':>11}  "
-          f"{'step / aba':>10}")  # fmt: skip
-    for case, t_step in rows:
-        print(f"{case:<{width}}  {t_step * 1e6:8.1f}  {1 / t_step:9,.0f}  {dt / t_step:11.1f}  "
-              f"{t_step / t_aba:9.1f}×")  # fmt: skip
+    # case: (cbopt simulator, controller, duration, prepare, MuJoCo's prepare or None)
+    cases = {
+        "box resting (asleep)": (sim, hold, duration, lambda: settle(sim), mj_reset),
+        "box resting (sleep off)": (awake, hold, duration, lambda: settle(awake), None),
+        "box grasped (held up)": (sim, held, duration, lambda: grasp(sim), mj_grasp),
+        "  … point contacts": (point, held, duration, lambda: grasp(point), None),
+        "whole box task": (sim, tracker, 0.5 if args.quick else task, sim.reset, mj_reset),
+    }
+    ours: dict[str, list[float]] = {name: [] for name in cases}
+    theirs: dict[str, list[tuple[float, float]]] = {name: [] for name in cases}
+    heights: dict[str, tuple[np.ndarray, np.ndarray | None]] = {}
+    for _ in range(repeat):
+        for name, (simulator, controller, length, prepare, mj_prepare) in cases.items():
+            elapsed, z = _cbopt(simulator, controller, length, prepare)
+            ours[name].append(elapsed)
+            z_mj = None
+            if mj_prepare:
+                loop, stepping, z_mj = _mujoco(scene, controller, length, mj_prepare)
+                theirs[name].append((loop, stepping))
+            heights[name] = (z, z_mj)
+
+    print(f"uBot box scene, dt = {dt * 1e3:g} ms, one thread; bare pinocchio.aba on the "
+          f"same model: {t_aba * 1e6:.2f} µs/call; medians of {repeat} interleaved "
+          "rounds")  # fmt: skip
+    header = f"{'case':<24}  {'µs/step':>8}  {'× real time':>11}  {'step/aba':>8}"
+    if scene is not None:
+        header += f"  {'MuJoCo loop':>11}  {'mj_step':>7}  {'cbopt/MuJoCo loop':>17}  "
+        header += f"{'cbopt/mj_step':>13}"
+    print(header)
+    for name in cases:
+        t_ours = statistics.median(ours[name])
+        row = f"{name:<24}  {t_ours * 1e6:8.1f}  {dt / t_ours:11.1f}  {t_ours / t_aba:7.1f}×"
+        if theirs[name]:
+            loop = statistics.median(t for t, _ in theirs[name])
+            step = statistics.median(s for _, s in theirs[name])
+            row += f"  {loop * 1e6:9.1f}µs  {step * 1e6:5.1f}µs  {t_ours / loop:16.1f}×"
+            row += f"  {t_ours / step:12.1f}×"
+        print(row)
+
+    z_ours, z_mj = heights["whole box task"]
+    if z_mj is not None:
+        z0 = world.box.pose.translation[2]
+        print(f"\nbox height above its start (mm) in the whole task, same tracker "
+              f"(lift target {script.lift * 1e3:.0f} mm):")  # fmt: skip
+        print(f"{'at':<10}  {'t (s)':>6}  {'cbopt':>7}  {'MuJoCo':>7}")
+        n = min(z_ours.size, z_mj.size)
+        for phase, t in script.phases.items():
+            k = round(t / dt) - 1
+            if 0 <= k < n:
+                print(f"{phase:<10}  {t:6.2f}  {(z_ours[k] - z0) * 1e3:7.1f}  "
+                      f"{(z_mj[k] - z0) * 1e3:7.1f}")  # fmt: skip
+        print(f"{'highest':<10}  {'':>6}  {(z_ours[:n].max() - z0) * 1e3:7.1f}  "
+              f"{(z_mj[:n].max() - z0) * 1e3:7.1f}")  # fmt: skip
+        z_held, z_held_mj = heights["box grasped (held up)"]
+        if z_held_mj is not None:
+            print(f"held up for {z_held.size * dt:g} s: the box moves by "
+                  f"{(z_held[-1] - z_held[0]) * 1e3:+.2f} mm (cbopt), "
+                  f"{(z_held_mj[-1] - z_held_mj[0]) * 1e3:+.2f} mm (MuJoCo)")  # fmt: skip
 
 
 if __name__ == "__main__":
