@@ -385,9 +385,12 @@ class CollisionScene:
                 normal = patch.getNormal()
                 if pair.mesh and normal @ cr.getContact(0).normal < 0.0:
                     normal = -normal  # coal 3.0 flips the patch of a (shape, mesh) pair
-                frames += [tangent_frame(normal)] * len(new)
-                gaps += [patch.penetration_depth] * len(new)
-                check += abs(patch.penetration_depth) + sum(map(abs, normal.tolist()))
+                count = len(new)
+                frames += [tangent_frame(normal)] * count
+                depth = patch.penetration_depth
+                gaps += [depth] * count
+                nx, ny, nz = normal.tolist()
+                check += abs(depth) + abs(nx) + abs(ny) + abs(nz)
             else:  # no patch for this shape pair (e.g. a mesh): coal's contact points
                 contacts = cr.getContacts()[:cap]
                 new = [c.pos for c in contacts]
@@ -395,7 +398,9 @@ class CollisionScene:
                 gaps += [c.penetration_depth for c in contacts]
                 check += sum(abs(c.penetration_depth) + sum(map(abs, c.normal.tolist()))
                              for c in contacts)  # fmt: skip
-            check += sum(abs(x) for point in new for x in point.tolist())
+            for point in new:
+                x, y, z = point.tolist()
+                check += abs(x) + abs(y) + abs(z)
             points += new
             pairs += [pair] * len(new)
         return (pairs, points, frames, gaps), check

@@ -323,7 +323,7 @@ class ContactDynamics:
         warm = self.settings.warm_start and layout == self._layout
         if layout != self._layout:
             self._build_constraints(pairs, dt)
-        self._place_constraints(pairs, points, frames)
+        self._place_constraints(points, frames)
         pin.crba(m, d, q, _WORLD)  # M(q) and the joint Jacobians, before the Cholesky
         for cm, cd in self._constraint_list:
             cm.calc(m, d, cd)
@@ -358,8 +358,7 @@ class ContactDynamics:
             result.clearConstraintImpulseGuess()
         else:
             result.setConstraintImpulseGuess(guess)
-        delassus = chol.getDelassusOperatorCholeskyExpression()
-        converged = self._solver.solve(delassus, g, self._cms, self._cds, self._admm, result)
+        converged = self._solver.solve(self._delassus, g, self._cms, self._cds, self._admm, result)
         self.converged = self.converged and converged
         self.iterations += result.iterations
         impulses = result.retrieveConstraintImpulses()  # a new array
@@ -378,8 +377,7 @@ class ContactDynamics:
         balls, torsion = self._balls, self._torsion
         if torsion is None:  # _build_constraints keeps no ball contacts without it
             raise SimulationError("soft-finger contacts need torsional_friction > 0")
-        joints = [(pairs[k].joint1, pairs[k].joint2) for k in balls]
-        T = torsion.rows(self.model, self.data, joints, normals[balls])
+        T = torsion.rows(self.model, self.data, self._ball_joints, normals[balls])
         MT = minv @ T.T
         G, JMT = torsion.scaled(T @ MT), J @ MT
         x = np.zeros(balls.size)
@@ -406,6 +404,7 @@ class ContactDynamics:
         self._point_models = [cm.extract() for cm in cms]
         self._constraint_list = list(zip(cms, cds, strict=True))
         self._chol = pin.ConstraintCholeskyDecomposition(m, self.data, cms, cds)
+        self._delassus = self._chol.getDelassusOperatorCholeskyExpression()  # G, as computed
         selection = np.zeros((len(self.links), len(pairs)))
         for k, pair in enumerate(pairs):
             if pair.link >= 0:
@@ -414,23 +413,29 @@ class ContactDynamics:
         self._dt = dt
         torsion = self._torsion is not None
         self._balls = np.array([k for k, p in enumerate(pairs) if torsion and p.ball], dtype=int)
+        self._ball_joints = [(pairs[k].joint1, pairs[k].joint2) for k in self._balls]
+        self._placed = [
+            (point, pair.joint1, pair.joint2) for point, pair in zip(self._point_models, pairs,
+                                                                     strict=True)
+        ]  # fmt: skip
 
-    def _place_constraints(self, pairs: list[Pair], points: list, frames: list) -> None:
+    def _place_constraints(self, points: list, frames: list) -> None:
         """Put each constraint's frame at its contact point, in both joints' frames."""
         oMi = self.data.oMi
         placements: dict[int, pin.SE3] = {}
-        for point_model, pair, p, R in zip(self._point_models, pairs, points, frames,
-                                           strict=True):  # fmt: skip
+
+        def local(joint: int, oMc: pin.SE3) -> pin.SE3:
+            if not joint:  # the world
+                return oMc
+            oMj = placements.get(joint)
+            if oMj is None:
+                oMj = placements[joint] = oMi[joint]
+            return oMj.actInv(oMc)
+
+        for (point, joint1, joint2), p, R in zip(self._placed, points, frames, strict=True):
             oMc = pin.SE3(R, p)
-            for joint, attr in ((pair.joint1, "joint1_placement"),
-                                (pair.joint2, "joint2_placement")):  # fmt: skip
-                if joint == 0:
-                    setattr(point_model, attr, oMc)
-                    continue
-                oMj = placements.get(joint)
-                if oMj is None:
-                    oMj = placements[joint] = oMi[joint]
-                setattr(point_model, attr, oMj.actInv(oMc))
+            point.joint1_placement = local(joint1, oMc)
+            point.joint2_placement = local(joint2, oMc)
 
     # ------------------------------------------------------------------ read-out
     def contact_points(self) -> tuple[ContactPoint, ...]:
