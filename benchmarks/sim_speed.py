@@ -151,6 +151,21 @@ def main() -> None:
             row += f"  {t_ours / step:12.1f}×"
         print(row)
 
+    if hasattr(Simulator, "copy"):  # batched short runs: a new simulator or a copy per run
+        from cbopt.tasks import panda
+
+        held_step = statistics.median(ours["box grasped (held up)"])
+        arm = robots.load("panda")
+        print("\nbatched short runs: build a Simulator per run, or copy one")
+        for label, make in (("uBot box scene", lambda: Simulator(ubot, world)),
+                            ("Panda pick-and-place (meshes)",
+                             lambda: Simulator(arm, panda.pick_place_world()))):  # fmt: skip
+            built = best_time(make, number=5, repeat=5)
+            copied = best_time(make().copy, number=5, repeat=5)
+            print(f"  {label}: new {built * 1e3:.2f} ms, copy() {copied * 1e3:.2f} ms "
+                  f"({built / copied:.1f}× less); saved per 0.5 s run "
+                  f"{(built - copied) / (500 * held_step):.1%} of a held-box run")  # fmt: skip
+
     z_ours, z_mj = heights["whole box task"]
     if z_mj is not None:
         z0 = world.box.pose.translation[2]

@@ -24,6 +24,7 @@ world or the state changes), which wakes it.
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
 
@@ -94,44 +95,59 @@ class CollisionScene:
         convex_meshes: bool = True,
     ) -> None:
         self.world = world
-        self.margin, self.skin, self.cap = margin, skin, max_patch_points
-        self.base_margin, self.base_skin = margin, skin
+        self.base_margin, self.base_skin, self.cap = margin, skin, max_patch_points
+        self._patch_settings = (patch_tolerance, curved_samples)
         self._robot_friction = robot_friction
         self.model, self.geom_model = self._build_models(robot, world)
         if convex_meshes:
             _convexify(self.geom_model)
-        self.data = self.model.createData()
         self.n_robot_geoms = (
             len(robot.collision_model.geometryObjects) if (robot.collision_model) else 0
         )
         self._geom_id = {o.name: i for i, o in enumerate(self.geom_model.geometryObjects)}
         self.links = self._robot_links(robot)
         self.pairs = self._build_pairs(robot, world)
+        self._reach = self._reach_bounds()
+        self._box = None if world.box is None else self._geom_id[world.box.name]
+        self._fresh()
+
+    def _fresh(self) -> None:
+        """The per-simulation part: Pinocchio and coal data, the skin list, the box's sleep
+        and the obstacles' presence (all present), on the shared model and pairs."""
         gm = self.geom_model
+        self.margin, self.skin = self.base_margin, self.base_skin
+        self.data = self.model.createData()
         self.geom_data = gm.createData()  # after the collision pairs exist
         self._broad_data = gm.createData()
+        patch_tolerance, curved_samples = self._patch_settings
         for request in self.geom_data.collisionRequests:
             request.enable_contact = True
-            request.num_max_contacts = max_patch_points
-            request.security_margin = margin
+            request.num_max_contacts = self.cap
+            request.security_margin = self.margin
         for request in self.geom_data.contactPatchRequests:
             request.setPatchTolerance(patch_tolerance)
             request.setNumSamplesCurvedShapes(curved_samples)
             request.max_num_patch = 1
         for request in self._broad_data.collisionRequests:
             request.enable_contact = False
-            request.security_margin = skin
+            request.security_margin = self.skin
         crs, prs = self.geom_data.collisionResults, self.geom_data.contactPatchResults
         self._narrow = [(p, crs[p.index], prs[p.index]) for p in self.pairs]
         self._broad = [(p, self._broad_data.collisionResults[p.index]) for p in self.pairs]
-        self._present = {o.name: True for o in world.obstacles}
-        self._reach = self._reach_bounds()
+        self._present = {o.name: True for o in self.world.obstacles}
         self._near: list = []  # the pairs within the skin: (pair, result, patch result)
         self._checked: list = []  # those detect() checks (the near list but a sleeping box's)
-        self._box = None if world.box is None else self._geom_id[world.box.name]
         self.box_asleep = False
         self._box_key: tuple[int, ...] = ()  # the box's near pairs when it fell asleep
         self._travel = math.inf  # refresh the skin list at the next detection
+
+    def copy(self) -> CollisionScene:
+        """A scene of the same model, geometry and pairs (shared: built once, never changed
+        by a simulation) with its own data, skin list and obstacle presence (copied)."""
+        twin = copy.copy(self)
+        twin._fresh()
+        twin._present = dict(self._present)
+        return twin
 
     # ------------------------------------------------------------------ construction
     @staticmethod
@@ -231,7 +247,9 @@ class CollisionScene:
             obj, placement = geom.geometryObjects[i], geom_data.oMg[i]
             request, result = coal.DistanceRequest(), coal.DistanceResult()
             tf = coal.Transform3s(placement.rotation, placement.translation)
-            if coal.distance(obj.geometry, tf, ground, identity, request, result) < self.margin:
+            if coal.distance(obj.geometry, tf, ground, identity, request, result) < (
+                self.base_margin
+            ):
                 resting.add(i)
         return resting
 

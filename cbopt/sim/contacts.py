@@ -38,6 +38,7 @@ goes through this machinery; none needs a fallback model.
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -221,6 +222,18 @@ class ContactDynamics:
         self._box_dofs = slice(nv_robot, nv_robot + 6) if world.box is not None else None
         self._sleep_speed2 = settings.sleep_speed**2
         self.clear()
+
+    def copy(self) -> ContactDynamics:
+        """A contact step of the same model, pairs and settings (shared, built once) with
+        its own scene data, solver workspace and contact set (empty: a cold start)."""
+        twin = copy.copy(self)
+        twin.scene = self.scene.copy()
+        twin.data = twin.scene.data
+        twin._solver, twin._result = pin.ADMMConstraintSolver(12), pin.ADMMSolverResult()
+        gamma = self.settings.torsional_friction
+        twin._torsion = TorsionalFriction(gamma) if gamma > 0.0 else None
+        twin.clear()
+        return twin
 
     # ------------------------------------------------------------------ obstacles
     def set_present(self, obstacle: str, present: bool) -> None:

@@ -24,6 +24,7 @@ is reported by a ``"joint_limit"`` event (and ``"joint_limit_end"`` when it is b
 from __future__ import annotations
 
 import contextlib
+import copy
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from typing import Any, NamedTuple
@@ -202,15 +203,34 @@ class Simulator:
         instance_of(self.noise, SensorNoise, "noise")
         self._seed = seed_of(seed)
         instance_of(effort_limits, bool, "effort_limits")
+        self._effort_limits = effort_limits
         self._saturation = EffortSaturation(model, "actuators", enabled=effort_limits)
         self._lower, self._upper = model.lower, model.upper
         self._joint_of_q = [j for j in model.joint_names for _ in model.q_indices(j)]
         self._build(self.world)
         self.reset(q0, v0)
 
-    def _build(self, world: World) -> None:
+    def copy(self) -> Simulator:
+        """An independent simulator of the same robot, world and settings, in this one's
+        state (as :meth:`restore` of a :meth:`snapshot` leaves it: the contact solver
+        starts cold), with an empty event log. The combined Pinocchio model, the collision
+        geometry and pairs are shared (they are built once and never changed by a
+        simulation), so a copy skips their construction; data, solver workspaces and
+        state are its own. For many short runs from one situation (a transition table, a
+        sweep's cells) on one process."""
+        twin = copy.copy(self)
+        twin._saturation = EffortSaturation(self.robot, "actuators", enabled=self._effort_limits)
+        twin._build(self.world, self._dyn.copy())
+        twin.events = []
+        twin._rng = np.random.default_rng(self._seed)
+        twin.__dict__.pop("last_run", None)  # runs are not copied
+        twin.restore(self.snapshot())
+        return twin
+
+    def _build(self, world: World, dynamics: ContactDynamics | None = None) -> None:
         self.world = world
-        self._dyn = ContactDynamics(self.robot, world, self.contact_settings)
+        self._dyn = ContactDynamics(self.robot, world, self.contact_settings) if (
+            dynamics is None) else dynamics  # fmt: skip
         self._model = self._dyn.model
         self._data = self._model.createData()
         self._nq, self._nv = self.robot.nq, self.robot.nv
