@@ -501,7 +501,7 @@ def tangent_frame(n: np.ndarray) -> np.ndarray:
     s = 1.0 / math.sqrt(t1[0] * t1[0] + t1[1] * t1[1] + t1[2] * t1[2])
     ax, ay, az = t1[0] * s, t1[1] * s, t1[2] * s
     bx, by, bz = ny * az - nz * ay, nz * ax - nx * az, nx * ay - ny * ax
-    return np.array([[ax, bx, nx], [ay, by, ny], [az, bz, nz]])
+    return np.array((ax, bx, nx, ay, by, ny, az, bz, nz)).reshape(3, 3)
 
 
 def _spread(size: int, count: int) -> list[int]:
