@@ -13,7 +13,10 @@ tree and in a temporary worktree of ``REV`` (each side its own process, BLAS pin
 one thread on both), and prints the median CPU time of each stage
 (``time.process_time``: what another process on this shared machine takes from a stage's
 wall time does not count) and the ratio this/REV — no stage may be more than 5 % slower.
-The baseline's stages are :data:`BASELINE_STAGES`, the same work on that revision's API.
+The baseline's stages are that revision's own ``pipeline.py --stages`` when it has one
+(the same stages on the same API), else :data:`BASELINE_STAGES`, the same work on the API of
+:data:`BASELINE`. The stages that simulate also print their real-time factor (simulated s
+per CPU s).
 
 Run: ``python benchmarks/pipeline.py [--compare REV] [--repeat N]``; ``--stages`` prints one
 run's stage times as JSON (what ``--compare`` reads from each side).
@@ -40,6 +43,8 @@ STAGES = (
     "DMP fit + rollout",
     "DMP execution (simulated)",
 )
+#: The simulated time of the stages that simulate (for their real-time factors).
+SIMULATED = {STAGES[1]: "CB demonstration (simulated s)", STAGES[3]: "DMP execution (simulated s)"}
 #: The uBot stages on the API of :data:`BASELINE` (run in its worktree, printing JSON).
 BASELINE_STAGES = """
 import json, time
@@ -99,6 +104,8 @@ def ubot_stages(clock=time.perf_counter) -> dict[str, float]:
     stamps[STAGES[3]] = clock() - start
     stamps["completion CB (simulated s)"] = box.completion_time(demo.trajectory, world)
     stamps["completion DMP (simulated s)"] = box.completion_time(run.trajectory, world)
+    stamps[SIMULATED[STAGES[1]]] = demo.trajectory.duration
+    stamps[SIMULATED[STAGES[3]]] = run.trajectory.duration
     return stamps
 
 
@@ -159,7 +166,10 @@ def compare(revision: str, repeat: int) -> None:
         try:
             runs: dict[str, list[dict[str, float]]] = {"this": [], revision: []}
             this = [str(ROOT / "benchmarks" / "pipeline.py"), "--stages"]
-            baseline = ["-c", f"STAGES = {STAGES!r}\n{BASELINE_STAGES}"]
+            script = old / "benchmarks" / "pipeline.py"
+            same_api = script.exists() and "def ubot_stages" in script.read_text()
+            baseline = ([str(script), "--stages"] if same_api
+                        else ["-c", f"STAGES = {STAGES!r}\n{BASELINE_STAGES}"])  # fmt: skip
             for _ in range(repeat):
                 runs["this"].append(_side(ROOT, this))
                 runs[revision].append(_side(old, baseline))
@@ -167,13 +177,21 @@ def compare(revision: str, repeat: int) -> None:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(old)],
                            check=False, capture_output=True)  # fmt: skip
     width = max(len(s) for s in STAGES)
-    print(f"uBot stages, CPU s, medians of {repeat} interleaved runs: this tree vs {revision}")
-    print(f"{'stage':<{width}}  {'this':>8}  {revision:>8}  ratio")
+    print(f"uBot stages, CPU s, medians of {repeat} interleaved runs: this tree vs {revision}"
+          " (× real time: simulated s / CPU s)")  # fmt: skip
+    print(f"{'stage':<{width}}  {'this':>8}  {revision:>8}  ratio  {'× real time':>15}")
     for stage in STAGES:
         new = statistics.median(r[stage] for r in runs["this"])
         before = statistics.median(r[stage] for r in runs[revision])
         flag = "" if new <= 1.05 * before else "  SLOWER by more than 5 %"
-        print(f"{stage:<{width}}  {new:8.3f}  {before:8.3f}  {new / before:5.2f}×{flag}")
+        simulated = SIMULATED.get(stage)
+        factor = ""
+        if simulated is not None and simulated in runs[revision][0]:
+            now_s = statistics.median(r[simulated] for r in runs["this"])
+            then_s = statistics.median(r[simulated] for r in runs[revision])
+            factor = f"{now_s / new:6.2f} ← {then_s / before:5.2f}"
+        print(f"{stage:<{width}}  {new:8.3f}  {before:8.3f}  {new / before:5.2f}×  "
+              f"{factor:>15}{flag}")  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -189,7 +207,9 @@ def main(argv: list[str] | None = None) -> None:
     width = max(len(k) for k in stamps)
     print("uBot box pick-up, one run:")
     for stage, seconds in stamps.items():
-        print(f"  {stage:<{width}}  {seconds:8.3f}")
+        simulated = SIMULATED.get(stage)
+        factor = "" if simulated is None else f"  ({stamps[simulated] / seconds:.2f}× real time)"
+        print(f"  {stage:<{width}}  {seconds:8.3f}{factor}")
     ratio = stamps["completion DMP (simulated s)"] / stamps["completion CB (simulated s)"]
     print(f"  task completion, simulated time: DMP/CB {ratio:.2f}×")
     stamps = panda_stages()
