@@ -15,17 +15,28 @@ loop (the same Python tracker, Pinocchio's RNEA, plus ``mj_step``) — the like-
 figure — and ``mj_step`` alone. Then the box height of the whole task in each simulator:
 does MuJoCo lift the box with the same control law too?
 
+Times are CPU seconds of the benchmark's process (``time.process_time``: what other work
+on a shared machine takes from the wall clock does not count), ``mj_step`` alone by the
+wall clock around each call. ``--compare REV`` then times the cbopt cases of revision
+``REV`` (a temporary git worktree) and of this tree in alternating processes and prints
+both and their ratio (the before/after of a change).
+
 Aims of issue 16 (one core): the whole task ≥ 20× real time, a held box ≤ 60 µs/step.
-Run: ``python benchmarks/sim_speed.py [--quick] [--repeat N]`` (MuJoCo is the ``bench``
-extra; without it the MuJoCo columns are left out).
+Run: ``python benchmarks/sim_speed.py [--quick] [--repeat N] [--compare REV]`` (MuJoCo is
+the ``bench`` extra; without it the MuJoCo columns are left out).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_name, "1")  # one core (before numpy is imported)
@@ -45,29 +56,76 @@ except ImportError:  # the bench extra is not installed
     MujocoScene = None  # type: ignore[assignment, misc]
 
 
+#: The loops are timed in CPU seconds of this process (what other work on a shared machine
+#: takes from the wall clock does not count); ``mj_step`` alone by the wall clock per call.
+CLOCK = time.process_time
+THREADS = {v: "1" for v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
+ROOT = Path(__file__).resolve().parent.parent
+
+
 def _cbopt(sim: Simulator, controller, duration: float, prepare) -> tuple[float, np.ndarray]:
-    """Wall time per step of one run of ``duration`` s after ``prepare()``, and the box
+    """CPU time per step of one run of ``duration`` s after ``prepare()``, and the box
     height after each step."""
     prepare()
-    start = time.perf_counter()
+    start = CLOCK()
     traj = sim.run(controller, duration)
-    elapsed = (time.perf_counter() - start) / traj.n_steps
+    elapsed = (CLOCK() - start) / traj.n_steps
     z = np.append(traj.box_pose[1:, 2], sim.box_pose.translation[2])
     return elapsed, z
 
 
 def _mujoco(scene, controller, duration: float, prepare) -> tuple[float, float, np.ndarray]:
-    """Wall time per step of the whole loop and of ``mj_step`` alone, and the box height."""
+    """CPU time per step of the whole loop, wall time of ``mj_step`` alone, box height."""
     prepare()
-    start = time.perf_counter()
+    start = CLOCK()
     z, stepping = scene.run(controller, duration)
-    return (time.perf_counter() - start) / z.size, stepping / z.size, z
+    return (CLOCK() - start) / z.size, stepping / z.size, z
+
+
+def _side(tree: Path, repeat: int, quick: bool) -> dict[str, list[float]]:
+    """One process importing ``tree``'s cbopt: its cbopt cases as JSON (``--json``)."""
+    env = {**os.environ, **THREADS, "PYTHONPATH": str(tree)}
+    command = [sys.executable, __file__, "--json", "--repeat", str(repeat)]
+    out = subprocess.run(command + (["--quick"] if quick else []), env=env, check=True,
+                         capture_output=True, text=True).stdout  # fmt: skip
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def compare(revision: str, repeat: int, quick: bool) -> None:
+    """This tree's cbopt against ``revision``'s on the same cases, one process per side
+    and round, interleaved: medians of the CPU µs per step and the ratio this/revision."""
+    with tempfile.TemporaryDirectory() as tmp:
+        old = Path(tmp) / "old"
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(old),
+                        revision], check=True, capture_output=True)  # fmt: skip
+        try:
+            runs: dict[str, list[dict[str, list[float]]]] = {"this": [], revision: []}
+            for _ in range(repeat):
+                runs["this"].append(_side(ROOT, 1, quick))
+                runs[revision].append(_side(old, 1, quick))
+        finally:
+            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(old)],
+                           check=False, capture_output=True)  # fmt: skip
+    print(f"\ncbopt, CPU µs per step, medians of {repeat} interleaved processes per side: "
+          f"this tree vs {revision}")  # fmt: skip
+    print(f"{'case':<24}  {'this':>8}  {revision:>8}  ratio  × real time (this ← then)")
+    for case in runs["this"][0]:
+        new = statistics.median(r[case][0] for r in runs["this"])
+        before = statistics.median(r[case][0] for r in runs[revision])
+        print(f"{case:<24}  {new * 1e6:8.1f}  {before * 1e6:8.1f}  {new / before:5.2f}×  "
+              f"{1e-3 / new:6.1f} ← {1e-3 / before:5.1f}")  # fmt: skip
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--quick", action="store_true", help="short runs (for a smoke test)")
     parser.add_argument("--repeat", type=int, default=5, help="rounds per case (median)")
+    parser.add_argument(
+        "--json", action="store_true", help="the cbopt cases only, as JSON (what --compare reads)"
+    )
+    parser.add_argument(
+        "--compare", metavar="REV", help="also time the cbopt cases of revision REV, interleaved"
+    )
     args = parser.parse_args()
     duration, repeat = (0.1, 1) if args.quick else (0.25, args.repeat)
     ubot = robots.load("ubot")
@@ -75,7 +133,7 @@ def main() -> None:
     sim = Simulator(ubot, world, dt=1e-3)
     dt = sim.dt
     script = box_task_script(ubot, world)
-    scene = None if MujocoScene is None else MujocoScene(ubot, world, dt)
+    scene = None if MujocoScene is None or args.json else MujocoScene(ubot, world, dt)
 
     # the floor: bare ABA on the simulator's own model (robot + free box)
     model = sim.full_model
@@ -132,6 +190,9 @@ def main() -> None:
                 loop, stepping, z_mj = _mujoco(scene, controller, length, mj_prepare)
                 theirs[name].append((loop, stepping))
             heights[name] = (z, z_mj)
+    if args.json:
+        print(json.dumps(ours))
+        return
 
     print(f"uBot box scene, dt = {dt * 1e3:g} ms, one thread; bare pinocchio.aba on the "
           f"same model: {t_aba * 1e6:.2f} µs/call; medians of {repeat} interleaved "
@@ -185,6 +246,8 @@ def main() -> None:
             print(f"held up for {z_held.size * dt:g} s: the box moves by "
                   f"{(z_held[-1] - z_held[0]) * 1e3:+.2f} mm (cbopt), "
                   f"{(z_held_mj[-1] - z_held_mj[0]) * 1e3:+.2f} mm (MuJoCo)")  # fmt: skip
+    if args.compare:
+        compare(args.compare, repeat, args.quick)
 
 
 if __name__ == "__main__":
