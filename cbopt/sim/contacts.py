@@ -348,14 +348,14 @@ class ContactDynamics:
         g[2::3] += [gap * scale if gap > 0.0 else max(beta * gap * scale, cap) for gap in gaps]
         frames_array = np.array(frames)
         self.iterations, self.converged = 0, True
-        impulses = self._coulomb(chol, g, self._impulses if warm else None)
+        impulses = self._coulomb(g, self._impulses if warm else None)
         minv = pin.computeMinverse(m, aba_data)  # M(q)⁻¹ from the last ABA: upper triangle
         np.copyto(minv, minv.T, where=self._lower)
         v_next = v_free + minv @ (J.T @ impulses)
         self._torques = np.zeros(len(pairs))
         if self._balls.size:
-            impulses, v_next = self._soft_fingers(chol, J, g, minv, v_free, impulses, v_next,
-                                                  pairs, frames_array[:, :, 2])  # fmt: skip
+            impulses, v_next = self._soft_fingers(J, g, minv, v_free, impulses, v_next,
+                                                  frames_array[:, :, 2])  # fmt: skip
         # the step's contact record, once it has succeeded (a failed step leaves the last)
         self._pairs, self._points, self._frames, self._gaps = pairs, points, frames, gaps
         self._frames_array = frames_array
@@ -364,7 +364,7 @@ class ContactDynamics:
         self.link_forces = _frozen(self._link_selection @ world)  # N: impulses / dt
         return v_next
 
-    def _coulomb(self, chol, g: FloatArray, guess: FloatArray | None) -> FloatArray:
+    def _coulomb(self, g: FloatArray, guess: FloatArray | None) -> FloatArray:
         """Step 2: the Coulomb impulses ``λ`` for the free contact velocity ``g``."""
         result = self._result
         if guess is None:
@@ -380,13 +380,13 @@ class ContactDynamics:
         return impulses
 
     def _soft_fingers(
-        self, chol, J, g, minv, v_free, impulses, v_coulomb, pairs, normals
+        self, J, g, minv, v_free, impulses, v_coulomb, normals
     ) -> tuple[FloatArray, FloatArray]:
         """Step 4 (module docstring): torsional impulses ``x`` at the ball contacts,
         alternated with the Coulomb step ``torsion_passes`` times (the Coulomb step sees
         the last ``x``; the torsion bound the last normal impulses), from the first
         Coulomb step's ``λ`` and ``v_coulomb = v_free + M⁻¹ Jᵀ λ``. Returns ``λ`` and
-        ``v⁺``. ``pairs`` and ``normals`` are the step's contact points' pairs and normals."""
+        ``v⁺``. ``normals`` are the step's contact normals (world frame)."""
         balls, torsion = self._balls, self._torsion
         if torsion is None:  # _build_constraints keeps no ball contacts without it
             raise SimulationError("soft-finger contacts need torsional_friction > 0")
@@ -396,7 +396,7 @@ class ContactDynamics:
         x = np.zeros(balls.size)
         for k in range(self.settings.torsion_passes):
             if k:
-                impulses = self._coulomb(chol, g + JMT @ x, impulses)
+                impulses = self._coulomb(g + JMT @ x, impulses)
                 v_coulomb = v_free + minv @ (J.T @ impulses)
             x = torsion.solve(G, T @ v_coulomb, impulses[2::3][balls])
         self._torques[balls] = x / self._dt

@@ -229,8 +229,9 @@ class Simulator:
 
     def _build(self, world: World, dynamics: ContactDynamics | None = None) -> None:
         self.world = world
-        self._dyn = ContactDynamics(self.robot, world, self.contact_settings) if (
-            dynamics is None) else dynamics  # fmt: skip
+        if dynamics is None:
+            dynamics = ContactDynamics(self.robot, world, self.contact_settings)
+        self._dyn = dynamics
         self._model = self._dyn.model
         self._data = self._model.createData()
         self._nq, self._nv = self.robot.nq, self.robot.nv
