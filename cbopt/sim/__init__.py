@@ -3,7 +3,10 @@
 - :class:`Simulator`: forward dynamics (ABA) of the robot and the free-floating box in one
   Pinocchio model, with frictional contacts detected by coal and resolved by Pinocchio's
   ``ADMMConstraintSolver`` (true Coulomb friction); obstacles appear and disappear on a
-  schedule or by a call; :meth:`Simulator.run` records a :class:`SimTrajectory`.
+  schedule or by a call; :meth:`Simulator.run` records a :class:`SimTrajectory`;
+  :meth:`Simulator.snapshot` / :meth:`Simulator.restore` come back to a situation, and
+  :meth:`Simulator.copy` makes an independent simulator in the same state that shares the
+  model and collision geometry (for many short runs).
 - :class:`Sensors`: what a controller ``(t, sensors) -> τ`` reads.
 - :class:`JointTracker`: computed-torque joint tracking (the simulator's actuators limit
   its torques, :class:`EffortSaturation`: the one place torques are limited).
