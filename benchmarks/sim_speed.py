@@ -1,6 +1,6 @@
 """Simulator speed on the uBot box scene (dt = 1 ms, the joint tracker in the loop), beside
 a loop of bare ``pinocchio.aba`` calls on the same model (the floor of any simulator built
-on it) and beside MuJoCo running the same scene (:mod:`mujoco_ubot`: the project's URDF
+on it) and beside MuJoCo running the same scene (:mod:`_mujoco_ubot`: the project's URDF
 through MuJoCo's URDF compiler, the same world, dt, μ and soft fingers) driven by the same
 tracker: µs per step, real-time factor, the ratio of a step to one ABA and to MuJoCo's.
 
@@ -51,7 +51,7 @@ from cbopt.sim.scripted import box_task_script  # noqa: E402
 from cbopt.world import World  # noqa: E402
 
 try:
-    from mujoco_ubot import MujocoScene
+    from _mujoco_ubot import MujocoScene
 except ImportError:  # the bench extra is not installed
     MujocoScene = None  # type: ignore[assignment, misc]
 
