@@ -186,10 +186,11 @@ def compare(revision: str, repeat: int) -> None:
         flag = "" if new <= 1.05 * before else "  SLOWER by more than 5 %"
         simulated = SIMULATED.get(stage)
         factor = ""
-        if simulated is not None and simulated in runs[revision][0]:
-            now_s = statistics.median(r[simulated] for r in runs["this"])
-            then_s = statistics.median(r[simulated] for r in runs[revision])
-            factor = f"{now_s / new:6.2f} ← {then_s / before:5.2f}"
+        if simulated is not None:  # this tree's; the revision's too when it reports them
+            factor = f"{statistics.median(r[simulated] for r in runs['this']) / new:6.2f}"
+            if simulated in runs[revision][0]:
+                then_s = statistics.median(r[simulated] for r in runs[revision])
+                factor += f" ← {then_s / before:5.2f}"
         print(f"{stage:<{width}}  {new:8.3f}  {before:8.3f}  {new / before:5.2f}×  "
               f"{factor:>15}{flag}")  # fmt: skip
 
