@@ -61,6 +61,8 @@ except ImportError:  # the bench extra is not installed
 CLOCK = time.process_time
 THREADS = {v: "1" for v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
 ROOT = Path(__file__).resolve().parent.parent
+#: Rounds per process in ``--compare`` (its best: the least disturbed by other work).
+ROUNDS = 3
 
 
 def _cbopt(sim: Simulator, controller, duration: float, prepare) -> tuple[float, np.ndarray]:
@@ -101,17 +103,17 @@ def compare(revision: str, repeat: int, quick: bool) -> None:
         try:
             runs: dict[str, list[dict[str, list[float]]]] = {"this": [], revision: []}
             for _ in range(repeat):
-                runs["this"].append(_side(ROOT, 1, quick))
-                runs[revision].append(_side(old, 1, quick))
+                runs["this"].append(_side(ROOT, ROUNDS, quick))
+                runs[revision].append(_side(old, ROUNDS, quick))
         finally:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(old)],
                            check=False, capture_output=True)  # fmt: skip
-    print(f"\ncbopt, CPU µs per step, medians of {repeat} interleaved processes per side: "
-          f"this tree vs {revision}")  # fmt: skip
+    print(f"\ncbopt, CPU µs per step: medians over {repeat} alternating processes per side "
+          f"of each process's best of {ROUNDS} rounds; this tree vs {revision}")  # fmt: skip
     print(f"{'case':<24}  {'this':>8}  {revision:>8}  ratio  × real time (this ← then)")
     for case in runs["this"][0]:
-        new = statistics.median(r[case][0] for r in runs["this"])
-        before = statistics.median(r[case][0] for r in runs[revision])
+        new = statistics.median(min(r[case]) for r in runs["this"])
+        before = statistics.median(min(r[case]) for r in runs[revision])
         print(f"{case:<24}  {new * 1e6:8.1f}  {before * 1e6:8.1f}  {new / before:5.2f}×  "
               f"{1e-3 / new:6.1f} ← {1e-3 / before:5.1f}")  # fmt: skip
 
