@@ -12,6 +12,7 @@ the uBot box-task script (squeeze, lift, put back, release) used by tests and be
 
 from __future__ import annotations
 
+from bisect import bisect_right
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -97,23 +98,26 @@ class WaypointReference:
             robot.difference(a, b)
             for a, b in zip(self.postures[:-1], self.postures[1:], strict=True)
         ]
+        self._steps_v = [step[self._iv] for step in self._steps]  # over the tracked DOF
+        self._times = self.times.tolist()  # plain floats: scalar arithmetic without numpy
 
     def __call__(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
         """``(q_r, v_r, a_r)`` over the tracked joints at time ``t``."""
-        times = self.times
-        i = int(np.searchsorted(times, t, side="right")) - 1
-        if i < 0 or i >= times.size - 1:
+        times = self._times
+        i = bisect_right(times, t) - 1
+        if i < 0 or i >= len(times) - 1:
             q = self.postures[0 if i < 0 else -1]
             zero = np.zeros(self._iv.size)
             return q[self._iq].copy(), zero, zero.copy()
         T = times[i + 1] - times[i]
         tau = (t - times[i]) / T
-        s = tau**3 * (10 - 15 * tau + 6 * tau**2)
-        ds = 30 * tau**2 * (1 - tau) ** 2 / T
-        dds = 60 * tau * (1 - tau) * (1 - 2 * tau) / T**2
-        step = self._steps[i]
-        q = pin.integrate(self.robot.model, self.postures[i], s * step)
-        return q[self._iq], ds * step[self._iv], dds * step[self._iv]
+        rest = 1 - tau
+        s = tau**3 * (10 - 15 * tau + 6 * (tau * tau))
+        ds = 30 * (tau * tau) * (rest * rest) / T
+        dds = 60 * tau * rest * (1 - 2 * tau) / (T * T)
+        q = pin.integrate(self.robot.model, self.postures[i], s * self._steps[i])
+        step = self._steps_v[i]
+        return q[self._iq], ds * step, dds * step
 
     @property
     def duration(self) -> float:
