@@ -5,8 +5,11 @@ trajectory as the one stored in ``tests/data/ubot_squeeze_lift.npz``, recorded f
 code before the optimisations.
 
 The comparison is exact (same operations in the same order give the same floating-point
-numbers); to re-record after a deliberate change of the algorithm, run this file as a
-script: ``python tests/sim/test_reference_run.py``.
+numbers): an optimisation that claims not to change the algorithm must not change one
+bit. It was recorded with the project's venv (numpy, Pinocchio 4.1, coal 3.0, DAQP 0.11 and
+their BLAS on x86-64); other library builds may round differently. To re-record after a
+deliberate change of the algorithm or of those libraries, run this file as a script:
+``python tests/sim/test_reference_run.py``.
 """
 
 from __future__ import annotations
