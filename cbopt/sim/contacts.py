@@ -38,6 +38,7 @@ goes through this machinery; none needs a fallback model.
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -222,6 +223,18 @@ class ContactDynamics:
         self._sleep_speed2 = settings.sleep_speed**2
         self.clear()
 
+    def copy(self) -> ContactDynamics:
+        """A contact step of the same model, pairs and settings (shared, built once) with
+        its own scene data, solver workspace and contact set (empty: a cold start)."""
+        twin = copy.copy(self)
+        twin.scene = self.scene.copy()
+        twin.data = twin.scene.data
+        twin._solver, twin._result = pin.ADMMConstraintSolver(12), pin.ADMMSolverResult()
+        gamma = self.settings.torsional_friction
+        twin._torsion = TorsionalFriction(gamma) if gamma > 0.0 else None
+        twin.clear()
+        return twin
+
     # ------------------------------------------------------------------ obstacles
     def set_present(self, obstacle: str, present: bool) -> None:
         """Switch the collision pairs of an obstacle on or off."""
@@ -323,7 +336,7 @@ class ContactDynamics:
         warm = self.settings.warm_start and layout == self._layout
         if layout != self._layout:
             self._build_constraints(pairs, dt)
-        self._place_constraints(pairs, points, frames)
+        self._place_constraints(points, frames)
         pin.crba(m, d, q, _WORLD)  # M(q) and the joint Jacobians, before the Cholesky
         for cm, cd in self._constraint_list:
             cm.calc(m, d, cd)
@@ -335,14 +348,14 @@ class ContactDynamics:
         g[2::3] += [gap * scale if gap > 0.0 else max(beta * gap * scale, cap) for gap in gaps]
         frames_array = np.array(frames)
         self.iterations, self.converged = 0, True
-        impulses = self._coulomb(chol, g, self._impulses if warm else None)
+        impulses = self._coulomb(g, self._impulses if warm else None)
         minv = pin.computeMinverse(m, aba_data)  # M(q)⁻¹ from the last ABA: upper triangle
         np.copyto(minv, minv.T, where=self._lower)
         v_next = v_free + minv @ (J.T @ impulses)
         self._torques = np.zeros(len(pairs))
         if self._balls.size:
-            impulses, v_next = self._soft_fingers(chol, J, g, minv, v_free, impulses, v_next,
-                                                  pairs, frames_array[:, :, 2])  # fmt: skip
+            impulses, v_next = self._soft_fingers(J, g, minv, v_free, impulses, v_next,
+                                                  frames_array[:, :, 2])  # fmt: skip
         # the step's contact record, once it has succeeded (a failed step leaves the last)
         self._pairs, self._points, self._frames, self._gaps = pairs, points, frames, gaps
         self._frames_array = frames_array
@@ -351,15 +364,14 @@ class ContactDynamics:
         self.link_forces = _frozen(self._link_selection @ world)  # N: impulses / dt
         return v_next
 
-    def _coulomb(self, chol, g: FloatArray, guess: FloatArray | None) -> FloatArray:
+    def _coulomb(self, g: FloatArray, guess: FloatArray | None) -> FloatArray:
         """Step 2: the Coulomb impulses ``λ`` for the free contact velocity ``g``."""
         result = self._result
         if guess is None:
             result.clearConstraintImpulseGuess()
         else:
             result.setConstraintImpulseGuess(guess)
-        delassus = chol.getDelassusOperatorCholeskyExpression()
-        converged = self._solver.solve(delassus, g, self._cms, self._cds, self._admm, result)
+        converged = self._solver.solve(self._delassus, g, self._cms, self._cds, self._admm, result)
         self.converged = self.converged and converged
         self.iterations += result.iterations
         impulses = result.retrieveConstraintImpulses()  # a new array
@@ -368,26 +380,25 @@ class ContactDynamics:
         return impulses
 
     def _soft_fingers(
-        self, chol, J, g, minv, v_free, impulses, v_coulomb, pairs, normals
+        self, J, g, minv, v_free, impulses, v_coulomb, normals
     ) -> tuple[FloatArray, FloatArray]:
         """Step 4 (module docstring): torsional impulses ``x`` at the ball contacts,
         alternated with the Coulomb step ``torsion_passes`` times (the Coulomb step sees
         the last ``x``; the torsion bound the last normal impulses), from the first
         Coulomb step's ``λ`` and ``v_coulomb = v_free + M⁻¹ Jᵀ λ``. Returns ``λ`` and
-        ``v⁺``. ``pairs`` and ``normals`` are the step's contact points' pairs and normals."""
+        ``v⁺``. ``normals`` are the step's contact normals (world frame)."""
         balls, torsion = self._balls, self._torsion
         if torsion is None:  # _build_constraints keeps no ball contacts without it
             raise SimulationError("soft-finger contacts need torsional_friction > 0")
-        joints = [(pairs[k].joint1, pairs[k].joint2) for k in balls]
-        T = torsion.rows(self.model, self.data, joints, normals[balls])
+        T = torsion.rows(self.model, self.data, self._ball_joints, normals[balls])
         MT = minv @ T.T
-        G, JMT = T @ MT, J @ MT
+        G, JMT = torsion.scaled(T @ MT), J @ MT
         x = np.zeros(balls.size)
         for k in range(self.settings.torsion_passes):
             if k:
-                impulses = self._coulomb(chol, g + JMT @ x, impulses)
+                impulses = self._coulomb(g + JMT @ x, impulses)
                 v_coulomb = v_free + minv @ (J.T @ impulses)
-            x = torsion.impulses(G, T @ v_coulomb, impulses[2::3][balls])
+            x = torsion.solve(G, T @ v_coulomb, impulses[2::3][balls])
         self._torques[balls] = x / self._dt
         return impulses, v_coulomb + MT @ x
 
@@ -406,6 +417,7 @@ class ContactDynamics:
         self._point_models = [cm.extract() for cm in cms]
         self._constraint_list = list(zip(cms, cds, strict=True))
         self._chol = pin.ConstraintCholeskyDecomposition(m, self.data, cms, cds)
+        self._delassus = self._chol.getDelassusOperatorCholeskyExpression()  # G, as computed
         selection = np.zeros((len(self.links), len(pairs)))
         for k, pair in enumerate(pairs):
             if pair.link >= 0:
@@ -414,23 +426,29 @@ class ContactDynamics:
         self._dt = dt
         torsion = self._torsion is not None
         self._balls = np.array([k for k, p in enumerate(pairs) if torsion and p.ball], dtype=int)
+        self._ball_joints = [(pairs[k].joint1, pairs[k].joint2) for k in self._balls]
+        self._placed = [
+            (point, pair.joint1, pair.joint2) for point, pair in zip(self._point_models, pairs,
+                                                                     strict=True)
+        ]  # fmt: skip
 
-    def _place_constraints(self, pairs: list[Pair], points: list, frames: list) -> None:
+    def _place_constraints(self, points: list, frames: list) -> None:
         """Put each constraint's frame at its contact point, in both joints' frames."""
         oMi = self.data.oMi
         placements: dict[int, pin.SE3] = {}
-        for point_model, pair, p, R in zip(self._point_models, pairs, points, frames,
-                                           strict=True):  # fmt: skip
+
+        def local(joint: int, oMc: pin.SE3) -> pin.SE3:
+            if not joint:  # the world
+                return oMc
+            oMj = placements.get(joint)
+            if oMj is None:
+                oMj = placements[joint] = oMi[joint]
+            return oMj.actInv(oMc)
+
+        for (point, joint1, joint2), p, R in zip(self._placed, points, frames, strict=True):
             oMc = pin.SE3(R, p)
-            for joint, attr in ((pair.joint1, "joint1_placement"),
-                                (pair.joint2, "joint2_placement")):  # fmt: skip
-                if joint == 0:
-                    setattr(point_model, attr, oMc)
-                    continue
-                oMj = placements.get(joint)
-                if oMj is None:
-                    oMj = placements[joint] = oMi[joint]
-                setattr(point_model, attr, oMj.actInv(oMc))
+            point.joint1_placement = local(joint1, oMc)
+            point.joint2_placement = local(joint2, oMc)
 
     # ------------------------------------------------------------------ read-out
     def contact_points(self) -> tuple[ContactPoint, ...]:
