@@ -4,11 +4,13 @@ soft-finger squeeze and the lift: box–table, hand–box and torsion contacts) 
 trajectory as the one stored in ``tests/data/ubot_squeeze_lift.npz``, recorded from the
 code before the optimisations.
 
-The comparison is exact (same operations in the same order give the same floating-point
-numbers): an optimisation that claims not to change the algorithm must not change one
-bit. It was recorded with the project's venv (numpy, Pinocchio 4.1, coal 3.0, DAQP 0.11 and
-their BLAS on x86-64); other library builds may round differently. To re-record after a
-deliberate change of the algorithm or of those libraries, run this file as a script:
+With the build it was recorded with (numpy, Pinocchio 4.1, coal 3.0, DAQP 0.11 and their
+BLAS on x86-64) the run is the stored one bit for bit: the same operations in the same
+order give the same floating-point numbers, and every optimisation of the speed work kept
+it so. The test allows ``TOLERANCE`` (1e-9, in each field's SI unit) so that another
+build's rounding passes, while any change of the algorithm fails: the smallest one tried,
+Anderson acceleration of the contact solver, moved the box by 4e-7 m. To re-record after a
+deliberate change of the algorithm, run this file as a script:
 ``python tests/sim/test_reference_run.py``.
 """
 
@@ -28,6 +30,8 @@ REFERENCE = Path(__file__).resolve().parent.parent / "data" / "ubot_squeeze_lift
 FIELDS = ("q", "v", "tau", "box_pose", "box_velocity", "forces")
 #: Every ``EVERY``-th sample is stored (a difference anywhere propagates to the later ones).
 EVERY = 10
+#: Largest difference allowed from the stored run (module docstring).
+TOLERANCE = 1e-9
 
 
 def _run(sim: Simulator | None = None) -> dict[str, np.ndarray]:
@@ -54,7 +58,8 @@ def test_the_run_is_the_stored_one():
     stored = np.load(REFERENCE)
     run = _run()
     for name in FIELDS:
-        np.testing.assert_array_equal(run[name], stored[name], err_msg=name)
+        np.testing.assert_allclose(run[name], stored[name], rtol=0.0, atol=TOLERANCE,
+                                   err_msg=name)  # fmt: skip
     # and it is the run it claims to be: the box lifted by the squeeze
     z = run["box_pose"][:, 2]
     assert z[-1] > z[0] + 0.14
