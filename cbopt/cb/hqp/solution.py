@@ -32,13 +32,17 @@ class LevelStatus(StrEnum):
         return self.value
 
 
+@documented
 class Attempt(NamedTuple):
-    """One back-end's try at one level QP: the back-end's name, whether its answer was
-    taken, and why not (the back-end's status, or the cascade's check that refused it)."""
+    """One back-end's try at one level QP."""
 
     backend: str
+    """The back-end's name."""
     ok: bool
+    """Whether its answer was taken."""
     info: str
+    """Why not, or how it ended: the back-end's status, or the cascade's check that
+    refused the answer."""
 
     def __str__(self) -> str:
         return f"{self.backend}: {self.info}"
@@ -57,10 +61,11 @@ class HQPSolution:
         Per level, a :class:`LevelStatus`.
     ranks
         Per level, how many directions it fixed (the rank of ``A_k`` restricted to the null
-        space of the levels above; 0 for inequality levels).
+        space of the levels above; 0 for inequality levels); ``None`` from a solver that
+        does not factor the levels (:mod:`~cbopt.cb.hqp.daqp_hierarchy`).
     nullity
         Dimension of the freedom left after the last level (spent on ``min ‖x‖²`` when
-        ``minimum_norm`` is on).
+        ``minimum_norm`` is on); ``None`` as for ``ranks``.
     backend
         Name of the primary back-end (the first one tried on every level QP).
     qp_solves
@@ -84,14 +89,16 @@ class HQPSolution:
 
     x: FloatArray
     level_status: tuple[LevelStatus, ...]
-    ranks: tuple[int, ...]
-    nullity: int
+    ranks: tuple[int, ...] | None
+    nullity: int | None
     backend: str
     qp_solves: int
     levels: tuple[Level, ...] = field(repr=False, default=())
     """The levels solved (for the residuals)."""
     lower: FloatArray | None = field(repr=False, default=None)
+    """The box's lower bound on ``x`` (``None``: unbounded below)."""
     upper: FloatArray | None = field(repr=False, default=None)
+    """The box's upper bound on ``x`` (``None``: unbounded above)."""
     attempts: tuple[tuple[Attempt, ...], ...] = field(repr=False, default=())
     minimum_norm_status: LevelStatus = LevelStatus.OPTIMAL
 
