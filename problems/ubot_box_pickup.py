@@ -80,7 +80,7 @@ from cbopt.world import World
 from problems import command_line, write_metrics
 
 #: How long the default run takes (s): ``cbopt run ubot_box_pickup``, measured on a 2-core machine.
-RUN_TIME_S = 85.0
+RUN_TIME_S = 68.0
 
 #: The transition model Q-learning runs on (recorded by cbopt.cb.learning.explore).
 TABLE = Path(__file__).resolve().parent / "data" / "ubot_box_transitions.json"

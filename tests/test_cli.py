@@ -30,6 +30,20 @@ def test_list_says_what_each_problem_does_and_how_long_it_takes(capsys):
         assert "``" not in line and ":func:" not in line  # plain text, no RST
 
 
+def test_the_readme_shows_what_cbopt_list_prints(capsys):
+    """The README's copy of the listing (descriptions cut to one line with "…") has the
+    same problems, run times and descriptions as ``cbopt list``."""
+    assert cli.main(["list"]) == 0
+    printed = capsys.readouterr().out.splitlines()
+    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text(encoding="utf-8")
+    block = re.search(r"```text\n(arm_reach.*?)```", readme, re.S)
+    assert block is not None, "the README has no copy of `cbopt list`"
+    shown = block.group(1).splitlines()
+    assert len(shown) == len(printed)
+    for copy, line in zip(shown, printed, strict=True):
+        assert line.startswith(copy.removesuffix("…").rstrip()), (copy, line)
+
+
 def test_help_is_plain_text(capsys):
     with pytest.raises(SystemExit):
         cli.main(["--help"])
