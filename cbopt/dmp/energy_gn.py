@@ -1,206 +1,256 @@
-r"""The torque energy with Pinocchio's dynamics: a Gauss–Newton SQP over screened rows.
+r"""The torque energy with Pinocchio's dynamics: a Gauss–Newton SQP over DAQP, built once.
 
 The NLP of :mod:`cbopt.dmp.energy_problem` for ``objective="torque"``, in the weights
-``w = vec(W)`` (``n_w = n_dof n_basis``)::
+``w = vec(W)`` (``n_w = n_dof n_basis``), is a constrained nonlinear least-squares problem::
 
-    minimise  J(w) = Σ_k c_k ‖T_k(w)‖² / E(w₀) + λ ‖w − w₀‖² / n_w
+    minimise  J(w) = ‖r(w)‖² + λ ‖w − w₀‖² / n_w,   r = vec(√(c_k / E(w₀)) T_k(w))
     s.t.      lower ≤ A w + b ≤ upper               (the linear groups, merged rows)
               −τ_max,i ≤ T_k,i(w) ≤ τ_max,i         (the torque limits)
 
-solved by CasADi's ``sqpmethod`` with DAQP, using its structure:
+:class:`GaussNewtonSQP` solves it with its structure (Nocedal & Wright 2006, §10.3 and
+§18.3):
 
-- **Affine kinematics, sparse dynamics.** ``X = Sx W + ox`` … are constant matrix products
-  and ``T = τ(X, Ẋ, Ẍ)`` one :class:`~cbopt.dynamics.InverseDynamicsCallback`, whose
-  Jacobian is block diagonal (a sample's torques depend on that sample only): what crosses
-  from Pinocchio to CasADi is ``3 n n_tau n_dof`` numbers, not the dense ``∂T/∂w``.
-- **Gauss–Newton Hessian** ``H = 2 Jᵀ diag(c) J / E(w₀) + 2 λ/n_w I`` (:class:`_GaussNewton`,
-  ``J = ∂vec(T)/∂w`` assembled in numpy from the RNEA derivatives the constraint Jacobian
-  already computed): positive definite, so each iteration is one convex QP; the
-  constraints' curvature is dropped (none for the linear rows; the same truncation for the
-  torque rows).
-- **Row screening** (an outer active-set loop, :func:`solve_gauss_newton`). DAQP's work per
-  QP grows with its rows times ``n_w²``, yet most of the every-sample limit and trust-region
-  rows stay far from their bounds. A round solves with the equalities and the rows within
-  ``settings.screening`` of a bound (relative to the row's bound width) at the round's
-  start, warm-started from the last solution; a solution that meets *every* row within
-  ``feasibility_tolerance`` ends the loop, otherwise the rows it breaks (and those near
-  their bounds) join the next round. Such a solution is a KKT point of the full problem —
-  the rows left out are inactive there — so the optimum is the unscreened one's.
+- **Affine kinematics, sample-local dynamics.** ``X = Sx W + ox`` … are constant, so the
+  residuals' Jacobian is ``∂T[k, i]/∂W[b, j] = ∂τ_i/∂x_j Sx[k, b] + ∂τ_i/∂ẋ_j Sv[k, b] +
+  ∂τ_i/∂ẍ_j Sa[k, b]`` from Pinocchio's RNEA derivatives at each sample — one sweep per
+  iteration, no automatic differentiation and nothing to build but the constant rows.
+- **Gauss–Newton QPs, condensed and dense.** Each iteration solves, with DAQP, the convex QP
+  of the step ``d``::
+
+      min ½ dᵀ H d + gᵀ d,   H = 2 JᵣᵀJᵣ + 2λ/n_w I,   g = 2 Jᵣᵀ r + 2λ/n_w (w − w₀)
+      s.t. the linear rows at w + d, the torque rows linearised (T + J_T d)
+
+  ``H`` is positive definite: no convexification, and ``−(gᵀd + ½ dᵀHd)`` is the decrease
+  the model predicts, zero exactly at a KKT point.
+- **Screened rows, warm-started active set.** Most of the every-sample limit and
+  trust-region rows stay far from their bounds, and DAQP's work grows with its rows. Each
+  QP holds the equalities, the rows within ``settings.screening`` (a fraction of the row's
+  bound width) of a bound and the rows of the last working set; the rows its step breaks
+  join and it is solved again from its own multipliers (``dual_start``), until its step
+  meets every row — so it is the step of the QP with every row. The next iteration starts
+  from this working set.
+- **Globalisation:** an Armijo backtracking line search on the ℓ₁ merit function
+  ``J + ν Σ max(0, violation)`` (``ν`` above the largest multiplier; N&W §18.3).
+- **Termination at the requested relative tolerance:** ``optimal`` when every row holds
+  within ``feasibility_tolerance`` and the decrease the QP model predicts (the Gauss–Newton
+  estimate of ``J(w) − J(w*)``) is at most ``settings.relative_tolerance · J(w)`` — a
+  first-order check: the step vanishes only at a KKT point. Otherwise it stops at
+  ``max_iterations`` or when the line search cannot decrease the merit function; the
+  outcome's ``status`` names the criterion.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
-import casadi as ca
+import daqp
 import numpy as np
 
 from cbopt.checks import FloatArray
-from cbopt.dmp.energy_nlp import (
-    NlpOutcome,
-    _outcome,
-    _run,
-    _solver_options,
-    casadi_ops,
-    merged_linear_rows,
-)
-from cbopt.dmp.energy_problem import LIMIT_GROUPS, EnergyProblem, numpy_ops
-from cbopt.dynamics import InverseDynamicsCallback
+from cbopt.dmp.energy_nlp import DAQP_TIGHTER, LINE_SEARCH_STEPS, NlpOutcome, merged_linear_rows
+from cbopt.dmp.energy_problem import LIMIT_GROUPS, EnergyProblem
 
 if TYPE_CHECKING:
     from cbopt.dmp.optimize import EnergySettings
 
 #: The groups whose rows are screened: the limits, at every sample and mostly far from
-#: them (the subgoals, the goal and the trust region are in every round).
+#: them (the subgoals, the goal and the trust region are in every QP).
 SCREENED = LIMIT_GROUPS
 
-#: Screening rounds at most; the last one takes every row (each adds the rows the last broke).
-MAX_ROUNDS = 8
+#: DAQP reads a bound of magnitude ≥ 1e30 as none; its senses for an inequality and an
+#: equality row.
+_INF, _INEQUALITY, _EQUALITY = 1e30, 0, 5
+
+#: Armijo's sufficient-decrease fraction of the merit function's directional derivative.
+ARMIJO = 1e-4
+
+#: The merit weight ``ν`` is kept this factor above the largest QP multiplier.
+MERIT_MARGIN = 2.0
+
+#: Re-solves of one QP at most, each adding the rows its step broke (then all rows).
+MAX_ADDITIONS = 6
 
 
-class _Rows(NamedTuple):
-    """Every row of the NLP but the objective: the linear ones ``lower ≤ A w + b ≤ upper``,
-    then the torque limits, entries ``torque_rows`` of ``vec(T)`` within their bounds."""
+class _Point(NamedTuple):
+    """An iterate: weights ``w``, cost ``J``, every row's value and the torques ``T``
+    (``(n, n_tau)``)."""
 
-    A: FloatArray
-    b: FloatArray
-    torque_rows: np.ndarray
-    lower: FloatArray
-    upper: FloatArray
-    pinned: np.ndarray
-    """Rows every round keeps: those of the subgoals, the goal and the trust region."""
-
-    def values(self, w: FloatArray, problem: EnergyProblem) -> FloatArray:
-        """Every row's value at the weights ``w = vec(W)``."""
-        W = w.reshape(problem.weights.shape[::-1]).T
-        tau = problem.signals(W, numpy_ops(problem.joints)).tau  # (n, n_tau): vec(T) row-major
-        return np.concatenate([self.A @ w + self.b, tau.ravel()[self.torque_rows]])
-
-    def near(self, values: FloatArray, fraction: float) -> np.ndarray:
-        """The rows whose value lies within ``fraction`` of their bound width of a bound
-        (or beyond it); equalities always."""
-        width = self.upper - self.lower
-        scale = np.where(np.isfinite(width), width, 1.0)
-        gap = np.minimum(values - self.lower, self.upper - values)
-        return self.pinned | (width == 0) | (gap <= fraction * scale)
-
-    def broken(self, values: FloatArray, tolerance: float) -> np.ndarray:
-        return (values < self.lower - tolerance) | (values > self.upper + tolerance)
+    w: FloatArray
+    cost: float
+    values: FloatArray
+    tau: FloatArray
 
 
-def _rows(problem: EnergyProblem) -> _Rows:
-    """:func:`merged_linear_rows` and the torque-limit group as entries of ``vec(T)``
-    (``T`` of shape ``(n_tau, n)``, entry ``k n_tau + i``; the group flattens its columns
-    one after the other)."""
-    A, b, lower, upper, source = merged_linear_rows(problem)
-    n, n_tau = problem.amap.t.size, problem.joints.n_tau
-    pinned = np.zeros(b.size, dtype=bool)
-    unscreened = ~np.isin(problem.linear_rows.names, SCREENED)
-    np.logical_or.at(pinned, source.astype(np.intp), unscreened)
-    index, lo, hi = [np.zeros(0, dtype=np.intp)], [lower], [upper]
-    for group in problem.nonlinear_constraints:
-        cols = np.asarray(group.columns, dtype=np.intp)
-        index.append((np.arange(n)[None, :] * n_tau + cols[:, None]).ravel())
-        lo.append(group.lower)
-        hi.append(group.upper)
-    torque = np.concatenate(index)
-    pinned = np.concatenate([pinned, np.zeros(torque.size, dtype=bool)])
-    return _Rows(A, b, torque, np.concatenate(lo), np.concatenate(hi), pinned)
+class _Step(NamedTuple):
+    """A QP step ``d``, its multipliers on every row (0 for rows left out), the decrease the
+    model predicts and how the QP ended."""
+
+    d: FloatArray
+    multipliers: FloatArray
+    slope: float
+    """``gᵀd``: the cost's directional derivative along ``d``."""
+    predicted: float
+    status: str
 
 
-class _GaussNewton(ca.Callback):
-    """``(X, Ẋ, Ẍ) → 2 Jᵀ diag(c) J / E(w₀) + 2 λ/n_w I`` (module docstring), with
-    ``J = ∂vec(T)/∂w`` assembled from the RNEA derivatives of ``torques`` (the Pinocchio
-    sweep its Jacobian already made at these inputs) and the affine map::
+class GaussNewtonSQP:
+    """The Gauss–Newton SQP of one :class:`~cbopt.dmp.energy_problem.EnergyProblem` with the
+    torque objective (module docstring). Built once per problem — the merged linear rows,
+    the torque rows' indices and the residual weights — and reused by every solve of it
+    (the energy solve, and again after a torque-limit restoration)."""
 
-        ∂T[i, k]/∂W[b, j] = ∂τ_i/∂x_j Sx[k, b] + ∂τ_i/∂ẋ_j Sv[k, b] + ∂τ_i/∂ẍ_j Sa[k, b]
-    """
-
-    def __init__(self, problem: EnergyProblem, torques: InverseDynamicsCallback) -> None:
-        ca.Callback.__init__(self)
-        self._torques = torques
+    def __init__(self, problem: EnergyProblem, settings: EnergySettings) -> None:
+        self.problem, self.settings = problem, settings
+        A, b, lower, upper, source = merged_linear_rows(problem)
+        self._A, self._b = A, b
+        n, n_tau = problem.amap.t.size, problem.joints.n_tau
+        pinned = np.zeros(b.size, dtype=bool)
+        unscreened = ~np.isin(problem.linear_rows.names, SCREENED)
+        np.logical_or.at(pinned, source.astype(np.intp), unscreened)
+        index, lo, hi = [np.zeros(0, dtype=np.intp)], [lower], [upper]
+        for group in problem.nonlinear_constraints:  # entries of T (n, n_tau) row-major
+            cols = np.asarray(group.columns, dtype=np.intp)
+            index.append((np.arange(n)[None, :] * n_tau + cols[:, None]).ravel())
+            lo.append(group.lower)
+            hi.append(group.upper)
+        self._torque_rows = np.concatenate(index)
+        self._lower, self._upper = np.concatenate(lo), np.concatenate(hi)
+        self._pinned = np.concatenate([pinned, np.zeros(self._torque_rows.size, dtype=bool)])
+        self._equal = self._lower == self._upper
+        width = self._upper - self._lower
+        self._width = np.where(np.isfinite(width), width, 1.0)
         amap = problem.amap
         self._maps = (amap.Sx, amap.Sv, amap.Sa)
-        self._root = np.sqrt(2.0 * problem.quadrature / problem.energy_scale)
-        self._n = problem.n_weights
-        self._trust = np.eye(self._n) * (2.0 * problem.trust_weight / self._n)
-        self.construct("gauss_newton_hessian", {})
+        self._root = np.sqrt(problem.quadrature / problem.energy_scale)  # √(c_k / E(w₀))
+        self._trust = 2.0 * problem.trust_weight / problem.n_weights
+        self._w0 = problem.weights.T.ravel()
 
-    def get_n_in(self) -> int:
-        return 3
+    # ------------------------------------------------------------------ evaluations
+    def _signals(self, w: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        W = w.reshape(self.problem.weights.shape[::-1]).T
+        a = self.problem.amap
+        return a.Sx @ W + a.ox, a.Sv @ W + a.ov, a.Sa @ W + a.oa
 
-    def get_n_out(self) -> int:
-        return 1
+    def point(self, w: FloatArray) -> _Point:
+        """Cost, row values and torques at ``w`` (one RNEA sweep)."""
+        x, xd, xdd = self._signals(w)
+        tau = self.problem.joints.torques(x, xd, xdd)
+        r = tau * self._root[:, None]
+        step = w - self._w0
+        cost = float(np.sum(r * r)) + 0.5 * self._trust * float(step @ step)
+        values = np.concatenate([self._A @ w + self._b, tau.ravel()[self._torque_rows]])
+        return _Point(w, cost, values, tau)
 
-    def get_sparsity_in(self, i: int) -> ca.Sparsity:
-        return self._torques.sparsity_in(i)
+    def _excess(self, values: FloatArray) -> FloatArray:
+        return np.maximum(self._lower - values, 0.0) + np.maximum(values - self._upper, 0.0)
 
-    def get_sparsity_out(self, i: int) -> ca.Sparsity:
-        return ca.Sparsity.dense(self._n, self._n)
+    def _jacobian(self, w: FloatArray) -> FloatArray:
+        """``∂vec(T)/∂w`` (``(n n_tau, n_w)``, ``T`` row-major) from the RNEA derivatives."""
+        blocks = self.problem.joints.torque_derivatives(*self._signals(w))
+        jac = np.zeros((*blocks[0].shape, self._maps[0].shape[1]))
+        for d, S in zip(blocks, self._maps, strict=True):
+            jac += np.einsum("kij,kb->kijb", d, S)
+        return jac.reshape(-1, self.problem.n_weights)
 
-    def eval(self, arg: Sequence[ca.DM]) -> list[FloatArray]:
-        blocks = self._torques.torque_derivatives(arg)
-        jac = sum(np.einsum("kij,kb->kijb", d, S) for d, S in zip(blocks, self._maps, strict=True))
-        jac = (jac * self._root[:, None, None, None]).reshape(-1, self._n)
-        return [jac.T @ jac + self._trust]
+    # ------------------------------------------------------------------ the QP
+    def _step(self, p: _Point, working: np.ndarray, multipliers: FloatArray) -> _Step:
+        """The Gauss–Newton QP step at ``p`` over every row (module docstring), screened and
+        warm-started from the rows ``working`` and their ``multipliers``."""
+        jac = self._jacobian(p.w)
+        jr = jac * np.repeat(self._root, self.problem.joints.n_tau)[:, None]
+        r = p.tau * self._root[:, None]
+        H = 2.0 * (jr.T @ jr)
+        H[np.diag_indices_from(H)] += self._trust
+        g = 2.0 * (jr.T @ r.ravel()) + self._trust * (p.w - self._w0)
+        G = np.vstack([self._A, jac[self._torque_rows]])
+        lo, hi = self._lower - p.values, self._upper - p.values
+        gap = np.minimum(-lo, hi)
+        keep = self._pinned | self._equal | working | (gap <= self.settings.screening * self._width)
+        tol = self.settings.feasibility_tolerance
+        lam = np.zeros(G.shape[0])
+        status = "QP: no solve"
+        for addition in range(MAX_ADDITIONS + 1):
+            rows = np.flatnonzero(keep)
+            sense = np.where(self._equal[rows], _EQUALITY, _INEQUALITY).astype(np.intc)
+            d, _, flag, info = daqp.solve(
+                H, g, np.ascontiguousarray(G[rows]), np.minimum(hi[rows], _INF),
+                np.maximum(lo[rows], -_INF), sense, dual_start=multipliers[rows],
+                primal_tol=tol * DAQP_TIGHTER,
+            )  # fmt: skip
+            if flag != 1:
+                status = f"QP failed (DAQP exit flag {flag})"
+                return _Step(np.zeros_like(p.w), lam, 0.0, 0.0, status)
+            lam[:] = 0.0
+            lam[rows] = info["lam"]
+            moved = G @ d
+            broken = ((moved < lo - tol) | (moved > hi + tol)) & ~keep
+            if not broken.any():
+                status = "QP solved"
+                break
+            keep |= broken
+            if addition == MAX_ADDITIONS - 1:
+                keep[:] = True
+        slope = float(g @ d)
+        return _Step(d, lam, slope, -(slope + 0.5 * float(d @ H @ d)), status)
 
-
-def _round(
-    problem: EnergyProblem,
-    settings: EnergySettings,
-    rows: _Rows,
-    keep: np.ndarray,
-    start: FloatArray,
-    torques: InverseDynamicsCallback,
-) -> tuple[FloatArray, dict[str, Any]]:
-    """One ``sqpmethod`` solve with the rows ``keep`` from ``start`` (``vec(W)``)."""
-    n_linear = rows.A.shape[0]
-    linear, torque = keep[:n_linear], keep[n_linear:]
-    ops = casadi_ops(torques)
-    w = ca.MX.sym("w", problem.n_weights)
-    W = ca.reshape(w, *problem.weights.shape)
-    signals = problem.signals(W, ops)
-    T = ca.vec(signals.tau.T)  # vec(T), T = τ of shape (n_tau, n)
-    f = problem.cost(W, signals, ops)
-    picked = rows.torque_rows[torque].tolist()
-    g = ca.vertcat(ca.sparsify(ca.DM(rows.A[linear])) @ w + ca.DM(rows.b[linear]), T[picked])
-    _, options = _solver_options(settings)
-    hessian = _GaussNewton(problem, torques)
-    sigma, lam_g, p = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.shape[0]), ca.MX.sym("p", 0)
-    options["hess_lag"] = ca.Function(
-        "hess_lag", [w, p, sigma, lam_g], [sigma * hessian(*(e.T for e in signals[:3]))],
-        ["x", "p", "lam:f", "lam:g"],
-        ["hess:gamma:x:x"],
-    )  # fmt: skip
-    bounds = {"lbg": rows.lower[keep], "ubg": rows.upper[keep]}
-    z, stats = _run({"x": w, "f": f, "g": g}, "sqpmethod", options, start, bounds, settings,
-                    "energy")  # fmt: skip
-    del hessian  # CasADi does not own Python callbacks: alive until the solve is done
-    return z, stats
+    # ------------------------------------------------------------------ the iterations
+    def solve(self, start: FloatArray | None = None) -> NlpOutcome:
+        """Iterate from ``start`` (default the learned weights; ``(n_basis, n_dof)``) until
+        the relative-tolerance test holds, the line search fails or ``max_iterations``."""
+        settings, problem = self.settings, self.problem
+        w = (problem.weights if start is None else start).T.ravel().copy()
+        p = self.point(w)
+        working = np.zeros(p.values.size, dtype=bool)
+        multipliers = np.zeros(p.values.size)
+        nu, success, status = 0.0, False, "max_iterations"
+        for iteration in range(settings.max_iterations + 1):
+            step = self._step(p, working, multipliers)
+            excess = self._excess(p.values)
+            if step.status != "QP solved":
+                status = step.status
+                break
+            if excess.max(initial=0.0) <= settings.feasibility_tolerance and (
+                step.predicted <= settings.relative_tolerance * abs(p.cost)
+            ):
+                success = True
+                status = (
+                    f"converged: predicted decrease {step.predicted:.2e} ≤ "
+                    f"{settings.relative_tolerance:g} × J"
+                )
+                break
+            if iteration == settings.max_iterations:
+                status = f"max_iterations ({settings.max_iterations})"
+                break
+            working, multipliers = step.multipliers != 0.0, step.multipliers
+            nu = max(nu, MERIT_MARGIN * float(np.abs(step.multipliers).max(initial=0.0)))
+            # the ℓ₁ merit's directional derivative along a step meeting the linearised
+            # rows (N&W eq. 18.29)
+            slope = step.slope - nu * float(excess.sum())
+            merit = p.cost + nu * float(excess.sum())
+            alpha, accepted = 1.0, None
+            for _ in range(LINE_SEARCH_STEPS):
+                trial = self.point(p.w + alpha * step.d)
+                trial_merit = trial.cost + nu * float(self._excess(trial.values).sum())
+                if trial_merit <= merit + ARMIJO * alpha * slope:
+                    accepted = trial
+                    break
+                alpha *= 0.5
+            if accepted is None:
+                status = "line search: no decrease of the merit function"
+                break
+            p = accepted
+        n_basis, n_dof = problem.weights.shape
+        return NlpOutcome(
+            weights=p.w.reshape(n_dof, n_basis).T,
+            success=success,
+            status=status,
+            iterations=iteration,
+        )
 
 
 def solve_gauss_newton(
     problem: EnergyProblem, settings: EnergySettings, start: FloatArray | None = None
 ) -> NlpOutcome:
     """Solve the torque-energy NLP of ``problem`` from ``start`` (default: the learned
-    weights; shape ``(n_basis, n_dof)``) by screened Gauss–Newton SQP (module docstring).
-    The iterations are summed over the rounds; the status is the last round's."""
-    torques = InverseDynamicsCallback(problem.joints, problem.amap.t.size)
-    rows = _rows(problem)
-    w = (problem.weights if start is None else start).T.ravel()
-    keep = rows.near(rows.values(w, problem), settings.screening)
-    iterations, stats = 0, dict[str, Any]()
-    for round_ in range(MAX_ROUNDS):
-        w, stats = _round(problem, settings, rows, keep, w, torques)
-        iterations += int(stats.get("iter_count", 0))
-        if not np.isfinite(w).all():
-            break
-        values = rows.values(w, problem)
-        broken = rows.broken(values, settings.feasibility_tolerance) & ~keep
-        if not broken.any():
-            break
-        keep = keep | broken | rows.near(values, settings.screening)
-        if round_ == MAX_ROUNDS - 2:  # the last round takes every row
-            keep[:] = True
-    return _outcome(w, {**stats, "iter_count": iterations}, problem)
+    weights; shape ``(n_basis, n_dof)``) by :class:`GaussNewtonSQP`."""
+    return GaussNewtonSQP(problem, settings).solve(start)

@@ -126,6 +126,7 @@ class EnergySettings:
     qp_solver: str = "daqp"
     max_iterations: int = 100
     tolerance: float = 1e-6
+    relative_tolerance: float = 1e-5
     feasibility_tolerance: float = 1e-7
     samples_per_basis: int = 4
     screening: float = 0.25
@@ -156,6 +157,7 @@ class EnergySettings:
             )
         positive(self.power_smoothing, "EnergySettings.power_smoothing")
         positive(self.tolerance, "EnergySettings.tolerance")
+        positive(self.relative_tolerance, "EnergySettings.relative_tolerance")
         positive(self.feasibility_tolerance, "EnergySettings.feasibility_tolerance")
         if not (isinstance(self.screening, int | float) and 0.0 < self.screening <= 1.0):
             raise InputError(
