@@ -45,17 +45,14 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import daqp
 import numpy as np
+from scipy.linalg import solve_triangular
 
 from cbopt.checks import FloatArray
 from cbopt.dmp.energy_nlp import DAQP_TIGHTER, LINE_SEARCH_STEPS, NlpOutcome, merged_linear_rows
-from cbopt.dmp.energy_problem import LIMIT_GROUPS, EnergyProblem
+from cbopt.dmp.energy_problem import EnergyProblem
 
 if TYPE_CHECKING:
     from cbopt.dmp.optimize import EnergySettings
-
-#: The groups whose rows are screened: the limits, at every sample and mostly far from
-#: them (the subgoals, the goal and the trust region are in every QP).
-SCREENED = LIMIT_GROUPS
 
 #: DAQP reads a bound of magnitude ≥ 1e30 as none; its senses for an inequality and an
 #: equality row.
@@ -101,12 +98,9 @@ class GaussNewtonSQP:
 
     def __init__(self, problem: EnergyProblem, settings: EnergySettings) -> None:
         self.problem, self.settings = problem, settings
-        A, b, lower, upper, source = merged_linear_rows(problem)
+        A, b, lower, upper, _ = merged_linear_rows(problem)
         self._A, self._b = A, b
         n, n_tau = problem.amap.t.size, problem.joints.n_tau
-        pinned = np.zeros(b.size, dtype=bool)
-        unscreened = ~np.isin(problem.linear_rows.names, SCREENED)
-        np.logical_or.at(pinned, source.astype(np.intp), unscreened)
         index, lo, hi = [np.zeros(0, dtype=np.intp)], [lower], [upper]
         for group in problem.nonlinear_constraints:  # entries of T (n, n_tau) row-major
             cols = np.asarray(group.columns, dtype=np.intp)
@@ -115,7 +109,6 @@ class GaussNewtonSQP:
             hi.append(group.upper)
         self._torque_rows = np.concatenate(index)
         self._lower, self._upper = np.concatenate(lo), np.concatenate(hi)
-        self._pinned = np.concatenate([pinned, np.zeros(self._torque_rows.size, dtype=bool)])
         self._equal = self._lower == self._upper
         width = self._upper - self._lower
         self._width = np.where(np.isfinite(width), width, 1.0)
@@ -165,23 +158,31 @@ class GaussNewtonSQP:
         G = np.vstack([self._A, jac[self._torque_rows]])
         lo, hi = self._lower - p.values, self._upper - p.values
         gap = np.minimum(-lo, hi)
-        keep = self._pinned | self._equal | working | (gap <= self.settings.screening * self._width)
+        keep = self._equal | working | (gap <= self.settings.screening * self._width)
         tol = self.settings.feasibility_tolerance
-        lam = np.zeros(G.shape[0])
-        status = "QP: no solve"
+        # the least-distance form: H = L Lᵀ, u = Lᵀd + L⁻¹g, min ½‖u‖² s.t. the rows of
+        # M = G L⁻ᵀ shifted by M L⁻¹g (the products by BLAS, not in DAQP's setup)
+        L = np.linalg.cholesky(H)
+        h = solve_triangular(L, g, lower=True)
+        lam, start = np.zeros(G.shape[0]), multipliers.copy()
+        d, status = np.zeros_like(p.w), "QP: no solve"
         for addition in range(MAX_ADDITIONS + 1):
             rows = np.flatnonzero(keep)
+            M = np.ascontiguousarray(solve_triangular(L, G[rows].T, lower=True).T)
+            shift = M @ h
             sense = np.where(self._equal[rows], _EQUALITY, _INEQUALITY).astype(np.intc)
-            d, _, flag, info = daqp.solve(
-                H, g, np.ascontiguousarray(G[rows]), np.minimum(hi[rows], _INF),
-                np.maximum(lo[rows], -_INF), sense, dual_start=multipliers[rows],
+            u, _, flag, info = daqp.solve(
+                None, None, M, np.minimum(hi[rows] + shift, _INF),
+                np.maximum(lo[rows] + shift, -_INF), sense, dual_start=start[rows],
                 primal_tol=tol * DAQP_TIGHTER,
             )  # fmt: skip
             if flag != 1:
                 status = f"QP failed (DAQP exit flag {flag})"
                 return _Step(np.zeros_like(p.w), lam, 0.0, 0.0, status)
+            d = solve_triangular(L, u - h, lower=True, trans="T")
             lam[:] = 0.0
             lam[rows] = info["lam"]
+            start = lam.copy()
             moved = G @ d
             broken = ((moved < lo - tol) | (moved > hi + tol)) & ~keep
             if not broken.any():

@@ -155,8 +155,11 @@ def merged_linear_rows(problem: EnergyProblem) -> tuple[Any, ...]:
     solve ends outside them and the elastic LP names the groups that conflict;
     ``source[i]`` is the merged row of original row ``i``."""
     rows = problem.linear_rows
-    unique, inverse = np.unique(np.c_[rows.A, rows.b], axis=0, return_inverse=True)
-    source = inverse.ravel()
+    stacked = np.ascontiguousarray(np.c_[rows.A, rows.b])
+    first: dict[bytes, int] = {}  # a row's bytes → its merged row (hashing: no sort)
+    source = np.fromiter((first.setdefault(r.tobytes(), len(first)) for r in stacked),
+                         dtype=np.intp, count=len(stacked))  # fmt: skip
+    unique = stacked[np.unique(source, return_index=True)[1]]
     lower, upper = np.full(len(unique), -np.inf), np.full(len(unique), np.inf)
     np.maximum.at(lower, source, rows.lower)
     np.minimum.at(upper, source, rows.upper)

@@ -231,23 +231,27 @@ class EnergyProblem:
     def linear_rows(self) -> LinearRows:
         """The groups that do not involve the torques as ``lower ≤ A vec(W) + b ≤ upper``
         (``vec`` column-major, so column ``i`` of ``A`` is weight ``i mod n_basis`` of DOF
-        ``i // n_basis``). Exact: each group is affine in ``W``, so ``A``'s columns are the
-        changes of its value at the unit weights. Computed once."""
+        ``i // n_basis``). Exact: each group's value is linear in the signals (samples picked
+        or interpolated), so with ``X = Sx W + ox`` … column ``i`` of ``A`` is its value at
+        the signals of the unit weight ``i`` (``Sx``'s column ``i mod n_basis`` in DOF
+        ``i // n_basis``, all of them in one batch along a trailing axis) and ``b`` its value
+        at ``ox, ov, oa``. Computed once."""
         groups = [g for g in self.constraints if g.linear]
-        ops = numpy_ops(self.joints)
+        a = self.amap
+        n_basis, n_dof = self.weights.shape
 
-        def values(W: FloatArray) -> FloatArray:
-            s = self.kinematics(W, ops)
-            parts = [np.ravel(g.value(s), order="F") for g in groups]
-            return np.concatenate(parts or [np.zeros(0)])
+        def unit(S: FloatArray) -> FloatArray:  # (n, n_dof, n_w): the unit weights' signal
+            out = np.zeros((S.shape[0], n_dof, n_dof * n_basis))
+            for j in range(n_dof):
+                out[:, j, j * n_basis : (j + 1) * n_basis] = S
+            return out
 
-        b = values(np.zeros_like(self.weights))
-        A = np.empty((b.size, self.n_weights))
-        unit = np.zeros(self.n_weights)
-        for i in range(self.n_weights):
-            unit[i] = 1.0
-            A[:, i] = values(unit.reshape(self.weights.shape, order="F")) - b
-            unit[i] = 0.0
+        def values(s: Signals, batch: int) -> FloatArray:
+            parts = [np.reshape(g.value(s), (-1, batch), order="F") for g in groups]
+            return np.concatenate(parts or [np.zeros((0, batch))])
+
+        A = values(Signals(unit(a.Sx), unit(a.Sv), unit(a.Sa), None), self.n_weights)
+        b = values(Signals(a.ox, a.ov, a.oa, None), 1)[:, 0]
         lower = np.concatenate([g.lower for g in groups] or [np.zeros(0)])
         upper = np.concatenate([g.upper for g in groups] or [np.zeros(0)])
         names = tuple(g.name for g in groups for _ in range(g.lower.size))
