@@ -8,10 +8,12 @@ the learned movement). Both optimisers minimise the same cost,
 ``E(w)/E(w₀) + λ ‖w − w₀‖²/n_w`` with ``E`` the torque energy from Pinocchio's RNEA
 (:mod:`cbopt.dmp.energy_problem`), under the same constraints:
 
-- cbopt: :func:`cbopt.dmp.optimize.optimize_energy` (sqpmethod + DAQP, Gauss–Newton, the
-  limit rows screened: :mod:`cbopt.dmp.energy_gn`); its optimum ``J*`` is the reference.
-  Beside it the same SQP with every row in every QP (``screening=1``, the solver as it was
-  before screening): the same optimum (the gap printed), and its time.
+- cbopt: :func:`cbopt.dmp.optimize.optimize_energy` (the Gauss–Newton SQP over DAQP,
+  rows screened, warm-started, stopped at ``relative_tolerance``: :mod:`cbopt.dmp.energy_gn`);
+  its optimum ``J*`` is the reference. Beside it the same SQP with every row in every QP
+  (``screening=1``), and CasADi's ``sqpmethod`` on the same NLP (DAQP, the Gauss–Newton
+  Hessian of the Pinocchio callback, ``tol_du = 1e-6``; the solver before the structured
+  SQP; run once): the same optimum (the gaps printed), and their times.
 - CMA-ES (``cma``): the goal equalities (position, velocity, acceleration at the end) are
   removed by searching in the null space of their linear constraints, ``w = w_p + N z``;
   the subgoal boxes and the joint, velocity and torque limits are quadratic penalties
@@ -41,6 +43,7 @@ from scipy.linalg import null_space
 
 import robots
 from cbopt.dmp import DMP
+from cbopt.dmp.energy_nlp import solve
 from cbopt.dmp.energy_problem import (
     GOAL_GROUPS,
     EnergyProblem,
@@ -112,8 +115,8 @@ def cases() -> list[Case]:
 
 
 class Ours(NamedTuple):
-    """cbopt's median seconds, iterations, status and optimal cost ``J*``, and the same for
-    the unscreened SQP."""
+    """cbopt's median seconds, iterations, status and optimal cost ``J*``, the same for the
+    unscreened SQP, and CasADi ``sqpmethod``'s seconds, iterations and cost."""
 
     seconds: float
     iterations: int
@@ -121,6 +124,9 @@ class Ours(NamedTuple):
     optimum: float
     unscreened_seconds: float
     unscreened_optimum: float
+    casadi_seconds: float
+    casadi_iterations: int
+    casadi_optimum: float
 
 
 def ours(case: Case) -> Ours:
@@ -142,9 +148,15 @@ def ours(case: Case) -> Ours:
         W = last[settings].dmp.weights.T
         return float(problem.cost(W, problem.signals(W, ops), ops))
 
+    start = time.perf_counter()
+    reference = solve(problem, dataclasses.replace(SETTINGS, max_iterations=300))
+    casadi_seconds = time.perf_counter() - start
+    W = reference.weights
+    casadi_cost = float(problem.cost(W, problem.signals(W, ops), ops))
     result = last[SETTINGS]
     return Ours(statistics.median(times[SETTINGS]), result.iterations, str(result.status),
-                cost(SETTINGS), statistics.median(times[UNSCREENED]), cost(UNSCREENED))  # fmt: skip
+                cost(SETTINGS), statistics.median(times[UNSCREENED]), cost(UNSCREENED),
+                casadi_seconds, reference.iterations, casadi_cost)  # fmt: skip
 
 
 def _problem(case: Case) -> EnergyProblem:
@@ -252,6 +264,12 @@ def main() -> None:
             f"{'':<15} {'unscreened':<10} {mine.unscreened_optimum:8.5f}  "
             + f"{mine.unscreened_seconds:7.3f}s full solve, J gap {gap:+.1e}, "
             + f"screening {mine.unscreened_seconds / mine.seconds:.1f}× faster"
+        )
+        gap = mine.optimum / mine.casadi_optimum - 1
+        print(
+            f"{'':<15} {'sqpmethod':<10} {mine.casadi_optimum:8.5f}  "
+            + f"{mine.casadi_seconds:7.3f}s {mine.casadi_iterations} iterations (once), "
+            + f"J* gap {gap:+.1e}, {mine.casadi_seconds / mine.seconds:.1f}× slower"
         )
         if not case.budget:
             print(f"{'':<15} {'CMA-ES':<10} not run ({case.dmp.weights.size} weights)")

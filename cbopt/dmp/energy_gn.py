@@ -46,6 +46,7 @@ from typing import TYPE_CHECKING, NamedTuple
 import daqp
 import numpy as np
 from scipy.linalg import solve_triangular
+from tqdm.auto import tqdm
 
 from cbopt.checks import FloatArray
 from cbopt.dmp.energy_nlp import DAQP_TIGHTER, LINE_SEARCH_STEPS, NlpOutcome, merged_linear_rows
@@ -158,7 +159,8 @@ class GaussNewtonSQP:
         G = np.vstack([self._A, jac[self._torque_rows]])
         lo, hi = self._lower - p.values, self._upper - p.values
         gap = np.minimum(-lo, hi)
-        keep = self._equal | working | (gap <= self.settings.screening * self._width)
+        screening = self.settings.screening
+        keep = self._equal | working | (gap <= screening * self._width) | (screening >= 1.0)
         tol = self.settings.feasibility_tolerance
         # the least-distance form: H = L Lᵀ, u = Lᵀd + L⁻¹g, min ½‖u‖² s.t. the rows of
         # M = G L⁻ᵀ shifted by M L⁻¹g (the products by BLAS, not in DAQP's setup)
@@ -204,9 +206,15 @@ class GaussNewtonSQP:
         working = np.zeros(p.values.size, dtype=bool)
         multipliers = np.zeros(p.values.size)
         nu, success, status = 0.0, False, "max_iterations"
+        bar = tqdm(desc="energy", unit="it", delay=0.5, disable=not settings.progress, leave=False)
         for iteration in range(settings.max_iterations + 1):
             step = self._step(p, working, multipliers)
             excess = self._excess(p.values)
+            bar.update(1)
+            bar.set_postfix(cost=f"{p.cost:.6g}", refresh=False)
+            if settings.verbose:
+                print(f"{iteration:4d}  J {p.cost:.9e}  predicted {step.predicted:.2e}  "
+                      f"violation {excess.max(initial=0.0):.2e}  {step.status}")  # fmt: skip
             if step.status != "QP solved":
                 status = step.status
                 break
@@ -240,6 +248,7 @@ class GaussNewtonSQP:
                 status = "line search: no decrease of the merit function"
                 break
             p = accepted
+        bar.close()
         n_basis, n_dof = problem.weights.shape
         return NlpOutcome(
             weights=p.w.reshape(n_dof, n_basis).T,

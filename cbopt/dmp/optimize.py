@@ -16,11 +16,12 @@ changes — and the rollout exactly affine in the weights on a fixed grid
 linear and only the torques are nonlinear. A trust region keeps every driven joint within
 ``settings.max_deviation`` of the learned path (the movement keeps its shape), and a known
 held load (:class:`~cbopt.dynamics.Payload`) is in the torques over its interval. The NLP
-is solved by CasADi's ``sqpmethod`` with the DAQP active-set QP solver, a Gauss–Newton
-Hessian from Pinocchio's analytical RNEA derivatives and the limit rows screened out of the
-QPs while far from their bounds (:mod:`cbopt.dmp.energy_gn`): 0.08 s on a two-link arm,
-0.7 s on a 4-DOF uBot arm, 20 s on a 7-DOF Panda with two subgoals (10 ms grid, medians on
-a shared 2-core machine), hundreds of times faster than CMA-ES
+is solved by a Gauss–Newton SQP built once per problem (:mod:`cbopt.dmp.energy_gn`: the
+Hessian from Pinocchio's analytical RNEA derivatives, dense least-distance QPs solved by
+DAQP over the rows near their bounds, warm-started from the last active set, and a stop at
+``settings.relative_tolerance``): 0.03 s on a two-link arm, 0.2 s on a 4-DOF uBot arm,
+2.5 s on a 7-DOF Panda with two subgoals (10 ms grid, medians on a shared 2-core machine),
+hundreds of times faster than CMA-ES
 (``benchmarks/energy_vs_cmaes.py``).
 
 An impossible request is a result, not an exception: ``status == "infeasible"`` and the
@@ -94,25 +95,32 @@ class EnergySettings:
       Jacobian, Gauss–Newton Hessian; any one-DOF joint) or ``"symbolic"`` (the RNEA in
       CasADi SX, exact Hessian; revolute, continuous and prismatic joints; slower — the
       cross-check).
-    - ``solver``: ``"sqp"`` (CasADi ``sqpmethod``), ``"ipopt"``, or ``"auto"``: ``sqp``
-      for the torque objective with ``dynamics="pinocchio"``, whose Gauss–Newton Hessian
-      makes each iteration one convex QP (7 iterations on the two-link arm, 5× faster
-      than IPOPT with the same Hessian), IPOPT otherwise, where the Hessian is indefinite
-      (with the symbolic RNEA's exact Hessian ``sqpmethod`` must convexify it and then
-      needs ~80 iterations; the power objective has the bilinear ``τ q̇``).
-      ``qp_solver`` is ``sqpmethod``'s QP solver: ``"daqp"`` (dual active set, 15× faster
-      per QP than qpOASES here) or ``"qpoases"``.
-    - ``max_iterations``; ``tolerance`` on stationarity (``sqpmethod``'s ``tol_du``,
-      IPOPT's ``tol``); ``feasibility_tolerance``: the largest constraint violation (rad,
-      rad/s, rad/s², N·m) accepted in a solution.
+    - ``solver``: ``"sqp"``, ``"ipopt"``, or ``"auto"``: ``sqp`` for the torque objective
+      with ``dynamics="pinocchio"`` is the Gauss–Newton SQP of :mod:`cbopt.dmp.energy_gn`
+      (each iteration one convex QP; 2–11 iterations on the benchmark's arms), otherwise
+      CasADi's ``sqpmethod``; IPOPT otherwise, where the Hessian is indefinite (with the
+      symbolic RNEA's exact Hessian ``sqpmethod`` must convexify it and then needs ~80
+      iterations; the power objective has the bilinear ``τ q̇``). ``qp_solver`` is
+      ``sqpmethod``'s QP solver (the restoration's and the general NLP's; the Gauss–Newton
+      SQP calls DAQP itself): ``"daqp"`` (dual active set, 15× faster per QP than qpOASES
+      here) or ``"qpoases"``.
+    - ``max_iterations``; ``tolerance`` on stationarity of the general NLP
+      (``sqpmethod``'s ``tol_du``, IPOPT's ``tol``); ``relative_tolerance`` ``ε_r`` of the
+      Gauss–Newton SQP: it ends ``optimal`` when every row holds and the decrease its QP
+      model predicts, ``−(gᵀd + ½ dᵀHd)`` (zero only at a KKT point; the Gauss–Newton
+      estimate of how far the cost is above the local optimum), is at most ``ε_r J`` —
+      the default ``1e-5`` lands within 2e-5 of the optimum ``sqpmethod`` reached at
+      ``tol_du = 1e-6`` on the benchmark's arms (the result's ``message`` names the
+      criterion that stopped it); ``feasibility_tolerance``: the largest constraint
+      violation (rad, rad/s, rad/s², N·m) accepted in a solution.
     - ``samples_per_basis``: the default grid (``dt=None``) has this many samples per
       Gaussian of the movement, ``dt = τ / (samples_per_basis · n_basis)`` (5 ms for a
       1 s movement with 50 Gaussians), or the DMP's own step if coarser. The NLP grows
       with the samples (on the uBot arm: 1 s at 10 ms, 3 s at 5 ms, 15 s at 1 ms).
-    - ``screening``: the Gauss–Newton SQP (torque objective, Pinocchio, ``sqp``) puts in its
-      QPs the equalities and the rows within this fraction of their bound width of a bound,
-      adding the rows a solution breaks and solving again (:mod:`cbopt.dmp.energy_gn`; the
-      optimum is the unscreened one's); ``1`` keeps every row.
+    - ``screening``: each QP of the Gauss–Newton SQP holds the equalities, the last
+      working set and the rows within this fraction of their bound width of a bound; the
+      rows its step breaks join and it is solved again, so its step is that of the QP with
+      every row (:mod:`cbopt.dmp.energy_gn`); ``1`` keeps every row.
     - ``progress`` shows a tqdm bar of the iterations when a solve lasts over 0.5 s;
       ``verbose`` prints the solver's own log.
     """
