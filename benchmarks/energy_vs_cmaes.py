@@ -127,6 +127,7 @@ class Ours(NamedTuple):
     casadi_seconds: float
     casadi_iterations: int
     casadi_optimum: float
+    casadi_status: str
 
 
 def ours(case: Case) -> Ours:
@@ -156,7 +157,8 @@ def ours(case: Case) -> Ours:
     result = last[SETTINGS]
     return Ours(statistics.median(times[SETTINGS]), result.iterations, str(result.status),
                 cost(SETTINGS), statistics.median(times[UNSCREENED]), cost(UNSCREENED),
-                casadi_seconds, reference.iterations, casadi_cost)  # fmt: skip
+                casadi_seconds, reference.iterations, casadi_cost,
+                reference.status if not reference.success else "")  # fmt: skip
 
 
 def _problem(case: Case) -> EnergyProblem:
@@ -266,10 +268,11 @@ def main() -> None:
             + f"screening {mine.unscreened_seconds / mine.seconds:.1f}× faster"
         )
         gap = mine.optimum / mine.casadi_optimum - 1
+        verdict = f"failed: {mine.casadi_status}" if mine.casadi_status else f"J* gap {gap:+.1e}"
         print(
             f"{'':<15} {'sqpmethod':<10} {mine.casadi_optimum:8.5f}  "
             + f"{mine.casadi_seconds:7.3f}s {mine.casadi_iterations} iterations (once), "
-            + f"J* gap {gap:+.1e}, {mine.casadi_seconds / mine.seconds:.1f}× slower"
+            + f"{verdict}, {mine.casadi_seconds / mine.seconds:.1f}× slower"
         )
         if not case.budget:
             print(f"{'':<15} {'CMA-ES':<10} not run ({case.dmp.weights.size} weights)")

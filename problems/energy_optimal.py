@@ -110,12 +110,10 @@ TABLE = Path(__file__).resolve().parent / "data" / "ubot_box_transitions.json"
 N_BASIS = 100
 
 
-#: The optimisers' settings: the default trust region keeps every joint within
-#: ``max_deviation`` (0.3 rad) of the learned movement (without it the two-link arm swings
-#: to and fro like a pendulum, up to 1.7 rad from the learned path). On the two-link arm's
-#: 5 ms grid a trust weight of 1e-3 (default 1e-4) regularises the Gauss–Newton steps: 11
-#: SQP iterations instead of 50 (0.9 s instead of 3.4 s), for a cut of 26 % instead of 29 %.
-ARM_ENERGY = EnergySettings(progress=False, trust_weight=1e-3)
+#: The optimisers' settings: the library's defaults, whose trust region keeps every joint
+#: within ``max_deviation`` (0.3 rad) of the learned movement (without it the two-link arm
+#: swings to and fro like a pendulum, up to 1.7 rad from the learned path).
+ARM_ENERGY = EnergySettings(progress=False)
 #: The allowed deviations of the two-link arm's Pareto curve (rad; ``inf``: none).
 PARETO = (0.05, 0.1, 0.2, 0.3, 0.5, 1.0, float("inf"))
 #: The two-link arm's reaches (the tip in its x–z plane): at 1.5/s the first command stays

@@ -7,8 +7,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cbopt.dmp import DMP
-from cbopt.dmp.energy_problem import DEVIATION_GROUP, GOAL_GROUPS, LIMIT_GROUPS, default_step
+from cbopt.dmp import DMP, energy_nlp
+from cbopt.dmp.energy_problem import (
+    DEVIATION_GROUP,
+    GOAL_GROUPS,
+    LIMIT_GROUPS,
+    build_problem,
+    default_step,
+    numpy_ops,
+)
 from cbopt.dmp.optimize import (
     DEFAULT_DEVIATION,
     EnergyResult,
@@ -16,6 +23,7 @@ from cbopt.dmp.optimize import (
     EnergyStatus,
     optimize_energy,
 )
+from cbopt.dynamics import DrivenJoints
 from cbopt.errors import InputError
 from tests.dmp.energy_cases import DT, reach, two_link, ubot_arm
 
@@ -231,3 +239,40 @@ def test_screening_reaches_the_unscreened_optimum(arm_result):
 def test_a_bad_screening_fraction(bad):
     with pytest.raises(InputError, match="screening"):
         EnergySettings(screening=bad)
+
+
+def test_the_gauss_newton_sqp_reaches_casadis_optimum(arm_result):
+    """The structured Gauss–Newton SQP (the default) ends where CasADi's ``sqpmethod`` on
+    the general NLP of the same problem does (the solver it replaced), and where IPOPT does."""
+    case = two_link()
+    for solver in ("sqp", "ipopt"):
+        problem = build_problem(case.dmp, DrivenJoints.of(case.robot), case.subgoals, x0=None,
+                                goal=None, tau=None, dt=DT, torque_limits=None,
+                                objective="torque", smoothing=QUIET.power_smoothing,
+                                trust_weight=QUIET.trust_weight, samples_per_basis=4,
+                                max_deviation=QUIET.max_deviation)  # fmt: skip
+        settings = EnergySettings(progress=False, solver=solver)
+        reference = energy_nlp.solve(problem, settings)
+        assert reference.success, reference.status
+        ops = numpy_ops(problem.joints)
+        signals = problem.signals(reference.weights, ops)
+        assert arm_result.energy_after == pytest.approx(
+            float(problem.energy(signals, ops)), rel=1e-4
+        )
+
+
+def test_the_relative_tolerance_decides_when_it_is_optimal():
+    """``optimal`` only once the predicted decrease is within ``relative_tolerance`` of the
+    cost: stopped early it says so and is ``stopped``; a tighter tolerance costs iterations
+    and lands no higher; the message names the criterion."""
+    case = ubot_arm()
+    loose = _optimise(case, settings=EnergySettings(progress=False, relative_tolerance=1e-3))
+    tight = _optimise(case, settings=EnergySettings(progress=False, relative_tolerance=1e-8))
+    early = _optimise(case, settings=EnergySettings(progress=False, max_iterations=1))
+    assert loose.status is EnergyStatus.OPTIMAL and tight.status is EnergyStatus.OPTIMAL
+    assert "predicted decrease" in loose.message and "1e-08" in tight.message
+    assert tight.iterations > loose.iterations
+    assert tight.energy_after <= loose.energy_after * (1 + 1e-9)
+    assert loose.energy_after == pytest.approx(tight.energy_after, rel=1e-2)
+    assert early.status is EnergyStatus.STOPPED and "max_iterations" in early.message
+    assert max(early.violations.values()) <= 1e-6

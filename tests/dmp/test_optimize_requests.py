@@ -171,6 +171,8 @@ def test_bad_dmp_and_model():
         ({"trust_weight": -1.0}, InputError, "trust_weight must be finite and ≥ 0"),
         ({"power_smoothing": 0.0}, InputError, "power_smoothing"),
         ({"tolerance": float("nan")}, InputError, "tolerance"),
+        ({"relative_tolerance": 0.0}, InputError, "relative_tolerance"),
+        ({"relative_tolerance": -1e-5}, InputError, "relative_tolerance"),
         ({"max_iterations": 0}, InputError, "max_iterations must be an integer ≥ 1"),
         ({"max_iterations": 2.5}, InputError, "max_iterations"),
         ({"samples_per_basis": 0}, InputError, "samples_per_basis must be an integer ≥ 1"),
