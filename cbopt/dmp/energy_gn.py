@@ -66,7 +66,7 @@ ARMIJO = 1e-4
 MERIT_MARGIN = 2.0
 
 #: Re-solves of one QP at most, each adding the rows its step broke (then all rows).
-MAX_ADDITIONS = 6
+MAX_ADDITIONS = 12
 
 
 class _Point(NamedTuple):
@@ -168,9 +168,13 @@ class GaussNewtonSQP:
         h = solve_triangular(L, g, lower=True)
         lam, start = np.zeros(G.shape[0]), multipliers.copy()
         d, status = np.zeros_like(p.w), "QP: no solve"
+        M_all, done = np.empty_like(G), np.zeros(G.shape[0], dtype=bool)
         for addition in range(MAX_ADDITIONS + 1):
+            new = np.flatnonzero(keep & ~done)  # rows of M not computed yet
+            M_all[new] = solve_triangular(L, G[new].T, lower=True).T
+            done[new] = True
             rows = np.flatnonzero(keep)
-            M = np.ascontiguousarray(solve_triangular(L, G[rows].T, lower=True).T)
+            M = M_all[rows]
             shift = M @ h
             sense = np.where(self._equal[rows], _EQUALITY, _INEQUALITY).astype(np.intc)
             u, _, flag, info = daqp.solve(
@@ -186,11 +190,11 @@ class GaussNewtonSQP:
             lam[rows] = info["lam"]
             start = lam.copy()
             moved = G @ d
-            broken = ((moved < lo - tol) | (moved > hi + tol)) & ~keep
-            if not broken.any():
+            over = np.where(keep, 0.0, np.maximum(lo - moved, 0.0) + np.maximum(moved - hi, 0.0))
+            if not (over > tol).any():
                 status = "QP solved"
                 break
-            keep |= broken
+            keep |= _peaks(over, tol)
             if addition == MAX_ADDITIONS - 1:
                 keep[:] = True
         slope = float(g @ d)
@@ -256,6 +260,15 @@ class GaussNewtonSQP:
             status=status,
             iterations=iteration,
         )
+
+
+def _peaks(over: FloatArray, tol: float) -> np.ndarray:
+    """The rows broken by more than ``tol`` whose excess ``over`` is at least their
+    neighbours' in row order (an every-sample group's rows are consecutive samples: the
+    peaks of a violated stretch, the rows that become active; the rest of the stretch is
+    added only if the next step still breaks it)."""
+    padded = np.r_[0.0, over, 0.0]
+    return (over > tol) & (over >= padded[:-2]) & (over >= padded[2:])
 
 
 def solve_gauss_newton(
