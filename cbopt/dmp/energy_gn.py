@@ -109,6 +109,7 @@ class GaussNewtonSQP:
             lo.append(group.lower)
             hi.append(group.upper)
         self._torque_rows = np.concatenate(index)
+        self._G = np.vstack([A, np.zeros((self._torque_rows.size, A.shape[1]))])
         self._lower, self._upper = np.concatenate(lo), np.concatenate(hi)
         self._equal = self._lower == self._upper
         width = self._upper - self._lower
@@ -156,7 +157,8 @@ class GaussNewtonSQP:
         H = 2.0 * (jr.T @ jr)
         H[np.diag_indices_from(H)] += self._trust
         g = 2.0 * (jr.T @ r.ravel()) + self._trust * (p.w - self._w0)
-        G = np.vstack([self._A, jac[self._torque_rows]])
+        G = self._G  # every row's Jacobian: the linear rows' constant, the torque rows' now
+        G[self._A.shape[0] :] = jac[self._torque_rows]
         lo, hi = self._lower - p.values, self._upper - p.values
         gap = np.minimum(-lo, hi)
         screening = self.settings.screening
