@@ -8,12 +8,14 @@ The NLP of :mod:`cbopt.dmp.energy_problem` for ``objective="torque"``, in the we
               −τ_max,i ≤ T_k,i(w) ≤ τ_max,i         (the torque limits)
 
 :class:`GaussNewtonSQP` solves it with its structure (Nocedal & Wright 2006, §10.3 and
-§18.3):
+§18.3). It replaced CasADi's ``sqpmethod`` here, which builds its NLP per solve,
+cold-starts DAQP at every iteration (70 % of a 7-DOF Panda's 20 s went to DAQP setting up
+the same 1400 rows again) and stops only at an absolute stationarity tolerance:
 
 - **Affine kinematics, sample-local dynamics.** ``X = Sx W + ox`` … are constant, so the
   residuals' Jacobian is ``∂T[k, i]/∂W[b, j] = ∂τ_i/∂x_j Sx[k, b] + ∂τ_i/∂ẋ_j Sv[k, b] +
   ∂τ_i/∂ẍ_j Sa[k, b]`` from Pinocchio's RNEA derivatives at each sample — one sweep per
-  iteration, no automatic differentiation and nothing to build but the constant rows.
+  iteration, no automatic differentiation; the constant rows are built once per problem.
 - **Gauss–Newton QPs, condensed and dense.** Each iteration solves, with DAQP, the convex QP
   of the step ``d``::
 
@@ -21,21 +23,27 @@ The NLP of :mod:`cbopt.dmp.energy_problem` for ``objective="torque"``, in the we
       s.t. the linear rows at w + d, the torque rows linearised (T + J_T d)
 
   ``H`` is positive definite: no convexification, and ``−(gᵀd + ½ dᵀHd)`` is the decrease
-  the model predicts, zero exactly at a KKT point.
+  the model predicts, zero exactly at a KKT point. The QP goes to DAQP in its
+  least-distance form (``H = L Lᵀ``, ``u = Lᵀd + L⁻¹g``: ``min ½‖u‖²`` over the rows of
+  ``G L⁻ᵀ``), the triangular solves done once per row and iteration by LAPACK/BLAS rather
+  than inside DAQP's setup at every call.
 - **Screened rows, warm-started active set.** Most of the every-sample limit and
   trust-region rows stay far from their bounds, and DAQP's work grows with its rows. Each
   QP holds the equalities, the rows within ``settings.screening`` (a fraction of the row's
-  bound width) of a bound and the rows of the last working set; the rows its step breaks
-  join and it is solved again from its own multipliers (``dual_start``), until its step
-  meets every row — so it is the step of the QP with every row. The next iteration starts
-  from this working set.
+  bound width) of a bound and the rows of the last working set; of the rows its step
+  breaks, the peaks of each violated stretch join (:func:`_peaks`) and it is solved again
+  from its own multipliers (``dual_start``), until its step meets every row — so it is
+  the step of the QP with every row. The next iteration starts from this working set.
 - **Globalisation:** an Armijo backtracking line search on the ℓ₁ merit function
   ``J + ν Σ max(0, violation)`` (``ν`` above the largest multiplier; N&W §18.3).
 - **Termination at the requested relative tolerance:** ``optimal`` when every row holds
-  within ``feasibility_tolerance`` and the decrease the QP model predicts (the Gauss–Newton
-  estimate of ``J(w) − J(w*)``) is at most ``settings.relative_tolerance · J(w)`` — a
-  first-order check: the step vanishes only at a KKT point. Otherwise it stops at
-  ``max_iterations`` or when the line search cannot decrease the merit function; the
+  within ``feasibility_tolerance`` and the decrease the QP model predicts is at most
+  ``settings.relative_tolerance · J(w)`` — a first-order check (the step vanishes only at a
+  KKT point) and the Gauss–Newton estimate of ``J(w) − J(w*)``; where the torques'
+  curvature, which Gauss–Newton leaves out, lowers the cost faster than the model says it
+  underestimates (measured: ``energy_optimal``'s two-link arm on its 5 ms grid stopped at
+  ``1e-5`` with the cost 5.6e-5 above the optimum found at ``1e-9``). Otherwise it stops
+  at ``max_iterations`` or when the line search cannot decrease the merit function; the
   outcome's ``status`` names the criterion.
 """
 

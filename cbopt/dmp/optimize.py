@@ -96,10 +96,12 @@ class EnergySettings:
       CasADi SX, exact Hessian; revolute, continuous and prismatic joints; slower — the
       cross-check).
     - ``solver``: ``"sqp"``, ``"ipopt"``, or ``"auto"``: ``sqp`` for the torque objective
-      with ``dynamics="pinocchio"`` is the Gauss–Newton SQP of :mod:`cbopt.dmp.energy_gn`
-      (each iteration one convex QP; 2–11 iterations on the benchmark's arms), otherwise
-      CasADi's ``sqpmethod``; IPOPT otherwise, where the Hessian is indefinite (with the
-      symbolic RNEA's exact Hessian ``sqpmethod`` must convexify it and then needs ~80
+      with ``dynamics="pinocchio"``, the Gauss–Newton SQP of :mod:`cbopt.dmp.energy_gn`
+      (each iteration one convex QP; 2, 5 and 11 iterations on the benchmark's two-link,
+      uBot and Panda arms; 15 on ``energy_optimal``'s two-link 5 ms grid), IPOPT
+      otherwise, where the Hessian is indefinite. ``"sqp"`` with another objective or the
+      symbolic dynamics is CasADi's ``sqpmethod`` (with the symbolic RNEA's exact Hessian
+      it must convexify it and then needs ~80
       iterations; the power objective has the bilinear ``τ q̇``). ``qp_solver`` is
       ``sqpmethod``'s QP solver (the restoration's and the general NLP's; the Gauss–Newton
       SQP calls DAQP itself): ``"daqp"`` (dual active set, 15× faster per QP than qpOASES
@@ -108,10 +110,12 @@ class EnergySettings:
       (``sqpmethod``'s ``tol_du``, IPOPT's ``tol``); ``relative_tolerance`` ``ε_r`` of the
       Gauss–Newton SQP: it ends ``optimal`` when every row holds and the decrease its QP
       model predicts, ``−(gᵀd + ½ dᵀHd)`` (zero only at a KKT point; the Gauss–Newton
-      estimate of how far the cost is above the local optimum), is at most ``ε_r J`` —
-      the default ``1e-5`` lands within 2e-5 of the optimum ``sqpmethod`` reached at
-      ``tol_du = 1e-6`` on the benchmark's arms (the result's ``message`` names the
-      criterion that stopped it); ``feasibility_tolerance``: the largest constraint
+      estimate of how far the cost is above the local optimum), is at most ``ε_r J``
+      (the result's ``message`` names the criterion that stopped it). With the default
+      ``1e-5`` the energies of ``benchmarks/energy_vs_cmaes.py``'s three arms are within
+      1.1e-5 of those CasADi's ``sqpmethod`` reached at ``tol_du = 1e-6`` (the solver
+      before); on ``energy_optimal``'s two-link arm (5 ms grid) the cost ends 5.6e-5 above
+      the optimum found at ``1e-9``. ``feasibility_tolerance``: the largest constraint
       violation (rad, rad/s, rad/s², N·m) accepted in a solution.
     - ``samples_per_basis``: the default grid (``dt=None``) has this many samples per
       Gaussian of the movement, ``dt = τ / (samples_per_basis · n_basis)`` (5 ms for a
