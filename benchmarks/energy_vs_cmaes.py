@@ -11,9 +11,12 @@ the learned movement). Both optimisers minimise the same cost,
 - cbopt: :func:`cbopt.dmp.optimize.optimize_energy` (the Gauss–Newton SQP over DAQP,
   rows screened, warm-started, stopped at ``relative_tolerance``: :mod:`cbopt.dmp.energy_gn`);
   its optimum ``J*`` is the reference. Beside it the same SQP with every row in every QP
-  (``screening=1``), and CasADi's ``sqpmethod`` on the same NLP (DAQP, the Gauss–Newton
-  Hessian of the Pinocchio callback, ``tol_du = 1e-6``; the solver before the structured
-  SQP; run once): the same optimum (the gaps printed), and their times.
+  (``screening=1``) and with ``relative_tolerance=1e-10`` (how far above the optimum the
+  default tolerance stops), and, on the two smaller arms, IPOPT on CasADi's general NLP of
+  the same problem (the Pinocchio callback, its Gauss–Newton Hessian; run once; too slow on
+  the Panda; CasADi's ``sqpmethod`` with its eigenvalue convexification reports
+  ``QP_Solver_Failed`` at its first QP on that NLP for the uBot arm and the Panda): the
+  gaps printed, and times.
 - CMA-ES (``cma``): the goal equalities (position, velocity, acceleration at the end) are
   removed by searching in the null space of their linear constraints, ``w = w_p + N z``;
   the subgoal boxes and the joint, velocity and torque limits are quadratic penalties
@@ -74,6 +77,7 @@ class Case(NamedTuple):
     subgoals: tuple[Subgoal, ...]
     joints: str | None
     budget: int
+    reference: bool = True
 
 
 def _reach(x0: np.ndarray, goal: np.ndarray, detour: np.ndarray, duration: float):
@@ -110,13 +114,22 @@ def cases() -> list[Case]:
             "right_arm",
             30_000,
         ),
-        Case("Panda arm", panda, DMP(7).fit(tp, xp), panda_subgoals, "arm", 0),
+        Case("Panda arm", panda, DMP(7).fit(tp, xp), panda_subgoals, "arm", 0, reference=False),
     ]
+
+
+class Reference(NamedTuple):
+    """IPOPT on the general NLP: seconds, iterations, cost and its status."""
+
+    seconds: float
+    iterations: int
+    optimum: float
+    status: str
 
 
 class Ours(NamedTuple):
     """cbopt's median seconds, iterations, status and optimal cost ``J*``, the same for the
-    unscreened SQP, and CasADi ``sqpmethod``'s seconds, iterations and cost."""
+    unscreened SQP, the tightly converged cost and IPOPT's run (``None``: not run)."""
 
     seconds: float
     iterations: int
@@ -124,10 +137,8 @@ class Ours(NamedTuple):
     optimum: float
     unscreened_seconds: float
     unscreened_optimum: float
-    casadi_seconds: float
-    casadi_iterations: int
-    casadi_optimum: float
-    casadi_status: str
+    tight_optimum: float
+    reference: Reference | None
 
 
 def ours(case: Case) -> Ours:
@@ -149,16 +160,23 @@ def ours(case: Case) -> Ours:
         W = last[settings].dmp.weights.T
         return float(problem.cost(W, problem.signals(W, ops), ops))
 
-    start = time.perf_counter()
-    reference = solve(problem, dataclasses.replace(SETTINGS, max_iterations=300))
-    casadi_seconds = time.perf_counter() - start
-    W = reference.weights
-    casadi_cost = float(problem.cost(W, problem.signals(W, ops), ops))
+    tight = optimize_energy(case.dmp, case.robot, case.subgoals, joints=case.joints, dt=DT,
+                            settings=dataclasses.replace(SETTINGS, relative_tolerance=1e-10,
+                                                         max_iterations=500))  # fmt: skip
+    W = tight.dmp.weights.T
+    tight_cost = float(problem.cost(W, problem.signals(W, ops), ops))
+    reference = None
+    if case.reference:
+        start = time.perf_counter()
+        ipopt = solve(problem, dataclasses.replace(SETTINGS, solver="ipopt", max_iterations=300))
+        seconds = time.perf_counter() - start
+        W = ipopt.weights
+        ipopt_cost = float(problem.cost(W, problem.signals(W, ops), ops))
+        reference = Reference(seconds, ipopt.iterations, ipopt_cost, ipopt.status)
     result = last[SETTINGS]
     return Ours(statistics.median(times[SETTINGS]), result.iterations, str(result.status),
                 cost(SETTINGS), statistics.median(times[UNSCREENED]), cost(UNSCREENED),
-                casadi_seconds, reference.iterations, casadi_cost,
-                reference.status if not reference.success else "")  # fmt: skip
+                tight_cost, reference)  # fmt: skip
 
 
 def _problem(case: Case) -> EnergyProblem:
@@ -267,13 +285,14 @@ def main() -> None:
             + f"{mine.unscreened_seconds:7.3f}s full solve, J gap {gap:+.1e}, "
             + f"screening {mine.unscreened_seconds / mine.seconds:.1f}× faster"
         )
-        gap = mine.optimum / mine.casadi_optimum - 1
-        verdict = f"failed: {mine.casadi_status}" if mine.casadi_status else f"J* gap {gap:+.1e}"
-        print(
-            f"{'':<15} {'sqpmethod':<10} {mine.casadi_optimum:8.5f}  "
-            + f"{mine.casadi_seconds:7.3f}s {mine.casadi_iterations} iterations (once), "
-            + f"{verdict}, {mine.casadi_seconds / mine.seconds:.1f}× slower"
-        )
+        print(f"{'':<15} {'tight':<10} {mine.tight_optimum:8.5f}  relative_tolerance 1e-10: "
+              f"the default stops {mine.optimum / mine.tight_optimum - 1:+.1e} above")  # fmt: skip
+        ref = mine.reference
+        if ref is not None:
+            gap, slower = mine.optimum / ref.optimum - 1, ref.seconds / mine.seconds
+            print(f"{'':<15} {'IPOPT':<10} {ref.optimum:8.5f}  {ref.seconds:7.3f}s "
+                  f"{ref.iterations} iterations (once, {ref.status}), J* gap {gap:+.1e}, "
+                  f"{slower:.0f}× slower")  # fmt: skip
         if not case.budget:
             print(f"{'':<15} {'CMA-ES':<10} not run ({case.dmp.weights.size} weights)")
             continue
