@@ -57,3 +57,15 @@ def ubot_arm() -> Case:
                  np.array([0.2, -0.15, 0.2, 0.3]), 1.5)  # fmt: skip
     dmp = DMP(4).fit(t, x)
     return Case(ubot, dmp, _subgoals(t, x, {"pre-grasp": 0.6}, 0.03), "right_arm")
+
+
+@cache
+def panda_arm() -> Case:
+    """The Panda's 7-DOF arm on a 2 s reach past two subgoals (``benchmarks/energy_vs_cmaes.py``
+    has the same); the fingers hold the home posture."""
+    panda = robots.load("panda")
+    q0 = panda.q0[panda.q_indices("arm")]
+    goal = q0 + np.array([0.6, 0.4, -0.3, 0.5, 0.3, -0.4, 0.5])
+    t, x = reach(q0, goal, np.array([0.2, -0.2, 0.2, 0.3, -0.2, 0.2, 0.1]), 2.0)
+    dmp = DMP(7).fit(t, x)
+    return Case(panda, dmp, _subgoals(t, x, {"via": 0.6, "pre-grasp": 1.4}, 0.02), "arm")

@@ -25,7 +25,7 @@ from cbopt.dmp.optimize import (
 )
 from cbopt.dynamics import DrivenJoints
 from cbopt.errors import InputError
-from tests.dmp.energy_cases import DT, reach, two_link, ubot_arm
+from tests.dmp.energy_cases import DT, panda_arm, reach, two_link, ubot_arm
 
 QUIET = EnergySettings(progress=False)
 
@@ -276,3 +276,14 @@ def test_the_relative_tolerance_decides_when_it_is_optimal():
     assert loose.energy_after == pytest.approx(tight.energy_after, rel=1e-2)
     assert early.status is EnergyStatus.STOPPED and "max_iterations" in early.message
     assert max(early.violations.values()) <= 1e-6
+
+
+def test_a_7_dof_panda_past_two_subgoals_reaches_optimal():
+    """The 7-DOF Panda arm with two subgoals: ``optimal`` (the SQP before cycled to its
+    iteration limit here), every constraint on the grid, less energy."""
+    case = panda_arm()
+    result = _optimise(case)
+    assert result.status is EnergyStatus.OPTIMAL, result.message
+    assert result.iterations < QUIET.max_iterations
+    assert max(result.violations.values()) <= 1e-6
+    assert result.reduction > 0.05
