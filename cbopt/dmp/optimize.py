@@ -19,9 +19,10 @@ held load (:class:`~cbopt.dynamics.Payload`) is in the torques over its interval
 is solved by a Gauss–Newton SQP built once per problem (:mod:`cbopt.dmp.energy_gn`: the
 Hessian from Pinocchio's analytical RNEA derivatives, dense least-distance QPs solved by
 DAQP over the rows near their bounds, warm-started from the last active set, and a stop at
-``settings.relative_tolerance``): 0.03 s on a two-link arm, 0.2 s on a 4-DOF uBot arm,
-2.5 s on a 7-DOF Panda with two subgoals (10 ms grid, medians on a shared 2-core machine),
-hundreds of times faster than CMA-ES
+``settings.relative_tolerance``): 0.04 s on a two-link arm, 0.07 s on a 4-DOF uBot arm,
+3 s on a 7-DOF Panda with two subgoals (10 ms grid, medians on a shared 2-core machine;
+CasADi's ``sqpmethod`` before: 0.08 s, 0.7–1.4 s, 20–25 s), over a thousand times faster
+than CMA-ES
 (``benchmarks/energy_vs_cmaes.py``).
 
 An impossible request is a result, not an exception: ``status == "infeasible"`` and the
