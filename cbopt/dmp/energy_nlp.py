@@ -43,8 +43,9 @@ CONVEXIFY_MARGIN = 1e-4
 DAQP_TIGHTER = 1e-3
 
 
-#: ``sqpmethod``'s backtracking steps per line search (its default 3 is too few for the
-#: Gauss–Newton steps on a 7-DOF Panda, which then alternate between two points forever).
+#: Backtracking steps per line search, ``sqpmethod``'s and the Gauss–Newton SQP's
+#: (:mod:`cbopt.dmp.energy_gn`; ``sqpmethod``'s default 3 was too few for the Gauss–Newton
+#: steps on a 7-DOF Panda, which then alternated between two points forever).
 LINE_SEARCH_STEPS = 20
 
 
