@@ -37,6 +37,9 @@ from cbopt.errors import SimulationError
 from cbopt.model import RobotModel
 from cbopt.world import Floor, World
 
+_NO_POINTS = np.zeros((0, 3))
+_NO_FRAMES = np.zeros((0, 3, 3))
+_NO_POINTS.flags.writeable = _NO_FRAMES.flags.writeable = False
 _LINEAR_DOFS = {
     "JointModelPX": (True,),
     "JointModelPY": (True,),
@@ -363,31 +366,34 @@ class CollisionScene:
             request.security_margin = self.skin
         self._travel = math.inf  # the skin list was made for the old distances
 
-    def detect(self, q: FloatArray) -> tuple[list[Pair], list, list, list[float]]:
+    def detect(self, q: FloatArray) -> tuple[list[Pair], FloatArray, FloatArray, list[float]]:
         """The contact points at ``q`` (full model): for each point its pair, position
-        (world), contact frame (columns t₁, t₂, n) and gap (m). Also leaves the joint
-        placements of ``q`` in :attr:`data`."""
+        (world, rows of ``(n, 3)``), contact frame (``(n, 3, 3)``, columns t₁, t₂, n) and
+        gap (m). Also leaves the joint placements of ``q`` in :attr:`data`."""
         m, d, gm, gd = self.model, self.data, self.geom_model, self.geom_data
         pin.updateGeometryPlacements(m, d, gm, gd, q)
         if self._travel > self.skin - self.margin:
             self._refresh()
         if not self._checked or not pin.computeCollisions(gm, gd, False):
-            return [], [], [], []
+            return [], _NO_POINTS, _NO_FRAMES, []
         pin.computeContactPatches(gm, gd)
-        found, check = self._gather(verify=False)
-        if not abs(check) < 1e100:  # NaN, inf or absurd: find the pair and recompute it
-            found, _ = self._gather(verify=True)
+        found = self._gather(verify=False)
+        _, points, frames, gaps = found
+        # a check sum of the depths, normals and points: NaN, inf or absurd when one is
+        # not finite; then find the pair and recompute it
+        check = float(np.abs(points).sum()) + float(np.abs(frames[:, :, 2]).sum())
+        if not abs(check + sum(map(abs, gaps))) < 1e100:
+            found = self._gather(verify=True)
         return found
 
-    def _gather(self, verify: bool) -> tuple[tuple[list[Pair], list, list, list[float]], float]:
-        """The contact points of the colliding pairs from the last collision pass, and a
-        check sum of their depths, normals and points (NaN or huge when one is not
-        finite); with ``verify`` each pair's contacts are checked and a non-finite one
-        recomputed (:meth:`_recompute`) — done only when the check sum says so."""
-        check = 0.0
+    def _gather(self, verify: bool) -> tuple[list[Pair], FloatArray, FloatArray, list[float]]:
+        """The contact points of the colliding pairs from the last collision pass (as
+        :meth:`detect` returns them); with ``verify`` each pair's contacts are checked and
+        a non-finite one recomputed (:meth:`_recompute`) — done only when :meth:`detect`'s
+        check sum says so."""
         pairs: list[Pair] = []
         points: list = []
-        frames: list = []
+        frames: list[tuple[float, ...]] = []
         gaps: list[float] = []
         cap = self.cap
         for pair, cr, pr in self._checked:
@@ -397,31 +403,24 @@ class CollisionScene:
                 cr, pr = self._recompute(pair)
             if pr.numContactPatches():
                 patch = pr.getContactPatch(0)
-                size = patch.size()
-                new = [patch.getPoint(i) for i in (range(size) if size <= cap else
-                                                   _spread(size, cap))]  # fmt: skip
+                size, point = patch.size(), patch.getPoint
+                new = [point(i) for i in (range(size) if size <= cap else _spread(size, cap))]
                 normal = patch.getNormal()
                 if pair.mesh and normal @ cr.getContact(0).normal < 0.0:
                     normal = -normal  # coal 3.0 flips the patch of a (shape, mesh) pair
                 count = len(new)
-                frames += [tangent_frame(normal)] * count
-                depth = patch.penetration_depth
-                gaps += [depth] * count
-                nx, ny, nz = normal.tolist()
-                check += abs(depth) + abs(nx) + abs(ny) + abs(nz)
+                frames += [_frame(normal)] * count
+                gaps += [patch.penetration_depth] * count
             else:  # no patch for this shape pair (e.g. a mesh): coal's contact points
                 contacts = cr.getContacts()[:cap]
                 new = [c.pos for c in contacts]
-                frames += [tangent_frame(c.normal) for c in contacts]
+                frames += [_frame(c.normal) for c in contacts]
                 gaps += [c.penetration_depth for c in contacts]
-                check += sum(abs(c.penetration_depth) + sum(map(abs, c.normal.tolist()))
-                             for c in contacts)  # fmt: skip
-            for point in new:
-                x, y, z = point.tolist()
-                check += abs(x) + abs(y) + abs(z)
             points += new
             pairs += [pair] * len(new)
-        return (pairs, points, frames, gaps), check
+        if not pairs:
+            return [], _NO_POINTS, _NO_FRAMES, []
+        return pairs, np.array(points), np.array(frames).reshape(-1, 3, 3), gaps
 
     def _recompute(self, pair: Pair) -> tuple[coal.CollisionResult, coal.ContactPatchResult]:
         """``pair``'s contact computed afresh by coal (a new result), for a result that came
@@ -494,14 +493,15 @@ def _is_mesh(geometry: coal.CollisionGeometry) -> bool:
     return geometry.getObjectType() == coal.OBJECT_TYPE.OT_BVH
 
 
-def tangent_frame(n: np.ndarray) -> np.ndarray:
-    """A rotation whose third column is the unit normal ``n`` (columns t₁, t₂, n)."""
+def _frame(n: np.ndarray) -> tuple[float, ...]:
+    """The entries, row by row, of a rotation whose third column is the unit normal ``n``
+    (columns t₁, t₂, n)."""
     nx, ny, nz = n.tolist()
     t1 = (0.0, -nz, ny) if abs(nx) < 0.9 else (nz, 0.0, -nx)  # e_x × n, or e_y × n
     s = 1.0 / math.sqrt(t1[0] * t1[0] + t1[1] * t1[1] + t1[2] * t1[2])
     ax, ay, az = t1[0] * s, t1[1] * s, t1[2] * s
     bx, by, bz = ny * az - nz * ay, nz * ax - nx * az, nx * ay - ny * ax
-    return np.array((ax, bx, nx, ay, by, ny, az, bz, nz)).reshape(3, 3)
+    return (ax, bx, nx, ay, by, ny, az, bz, nz)
 
 
 def _spread(size: int, count: int) -> list[int]:

@@ -217,7 +217,10 @@ class ContactDynamics:
         self._torsion = TorsionalFriction(gamma) if gamma > 0.0 else None
         self._solver = pin.ADMMConstraintSolver(12)
         self._result = pin.ADMMSolverResult()
-        self._lower = np.tril(np.ones((self.model.nv, self.model.nv), dtype=bool), -1)
+        # flat indices of M⁻¹'s strict lower triangle and of their mirror entries
+        nv = self.model.nv
+        rows, cols = np.tril_indices(nv, -1)
+        self._lower, self._upper = rows * nv + cols, cols * nv + rows
         nv_robot = robot.nv
         self._box_dofs = slice(nv_robot, nv_robot + 6) if world.box is not None else None
         self._sleep_speed2 = settings.sleep_speed**2
@@ -272,10 +275,9 @@ class ContactDynamics:
         self._layout = ()
         self._impulses = np.zeros(0)
         self._pairs: list[Pair] = []
-        self._points: list = []
-        self._frames: list = []
+        self._points = np.zeros((0, 3))
+        self._frames = np.zeros((0, 3, 3))
         self._gaps: list[float] = []
-        self._frames_array = np.zeros((0, 3, 3))
         self._torques = np.zeros(0)
         self.link_forces = _frozen(np.zeros((len(self.links), 3)))
         self.iterations = 0
@@ -346,21 +348,21 @@ class ContactDynamics:
         g = J @ v_free
         scale, beta, cap = 2.0 / dt, self.settings.baumgarte, -self.settings.max_push_out
         g[2::3] += [gap * scale if gap > 0.0 else max(beta * gap * scale, cap) for gap in gaps]
-        frames_array = np.array(frames)
         self.iterations, self.converged = 0, True
         impulses = self._coulomb(g, self._impulses if warm else None)
-        minv = pin.computeMinverse(m, aba_data)  # M(q)⁻¹ from the last ABA: upper triangle
-        np.copyto(minv, minv.T, where=self._lower)
+        # M(q)⁻¹ from the last ABA (its upper triangle), contiguous for the flat view
+        minv = np.ascontiguousarray(pin.computeMinverse(m, aba_data))
+        flat = minv.reshape(-1)  # a view: minv is contiguous
+        flat[self._lower] = flat[self._upper]
         v_next = v_free + minv @ (J.T @ impulses)
         self._torques = np.zeros(len(pairs))
         if self._balls.size:
             impulses, v_next = self._soft_fingers(J, g, minv, v_free, impulses, v_next,
-                                                  frames_array[:, :, 2])  # fmt: skip
+                                                  frames[:, :, 2])  # fmt: skip
         # the step's contact record, once it has succeeded (a failed step leaves the last)
         self._pairs, self._points, self._frames, self._gaps = pairs, points, frames, gaps
-        self._frames_array = frames_array
         self._layout, self._impulses = layout, impulses
-        world = np.matmul(frames_array, impulses.reshape(-1, 3, 1)).reshape(-1, 3)
+        world = np.matmul(frames, impulses.reshape(-1, 3, 1)).reshape(-1, 3)
         self.link_forces = _frozen(self._link_selection @ world)  # N: impulses / dt
         return v_next
 
@@ -427,28 +429,26 @@ class ContactDynamics:
         torsion = self._torsion is not None
         self._balls = np.array([k for k, p in enumerate(pairs) if torsion and p.ball], dtype=int)
         self._ball_joints = [(pairs[k].joint1, pairs[k].joint2) for k in self._balls]
+        # per point: its constraint, a reusable contact frame, and where its joints'
+        # placements sit in the step's list (-1: the world)
+        joints = sorted({j for pair in pairs for j in (pair.joint1, pair.joint2) if j})
+        slot = {j: i for i, j in enumerate(joints)}
+        self._placed_joints = joints
         self._placed = [
-            (point, pair.joint1, pair.joint2) for point, pair in zip(self._point_models, pairs,
-                                                                     strict=True)
-        ]  # fmt: skip
+            (point, pin.SE3.Identity(), slot.get(pair.joint1, -1), slot.get(pair.joint2, -1))
+            for point, pair in zip(self._point_models, pairs, strict=True)
+        ]
 
     def _place_constraints(self, points: list, frames: list) -> None:
-        """Put each constraint's frame at its contact point, in both joints' frames."""
+        """Put each constraint's frame at its contact point, in both joints' frames
+        (``oMj⁻¹ oMc``; the contact frame ``oMc`` itself for the world)."""
         oMi = self.data.oMi
-        placements: dict[int, pin.SE3] = {}
-
-        def local(joint: int, oMc: pin.SE3) -> pin.SE3:
-            if not joint:  # the world
-                return oMc
-            oMj = placements.get(joint)
-            if oMj is None:
-                oMj = placements[joint] = oMi[joint]
-            return oMj.actInv(oMc)
-
-        for (point, joint1, joint2), p, R in zip(self._placed, points, frames, strict=True):
-            oMc = pin.SE3(R, p)
-            point.joint1_placement = local(joint1, oMc)
-            point.joint2_placement = local(joint2, oMc)
+        oMj = [oMi[j] for j in self._placed_joints]
+        for (point, oMc, a, b), p, R in zip(self._placed, points, frames, strict=True):
+            oMc.rotation = R
+            oMc.translation = p
+            point.joint1_placement = oMj[a].actInv(oMc) if a >= 0 else oMc
+            point.joint2_placement = oMj[b].actInv(oMc) if b >= 0 else oMc
 
     # ------------------------------------------------------------------ read-out
     def contact_points(self) -> tuple[ContactPoint, ...]:
@@ -456,7 +456,7 @@ class ContactDynamics:
         those of a sleeping box as they were when it fell asleep."""
         if not self._pairs:
             return self._sleeping
-        world = np.matmul(self._frames_array, self._impulses.reshape(-1, 3, 1)).reshape(-1, 3)
+        world = np.matmul(self._frames, self._impulses.reshape(-1, 3, 1)).reshape(-1, 3)
         forces = world / self._dt
         return (
             tuple(

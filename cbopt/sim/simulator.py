@@ -524,12 +524,14 @@ class Simulator:
         v_free = v + dt * pin.aba(m, d, q_mid, v + half * a_predicted, tau_full, _WORLD)
         v_next = self._dyn.solve(q_mid, v, v_free, dt, d)
         q_next = pin.integrate(m, q_mid, half * v_next)
-        size = max(float(np.abs(q_next).max()), float(np.abs(v_next).max()))
-        if not size < _DIVERGED:  # also catches NaN
-            raise SimulationError(
-                f"the state diverged at t = {t:.4g} s (step {self._k}): max(|q|, |v|) = "
-                f"{size:.3g}; the torques or the contact problem are ill-posed"
-            )
+        # every |q_i|, |v_i| < 10⁶ if Σ q_i² + Σ v_i² < 10¹² (NaN fails): else look closer
+        if not float(q_next @ q_next) + float(v_next @ v_next) < _DIVERGED * _DIVERGED:
+            size = max(float(np.abs(q_next).max()), float(np.abs(v_next).max()))
+            if not size < _DIVERGED:  # also catches NaN
+                raise SimulationError(
+                    f"the state diverged at t = {t:.4g} s (step {self._k}): max(|q|, |v|) = "
+                    f"{size:.3g}; the torques or the contact problem are ill-posed"
+                )
         if not self._dyn.converged and self._converged:
             self.events.append(Event(t, "contact_solver_not_converged", "contacts",
                                      {"iterations": int(self._dyn.iterations)}))  # fmt: skip

@@ -103,7 +103,7 @@ class TorsionalFriction:
         self._options = asdict(self.settings)  # DAQP's keyword names
         self._empty: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._signs_model: pin.Model | None = None
-        self._signs: dict[tuple[int, int], FloatArray] = {}
+        self._signs: dict[tuple[tuple[int, int], ...], FloatArray] = {}
 
     def rows(
         self, model: pin.Model, data: pin.Data, joints: list[tuple[int, int]], normals: FloatArray
@@ -115,15 +115,19 @@ class TorsionalFriction:
         of joint ``j``'s support (its chain to the root) and 0 elsewhere."""
         if model is not self._signs_model:
             self._signs_model, self._signs = model, {}
+        key = tuple(joints)
+        signs = self._signs.get(key)
+        if signs is None:  # (s₂ − s₁) of each contact, once per set of contacts
+            signs = self._signs[key] = np.array(
+                [_support(model, second) - _support(model, first) for first, second in joints]
+            ).reshape(len(joints), model.nv)
         # world-aligned angular rows (a joint's Jacobian is their support's columns), in
         # the row-major layout of pinocchio.getJointJacobian's copy: the same products
         omega = np.ascontiguousarray(data.J[3:])
         T = np.empty((len(joints), model.nv))
-        for k, pair in enumerate(joints):
-            signs = self._signs.get(pair)
-            if signs is None:
-                signs = self._signs[pair] = _support(model, pair[1]) - _support(model, pair[0])
-            np.multiply(normals[k] @ omega, signs, out=T[k])
+        for k in range(len(joints)):
+            np.matmul(normals[k], omega, out=T[k])
+        T *= signs
         return T
 
     def impulses(self, G: FloatArray, spin: FloatArray, normal_impulses: FloatArray) -> FloatArray:
