@@ -379,10 +379,11 @@ class CollisionScene:
         pin.computeContactPatches(gm, gd)
         found = self._gather(verify=False)
         _, points, frames, gaps = found
-        # a check sum of the depths, normals and points: NaN, inf or absurd when one is
-        # not finite; then find the pair and recompute it
-        check = float(np.abs(points).sum()) + float(np.abs(frames[:, :, 2]).sum())
-        if not abs(check + sum(map(abs, gaps))) < 1e100:
+        # a check sum of squares of the points, frames and depths: NaN, inf or absurd
+        # (≥ 1e200, an entry ≥ 1e100) when one is not finite; then find the pair and
+        # recompute it
+        p, f = points.reshape(-1), frames.reshape(-1)
+        if not float(p @ p) + float(f @ f) + sum([x * x for x in gaps]) < 1e200:
             found = self._gather(verify=True)
         return found
 

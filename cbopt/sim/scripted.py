@@ -23,7 +23,7 @@ from numpy.typing import ArrayLike
 from cbopt.checks import FloatArray, as_array, positive, strictly_increasing
 from cbopt.errors import InputError, SolverError
 from cbopt.model import RobotModel
-from cbopt.sim.tracker import JointTracker
+from cbopt.sim.tracker import JointTracker, selector
 from cbopt.world import World
 
 
@@ -94,6 +94,7 @@ class WaypointReference:
         if self.times.size < 2:
             raise InputError(f"need at least two waypoints, got {self.times.size}")
         self._iq, self._iv = robot.q_indices(joints), robot.v_indices(joints)
+        self._q_of = selector(self._iq)
         self._steps = [
             robot.difference(a, b)
             for a, b in zip(self.postures[:-1], self.postures[1:], strict=True)
@@ -117,7 +118,7 @@ class WaypointReference:
         dds = 60 * tau * rest * (1 - 2 * tau) / (T * T)
         q = pin.integrate(self.robot.model, self.postures[i], s * self._steps[i])
         step = self._steps_v[i]
-        return q[self._iq], ds * step, dds * step
+        return q[self._q_of], ds * step, dds * step
 
     @property
     def duration(self) -> float:

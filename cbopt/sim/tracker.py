@@ -30,6 +30,14 @@ from cbopt.model import RobotModel
 ReferenceFunction = Callable[[float], tuple[ArrayLike, ArrayLike, ArrayLike]]
 
 
+def selector(indices: np.ndarray) -> slice | np.ndarray:
+    """``indices`` as a slice when they are one contiguous increasing run (a view and a
+    cheaper copy than fancy indexing, the same entries), else the index array itself."""
+    if indices.size and np.array_equal(indices, np.arange(indices[0], indices[0] + indices.size)):
+        return slice(int(indices[0]), int(indices[0]) + indices.size)
+    return indices
+
+
 class TrackerInfo(NamedTuple):
     """The last command: the time ``t`` (s), the commanded torque ``tau`` ``(nv,)`` (before
     the actuators' limits) and the tracking error ``q_r ⊖ q`` over all joints ``(nv,)``."""
@@ -79,6 +87,7 @@ class JointTracker:
         resource = robot.joint_names if joints is None else joints
         self.joints = robot.joints_of(resource)
         self._iq, self._iv = robot.q_indices(self.joints), robot.v_indices(self.joints)
+        self._q_of, self._v_of = selector(self._iq), selector(self._iv)
         self.hold = robot.q0 if hold is None else robot.check_q(hold, "hold").copy()
         n = self._iv.size
         self.kp = self._gain(kp, "kp", n)
@@ -141,9 +150,9 @@ class JointTracker:
         if self._all:
             return q_sub, v_sub, a_sub
         q_full = self.hold.copy()
-        q_full[self._iq] = q_sub
+        q_full[self._q_of] = q_sub
         v_full, a_full = np.zeros(self.robot.nv), np.zeros(self.robot.nv)
-        v_full[self._iv], a_full[self._iv] = v_sub, a_sub
+        v_full[self._v_of], a_full[self._v_of] = v_sub, a_sub
         return q_full, v_full, a_full
 
     def reference(self, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
