@@ -400,7 +400,7 @@ class ContactDynamics:
             if k:
                 impulses = self._coulomb(g + JMT @ x, impulses)
                 v_coulomb = v_free + minv @ (J.T @ impulses)
-            x = torsion.solve(G, T @ v_coulomb, impulses[2::3][balls])
+            x = torsion.solve(G, T @ v_coulomb, impulses[self._ball_normals])
         self._torques[balls] = x / self._dt
         return impulses, v_coulomb + MT @ x
 
@@ -429,6 +429,7 @@ class ContactDynamics:
         torsion = self._torsion is not None
         self._balls = np.array([k for k, p in enumerate(pairs) if torsion and p.ball], dtype=int)
         self._ball_joints = [(pairs[k].joint1, pairs[k].joint2) for k in self._balls]
+        self._ball_normals = 3 * self._balls + 2  # the rows of their normal impulses
         # per point: its constraint, a reusable contact frame, and where its joints'
         # placements sit in the step's list (-1: the world)
         joints = sorted({j for pair in pairs for j in (pair.joint1, pair.joint2) if j})

@@ -155,7 +155,7 @@ class TorsionalFriction:
         if empty is None:  # the constraint-free rows and senses of DAQP, per size
             empty = self._empty[m] = (np.zeros((0, m)), np.zeros(m, dtype=np.intc))
         x, _, flag, _ = daqp.solve(
-            H, np.ascontiguousarray(spin / scale), empty[0], bound, -bound, empty[1],
+            H, spin / scale, empty[0], bound, -bound, empty[1],
             **self._options,
         )  # fmt: skip
         if flag <= 0:
