@@ -8,7 +8,9 @@ Cases: the box resting on the table, hands free — asleep (the default: nothing
 it, so its contacts are not solved) and with sleeping off (4 box–table contacts solved
 every step) —, the box grasped and held up by the two ball hands (2 hand–box contacts;
 soft fingers, the default, and plain point contacts: the cost of the torsional-friction
-passes), and the whole scripted box task (approach, squeeze, lift, put back, release).
+passes; and one pass started from the last step's torsional impulses,
+``torsion_warm_start``, an opt-in that changes the trajectory), and the whole scripted box
+task (approach, squeeze, lift, put back, release).
 Every case runs cbopt and MuJoCo in turn, ``--repeat`` times, and reports medians (a
 shared machine's slow spells fall on both alike). MuJoCo's time is given twice: its whole
 loop (the same Python tracker, Pinocchio's RNEA, plus ``mj_step``) — the like-for-like
@@ -21,9 +23,14 @@ wall clock around each call. ``--compare REV`` then times the cbopt cases of rev
 ``REV`` (a temporary git worktree) and of this tree in alternating processes and prints
 both and their ratio (the before/after of a change).
 
+``--breakdown`` then times each compiled call (Pinocchio, coal, DAQP) inside a held-box
+run and the whole task (:mod:`_sim_breakdown`): their sum is the floor of a step made of
+those calls, the rest is Python.
+
 Aims of issue 16 (one core): the whole task ≥ 20× real time, a held box ≤ 60 µs/step.
-Run: ``python benchmarks/sim_speed.py [--quick] [--repeat N] [--compare REV]`` (MuJoCo is
-the ``bench`` extra; without it the MuJoCo columns are left out).
+Run: ``python benchmarks/sim_speed.py [--quick] [--repeat N] [--compare REV]
+[--breakdown]`` (MuJoCo is the ``bench`` extra; without it the MuJoCo columns are left
+out).
 """
 
 from __future__ import annotations
@@ -113,6 +120,9 @@ def compare(revision: str, repeat: int, quick: bool) -> None:
     print(f"{'case':<24}  {'this':>8}  {revision:>8}  ratio  × real time (this ← then)")
     for case in runs["this"][0]:
         new = statistics.median(min(r[case]) for r in runs["this"])
+        if case not in runs[revision][0]:  # a case that revision cannot run
+            print(f"{case:<24}  {new * 1e6:8.1f}  {'—':>8}")
+            continue
         before = statistics.median(min(r[case]) for r in runs[revision])
         print(f"{case:<24}  {new * 1e6:8.1f}  {before * 1e6:8.1f}  {new / before:5.2f}×  "
               f"{1e-3 / new:6.1f} ← {1e-3 / before:5.1f}")  # fmt: skip
@@ -127,6 +137,9 @@ def main() -> None:
     )
     parser.add_argument(
         "--compare", metavar="REV", help="also time the cbopt cases of revision REV, interleaved"
+    )
+    parser.add_argument(
+        "--breakdown", action="store_true", help="also time each compiled call inside a step"
     )
     args = parser.parse_args()
     duration, repeat = (0.1, 1) if args.quick else (0.25, args.repeat)
@@ -164,6 +177,12 @@ def main() -> None:
 
     awake = Simulator(ubot, world, contact=ContactSettings(sleep=False))
     point = Simulator(ubot, world, contact=ContactSettings(torsional_friction=0.0))
+    # one torsion pass from the last step's torsional impulses (where this cbopt has it:
+    # --compare runs this file on older trees too)
+    warm = None
+    if "torsion_warm_start" in ContactSettings.__dataclass_fields__:
+        one_pass = ContactSettings(torsion_passes=1, torsion_warm_start=True)
+        warm = Simulator(ubot, world, contact=one_pass)
 
     def settle(simulator: Simulator) -> None:
         simulator.reset()
@@ -180,6 +199,10 @@ def main() -> None:
         "  … point contacts": (point, held, duration, lambda: grasp(point), None),
         "whole box task": (sim, tracker, 0.5 if args.quick else task, sim.reset, mj_reset),
     }
+    if warm is not None:
+        cases["  … 1 warm torsion pass"] = (warm, held, duration, lambda: grasp(warm), None)
+        cases["whole, 1 warm pass"] = (warm, tracker, cases["whole box task"][2], warm.reset,
+                                       None)  # fmt: skip
     ours: dict[str, list[float]] = {name: [] for name in cases}
     theirs: dict[str, list[tuple[float, float]]] = {name: [] for name in cases}
     heights: dict[str, tuple[np.ndarray, np.ndarray | None]] = {}
@@ -248,6 +271,16 @@ def main() -> None:
             print(f"held up for {z_held.size * dt:g} s: the box moves by "
                   f"{(z_held[-1] - z_held[0]) * 1e3:+.2f} mm (cbopt), "
                   f"{(z_held_mj[-1] - z_held_mj[0]) * 1e3:+.2f} mm (MuJoCo)")  # fmt: skip
+    if args.breakdown:
+        from _sim_breakdown import breakdown
+
+        def run_case(name: str) -> int:
+            simulator, controller, length, prepare, _ = cases[name]
+            prepare()
+            return simulator.run(controller, length).n_steps
+
+        breakdown({name: (lambda name=name: run_case(name))
+                   for name in ("box grasped (held up)", "whole box task")})  # fmt: skip
     if args.compare:
         compare(args.compare, repeat, args.quick)
 

@@ -54,6 +54,8 @@ from cbopt.sim.torsion import TorsionalFriction
 from cbopt.world import World
 
 _WORLD = pin.Convention.WORLD
+_NONE = np.zeros(0)
+_NONE.flags.writeable = False
 _isfinite = math.isfinite
 
 
@@ -108,6 +110,12 @@ class ContactSettings:
     torsion_passes
         How many times the torsion and Coulomb projections alternate (a staggered
         projection; 1: the Coulomb impulses do not see the torsional ones).
+    torsion_warm_start
+        Let the first Coulomb projection of a step see the last step's torsional impulses
+        while the contact set persists (the staggered projection carried across steps,
+        see :mod:`cbopt.sim.torsion`): with ``torsion_passes=1`` the cost of one pass, for
+        a smaller residual than one pass without it. Off by default (it changes the
+        trajectory, see the module docstring's measurements).
     sleep, sleep_speed, sleep_time
         Put the box to sleep once its speed (m/s, rad/s) has stayed below
         ``sleep_speed`` for ``sleep_time`` s with only fixed objects within its skin
@@ -133,6 +141,7 @@ class ContactSettings:
     overlap_tolerance: float = 1e-4
     torsional_friction: float = 8e-3
     torsion_passes: int = 2
+    torsion_warm_start: bool = False
     sleep: bool = True
     sleep_speed: float = 1e-4
     sleep_time: float = 0.2
@@ -154,6 +163,9 @@ class ContactSettings:
         positive(self.tolerance, "tolerance")
         positive(self.overlap_tolerance, "overlap_tolerance")
         positive(self.torsional_friction, "torsional_friction", allow_zero=True)
+        for name in ("warm_start", "torsion_warm_start", "sleep", "convex_meshes"):
+            if not isinstance(getattr(self, name), bool):
+                raise InputError(f"{name} must be True or False, got {getattr(self, name)!r}")
         positive(self.sleep_speed, "sleep_speed")
         positive(self.sleep_time, "sleep_time")
 
@@ -279,6 +291,7 @@ class ContactDynamics:
         self._frames = np.zeros((0, 3, 3))
         self._gaps: list[float] = []
         self._torques = np.zeros(0)
+        self._twist = _NONE  # the torsional impulses of the last step's ball contacts
         self.link_forces = _frozen(np.zeros((len(self.links), 3)))
         self.iterations = 0
         self.converged = True
@@ -349,19 +362,24 @@ class ContactDynamics:
         scale, beta, cap = 2.0 / dt, self.settings.baumgarte, -self.settings.max_push_out
         g[2::3] += [gap * scale if gap > 0.0 else max(beta * gap * scale, cap) for gap in gaps]
         self.iterations, self.converged = 0, True
-        impulses = self._coulomb(g, self._impulses if warm else None)
         # M(q)⁻¹ from the last ABA (its upper triangle), contiguous for the flat view
         minv = np.ascontiguousarray(pin.computeMinverse(m, aba_data))
         flat = minv.reshape(-1)  # a view: minv is contiguous
         flat[self._lower] = flat[self._upper]
-        v_next = v_free + minv @ (J.T @ impulses)
-        self._torques = np.zeros(len(pairs))
+        guess = self._impulses if warm else None
+        torques = np.zeros(len(pairs))
         if self._balls.size:
-            impulses, v_next = self._soft_fingers(J, g, minv, v_free, impulses, v_next,
-                                                  frames[:, :, 2])  # fmt: skip
+            twist = self._twist if warm and self.settings.torsion_warm_start else None
+            impulses, v_next, x = self._soft_fingers(J, g, minv, v_free, guess, twist,
+                                                     frames[:, :, 2])  # fmt: skip
+            torques[self._balls] = x / dt
+        else:
+            impulses = self._coulomb(g, guess)
+            v_next = v_free + minv @ (J.T @ impulses)
+            x = _NONE
         # the step's contact record, once it has succeeded (a failed step leaves the last)
         self._pairs, self._points, self._frames, self._gaps = pairs, points, frames, gaps
-        self._layout, self._impulses = layout, impulses
+        self._layout, self._impulses, self._twist, self._torques = layout, impulses, x, torques
         world = np.matmul(frames, impulses.reshape(-1, 3, 1)).reshape(-1, 3)
         self.link_forces = _frozen(self._link_selection @ world)  # N: impulses / dt
         return v_next
@@ -382,27 +400,28 @@ class ContactDynamics:
         return impulses
 
     def _soft_fingers(
-        self, J, g, minv, v_free, impulses, v_coulomb, normals
-    ) -> tuple[FloatArray, FloatArray]:
-        """Step 4 (module docstring): torsional impulses ``x`` at the ball contacts,
-        alternated with the Coulomb step ``torsion_passes`` times (the Coulomb step sees
-        the last ``x``; the torsion bound the last normal impulses), from the first
-        Coulomb step's ``λ`` and ``v_coulomb = v_free + M⁻¹ Jᵀ λ``. Returns ``λ`` and
-        ``v⁺``. ``normals`` are the step's contact normals (world frame)."""
+        self, J, g, minv, v_free, guess, twist, normals
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Steps 2 and 4 (module docstring) at a step with ball contacts: the Coulomb
+        impulses ``λ`` (from ``guess``, or cold) alternated with the torsional impulses
+        ``x`` ``torsion_passes`` times — each Coulomb step sees the last ``x`` (none at
+        first, or the last step's ``twist`` with ``torsion_warm_start``), each torsion
+        step is bounded by the last normal impulses and sees the last
+        ``v_coulomb = v_free + M⁻¹ Jᵀ λ``. Returns ``λ``, ``v⁺ = v_coulomb + M⁻¹ Tᵀ x``
+        and ``x``. ``normals`` are the step's contact normals (world frame)."""
         balls, torsion = self._balls, self._torsion
         if torsion is None:  # _build_constraints keeps no ball contacts without it
             raise SimulationError("soft-finger contacts need torsional_friction > 0")
         T = torsion.rows(self.model, self.data, self._ball_joints, normals[balls])
         MT = minv @ T.T
         G, JMT = torsion.scaled(T @ MT), J @ MT
-        x = np.zeros(balls.size)
-        for k in range(self.settings.torsion_passes):
-            if k:
-                impulses = self._coulomb(g + JMT @ x, impulses)
-                v_coulomb = v_free + minv @ (J.T @ impulses)
+        impulses, x = guess, twist
+        for _ in range(self.settings.torsion_passes):
+            impulses = self._coulomb(g if x is None else g + JMT @ x, impulses)
+            v_coulomb = v_free + minv @ (J.T @ impulses)
             x = torsion.solve(G, T @ v_coulomb, impulses[self._ball_normals])
-        self._torques[balls] = x / self._dt
-        return impulses, v_coulomb + MT @ x
+        assert x is not None  # torsion_passes ≥ 1
+        return impulses, v_coulomb + MT @ x, x
 
     def _build_constraints(self, pairs: list[Pair], dt: float) -> None:
         m = self.model

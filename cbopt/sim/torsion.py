@@ -39,6 +39,18 @@ on a hand moves the arm's joints). Measured on the scripted uBot carry
 6e-3 / 2e-2, two passes (the default) 7e-6 / 1e-3 / 1e-2, three 3e-7 / 7e-4 / 3e-3 — at
 most µm over a step, which the next step's Coulomb projection corrects; each pass costs
 one more warm-started ADMM solve while a ball presses on something.
+
+With ``torsion_warm_start`` the first Coulomb projection of a step already sees the last
+step's torsional impulses (while the contact set persists): the alternation carried on
+across steps, where ``x`` changes little from one step to the next. Measured on the same
+carry over every pressing contact (λ_n > 1e-9 N·s) of the steps with ball contacts
+(median / 99th percentile / largest, m/s): two passes 1.3e-5 / 1.3e-3 / 9.8e-3, one pass
+6.8e-5 / 5.4e-3 / 1.6e-2, one pass with the warm start 2.9e-7 / 3.3e-3 / 1.6e-2 (the
+largest residuals are at the steps where a contact set begins, which start cold), two
+passes with it 2.1e-8 / 3.0e-4 / 9.8e-3. It changes the trajectory (the box of the whole
+scripted task moves by at most 0.27 mm with one warm pass, 0.32 mm with two, against two
+cold passes), so it is off by default; one warm pass saves the second ADMM and DAQP solve
+of every step with a ball pressing (8–12 % of a held-box step, ``benchmarks/sim_speed.py``).
 """
 
 from __future__ import annotations

@@ -69,6 +69,8 @@ def test_torsional_friction_is_validated():
         ContactSettings(torsional_friction=-1e-3)
     with pytest.raises(InputError, match="torsion_passes"):
         ContactSettings(torsion_passes=0)
+    with pytest.raises(InputError, match="torsion_warm_start"):
+        ContactSettings(torsion_warm_start=1)  # type: ignore[arg-type]
     with pytest.raises(InputError, match="coefficient"):
         TorsionalFriction(0.0)
     with pytest.raises(InputError, match="iter_limit"):
@@ -79,14 +81,15 @@ def test_torsional_friction_is_validated():
         TorsionalFriction(0.01, {"iter_limit": 10})
 
 
-def _carry(ubot, gamma, grasp_height):
+def _carry(ubot, gamma, grasp_height, **settings):
     """The scripted squeeze–lift–put-back with soft fingers of coefficient ``gamma``,
-    the hands ``grasp_height`` (m) above the box's centre of mass: per
-    step the hands' and the box's rotation about the squeeze axis (world y, rad) and the
-    hand contacts' (normal force, torsional torque)."""
+    the hands ``grasp_height`` (m) above the box's centre of mass (and other contact
+    ``settings``): per step the hands' and the box's rotation about the squeeze axis
+    (world y, rad) and the hand contacts' (normal force, torsional torque)."""
     world = World.ubot_box_task()
     script = box_task_script(ubot, world, grasp_height=grasp_height)
-    sim = Simulator(ubot, world, contact=ContactSettings(torsional_friction=gamma))
+    contact = ContactSettings(torsional_friction=gamma, **settings)
+    sim = Simulator(ubot, world, contact=contact)
     tracker = script.tracker(ubot)
     record = []
 
@@ -106,13 +109,18 @@ def _carry(ubot, gamma, grasp_height):
     return box, hand - hand[k[0]], record, k
 
 
-@pytest.mark.parametrize("grasp_height", [0.0, 0.03])
-def test_soft_fingers_turn_the_box_with_the_hands(ubot, grasp_height):
+@pytest.mark.parametrize(
+    ("grasp_height", "settings"),
+    [(0.0, {}), (0.03, {}), (0.03, {"torsion_passes": 1, "torsion_warm_start": True})],
+)
+def test_soft_fingers_turn_the_box_with_the_hands(ubot, grasp_height, settings):
     """γ = 8 mm (the default): the grip sticks, the box turns with the hands about the
     squeeze axis while they lift it (a point contact would let it pivot freely), and the
     torque stays inside |τ| ≤ γ f_n at every step — gripped through the centre of mass or
-    3 cm above it (then the grip also holds the weight's torque)."""
-    box, hand, record, (k_squeeze, k_lift, k_place) = _carry(ubot, 8e-3, grasp_height)
+    3 cm above it (then the grip also holds the weight's torque); also with one torsion
+    pass that starts from the last step's torsional impulses (``torsion_warm_start``)."""
+    box, hand, record, (k_squeeze, k_lift, k_place) = _carry(ubot, 8e-3, grasp_height,
+                                                             **settings)  # fmt: skip
     turned = box[k_squeeze:k_place] - box[k_squeeze]
     assert np.abs(hand[k_lift]) > np.radians(20)  # the hands turn as they lift
     assert np.abs(turned - hand[k_squeeze:k_place]).max() < np.radians(1.0)
