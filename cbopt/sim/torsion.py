@@ -151,8 +151,8 @@ class TorsionalFriction:
     def scaled(G: FloatArray) -> tuple[FloatArray, float]:
         """``(G / s, s)`` with ``s`` the largest diagonal entry of ``G`` (0 when no joint
         can spin any contact): what :meth:`solve` takes, made once for several spins."""
-        scale = float(G.diagonal().max()) if G.size else 0.0
-        return (np.ascontiguousarray(G / scale) if scale > 0.0 else G), scale
+        scale = max(G.diagonal().tolist()) if G.size else 0.0
+        return (G / scale if scale > 0.0 else G), scale  # G / s: a new contiguous array
 
     def solve(
         self, scaled: tuple[FloatArray, float], spin: FloatArray, normal_impulses: FloatArray
