@@ -8,9 +8,9 @@ Cases: the box resting on the table, hands free — asleep (the default: nothing
 it, so its contacts are not solved) and with sleeping off (4 box–table contacts solved
 every step) —, the box grasped and held up by the two ball hands (2 hand–box contacts;
 soft fingers, the default, and plain point contacts: the cost of the torsional-friction
-passes; and one pass started from the last step's torsional impulses,
-``torsion_warm_start``, an opt-in that changes the trajectory), and the whole scripted box
-task (approach, squeeze, lift, put back, release).
+passes; and ``torsion_warm_start``, an opt-in that changes the trajectory: one pass while
+the contacts persist, started from the last step's torsional impulses), and the whole
+scripted box task (approach, squeeze, lift, put back, release; also with the warm start).
 Every case runs cbopt and MuJoCo in turn, ``--repeat`` times, and reports medians (a
 shared machine's slow spells fall on both alike). MuJoCo's time is given twice: its whole
 loop (the same Python tracker, Pinocchio's RNEA, plus ``mj_step``) — the like-for-like
@@ -177,12 +177,11 @@ def main() -> None:
 
     awake = Simulator(ubot, world, contact=ContactSettings(sleep=False))
     point = Simulator(ubot, world, contact=ContactSettings(torsional_friction=0.0))
-    # one torsion pass from the last step's torsional impulses (where this cbopt has it:
-    # --compare runs this file on older trees too)
+    # the torsion started from the last step's (where this cbopt has it: --compare runs
+    # this file on older trees too)
     warm = None
     if "torsion_warm_start" in ContactSettings.__dataclass_fields__:
-        one_pass = ContactSettings(torsion_passes=1, torsion_warm_start=True)
-        warm = Simulator(ubot, world, contact=one_pass)
+        warm = Simulator(ubot, world, contact=ContactSettings(torsion_warm_start=True))
 
     def settle(simulator: Simulator) -> None:
         simulator.reset()
@@ -200,8 +199,8 @@ def main() -> None:
         "whole box task": (sim, tracker, 0.5 if args.quick else task, sim.reset, mj_reset),
     }
     if warm is not None:
-        cases["  … 1 warm torsion pass"] = (warm, held, duration, lambda: grasp(warm), None)
-        cases["whole, 1 warm pass"] = (warm, tracker, cases["whole box task"][2], warm.reset,
+        cases["  … torsion warm start"] = (warm, held, duration, lambda: grasp(warm), None)
+        cases["whole, torsion warm"] = (warm, tracker, cases["whole box task"][2], warm.reset,
                                        None)  # fmt: skip
     ours: dict[str, list[float]] = {name: [] for name in cases}
     theirs: dict[str, list[tuple[float, float]]] = {name: [] for name in cases}

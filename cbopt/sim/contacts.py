@@ -111,11 +111,11 @@ class ContactSettings:
         How many times the torsion and Coulomb projections alternate (a staggered
         projection; 1: the Coulomb impulses do not see the torsional ones).
     torsion_warm_start
-        Let the first Coulomb projection of a step see the last step's torsional impulses
-        while the contact set persists (the staggered projection carried across steps,
-        see :mod:`cbopt.sim.torsion`): with ``torsion_passes=1`` the cost of one pass, for
-        a smaller residual than one pass without it. Off by default (it changes the
-        trajectory, see the module docstring's measurements).
+        While the contact set persists, start a step's torsion from the last step's
+        torsional impulses: the first Coulomb projection sees them and they stand for the
+        first pass, so the step makes ``torsion_passes − 1`` passes (at least one); off by
+        default, it changes the trajectory (measurements in :mod:`cbopt.sim.torsion`: with
+        two passes, a smaller median and 99th-percentile residual at the cost of one pass).
     sleep, sleep_speed, sleep_time
         Put the box to sleep once its speed (m/s, rad/s) has stayed below
         ``sleep_speed`` for ``sleep_time`` s with only fixed objects within its skin
@@ -404,11 +404,12 @@ class ContactDynamics:
     ) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Steps 2 and 4 (module docstring) at a step with ball contacts: the Coulomb
         impulses ``λ`` (from ``guess``, or cold) alternated with the torsional impulses
-        ``x`` ``torsion_passes`` times — each Coulomb step sees the last ``x`` (none at
-        first, or the last step's ``twist`` with ``torsion_warm_start``), each torsion
-        step is bounded by the last normal impulses and sees the last
-        ``v_coulomb = v_free + M⁻¹ Jᵀ λ``. Returns ``λ``, ``v⁺ = v_coulomb + M⁻¹ Tᵀ x``
-        and ``x``. ``normals`` are the step's contact normals (world frame)."""
+        ``x`` ``torsion_passes`` times (one fewer, at least one, when the last step's
+        ``twist`` is given: ``torsion_warm_start``) — each Coulomb step sees the last
+        ``x`` (none at first, or ``twist``), each torsion step is bounded by the last
+        normal impulses and sees the last ``v_coulomb = v_free + M⁻¹ Jᵀ λ``. Returns
+        ``λ``, ``v⁺ = v_coulomb + M⁻¹ Tᵀ x`` and ``x``. ``normals`` are the step's contact
+        normals (world frame)."""
         balls, torsion = self._balls, self._torsion
         if torsion is None:  # _build_constraints keeps no ball contacts without it
             raise SimulationError("soft-finger contacts need torsional_friction > 0")
@@ -416,7 +417,10 @@ class ContactDynamics:
         MT = minv @ T.T
         G, JMT = torsion.scaled(T @ MT), J @ MT
         impulses, x = guess, twist
-        for _ in range(self.settings.torsion_passes):
+        passes = self.settings.torsion_passes
+        if twist is not None:  # the last step's torsion stands for the first pass
+            passes = max(1, passes - 1)
+        for _ in range(passes):
             impulses = self._coulomb(g if x is None else g + JMT @ x, impulses)
             v_coulomb = v_free + minv @ (J.T @ impulses)
             x = torsion.solve(G, T @ v_coulomb, impulses[self._ball_normals])

@@ -40,17 +40,20 @@ on a hand moves the arm's joints). Measured on the scripted uBot carry
 most µm over a step, which the next step's Coulomb projection corrects; each pass costs
 one more warm-started ADMM solve while a ball presses on something.
 
-With ``torsion_warm_start`` the first Coulomb projection of a step already sees the last
-step's torsional impulses (while the contact set persists): the alternation carried on
-across steps, where ``x`` changes little from one step to the next. Measured on the same
-carry over every pressing contact (λ_n > 1e-9 N·s) of the steps with ball contacts
+With ``torsion_warm_start`` a step whose contact set persists starts from the last
+step's torsional impulses: its first Coulomb projection already sees them (the
+alternation carried on across steps, where ``x`` changes little from one step to the
+next), and they stand for its first pass, so it makes ``torsion_passes − 1`` passes (at
+least one); a step where a contact set begins makes all of them, cold. Measured on the
+same carry over every pressing contact (λ_n > 1e-9 N·s) of the steps with ball contacts
 (median / 99th percentile / largest, m/s): two passes 1.3e-5 / 1.3e-3 / 9.8e-3, one pass
-6.8e-5 / 5.4e-3 / 1.6e-2, one pass with the warm start 2.9e-7 / 3.3e-3 / 1.6e-2 (the
-largest residuals are at the steps where a contact set begins, which start cold), two
-passes with it 2.1e-8 / 3.0e-4 / 9.8e-3. It changes the trajectory (the box of the whole
-scripted task moves by at most 0.27 mm with one warm pass, 0.32 mm with two, against two
-cold passes), so it is off by default; one warm pass saves the second ADMM and DAQP solve
-of every step with a ball pressing (8–12 % of a held-box step, ``benchmarks/sim_speed.py``).
+6.8e-5 / 5.4e-3 / 1.6e-2; with the warm start, two passes (one while the contacts
+persist) 4.7e-7 / 7.2e-4 / 1.6e-2, three (two while they persist) 3.7e-8 / 2.5e-4 /
+9.8e-3. It changes the trajectory — the box of the whole scripted task stays within
+0.33 mm of the two cold passes' and is lifted 162.46 mm instead of 162.33 mm —, so it is
+off by default; with two passes it saves the second ADMM and DAQP solve of every step
+that keeps its ball contacts (a held box's step −14 %, the whole scripted task −17 %,
+measured against the default in one process).
 """
 
 from __future__ import annotations

@@ -111,14 +111,14 @@ def _carry(ubot, gamma, grasp_height, **settings):
 
 @pytest.mark.parametrize(
     ("grasp_height", "settings"),
-    [(0.0, {}), (0.03, {}), (0.03, {"torsion_passes": 1, "torsion_warm_start": True})],
+    [(0.0, {}), (0.03, {}), (0.03, {"torsion_warm_start": True})],
 )
 def test_soft_fingers_turn_the_box_with_the_hands(ubot, grasp_height, settings):
     """γ = 8 mm (the default): the grip sticks, the box turns with the hands about the
     squeeze axis while they lift it (a point contact would let it pivot freely), and the
     torque stays inside |τ| ≤ γ f_n at every step — gripped through the centre of mass or
-    3 cm above it (then the grip also holds the weight's torque); also with one torsion
-    pass that starts from the last step's torsional impulses (``torsion_warm_start``)."""
+    3 cm above it (then the grip also holds the weight's torque); also when the torsion
+    starts from the last step's torsional impulses (``torsion_warm_start``)."""
     box, hand, record, (k_squeeze, k_lift, k_place) = _carry(ubot, 8e-3, grasp_height,
                                                              **settings)  # fmt: skip
     turned = box[k_squeeze:k_place] - box[k_squeeze]
