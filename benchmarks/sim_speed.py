@@ -17,11 +17,15 @@ loop (the same Python tracker, Pinocchio's RNEA, plus ``mj_step``) — the like-
 figure — and ``mj_step`` alone. Then the box height of the whole task in each simulator:
 does MuJoCo lift the box with the same control law too?
 
-Times are CPU seconds of the benchmark's process (``time.process_time``: what other work
-on a shared machine takes from the wall clock does not count), ``mj_step`` alone by the
-wall clock around each call. ``--compare REV`` then times the cbopt cases of revision
-``REV`` (a temporary git worktree) and of this tree in alternating processes and prints
-both and their ratio (the before/after of a change).
+Each loop is timed step by step (the wall clock at each call of the controller): the
+rounds replay the same steps (both simulators are deterministic from the same start), so
+a case's time is the mean over its steps of each step's least time over the rounds — what
+other work on a shared machine takes from a step (a preemption, a busy spell) falls out,
+as the median of whole-run times cannot do on a machine loaded 2–7 on 2 cores; ``mj_step``
+alone is timed by the wall clock around each call (median over the rounds).
+``--compare REV`` then times the cbopt cases of revision ``REV`` (a temporary git
+worktree) and of this tree in alternating processes and prints both and their ratio (the
+before/after of a change).
 
 ``--breakdown`` then times each compiled call (Pinocchio, coal, DAQP) inside a held-box
 run and the whole task (:mod:`_sim_breakdown`): their sum is the floor of a step made of
@@ -63,32 +67,54 @@ except ImportError:  # the bench extra is not installed
     MujocoScene = None  # type: ignore[assignment, misc]
 
 
-#: The loops are timed in CPU seconds of this process (what other work on a shared machine
-#: takes from the wall clock does not count); ``mj_step`` alone by the wall clock per call.
-CLOCK = time.process_time
+CLOCK = time.perf_counter
 THREADS = {v: "1" for v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
 ROOT = Path(__file__).resolve().parent.parent
-#: Rounds per process in ``--compare`` (its best: the least disturbed by other work).
+#: Rounds per process in ``--compare`` (each step's least time over them, see the docstring).
 ROUNDS = 3
 
 
-def _cbopt(sim: Simulator, controller, duration: float, prepare) -> tuple[float, np.ndarray]:
-    """CPU time per step of one run of ``duration`` s after ``prepare()``, and the box
+class _Stopwatch:
+    """A controller that times the loop around it: the wall clock at each of its calls,
+    so that ``steps()`` are the durations of the loop's steps (sensors, controller,
+    recording and the simulator's step)."""
+
+    def __init__(self, controller, n: int) -> None:
+        self.controller, self.stamps, self.k = controller, np.empty(n + 1), 0
+
+    def __call__(self, t, sensors):
+        self.stamps[self.k] = CLOCK()
+        self.k += 1
+        return self.controller(t, sensors)
+
+    def steps(self) -> np.ndarray:
+        self.stamps[self.k] = CLOCK()
+        return np.diff(self.stamps[: self.k + 1])
+
+
+def per_step(rounds: list[np.ndarray]) -> float:
+    """Seconds per step: the mean over the steps of each step's least time over the rounds
+    (the rounds replay the same steps)."""
+    return float(np.min(np.stack(rounds), axis=0).mean())
+
+
+def _cbopt(sim: Simulator, controller, duration: float, prepare) -> tuple[np.ndarray, np.ndarray]:
+    """The time of each step of one run of ``duration`` s after ``prepare()``, and the box
     height after each step."""
     prepare()
-    start = CLOCK()
-    traj = sim.run(controller, duration)
-    elapsed = (CLOCK() - start) / traj.n_steps
+    watch = _Stopwatch(controller, round(duration / sim.dt))
+    traj = sim.run(watch, duration)
     z = np.append(traj.box_pose[1:, 2], sim.box_pose.translation[2])
-    return elapsed, z
+    return watch.steps(), z
 
 
-def _mujoco(scene, controller, duration: float, prepare) -> tuple[float, float, np.ndarray]:
-    """CPU time per step of the whole loop, wall time of ``mj_step`` alone, box height."""
+def _mujoco(scene, controller, duration: float, prepare) -> tuple[np.ndarray, float, np.ndarray]:
+    """The time of each step of the whole loop, wall time per step of ``mj_step`` alone,
+    box height."""
     prepare()
-    start = CLOCK()
-    z, stepping = scene.run(controller, duration)
-    return (CLOCK() - start) / z.size, stepping / z.size, z
+    watch = _Stopwatch(controller, round(duration / scene.dt))
+    z, stepping = scene.run(watch, duration)
+    return watch.steps(), stepping / z.size, z
 
 
 def _side(tree: Path, repeat: int, quick: bool) -> dict[str, list[float]]:
@@ -102,7 +128,7 @@ def _side(tree: Path, repeat: int, quick: bool) -> dict[str, list[float]]:
 
 def compare(revision: str, repeat: int, quick: bool) -> None:
     """This tree's cbopt against ``revision``'s on the same cases, one process per side
-    and round, interleaved: medians of the CPU µs per step and the ratio this/revision."""
+    and round, interleaved: medians of the µs per step and the ratio this/revision."""
     with tempfile.TemporaryDirectory() as tmp:
         old = Path(tmp) / "old"
         subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(old),
@@ -115,8 +141,9 @@ def compare(revision: str, repeat: int, quick: bool) -> None:
         finally:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(old)],
                            check=False, capture_output=True)  # fmt: skip
-    print(f"\ncbopt, CPU µs per step: medians over {repeat} alternating processes per side "
-          f"of each process's best of {ROUNDS} rounds; this tree vs {revision}")  # fmt: skip
+    print(f"\ncbopt, µs per step: medians over {repeat} alternating processes per side of "
+          f"each process's per-step least time over {ROUNDS} rounds; this tree vs "
+          f"{revision}")  # fmt: skip
     print(f"{'case':<24}  {'this':>8}  {revision:>8}  ratio  × real time (this ← then)")
     for case in runs["this"][0]:
         new = statistics.median(min(r[case]) for r in runs["this"])
@@ -202,8 +229,8 @@ def main() -> None:
         cases["  … torsion warm start"] = (warm, held, duration, lambda: grasp(warm), None)
         cases["whole, torsion warm"] = (warm, tracker, cases["whole box task"][2], warm.reset,
                                        None)  # fmt: skip
-    ours: dict[str, list[float]] = {name: [] for name in cases}
-    theirs: dict[str, list[tuple[float, float]]] = {name: [] for name in cases}
+    ours: dict[str, list[np.ndarray]] = {name: [] for name in cases}
+    theirs: dict[str, list[tuple[np.ndarray, float]]] = {name: [] for name in cases}
     heights: dict[str, tuple[np.ndarray, np.ndarray | None]] = {}
     for _ in range(repeat):
         for name, (simulator, controller, length, prepare, mj_prepare) in cases.items():
@@ -215,22 +242,22 @@ def main() -> None:
                 theirs[name].append((loop, stepping))
             heights[name] = (z, z_mj)
     if args.json:
-        print(json.dumps(ours))
+        print(json.dumps({name: [per_step(rounds)] for name, rounds in ours.items()}))
         return
 
     print(f"uBot box scene, dt = {dt * 1e3:g} ms, one thread; bare pinocchio.aba on the "
-          f"same model: {t_aba * 1e6:.2f} µs/call; medians of {repeat} interleaved "
-          "rounds")  # fmt: skip
+          f"same model: {t_aba * 1e6:.2f} µs/call; {repeat} interleaved rounds, each "
+          "step's least time over them")  # fmt: skip
     header = f"{'case':<24}  {'µs/step':>8}  {'× real time':>11}  {'step/aba':>8}"
     if scene is not None:
         header += f"  {'MuJoCo loop':>11}  {'mj_step':>7}  {'cbopt/MuJoCo loop':>17}  "
         header += f"{'cbopt/mj_step':>13}"
     print(header)
     for name in cases:
-        t_ours = statistics.median(ours[name])
+        t_ours = per_step(ours[name])
         row = f"{name:<24}  {t_ours * 1e6:8.1f}  {dt / t_ours:11.1f}  {t_ours / t_aba:7.1f}×"
         if theirs[name]:
-            loop = statistics.median(t for t, _ in theirs[name])
+            loop = per_step([t for t, _ in theirs[name]])
             step = statistics.median(s for _, s in theirs[name])
             row += f"  {loop * 1e6:9.1f}µs  {step * 1e6:5.1f}µs  {t_ours / loop:16.1f}×"
             row += f"  {t_ours / step:12.1f}×"
@@ -239,7 +266,7 @@ def main() -> None:
     if hasattr(Simulator, "copy"):  # batched short runs: a new simulator or a copy per run
         from cbopt.tasks import panda
 
-        held_step = statistics.median(ours["box grasped (held up)"])
+        held_step = per_step(ours["box grasped (held up)"])
         arm = robots.load("panda")
         print("\nbatched short runs: build a Simulator per run, or copy one")
         for label, make in (("uBot box scene", lambda: Simulator(ubot, world)),

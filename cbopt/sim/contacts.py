@@ -25,7 +25,7 @@ One velocity-level (impulse) step, on the robot + box model of
 4. Soft fingers: at a ball contact (a sphere on anything: the uBot's hands) a torque about
    the normal, bounded by ``γ f_n`` (``torsional_friction``), opposes the relative spin
    (:mod:`cbopt.sim.torsion`), a projection alternated with step 2 ``torsion_passes``
-   times.
+   times (with ``torsion_warm_start``, started from the last step's torsional impulses).
 
 Impulses are warm-started from the previous step while the set of contacts persists
 (about 7× fewer ADMM iterations). A point contact of Coulomb friction alone transmits no
@@ -463,7 +463,7 @@ class ContactDynamics:
             for point, pair in zip(self._point_models, pairs, strict=True)
         ]
 
-    def _place_constraints(self, points: list, frames: list) -> None:
+    def _place_constraints(self, points: FloatArray, frames: FloatArray) -> None:
         """Put each constraint's frame at its contact point, in both joints' frames
         (``oMj⁻¹ oMc``; the contact frame ``oMc`` itself for the world)."""
         oMi = self.data.oMi

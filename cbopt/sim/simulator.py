@@ -546,7 +546,7 @@ class Simulator:
         """Log ``"joint_limit"`` / ``"joint_limit_end"`` when joints pass their position
         limits and come back (the limits are reported, not enforced)."""
         outside = (q < self._lower) | (q > self._upper)
-        if not (self._outside_any or outside.any()):
+        if not (self._outside_any or np.count_nonzero(outside)):  # (cheaper than .any())
             return
         for kind, mask in (("joint_limit", outside & ~self._outside),
                            ("joint_limit_end", self._outside & ~outside)):  # fmt: skip
