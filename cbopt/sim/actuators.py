@@ -51,7 +51,7 @@ class EffortSaturation:
     def __call__(self, t: float, tau: FloatArray) -> FloatArray:
         """``tau`` clipped to the limits (the same array when nothing is clipped)."""
         over = np.abs(tau) > self.limit
-        clipping = np.count_nonzero(over) > 0  # (cheaper than .any() on a short array)
+        clipping = bool(np.count_nonzero(over))  # (cheaper than .any() on a short array)
         if not (clipping or self._any):
             return tau
         for kind, mask in (("saturation", over & ~self.saturated),
