@@ -52,8 +52,8 @@ persist) 4.7e-7 / 7.2e-4 / 1.6e-2, three (two while they persist) 3.7e-8 / 2.5e-
 9.8e-3. It changes the trajectory — the box of the whole scripted task stays within
 0.33 mm of the two cold passes' and is lifted 162.46 mm instead of 162.33 mm —, so it is
 off by default; with two passes it saves the second ADMM and DAQP solve of every step
-that keeps its ball contacts (a held box's step −14 %, the whole scripted task −17 %,
-measured against the default in one process).
+that keeps its ball contacts (a held box's step 11–18 % shorter, the whole scripted
+task's 12 %, against the default in the same process: ``benchmarks/sim_speed.py``).
 """
 
 from __future__ import annotations
