@@ -348,8 +348,9 @@ class ContactDynamics:
     def _impulse_step(self, q, v_free, dt, aba_data, pairs, points, frames, gaps) -> FloatArray:
         m, d = self.model, self.data
         layout = tuple([p.index for p in pairs])
-        warm = self.settings.warm_start and layout == self._layout
-        if layout != self._layout:
+        same = layout == self._layout  # the contact set persists
+        warm = self.settings.warm_start and same
+        if not same:
             self._build_constraints(pairs, dt)
         self._place_constraints(points, frames)
         pin.crba(m, d, q, _WORLD)  # M(q) and the joint Jacobians, before the Cholesky
@@ -369,7 +370,7 @@ class ContactDynamics:
         guess = self._impulses if warm else None
         torques = np.zeros(len(pairs))
         if self._balls.size:
-            twist = self._twist if warm and self.settings.torsion_warm_start else None
+            twist = self._twist if same and self.settings.torsion_warm_start else None
             impulses, v_next, x = self._soft_fingers(J, g, minv, v_free, guess, twist,
                                                      frames[:, :, 2])  # fmt: skip
             torques[self._balls] = x / dt
