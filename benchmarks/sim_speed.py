@@ -8,22 +8,33 @@ Cases: the box resting on the table, hands free — asleep (the default: nothing
 it, so its contacts are not solved) and with sleeping off (4 box–table contacts solved
 every step) —, the box grasped and held up by the two ball hands (2 hand–box contacts;
 soft fingers, the default, and plain point contacts: the cost of the torsional-friction
-passes), and the whole scripted box task (approach, squeeze, lift, put back, release).
+passes; and ``torsion_warm_start``, an opt-in that changes the trajectory: one pass while
+the contacts persist, started from the last step's torsional impulses), and the whole
+scripted box task (approach, squeeze, lift, put back, release; also with the warm start).
 Every case runs cbopt and MuJoCo in turn, ``--repeat`` times, and reports medians (a
 shared machine's slow spells fall on both alike). MuJoCo's time is given twice: its whole
 loop (the same Python tracker, Pinocchio's RNEA, plus ``mj_step``) — the like-for-like
 figure — and ``mj_step`` alone. Then the box height of the whole task in each simulator:
 does MuJoCo lift the box with the same control law too?
 
-Times are CPU seconds of the benchmark's process (``time.process_time``: what other work
-on a shared machine takes from the wall clock does not count), ``mj_step`` alone by the
-wall clock around each call. ``--compare REV`` then times the cbopt cases of revision
-``REV`` (a temporary git worktree) and of this tree in alternating processes and prints
-both and their ratio (the before/after of a change).
+Each loop is timed step by step (the wall clock at each call of the controller): the
+rounds replay the same steps (both simulators are deterministic from the same start), so
+a case's time is the mean over its steps of each step's least time over the rounds — what
+other work on a shared machine takes from a step (a preemption, a busy spell) falls out,
+as the median of whole-run times cannot do on a machine loaded 2–7 on 2 cores; ``mj_step``
+alone is timed by the wall clock around each call (median over the rounds).
+``--compare REV`` then times the cbopt cases of revision ``REV`` (a temporary git
+worktree) and of this tree in alternating processes and prints both and their ratio (the
+before/after of a change).
+
+``--breakdown`` then times each compiled call (Pinocchio, coal, DAQP) inside a held-box
+run and the whole task (:mod:`_sim_breakdown`): their sum is the floor of a step made of
+those calls, the rest is Python.
 
 Aims of issue 16 (one core): the whole task ≥ 20× real time, a held box ≤ 60 µs/step.
-Run: ``python benchmarks/sim_speed.py [--quick] [--repeat N] [--compare REV]`` (MuJoCo is
-the ``bench`` extra; without it the MuJoCo columns are left out).
+Run: ``python benchmarks/sim_speed.py [--quick] [--repeat N] [--compare REV]
+[--breakdown]`` (MuJoCo is the ``bench`` extra; without it the MuJoCo columns are left
+out).
 """
 
 from __future__ import annotations
@@ -56,32 +67,54 @@ except ImportError:  # the bench extra is not installed
     MujocoScene = None  # type: ignore[assignment, misc]
 
 
-#: The loops are timed in CPU seconds of this process (what other work on a shared machine
-#: takes from the wall clock does not count); ``mj_step`` alone by the wall clock per call.
-CLOCK = time.process_time
+CLOCK = time.perf_counter
 THREADS = {v: "1" for v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
 ROOT = Path(__file__).resolve().parent.parent
-#: Rounds per process in ``--compare`` (its best: the least disturbed by other work).
+#: Rounds per process in ``--compare`` (each step's least time over them, see the docstring).
 ROUNDS = 3
 
 
-def _cbopt(sim: Simulator, controller, duration: float, prepare) -> tuple[float, np.ndarray]:
-    """CPU time per step of one run of ``duration`` s after ``prepare()``, and the box
+class _Stopwatch:
+    """A controller that times the loop around it: the wall clock at each of its calls,
+    so that ``steps()`` are the durations of the loop's steps (sensors, controller,
+    recording and the simulator's step)."""
+
+    def __init__(self, controller, n: int) -> None:
+        self.controller, self.stamps, self.k = controller, np.empty(n + 1), 0
+
+    def __call__(self, t, sensors):
+        self.stamps[self.k] = CLOCK()
+        self.k += 1
+        return self.controller(t, sensors)
+
+    def steps(self) -> np.ndarray:
+        self.stamps[self.k] = CLOCK()
+        return np.diff(self.stamps[: self.k + 1])
+
+
+def per_step(rounds: list[np.ndarray]) -> float:
+    """Seconds per step: the mean over the steps of each step's least time over the rounds
+    (the rounds replay the same steps)."""
+    return float(np.min(np.stack(rounds), axis=0).mean())
+
+
+def _cbopt(sim: Simulator, controller, duration: float, prepare) -> tuple[np.ndarray, np.ndarray]:
+    """The time of each step of one run of ``duration`` s after ``prepare()``, and the box
     height after each step."""
     prepare()
-    start = CLOCK()
-    traj = sim.run(controller, duration)
-    elapsed = (CLOCK() - start) / traj.n_steps
+    watch = _Stopwatch(controller, round(duration / sim.dt))
+    traj = sim.run(watch, duration)
     z = np.append(traj.box_pose[1:, 2], sim.box_pose.translation[2])
-    return elapsed, z
+    return watch.steps(), z
 
 
-def _mujoco(scene, controller, duration: float, prepare) -> tuple[float, float, np.ndarray]:
-    """CPU time per step of the whole loop, wall time of ``mj_step`` alone, box height."""
+def _mujoco(scene, controller, duration: float, prepare) -> tuple[np.ndarray, float, np.ndarray]:
+    """The time of each step of the whole loop, wall time per step of ``mj_step`` alone,
+    box height."""
     prepare()
-    start = CLOCK()
-    z, stepping = scene.run(controller, duration)
-    return (CLOCK() - start) / z.size, stepping / z.size, z
+    watch = _Stopwatch(controller, round(duration / scene.dt))
+    z, stepping = scene.run(watch, duration)
+    return watch.steps(), stepping / z.size, z
 
 
 def _side(tree: Path, repeat: int, quick: bool) -> dict[str, list[float]]:
@@ -95,7 +128,7 @@ def _side(tree: Path, repeat: int, quick: bool) -> dict[str, list[float]]:
 
 def compare(revision: str, repeat: int, quick: bool) -> None:
     """This tree's cbopt against ``revision``'s on the same cases, one process per side
-    and round, interleaved: medians of the CPU µs per step and the ratio this/revision."""
+    and round, interleaved: medians of the µs per step and the ratio this/revision."""
     with tempfile.TemporaryDirectory() as tmp:
         old = Path(tmp) / "old"
         subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(old),
@@ -108,11 +141,15 @@ def compare(revision: str, repeat: int, quick: bool) -> None:
         finally:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(old)],
                            check=False, capture_output=True)  # fmt: skip
-    print(f"\ncbopt, CPU µs per step: medians over {repeat} alternating processes per side "
-          f"of each process's best of {ROUNDS} rounds; this tree vs {revision}")  # fmt: skip
+    print(f"\ncbopt, µs per step: medians over {repeat} alternating processes per side of "
+          f"each process's per-step least time over {ROUNDS} rounds; this tree vs "
+          f"{revision}")  # fmt: skip
     print(f"{'case':<24}  {'this':>8}  {revision:>8}  ratio  × real time (this ← then)")
     for case in runs["this"][0]:
         new = statistics.median(min(r[case]) for r in runs["this"])
+        if case not in runs[revision][0]:  # a case that revision cannot run
+            print(f"{case:<24}  {new * 1e6:8.1f}  {'—':>8}")
+            continue
         before = statistics.median(min(r[case]) for r in runs[revision])
         print(f"{case:<24}  {new * 1e6:8.1f}  {before * 1e6:8.1f}  {new / before:5.2f}×  "
               f"{1e-3 / new:6.1f} ← {1e-3 / before:5.1f}")  # fmt: skip
@@ -127,6 +164,9 @@ def main() -> None:
     )
     parser.add_argument(
         "--compare", metavar="REV", help="also time the cbopt cases of revision REV, interleaved"
+    )
+    parser.add_argument(
+        "--breakdown", action="store_true", help="also time each compiled call inside a step"
     )
     args = parser.parse_args()
     duration, repeat = (0.1, 1) if args.quick else (0.25, args.repeat)
@@ -164,6 +204,11 @@ def main() -> None:
 
     awake = Simulator(ubot, world, contact=ContactSettings(sleep=False))
     point = Simulator(ubot, world, contact=ContactSettings(torsional_friction=0.0))
+    # the torsion started from the last step's (where this cbopt has it: --compare runs
+    # this file on older trees too)
+    warm = None
+    if "torsion_warm_start" in ContactSettings.__dataclass_fields__:
+        warm = Simulator(ubot, world, contact=ContactSettings(torsion_warm_start=True))
 
     def settle(simulator: Simulator) -> None:
         simulator.reset()
@@ -180,8 +225,12 @@ def main() -> None:
         "  … point contacts": (point, held, duration, lambda: grasp(point), None),
         "whole box task": (sim, tracker, 0.5 if args.quick else task, sim.reset, mj_reset),
     }
-    ours: dict[str, list[float]] = {name: [] for name in cases}
-    theirs: dict[str, list[tuple[float, float]]] = {name: [] for name in cases}
+    if warm is not None:
+        cases["  … torsion warm start"] = (warm, held, duration, lambda: grasp(warm), None)
+        cases["whole, torsion warm"] = (warm, tracker, cases["whole box task"][2], warm.reset,
+                                       None)  # fmt: skip
+    ours: dict[str, list[np.ndarray]] = {name: [] for name in cases}
+    theirs: dict[str, list[tuple[np.ndarray, float]]] = {name: [] for name in cases}
     heights: dict[str, tuple[np.ndarray, np.ndarray | None]] = {}
     for _ in range(repeat):
         for name, (simulator, controller, length, prepare, mj_prepare) in cases.items():
@@ -193,22 +242,22 @@ def main() -> None:
                 theirs[name].append((loop, stepping))
             heights[name] = (z, z_mj)
     if args.json:
-        print(json.dumps(ours))
+        print(json.dumps({name: [per_step(rounds)] for name, rounds in ours.items()}))
         return
 
     print(f"uBot box scene, dt = {dt * 1e3:g} ms, one thread; bare pinocchio.aba on the "
-          f"same model: {t_aba * 1e6:.2f} µs/call; medians of {repeat} interleaved "
-          "rounds")  # fmt: skip
+          f"same model: {t_aba * 1e6:.2f} µs/call; {repeat} interleaved rounds, each "
+          "step's least time over them")  # fmt: skip
     header = f"{'case':<24}  {'µs/step':>8}  {'× real time':>11}  {'step/aba':>8}"
     if scene is not None:
         header += f"  {'MuJoCo loop':>11}  {'mj_step':>7}  {'cbopt/MuJoCo loop':>17}  "
         header += f"{'cbopt/mj_step':>13}"
     print(header)
     for name in cases:
-        t_ours = statistics.median(ours[name])
+        t_ours = per_step(ours[name])
         row = f"{name:<24}  {t_ours * 1e6:8.1f}  {dt / t_ours:11.1f}  {t_ours / t_aba:7.1f}×"
         if theirs[name]:
-            loop = statistics.median(t for t, _ in theirs[name])
+            loop = per_step([t for t, _ in theirs[name]])
             step = statistics.median(s for _, s in theirs[name])
             row += f"  {loop * 1e6:9.1f}µs  {step * 1e6:5.1f}µs  {t_ours / loop:16.1f}×"
             row += f"  {t_ours / step:12.1f}×"
@@ -217,7 +266,7 @@ def main() -> None:
     if hasattr(Simulator, "copy"):  # batched short runs: a new simulator or a copy per run
         from cbopt.tasks import panda
 
-        held_step = statistics.median(ours["box grasped (held up)"])
+        held_step = per_step(ours["box grasped (held up)"])
         arm = robots.load("panda")
         print("\nbatched short runs: build a Simulator per run, or copy one")
         for label, make in (("uBot box scene", lambda: Simulator(ubot, world)),
@@ -248,6 +297,16 @@ def main() -> None:
             print(f"held up for {z_held.size * dt:g} s: the box moves by "
                   f"{(z_held[-1] - z_held[0]) * 1e3:+.2f} mm (cbopt), "
                   f"{(z_held_mj[-1] - z_held_mj[0]) * 1e3:+.2f} mm (MuJoCo)")  # fmt: skip
+    if args.breakdown:
+        from _sim_breakdown import breakdown
+
+        def run_case(name: str) -> int:
+            simulator, controller, length, prepare, _ = cases[name]
+            prepare()
+            return simulator.run(controller, length).n_steps
+
+        breakdown({name: (lambda name=name: run_case(name))
+                   for name in ("box grasped (held up)", "whole box task")})  # fmt: skip
     if args.compare:
         compare(args.compare, repeat, args.quick)
 

@@ -25,7 +25,7 @@ One velocity-level (impulse) step, on the robot + box model of
 4. Soft fingers: at a ball contact (a sphere on anything: the uBot's hands) a torque about
    the normal, bounded by ``γ f_n`` (``torsional_friction``), opposes the relative spin
    (:mod:`cbopt.sim.torsion`), a projection alternated with step 2 ``torsion_passes``
-   times.
+   times (with ``torsion_warm_start``, started from the last step's torsional impulses).
 
 Impulses are warm-started from the previous step while the set of contacts persists
 (about 7× fewer ADMM iterations). A point contact of Coulomb friction alone transmits no
@@ -54,6 +54,8 @@ from cbopt.sim.torsion import TorsionalFriction
 from cbopt.world import World
 
 _WORLD = pin.Convention.WORLD
+_NONE = np.zeros(0)
+_NONE.flags.writeable = False
 _isfinite = math.isfinite
 
 
@@ -108,6 +110,12 @@ class ContactSettings:
     torsion_passes
         How many times the torsion and Coulomb projections alternate (a staggered
         projection; 1: the Coulomb impulses do not see the torsional ones).
+    torsion_warm_start
+        While the contact set persists, start a step's torsion from the last step's
+        torsional impulses: the first Coulomb projection sees them and they stand for the
+        first pass, so the step makes ``torsion_passes − 1`` passes (at least one); off by
+        default, it changes the trajectory (measurements in :mod:`cbopt.sim.torsion`: with
+        two passes, a smaller median and 99th-percentile residual at the cost of one pass).
     sleep, sleep_speed, sleep_time
         Put the box to sleep once its speed (m/s, rad/s) has stayed below
         ``sleep_speed`` for ``sleep_time`` s with only fixed objects within its skin
@@ -133,6 +141,7 @@ class ContactSettings:
     overlap_tolerance: float = 1e-4
     torsional_friction: float = 8e-3
     torsion_passes: int = 2
+    torsion_warm_start: bool = False
     sleep: bool = True
     sleep_speed: float = 1e-4
     sleep_time: float = 0.2
@@ -154,6 +163,9 @@ class ContactSettings:
         positive(self.tolerance, "tolerance")
         positive(self.overlap_tolerance, "overlap_tolerance")
         positive(self.torsional_friction, "torsional_friction", allow_zero=True)
+        for name in ("warm_start", "torsion_warm_start", "sleep", "convex_meshes"):
+            if not isinstance(getattr(self, name), bool):
+                raise InputError(f"{name} must be True or False, got {getattr(self, name)!r}")
         positive(self.sleep_speed, "sleep_speed")
         positive(self.sleep_time, "sleep_time")
 
@@ -217,7 +229,10 @@ class ContactDynamics:
         self._torsion = TorsionalFriction(gamma) if gamma > 0.0 else None
         self._solver = pin.ADMMConstraintSolver(12)
         self._result = pin.ADMMSolverResult()
-        self._lower = np.tril(np.ones((self.model.nv, self.model.nv), dtype=bool), -1)
+        # flat indices of M⁻¹'s strict lower triangle and of their mirror entries
+        nv = self.model.nv
+        rows, cols = np.tril_indices(nv, -1)
+        self._lower, self._upper = rows * nv + cols, cols * nv + rows
         nv_robot = robot.nv
         self._box_dofs = slice(nv_robot, nv_robot + 6) if world.box is not None else None
         self._sleep_speed2 = settings.sleep_speed**2
@@ -272,11 +287,11 @@ class ContactDynamics:
         self._layout = ()
         self._impulses = np.zeros(0)
         self._pairs: list[Pair] = []
-        self._points: list = []
-        self._frames: list = []
+        self._points = np.zeros((0, 3))
+        self._frames = np.zeros((0, 3, 3))
         self._gaps: list[float] = []
-        self._frames_array = np.zeros((0, 3, 3))
         self._torques = np.zeros(0)
+        self._twist = _NONE  # the torsional impulses of the last step's ball contacts
         self.link_forces = _frozen(np.zeros((len(self.links), 3)))
         self.iterations = 0
         self.converged = True
@@ -333,8 +348,9 @@ class ContactDynamics:
     def _impulse_step(self, q, v_free, dt, aba_data, pairs, points, frames, gaps) -> FloatArray:
         m, d = self.model, self.data
         layout = tuple([p.index for p in pairs])
-        warm = self.settings.warm_start and layout == self._layout
-        if layout != self._layout:
+        same = layout == self._layout  # the contact set persists
+        warm = self.settings.warm_start and same
+        if not same:
             self._build_constraints(pairs, dt)
         self._place_constraints(points, frames)
         pin.crba(m, d, q, _WORLD)  # M(q) and the joint Jacobians, before the Cholesky
@@ -346,21 +362,26 @@ class ContactDynamics:
         g = J @ v_free
         scale, beta, cap = 2.0 / dt, self.settings.baumgarte, -self.settings.max_push_out
         g[2::3] += [gap * scale if gap > 0.0 else max(beta * gap * scale, cap) for gap in gaps]
-        frames_array = np.array(frames)
         self.iterations, self.converged = 0, True
-        impulses = self._coulomb(g, self._impulses if warm else None)
-        minv = pin.computeMinverse(m, aba_data)  # M(q)⁻¹ from the last ABA: upper triangle
-        np.copyto(minv, minv.T, where=self._lower)
-        v_next = v_free + minv @ (J.T @ impulses)
-        self._torques = np.zeros(len(pairs))
+        # M(q)⁻¹ from the last ABA (its upper triangle), contiguous for the flat view
+        minv = np.ascontiguousarray(pin.computeMinverse(m, aba_data))
+        flat = minv.reshape(-1)  # a view: minv is contiguous
+        flat[self._lower] = flat[self._upper]
+        guess = self._impulses if warm else None
+        torques = np.zeros(len(pairs))
         if self._balls.size:
-            impulses, v_next = self._soft_fingers(J, g, minv, v_free, impulses, v_next,
-                                                  frames_array[:, :, 2])  # fmt: skip
+            twist = self._twist if same and self.settings.torsion_warm_start else None
+            impulses, v_next, x = self._soft_fingers(J, g, minv, v_free, guess, twist,
+                                                     frames[:, :, 2])  # fmt: skip
+            torques[self._balls] = x / dt
+        else:
+            impulses = self._coulomb(g, guess)
+            v_next = v_free + minv @ (J.T @ impulses)
+            x = _NONE
         # the step's contact record, once it has succeeded (a failed step leaves the last)
         self._pairs, self._points, self._frames, self._gaps = pairs, points, frames, gaps
-        self._frames_array = frames_array
-        self._layout, self._impulses = layout, impulses
-        world = np.matmul(frames_array, impulses.reshape(-1, 3, 1)).reshape(-1, 3)
+        self._layout, self._impulses, self._twist, self._torques = layout, impulses, x, torques
+        world = np.matmul(frames, impulses.reshape(-1, 3, 1)).reshape(-1, 3)
         self.link_forces = _frozen(self._link_selection @ world)  # N: impulses / dt
         return v_next
 
@@ -380,27 +401,32 @@ class ContactDynamics:
         return impulses
 
     def _soft_fingers(
-        self, J, g, minv, v_free, impulses, v_coulomb, normals
-    ) -> tuple[FloatArray, FloatArray]:
-        """Step 4 (module docstring): torsional impulses ``x`` at the ball contacts,
-        alternated with the Coulomb step ``torsion_passes`` times (the Coulomb step sees
-        the last ``x``; the torsion bound the last normal impulses), from the first
-        Coulomb step's ``λ`` and ``v_coulomb = v_free + M⁻¹ Jᵀ λ``. Returns ``λ`` and
-        ``v⁺``. ``normals`` are the step's contact normals (world frame)."""
+        self, J, g, minv, v_free, guess, twist, normals
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Steps 2 and 4 (module docstring) at a step with ball contacts: the Coulomb
+        impulses ``λ`` (from ``guess``, or cold) alternated with the torsional impulses
+        ``x`` ``torsion_passes`` times (one fewer, at least one, when the last step's
+        ``twist`` is given: ``torsion_warm_start``) — each Coulomb step sees the last
+        ``x`` (none at first, or ``twist``), each torsion step is bounded by the last
+        normal impulses and sees the last ``v_coulomb = v_free + M⁻¹ Jᵀ λ``. Returns
+        ``λ``, ``v⁺ = v_coulomb + M⁻¹ Tᵀ x`` and ``x``. ``normals`` are the step's contact
+        normals (world frame)."""
         balls, torsion = self._balls, self._torsion
         if torsion is None:  # _build_constraints keeps no ball contacts without it
             raise SimulationError("soft-finger contacts need torsional_friction > 0")
         T = torsion.rows(self.model, self.data, self._ball_joints, normals[balls])
         MT = minv @ T.T
         G, JMT = torsion.scaled(T @ MT), J @ MT
-        x = np.zeros(balls.size)
-        for k in range(self.settings.torsion_passes):
-            if k:
-                impulses = self._coulomb(g + JMT @ x, impulses)
-                v_coulomb = v_free + minv @ (J.T @ impulses)
-            x = torsion.solve(G, T @ v_coulomb, impulses[2::3][balls])
-        self._torques[balls] = x / self._dt
-        return impulses, v_coulomb + MT @ x
+        impulses, x = guess, twist
+        passes = self.settings.torsion_passes
+        if twist is not None:  # the last step's torsion stands for the first pass
+            passes = max(1, passes - 1)
+        for _ in range(passes):
+            impulses = self._coulomb(g if x is None else g + JMT @ x, impulses)
+            v_coulomb = v_free + minv @ (J.T @ impulses)
+            x = torsion.solve(G, T @ v_coulomb, impulses[self._ball_normals])
+        assert x is not None  # torsion_passes ≥ 1
+        return impulses, v_coulomb + MT @ x, x
 
     def _build_constraints(self, pairs: list[Pair], dt: float) -> None:
         m = self.model
@@ -427,28 +453,27 @@ class ContactDynamics:
         torsion = self._torsion is not None
         self._balls = np.array([k for k, p in enumerate(pairs) if torsion and p.ball], dtype=int)
         self._ball_joints = [(pairs[k].joint1, pairs[k].joint2) for k in self._balls]
+        self._ball_normals = 3 * self._balls + 2  # the rows of their normal impulses
+        # per point: its constraint, a reusable contact frame, and where its joints'
+        # placements sit in the step's list (-1: the world)
+        joints = sorted({j for pair in pairs for j in (pair.joint1, pair.joint2) if j})
+        slot = {j: i for i, j in enumerate(joints)}
+        self._placed_joints = joints
         self._placed = [
-            (point, pair.joint1, pair.joint2) for point, pair in zip(self._point_models, pairs,
-                                                                     strict=True)
-        ]  # fmt: skip
+            (point, pin.SE3.Identity(), slot.get(pair.joint1, -1), slot.get(pair.joint2, -1))
+            for point, pair in zip(self._point_models, pairs, strict=True)
+        ]
 
-    def _place_constraints(self, points: list, frames: list) -> None:
-        """Put each constraint's frame at its contact point, in both joints' frames."""
+    def _place_constraints(self, points: FloatArray, frames: FloatArray) -> None:
+        """Put each constraint's frame at its contact point, in both joints' frames
+        (``oMj⁻¹ oMc``; the contact frame ``oMc`` itself for the world)."""
         oMi = self.data.oMi
-        placements: dict[int, pin.SE3] = {}
-
-        def local(joint: int, oMc: pin.SE3) -> pin.SE3:
-            if not joint:  # the world
-                return oMc
-            oMj = placements.get(joint)
-            if oMj is None:
-                oMj = placements[joint] = oMi[joint]
-            return oMj.actInv(oMc)
-
-        for (point, joint1, joint2), p, R in zip(self._placed, points, frames, strict=True):
-            oMc = pin.SE3(R, p)
-            point.joint1_placement = local(joint1, oMc)
-            point.joint2_placement = local(joint2, oMc)
+        oMj = [oMi[j] for j in self._placed_joints]
+        for (point, oMc, a, b), p, R in zip(self._placed, points, frames, strict=True):
+            oMc.rotation = R
+            oMc.translation = p
+            point.joint1_placement = oMj[a].actInv(oMc) if a >= 0 else oMc
+            point.joint2_placement = oMj[b].actInv(oMc) if b >= 0 else oMc
 
     # ------------------------------------------------------------------ read-out
     def contact_points(self) -> tuple[ContactPoint, ...]:
@@ -456,7 +481,7 @@ class ContactDynamics:
         those of a sleeping box as they were when it fell asleep."""
         if not self._pairs:
             return self._sleeping
-        world = np.matmul(self._frames_array, self._impulses.reshape(-1, 3, 1)).reshape(-1, 3)
+        world = np.matmul(self._frames, self._impulses.reshape(-1, 3, 1)).reshape(-1, 3)
         forces = world / self._dt
         return (
             tuple(

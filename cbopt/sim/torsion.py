@@ -39,6 +39,21 @@ on a hand moves the arm's joints). Measured on the scripted uBot carry
 6e-3 / 2e-2, two passes (the default) 7e-6 / 1e-3 / 1e-2, three 3e-7 / 7e-4 / 3e-3 — at
 most µm over a step, which the next step's Coulomb projection corrects; each pass costs
 one more warm-started ADMM solve while a ball presses on something.
+
+With ``torsion_warm_start`` a step whose contact set persists starts from the last
+step's torsional impulses: its first Coulomb projection already sees them (the
+alternation carried on across steps, where ``x`` changes little from one step to the
+next), and they stand for its first pass, so it makes ``torsion_passes − 1`` passes (at
+least one); a step where a contact set begins makes all of them, cold. Measured on the
+same carry over every pressing contact (λ_n > 1e-9 N·s) of the steps with ball contacts
+(median / 99th percentile / largest, m/s): two passes 1.3e-5 / 1.3e-3 / 9.8e-3, one pass
+6.8e-5 / 5.4e-3 / 1.6e-2; with the warm start, two passes (one while the contacts
+persist) 4.7e-7 / 7.2e-4 / 1.6e-2, three (two while they persist) 3.7e-8 / 2.5e-4 /
+9.8e-3. It changes the trajectory — the box of the whole scripted task stays within
+0.33 mm of the two cold passes' and is lifted 162.46 mm instead of 162.33 mm —, so it is
+off by default; with two passes it saves the second ADMM and DAQP solve of every step
+that keeps its ball contacts (a held box's step 11–18 % shorter, the whole scripted
+task's 12 %, against the default in the same process: ``benchmarks/sim_speed.py``).
 """
 
 from __future__ import annotations
@@ -103,7 +118,7 @@ class TorsionalFriction:
         self._options = asdict(self.settings)  # DAQP's keyword names
         self._empty: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._signs_model: pin.Model | None = None
-        self._signs: dict[tuple[int, int], FloatArray] = {}
+        self._signs: dict[tuple[tuple[int, int], ...], FloatArray] = {}
 
     def rows(
         self, model: pin.Model, data: pin.Data, joints: list[tuple[int, int]], normals: FloatArray
@@ -115,15 +130,19 @@ class TorsionalFriction:
         of joint ``j``'s support (its chain to the root) and 0 elsewhere."""
         if model is not self._signs_model:
             self._signs_model, self._signs = model, {}
+        key = tuple(joints)
+        signs = self._signs.get(key)
+        if signs is None:  # (s₂ − s₁) of each contact, once per set of contacts
+            signs = self._signs[key] = np.array(
+                [_support(model, second) - _support(model, first) for first, second in joints]
+            ).reshape(len(joints), model.nv)
         # world-aligned angular rows (a joint's Jacobian is their support's columns), in
         # the row-major layout of pinocchio.getJointJacobian's copy: the same products
         omega = np.ascontiguousarray(data.J[3:])
         T = np.empty((len(joints), model.nv))
-        for k, pair in enumerate(joints):
-            signs = self._signs.get(pair)
-            if signs is None:
-                signs = self._signs[pair] = _support(model, pair[1]) - _support(model, pair[0])
-            np.multiply(normals[k] @ omega, signs, out=T[k])
+        for k in range(len(joints)):
+            np.matmul(normals[k], omega, out=T[k])
+        T *= signs
         return T
 
     def impulses(self, G: FloatArray, spin: FloatArray, normal_impulses: FloatArray) -> FloatArray:
@@ -135,8 +154,8 @@ class TorsionalFriction:
     def scaled(G: FloatArray) -> tuple[FloatArray, float]:
         """``(G / s, s)`` with ``s`` the largest diagonal entry of ``G`` (0 when no joint
         can spin any contact): what :meth:`solve` takes, made once for several spins."""
-        scale = float(G.diagonal().max()) if G.size else 0.0
-        return (np.ascontiguousarray(G / scale) if scale > 0.0 else G), scale
+        scale = max(G.diagonal().tolist()) if G.size else 0.0
+        return (G / scale if scale > 0.0 else G), scale  # G / s: a new contiguous array
 
     def solve(
         self, scaled: tuple[FloatArray, float], spin: FloatArray, normal_impulses: FloatArray
@@ -151,7 +170,7 @@ class TorsionalFriction:
         if empty is None:  # the constraint-free rows and senses of DAQP, per size
             empty = self._empty[m] = (np.zeros((0, m)), np.zeros(m, dtype=np.intc))
         x, _, flag, _ = daqp.solve(
-            H, np.ascontiguousarray(spin / scale), empty[0], bound, -bound, empty[1],
+            H, spin / scale, empty[0], bound, -bound, empty[1],
             **self._options,
         )  # fmt: skip
         if flag <= 0:
