@@ -31,9 +31,7 @@ from types import FrameType
 import problems
 from cbopt import files
 from cbopt.errors import CBOptError, SpecError
-from cbopt.sweep import SweepProblem, load_spec, run_sweep
-from cbopt.sweep.figures import write_figures
-from cbopt.sweep.problem import ENTRY_ATTRIBUTE
+from cbopt.sweep.problem import ENTRY_ATTRIBUTE, SweepProblem
 
 #: The main job of ``make demo``.
 DEMO_PROBLEM = "ubot_box_pickup"
@@ -106,7 +104,11 @@ def sweep_problem(name: str) -> SweepProblem:
     return problem
 
 
+# The sweep commands import the runner (Dask, pandas) and the figures (matplotlib) when they
+# run: ``cbopt list``, ``run`` and ``demo`` start without them.
 def _sweep(args: argparse.Namespace) -> int:
+    from cbopt.sweep import load_spec, run_sweep
+
     spec = load_spec(args.spec)
     if args.output is not None:
         spec = replace(spec, output=args.output)
@@ -121,6 +123,8 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _sweep_plot(args: argparse.Namespace) -> int:
+    from cbopt.sweep.figures import write_figures
+
     files = write_figures(args.results, args.out, flag=args.flag, axes=args.map,
                           versus=args.versus)  # fmt: skip
     print("\n".join(f"cbopt: wrote {f}" for f in files))
@@ -170,7 +174,7 @@ def main(argv: list[str] | None = None) -> int:
             if args.command == "sweep-plot":
                 return _sweep_plot(args)
             name = DEMO_PROBLEM if args.command == "demo" else args.name
-            problems.load(name)  # an unknown name: an error before anything else
+            problems.check_name(name)  # an unknown name: an error before anything else
             target = args.out / name
             files.check_report_folder(target, what="the report folder")  # before the run
             return _run(name, target, args.quick, args.open)

@@ -35,11 +35,17 @@ def available() -> list[str]:
     return sorted(m.name for m in pkgutil.iter_modules([str(HERE)]) if not m.name.startswith("_"))
 
 
-def load(name: str) -> ModuleType:
-    """The module of a problem."""
+def check_name(name: str) -> str:
+    """``name`` if it is a problem's, else :class:`~cbopt.errors.UnknownNameError` (with the
+    closest names); the module is not imported (``cbopt run`` checks its arguments first)."""
     if name not in available():
         raise UnknownNameError("problem", name, available())
-    return importlib.import_module(f"problems.{name}")
+    return name
+
+
+def load(name: str) -> ModuleType:
+    """The module of a problem."""
+    return importlib.import_module(f"problems.{check_name(name)}")
 
 
 class ProblemInfo(NamedTuple):
@@ -55,9 +61,7 @@ class ProblemInfo(NamedTuple):
 def describe(name: str) -> ProblemInfo:
     """A problem's :class:`ProblemInfo`, read from its source without importing it (so
     ``cbopt list`` is quick)."""
-    if name not in available():
-        raise UnknownNameError("problem", name, available())
-    tree = ast.parse((HERE / f"{name}.py").read_text(encoding="utf-8"))
+    tree = ast.parse((HERE / f"{check_name(name)}.py").read_text(encoding="utf-8"))
     doc = ast.get_docstring(tree) or name
     run_time = None
     for node in tree.body:

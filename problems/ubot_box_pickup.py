@@ -227,12 +227,12 @@ def run(out_dir: Path, *, quick: bool = False, progress: bool = True) -> dict:
 
     settings = replace(box.LEARNING, episodes=box.LEARNING.episodes // (2 if quick else 1))
     actions, metrics["learning"], result = learn(settings, progress)
-    metrics["learning"]["live_success_rate"] = evaluate_live(
-        robot, result, LIVE_EVALUATIONS // 2 if quick else LIVE_EVALUATIONS
-    )
     curve = result.curve  # type: ignore[attr-defined]
     save_figure(plot_learning_curve(curve.returns, curve.successes, title=LEARNING_TITLE),
                 out_dir / "learning_curve.png")  # fmt: skip
+    metrics["learning"]["live_success_rate"] = evaluate_live(
+        robot, result, LIVE_EVALUATIONS // 2 if quick else LIVE_EVALUATIONS
+    )
     stages.update()
 
     demo, shown, dmp = demonstrate(robot, world, actions)

@@ -112,12 +112,13 @@ def test_every_problem_has_run_and_main():
 
 
 def test_a_problem_script_takes_the_same_options_as_cbopt_run(tmp_path, capsys):
-    # `python -m problems.NAME --out DIR` writes into DIR itself
-    problems.load("robot_gallery").main(["--out", str(tmp_path / "gallery")])
-    assert (tmp_path / "gallery" / "metrics.json").is_file()
+    # `python -m problems.NAME --out DIR [--quick]` writes into DIR itself (the quickest
+    # problem; robot_gallery is run by the console script above)
+    problems.load("arm_reach").main(["--out", str(tmp_path / "reach"), "--quick"])
+    assert (tmp_path / "reach" / "metrics.json").is_file()
     with pytest.raises(SystemExit):
-        problems.load("robot_gallery").main(["--help"])
-    assert "python -m problems.robot_gallery" in capsys.readouterr().out
+        problems.load("arm_reach").main(["--help"])
+    assert "python -m problems.arm_reach" in capsys.readouterr().out
 
 
 def _cbopt(*args: str, **options) -> subprocess.CompletedProcess[str]:
@@ -182,8 +183,9 @@ def _listing(folder: Path) -> dict[str, bytes]:
 
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_an_interrupted_run_leaves_the_older_report_whole(tmp_path, signum):
-    # the main job writes its learning curve early (about 15 s in with --quick) and then
-    # runs for longer: interrupted right after that first figure, its report is partial
+    # the main job writes its learning curve first (before the live evaluation of the
+    # learned policy) and then runs for longer: interrupted right after that first figure,
+    # its report is partial
     out, name = tmp_path / "out", cli.DEMO_PROBLEM
     with files.report_folder(out / name) as older:
         files.write_json(older / "metrics.json", {"run": "an older, complete report"})

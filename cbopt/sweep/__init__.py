@@ -13,12 +13,38 @@ into one Parquet table — how far a learned skill generalises, what detection s
   serially;
 - :mod:`~cbopt.sweep.summary` and :mod:`~cbopt.sweep.figures`: success maps, detection
   delay against false alarms, a parameter against a metric.
+
+The runner and the table load Dask, distributed and pandas (seconds of start-up): their
+names are imported on first use (PEP 562), so that a problem declaring its
+:class:`SweepProblem`, and ``cbopt run`` / ``cbopt demo``, do not pay for them.
 """
 
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
 from cbopt.sweep.problem import Parameter, SweepProblem
-from cbopt.sweep.runner import SweepResult, plan, run_sweep
 from cbopt.sweep.spec import RandomSamples, SweepSpec, load_spec
-from cbopt.sweep.table import read_results
+
+if TYPE_CHECKING:
+    from cbopt.sweep.runner import SweepResult, plan, run_sweep
+    from cbopt.sweep.table import read_results
+
+#: The names imported on first use, and their modules.
+_ON_FIRST_USE = {
+    "SweepResult": "cbopt.sweep.runner",
+    "plan": "cbopt.sweep.runner",
+    "run_sweep": "cbopt.sweep.runner",
+    "read_results": "cbopt.sweep.table",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _ON_FIRST_USE:
+        return getattr(importlib.import_module(_ON_FIRST_USE[name]), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 __all__ = [
     "Parameter",

@@ -7,20 +7,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import robots
 from cbopt.dmp import DMP
-from cbopt.execution import retime, run_program
-from cbopt.sim import Simulator
+from cbopt.execution import retime
 from cbopt.tasks import box
-from cbopt.world import World
 
 
 @pytest.fixture(scope="module")
-def shown():
+def shown(box_demonstration):
     """The arms' motor command of the CB program (reach, squeeze, lift, place, release),
     its pauses cut and its slow tails played faster (:data:`cbopt.tasks.box.RETIME`)."""
-    robot, world = robots.load("ubot"), World.ubot_box_task()
-    demo = run_program(box.BoxTask(robot, world).program(), Simulator(robot, world))
+    robot, _, demo = box_demonstration
     return retime(demo, robot, "arms", box.RETIME).trajectory
 
 

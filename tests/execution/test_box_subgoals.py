@@ -6,7 +6,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import robots
 from cbopt.dmp import DMP, SubgoalEnforcer
 from cbopt.dmp.detection import BoxHeld, HandsPress
 from cbopt.execution import (
@@ -14,12 +13,10 @@ from cbopt.execution import (
     demonstration_subgoals,
     retime,
     run_enforced,
-    run_program,
 )
 from cbopt.sim import Simulator
 from cbopt.tasks import box as task
 from cbopt.trajectory import Trajectory
-from cbopt.world import World
 
 #: The reach-and-grasp DMP's goal with the shoulder rolls this much off, mirrored (rad): the
 #: hands end beside the box's faces. (A shoulder-pitch error of ±0.5 rad still grips: the
@@ -37,10 +34,8 @@ def execute_enforced(robot, world, dmp, subgoals, goal=None):
 
 
 @pytest.fixture(scope="module")
-def box():
-    robot = robots.load("ubot")
-    world = World.ubot_box_task()
-    demo = run_program(task.BoxTask(robot, world).program(), Simulator(robot, world))
+def box(box_demonstration):
+    robot, world, demo = box_demonstration
     clock = retime(demo, robot, "arms").clock
     found = demonstration_subgoals(demo, robot, "arms", hands=task.HANDS, time_map=clock,
                                    settings=task.DETECTION)  # fmt: skip
