@@ -15,7 +15,7 @@ import pytest
 
 import problems
 from cbopt import cli, files
-from cbopt.errors import InputError
+from cbopt.errors import InputError, UnknownNameError
 from problems import robot_gallery
 
 
@@ -55,6 +55,19 @@ def test_help_is_plain_text(capsys):
 def test_plain_text_drops_rst_markup():
     text = "Runs ``x`` via :func:`~cbopt.execution.run_program` and\n:class:`cbopt.dmp.DMP`."
     assert problems.plain_text(text) == "Runs x via run_program and cbopt.dmp.DMP."
+
+
+def test_python_m_cbopt_is_the_command():
+    result = subprocess.run([sys.executable, "-m", "cbopt", "list"], capture_output=True,
+                            text=True, timeout=120, check=False)  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == cli._listing()
+
+
+def test_a_name_is_checked_without_importing_the_problem():
+    assert problems.check_name("robot_gallery") == "robot_gallery"
+    with pytest.raises(UnknownNameError, match="did you mean 'arm_reach'"):
+        problems.check_name("arm_rech")
 
 
 def test_unknown_problem_is_one_line_and_nothing_else(capsys, tmp_path):
