@@ -15,7 +15,7 @@ import pytest
 
 import problems
 from cbopt import cli, files
-from cbopt.errors import InputError
+from cbopt.errors import InputError, UnknownNameError
 from problems import robot_gallery
 
 
@@ -55,6 +55,19 @@ def test_help_is_plain_text(capsys):
 def test_plain_text_drops_rst_markup():
     text = "Runs ``x`` via :func:`~cbopt.execution.run_program` and\n:class:`cbopt.dmp.DMP`."
     assert problems.plain_text(text) == "Runs x via run_program and cbopt.dmp.DMP."
+
+
+def test_python_m_cbopt_is_the_command():
+    result = subprocess.run([sys.executable, "-m", "cbopt", "list"], capture_output=True,
+                            text=True, timeout=120, check=False)  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == cli._listing()
+
+
+def test_a_name_is_checked_without_importing_the_problem():
+    assert problems.check_name("robot_gallery") == "robot_gallery"
+    with pytest.raises(UnknownNameError, match="did you mean 'arm_reach'"):
+        problems.check_name("arm_rech")
 
 
 def test_unknown_problem_is_one_line_and_nothing_else(capsys, tmp_path):
@@ -112,12 +125,13 @@ def test_every_problem_has_run_and_main():
 
 
 def test_a_problem_script_takes_the_same_options_as_cbopt_run(tmp_path, capsys):
-    # `python -m problems.NAME --out DIR` writes into DIR itself
-    problems.load("robot_gallery").main(["--out", str(tmp_path / "gallery")])
-    assert (tmp_path / "gallery" / "metrics.json").is_file()
+    # `python -m problems.NAME --out DIR [--quick]` writes into DIR itself (the quickest
+    # problem; robot_gallery is run by the console script above)
+    problems.load("arm_reach").main(["--out", str(tmp_path / "reach"), "--quick"])
+    assert (tmp_path / "reach" / "metrics.json").is_file()
     with pytest.raises(SystemExit):
-        problems.load("robot_gallery").main(["--help"])
-    assert "python -m problems.robot_gallery" in capsys.readouterr().out
+        problems.load("arm_reach").main(["--help"])
+    assert "python -m problems.arm_reach" in capsys.readouterr().out
 
 
 def _cbopt(*args: str, **options) -> subprocess.CompletedProcess[str]:
@@ -182,8 +196,9 @@ def _listing(folder: Path) -> dict[str, bytes]:
 
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_an_interrupted_run_leaves_the_older_report_whole(tmp_path, signum):
-    # the main job writes its learning curve early (about 15 s in with --quick) and then
-    # runs for longer: interrupted right after that first figure, its report is partial
+    # the main job writes its learning curve first (before the live evaluation of the
+    # learned policy) and then runs for longer: interrupted right after that first figure,
+    # its report is partial
     out, name = tmp_path / "out", cli.DEMO_PROBLEM
     with files.report_folder(out / name) as older:
         files.write_json(older / "metrics.json", {"run": "an older, complete report"})
