@@ -40,6 +40,7 @@ from cbopt.errors import (
 )
 
 _WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+_LOCAL = pin.ReferenceFrame.LOCAL
 
 #: Pinocchio joint models of :meth:`RobotModel.kinematic_tree`: short name → (kind, index of
 #: the coordinate axis); ``None`` for the unaligned kinds, whose axis is read from the joint.
@@ -917,6 +918,12 @@ class Kinematics:
         """World-aligned frame Jacobian ``[ṗ; ω] = J v``, shape ``(6, nv)``."""
         fid = self._robot._frame_id(frame)
         return pin.getFrameJacobian(self._robot.model, self._data(), fid, _WORLD_ALIGNED)
+
+    def local_jacobian(self, frame: str) -> FloatArray:
+        """Frame Jacobian in the frame's own axes (its body velocity ``V = J_loc v``),
+        ``J_loc = diag(Rᵀ, Rᵀ) J``, shape ``(6, nv)``."""
+        fid = self._robot._frame_id(frame)
+        return pin.getFrameJacobian(self._robot.model, self._data(), fid, _LOCAL)
 
     def drift(self, frame: str) -> FloatArray:
         """``J̇(q, v) v``, the frame's classical acceleration at ``a = 0``, shape ``(6,)``."""

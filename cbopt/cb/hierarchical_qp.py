@@ -33,6 +33,7 @@ them all over (a program does at every step).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import NamedTuple
@@ -41,10 +42,11 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from cbopt.cb.composite import Composite
-from cbopt.cb.controllers.base import Controller, TaskRows
+from cbopt.cb.controllers.base import Controller, TaskRows, selector
 from cbopt.cb.convergence import ConvergencePredicate, Status
 from cbopt.cb.hqp import DEFAULT_BACKEND, Equality, HQPSolution, Inequality, backends
 from cbopt.cb.hqp.cascade import LexicographicSettings, run_cascade
+from cbopt.cb.hqp.columns import touched
 from cbopt.cb.hqp.daqp_hierarchy import solve_daqp_hierarchy
 from cbopt.cb.limits import Box, Limit, Rows, default_limits, merge_boxes
 from cbopt.cb.state import ControlState
@@ -232,6 +234,13 @@ class HierarchicalQP:
         self._running: tuple[Controller, ...] = ()
         self._predicates: dict[Controller, _Run] = {}
         self.last: HQPStep | None = None
+        self.hierarchy_fallbacks = 0
+        """Ticks the DAQP hierarchy failed and the cascade solved (``hierarchy="daqp"``;
+        ``last.solution.backend`` then names the cascade's back-end)."""
+        self._columns_key: tuple[Controller, ...] | None = None
+        self._joints: tuple[int, ...] = ()
+        self._columns: slice | np.ndarray | None = None
+        self._undriven = np.zeros(0, dtype=int)
 
     # ------------------------------------------------------------------ limits
     @property
@@ -328,10 +337,13 @@ class HierarchicalQP:
         predicates = self._predicates
         for controller, rows in used:
             run = predicates.get(controller)
-            if run is None or run.revision != controller.revision:
+            if run is None or run.predicate.settings is not controller.convergence:
                 run = predicates[controller] = _Run(
                     controller.revision, ConvergencePredicate(controller.convergence)
                 )
+            elif run.revision != controller.revision:  # a new target: start over
+                run.revision = controller.revision
+                run.predicate.stop()
             if rows is None:
                 run.predicate.undefined()
                 run.potential = run.residual = None
@@ -381,23 +393,23 @@ class HierarchicalQP:
     # ------------------------------------------------------------------ one tick
     def _problem(
         self, state: ControlState, composite: Composite, dt: float, acceleration: bool
-    ) -> tuple[TickProblem, list[tuple[Controller, TaskRows | None]]]:
+    ) -> tuple[TickProblem, list[tuple[Controller, TaskRows | None]], list[bool]]:
         dt = positive(dt, "dt")
         if composite.robot is not self.robot:
             raise InputError(
                 f"the composite drives {composite.robot.name!r}, this HQP {self.robot.name!r}"
             )
-        levels, used = self._levels(state, composite, acceleration)
+        levels, used, identity = self._levels(state, composite, acceleration)
         box, rows = self._limit_constraints(state, dt, acceleration)
-        return TickProblem([*rows, *levels], box.lower, box.upper), used
+        return TickProblem([*rows, *levels], box.lower, box.upper), used, identity
 
     def _run(
         self, sensors: object, composite: Composite | Controller, dt: float, *, acceleration: bool
     ) -> FloatArray:
         composite = Composite.of(composite)
         state = ControlState.of(self.robot, sensors)
-        problem, used = self._problem(state, composite, dt, acceleration)  # checks dt
-        solution = self._solve_problem(problem)
+        problem, used, identity = self._problem(state, composite, dt, acceleration)  # checks dt
+        solution = self._solve_problem(problem, identity)
         command = solution.x
         velocity = state.v + dt * command if acceleration else command
         self._drop_left(composite)
@@ -405,42 +417,70 @@ class HierarchicalQP:
         self.last = HQPStep(command, solution, composite, self.statuses)
         return command
 
-    def _solve_problem(self, problem: TickProblem) -> HQPSolution:
+    def _solve_problem(self, problem: TickProblem, identity: list[bool]) -> HQPSolution:
+        """The cascade solves on the joints the composite drives when no limit's rows touch
+        the others (:mod:`cbopt.cb.hqp.columns`: the same solution); ``identity[k]``: the
+        composite's level k is the identity on those joints."""
+        levels, lower, upper = problem
+        columns, limit_rows = self._columns, len(levels) - len(identity)
+        if columns is not None and limit_rows:  # the limits' rows may touch other joints
+            if touched(levels[:limit_rows], self._undriven).size:
+                columns = None
         s = self.settings
         if s.hierarchy == "daqp":
-            solution = solve_daqp_hierarchy(problem.levels, problem.lower, problem.upper,
+            solution = solve_daqp_hierarchy(levels, lower, upper,
                                             minimum_norm=s.solver.minimum_norm)  # fmt: skip
             if solution.ok:
                 return solution
-        return run_cascade(problem.levels, problem.lower, problem.upper, self.backends,
-                           s.solver)  # fmt: skip
+            self.hierarchy_fallbacks += 1
+        flags = [False] * limit_rows + identity
+        return run_cascade(levels, lower, upper, self.backends, s.solver, columns=columns,
+                           identity=flags)  # fmt: skip
 
     def _levels(
         self, state: ControlState, composite: Composite, acceleration: bool
-    ) -> tuple[list[Equality | Inequality], list[tuple[Controller, TaskRows | None]]]:
+    ) -> tuple[list[Equality | Inequality], list[tuple[Controller, TaskRows | None]], list[bool]]:
         """One equality level per priority, stacking its controllers' rows; controllers
-        without a reference add no rows (predicate ``−``)."""
+        without a reference add no rows (predicate ``−``). Also, per level, whether it is
+        the identity on the joints the composite drives."""
         levels: list[Equality | Inequality] = []
         used: list[tuple[Controller, TaskRows | None]] = []
+        on_columns: list[bool] = []  # per level: the identity on the touched columns
+        joints = self._columns_of(composite)
         for level, weights in zip(composite.levels, composite.weights, strict=True):
             rows, scales = [], []
             for controller, weight in zip(level, weights, strict=True):
                 if controller.has_reference():
                     r = controller.rows(state, acceleration=acceleration)
                     rows.append(r)
-                    scales.append(np.sqrt(weight))
+                    scales.append(math.sqrt(weight))
                     used.append((controller, r))
                 else:
                     used.append((controller, None))
             if len(rows) == 1:
-                identity = len(level) == 1 and level[0].jacobian_is_identity()
+                only = level[0] if len(level) == 1 else None
+                identity = only is not None and only.jacobian_is_identity()
                 levels.append(Equality.trusted(rows[0].A, rows[0].b, identity=identity))
+                on_columns.append(identity or (only is not None and only.tau.v_indices == joints
+                                               and only.jacobian_is_selection()))  # fmt: skip
             elif rows:  # Σ_i w_i ‖J_i v − b_i‖²: each controller's rows scaled by √w_i
                 pairs = list(zip(scales, rows, strict=True))
                 A = np.vstack([s * r.A if s != 1.0 else r.A for s, r in pairs])
                 b = np.concatenate([s * r.b if s != 1.0 else r.b for s, r in pairs])
                 levels.append(Equality.trusted(A, b))
-        return levels, used
+                on_columns.append(False)
+        return levels, used, on_columns
+
+    def _columns_of(self, composite: Composite) -> tuple[int, ...]:
+        """The joints the composite's controllers drive (the union of their τ, sorted);
+        sets :attr:`_columns` to them (``None`` when that is every joint)."""
+        controllers = composite.controllers
+        if controllers is not self._columns_key:
+            joints = tuple(sorted({i for c in controllers for i in c.tau.v_indices}))
+            self._columns_key, self._joints = controllers, joints
+            self._columns = None if len(joints) == self.robot.nv else selector(joints)
+            self._undriven = np.setdiff1d(np.arange(self.robot.nv), joints)
+        return self._joints
 
     def _drop_left(self, composite: Composite) -> None:
         """Forget the predicates of the controllers that left the running composite."""

@@ -169,6 +169,12 @@ class Controller(ABC):
         factorisation)."""
         return False
 
+    def jacobian_is_selection(self) -> bool:
+        """Whether ``J`` is τ's rows of the ``nv × nv`` identity at every state (so on τ's
+        own columns it is the identity: the HQP skips a factorisation when the stack
+        moves τ's joints only)."""
+        return False
+
     def _once(self, state: ControlState, compute: Callable[[ControlState], Any]) -> Any:
         """``compute(state)``, evaluated once per state: the hooks of one tick share
         intermediate results (a relative rotation, a reference sample …)."""

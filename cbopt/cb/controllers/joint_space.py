@@ -110,6 +110,9 @@ class Posture(TargetController):
     def jacobian_is_identity(self) -> bool:
         return self._identity is not None and self.tau.size == self.robot.nv
 
+    def jacobian_is_selection(self) -> bool:
+        return self._identity is not None
+
 
 def tangent_selection(robot: RobotModel, rows: slice | np.ndarray) -> FloatArray | None:
     """``I[rows]`` (read-only) when ``∂(q ⊖ q_ref)/∂q = I`` for ``robot`` (only one-DOF

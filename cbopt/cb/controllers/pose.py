@@ -115,6 +115,7 @@ class _PoseController(TargetController):
         """The per-axis weights ``w`` ``(6,)``, position axes first."""
         self._kept = np.flatnonzero(weights > 0)
         self._scale = np.sqrt(weights[self._kept])
+        self._unit = bool((weights == 1.0).all())  # every axis at weight 1: rows as they are
         self._target_inverse = pin.SE3.Identity()
         super().__init__(robot, tau, gain=gain, damping_ratio=damping_ratio, name=name,
                          convergence=convergence, tolerance=tolerance)  # fmt: skip
@@ -157,16 +158,19 @@ class _PoseController(TargetController):
         return self._once(state, self._twist)
 
     def _error(self, state: ControlState) -> FloatArray:
-        return self._scale * self._parts(state)[0][self._kept]
+        e = self._parts(state)[0]
+        return e if self._unit else self._scale * e[self._kept]
 
     def _jacobian(self, state: ControlState) -> FloatArray:
         _, Jlog, J_loc = self._parts(state)
+        if self._unit:
+            return Jlog @ J_loc
         return self._scale[:, None] * (Jlog[self._kept] @ J_loc)
 
     def residual_of(self, error: FloatArray) -> float:
         """``‖e‖`` of the kept axes, unweighted (m and rad together)."""
-        unweighted = error / self._scale
-        return float(np.sqrt(unweighted @ unweighted))
+        unweighted = error if self._unit else error / self._scale
+        return math.sqrt(unweighted @ unweighted)
 
     def displacement(self, sensors: object) -> tuple[float, float]:
         """``(‖p − p*‖, ‖log₃(R*ᵀR)‖)`` — the distance (m) and angle (rad) from the target
@@ -221,7 +225,7 @@ class FramePose(_PoseController):
         return state.kinematics.placement(self.frame)
 
     def _local_jacobian(self, state: ControlState, placement: pin.SE3) -> FloatArray:
-        return _blockdiag(placement.rotation.T, state.kinematics.jacobian(self.frame))
+        return state.kinematics.local_jacobian(self.frame)
 
     def _drift(self, state: ControlState) -> FloatArray:
         """``Jlog₆(E) A₀``: the classical world-aligned drift ``(a_c, α)`` of the frame
@@ -285,10 +289,8 @@ class RelativeFramePose(_PoseController):
 
     def _local_jacobian(self, state: ControlState, placement: pin.SE3) -> FloatArray:
         k = state.kinematics
-        J_frame = _blockdiag(k.placement(self.frame).rotation.T, k.jacobian(self.frame))
-        R_ref = k.placement(self.reference_frame).rotation
-        J_ref = _blockdiag(R_ref.T, k.jacobian(self.reference_frame))
-        return J_frame - placement.inverse().action @ J_ref
+        J_ref = k.local_jacobian(self.reference_frame)
+        return k.local_jacobian(self.frame) - placement.inverse().action @ J_ref
 
     def _drift(self, state: ControlState) -> FloatArray:
         raise InputError(f"{self.name} is a velocity-level task (its drift is not modelled)")

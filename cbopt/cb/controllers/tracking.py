@@ -197,6 +197,9 @@ class TrajectoryTracking(Controller):
     def jacobian_is_identity(self) -> bool:
         return self._identity is not None and self.tau.size == self.robot.nv
 
+    def jacobian_is_selection(self) -> bool:
+        return self._identity is not None
+
     def _time_derivatives(self, state: ControlState) -> tuple[FloatArray, FloatArray] | None:
         _, v, a = self._sample(state)
         return -v, -a

@@ -34,6 +34,7 @@ joint) needs no factorisation at all: in the orthonormal basis ``N`` its step is
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import cast
@@ -42,6 +43,7 @@ import numpy as np
 from scipy.linalg import lapack
 
 from cbopt.cb.hqp.backends import Backend, LevelQP
+from cbopt.cb.hqp.columns import embed, restrict
 from cbopt.cb.hqp.levels import Equality, Level
 from cbopt.cb.hqp.polish import polish
 from cbopt.cb.hqp.scaling import equilibrate
@@ -78,16 +80,22 @@ class LexicographicSettings:
     minimum_norm: bool = True
     """Spend the freedom left after the last level on ``min ‖x‖²`` (unique solution)."""
     damping: float = 0.0
-    """``λ_max/σ_max`` of singularity-robust (variable) damping, 0 = exact least squares.
-    A level whose conditioning ``c = σ_min/σ_max`` (of its kept singular values) falls
-    below ``damping_threshold`` ``ε`` minimises ``‖A_k x − b_k‖² + λ²‖x_k‖²`` instead, with
-    ``λ² = (damping·σ_max)² (1 − (c/ε)²)`` (Maciejewski & Klein 1988; Chiaverini 1997,
+    """``λ_max/σ_ref`` of singularity-robust (variable) damping, 0 = exact least squares.
+    A level whose conditioning ``c = σ_min/σ_ref`` falls below ``damping_threshold``
+    ``ε`` minimises ``‖A_k x − b_k‖² + λ²‖x_k‖²`` instead, with
+    ``λ² = (damping·σ_ref)² (1 − (c/ε)²)`` (Maciejewski & Klein 1988; Chiaverini 1997,
     made scale-free) and ``x_k`` its own step: near a singularity the step stays small
     and smooth instead of saturating, and the fixed point (zero error where reachable) is
-    unchanged. The null space handed to the levels below is not damped, so priorities
-    stay strict: no lower level can change the level's residual."""
+    unchanged. ``σ_min`` is the smallest kept singular value of the level restricted to
+    the null space above, ``A_k N``, and ``σ_ref`` the larger of its largest one and the
+    longest row of ``A_k`` itself: so a level squeezed by the levels above (an
+    algorithmic singularity, Chiaverini 1997 — a single row whose restriction is nearly
+    zero) is damped like a level at its own singularity, not judged by ``A_k N`` alone,
+    whose one singular value is always "well conditioned". The null space handed to the
+    levels below is not damped, so priorities stay strict: no lower level can change the
+    level's residual."""
     damping_threshold: float = 0.0
-    """``ε``: the conditioning ``σ_min/σ_max`` below which damping starts."""
+    """``ε``: the conditioning ``σ_min/σ_ref`` below which damping starts."""
     constrained_damping: float = 0.0
     """``μ/σ_max``, 0 = none: an equality level whose least-squares step crosses a
     constraint (so that its QP is solved) minimises ``‖A_k x − b_k‖² + μ²‖x_k‖²`` instead.
@@ -110,6 +118,7 @@ def _dips_below(a: FloatArray, b: FloatArray) -> bool:
 
 
 _gesdd, _potrf, _potrs, _pocon = lapack.dgesdd, lapack.dpotrf, lapack.dpotrs, lapack.dpocon
+_trtri = lapack.dtrtri
 
 
 def _svd(M: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -223,7 +232,7 @@ class _Cascade:
         M = A if N is None else A @ N
         r = b if self.at_origin else b - A @ self.x
         if M.shape[0] >= M.shape[1]:
-            taken = self._takes_all(M, r, key)
+            taken = self._takes_all(A, M, r, key)
             if taken is not None:
                 return taken
         Ut, sigma, V = _svd(M)
@@ -237,11 +246,16 @@ class _Cascade:
         NV = V if N is None else N @ V  # the level's directions, then its null space
         status = _OPTIMAL
         if rank:
-            damping = self._damping(values[0], values[rank - 1]) if self.settings.damping else 0.0
-            y = Ut[:rank] @ r
-            kept = sigma[:rank]
-            y *= kept / (kept * kept + damping) if damping else 1.0 / kept
-            x = self.x + NV[:, :rank] @ y
+            damping = (
+                self._damping(A, N, values[0], values[rank - 1]) if self.settings.damping else 0.0
+            )
+            full = rank == len(values)  # every singular value kept: no slicing
+            kept = sigma if full else sigma[:rank]
+            y = (Ut @ r if full and Ut.shape[0] == rank else Ut[:rank] @ r) / (
+                (kept * kept + damping) / kept if damping else kept
+            )
+            step = NV[:, :rank] @ y
+            x = step if self.at_origin else self.x + step
 
             def hessian() -> FloatArray:
                 H = M.T @ M
@@ -256,17 +270,26 @@ class _Cascade:
         self.N = NV[:, rank:]
         return status, rank
 
-    def _takes_all(self, M: FloatArray, r: FloatArray, key: int) -> tuple[LevelStatus, int] | None:
-        """A level with full column rank in the null space above (a posture over every
-        remaining direction) leaves no null space to hand down, so when it is well
-        conditioned its least squares needs no SVD: the normal equations
-        ``(MᵀM) z = Mᵀr`` by Cholesky (error ~ κ²·ε, with κ ≤ 1/floor). ``None`` when the
-        level is not that well conditioned (then the SVD path, with its damping)."""
+    def _takes_all(
+        self, A: FloatArray, M: FloatArray, r: FloatArray, key: int
+    ) -> tuple[LevelStatus, int] | None:
+        """A level ``A`` with full column rank in the null space above (``M = A N``: a
+        posture over every remaining direction) leaves no null space to hand down, so when
+        it is well conditioned its least squares needs no SVD: the normal equations
+        ``(MᵀM) z = Mᵀr`` by Cholesky ``MᵀM = RᵀR`` (error ~ κ²·ε, with κ ≤ 1/floor).
+        ``None`` when the level is not that well conditioned, or, with damping, when the
+        bound ``σ_min(M) ≥ 1/‖R⁻¹‖_F`` does not show it above the damping threshold
+        (then the SVD path, with its damping)."""
         s = self.settings
         floor = max(s.damping_threshold if s.damping else 0.0, _NORMAL_EQUATIONS_FLOOR)
         factor = _well_posed_normal_equations(M, floor)
         if factor is None:
             return None
+        if s.damping and self.N is not None:  # squeezed by the levels above? (σ_ref)
+            inverse, info = _trtri(factor, lower=0)
+            reference = math.sqrt(float(np.einsum("ij,ij->i", A, A).max()))
+            if info != 0 or np.linalg.norm(inverse) * s.damping_threshold * reference > 1.0:
+                return None
         g = M.T @ r
         z, _ = _potrs(factor, g)
         status = self._accept_or_qp(self.move(z), lambda: M.T @ M, lambda: -g, key)
@@ -274,9 +297,15 @@ class _Cascade:
         self.N = np.zeros((self.n, 0))
         return status, d
 
-    def _damping(self, largest: float, smallest: float) -> float:
-        """``λ²`` of the variable damping for a level's kept singular values."""
+    def _damping(
+        self, A: FloatArray, N: FloatArray | None, largest: float, smallest: float
+    ) -> float:
+        """``λ²`` of the variable damping of level ``A`` restricted to ``N``, with kept
+        singular values from ``largest`` down to ``smallest`` (``σ_ref``: see
+        :attr:`LexicographicSettings.damping`)."""
         s = self.settings
+        if N is not None:  # σ_max(A_k N) may be far below A_k's own scale
+            largest = max(largest, math.sqrt(float(np.einsum("ij,ij->i", A, A).max())))
         conditioning = smallest / largest
         if s.damping <= 0.0 or conditioning >= s.damping_threshold:
             return 0.0
@@ -430,13 +459,22 @@ def run_cascade(
     upper: FloatArray,
     backends: Sequence[Backend],
     settings: LexicographicSettings,
+    *,
+    columns: slice | np.ndarray | None = None,
+    identity: Sequence[bool] = (),
 ) -> HQPSolution:
     """Solve validated levels (see the module docstring); inputs are not checked here.
-    ``backends`` is the primary back-end, then its fall-backs in order."""
-    n = lower.shape[0]
-    state = _Cascade(n, lower, upper, backends, settings)
+    ``backends`` is the primary back-end, then its fall-backs in order. With ``columns``
+    (every level zero on the other columns) the cascade runs on those columns alone
+    (:mod:`.columns`: the same solution), ``identity[k]`` saying that level k is the
+    identity matrix on them."""
+    work, lo, hi = levels, lower, upper
+    if columns is not None:
+        work, lo, hi = restrict(levels, columns, identity), lower[columns], upper[columns]
+    state = _Cascade(lo.shape[0], lo, hi, backends, settings)
     statuses, ranks, attempts = [], [], []
-    for key, level in enumerate(levels):
+    no_attempts: tuple[Attempt, ...] = ()
+    for key, level in enumerate(work):
         state.attempts = []
         if isinstance(level, Equality):
             if level.identity:
@@ -445,17 +483,21 @@ def run_cascade(
                 status, rank = state.equality(level.A, level.b, key)
         else:
             # the bounds are arrays once the level is built (Inequality.__post_init__)
-            lo, hi = cast(FloatArray, level.lower), cast(FloatArray, level.upper)
-            status, rank = state.inequality(level.C, lo, hi, key), 0
+            C, c_lo, c_hi = level.C, cast(FloatArray, level.lower), cast(FloatArray, level.upper)
+            status, rank = state.inequality(C, c_lo, c_hi, key), 0
         statuses.append(status)
         ranks.append(rank)
-        attempts.append(tuple(state.attempts))
+        attempts.append(tuple(state.attempts) if state.attempts else no_attempts)
     nullity = state.freedom
     state.attempts = []
     final = state.minimum_norm(len(levels)) if settings.minimum_norm else _OPTIMAL
-    attempts.append(tuple(state.attempts))
+    attempts.append(tuple(state.attempts) if state.attempts else no_attempts)
+    x = state.x
+    if columns is not None:
+        x = embed(x, columns, lower, upper)
+        nullity += lower.shape[0] - lo.shape[0]
     return HQPSolution(
-        x=state.x,
+        x=x,
         level_status=tuple(statuses),
         ranks=tuple(ranks),
         nullity=nullity,

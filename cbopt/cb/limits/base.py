@@ -67,8 +67,11 @@ class Limit:
 def merge_boxes(boxes: Sequence[Box], n: int) -> Box:
     """The boxes merged in order (module docstring): each clipped into the intersection
     of those before it, so the result is never empty and an earlier box always holds."""
-    lower, upper = np.full(n, -np.inf), np.full(n, np.inf)
-    for box in boxes:  # np.minimum/np.maximum: np.clip's Python wrapper costs more
+    if not boxes:
+        return Box(np.full(n, -np.inf), np.full(n, np.inf))
+    lower = boxes[0].lower  # the first box clipped into ℝⁿ: itself
+    upper = np.maximum(boxes[0].upper, lower)
+    for box in boxes[1:]:  # np.minimum/np.maximum: np.clip's Python wrapper costs more
         lo = np.minimum(np.maximum(box.lower, lower), upper)
         hi = np.minimum(np.maximum(box.upper, lower), upper)
         lower, upper = lo, np.maximum(hi, lo)
