@@ -35,13 +35,22 @@ and the Panda pose ◁ posture with self-collision avoidance, cbopt's
 ``SelfCollisionBarrier`` on the same pairs.
 
 Run: ``python benchmarks/hqp_vs_pink.py`` (needs the ``bench`` extra for pin-pink); pin BLAS
-to one thread (``OMP_NUM_THREADS=1``).
+to one thread (``OMP_NUM_THREADS=1``). ``--before REF`` first runs the IK table of git
+revision ``REF`` (its own copy of this file, in a subprocess) and then prints, per case,
+cbopt's ratio to pink's fastest before → after; ``--ik-only`` stops after the IK tables.
 """
 
 from __future__ import annotations
 
+import argparse
 import logging
+import os
+import pathlib
+import re
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
 import warnings
 from collections.abc import Callable
@@ -415,11 +424,11 @@ class IKCase:
         return step
 
 
-def ik_table() -> None:
+def ik_table() -> dict[str, dict[str, float]]:
     """µs per closed-loop control step (targets, task build, solve, integration), medians
     of IK_STEPS interleaved steps, per case: cbopt's cascade with each back-end and DAQP's
     hierarchy, pink's solve_ik with each solver, and the FK + Jacobian floor; ratios to
-    pink's fastest solver."""
+    pink's fastest solver. Returns the medians (µs) per case and runner."""
     import qpsolvers
 
     backends = [b for b in cb.hqp.backends.available() if b != "numpy"]
@@ -428,6 +437,7 @@ def ik_table() -> None:
     specs = [(robot, levels, False) for robot in ("panda", "talos") for levels in (1, 2, 3, 4)]
     specs += [("panda", 2, True)]
     print(f"control steps, µs (medians of {IK_STEPS} interleaved steps); ratio = / pink's fastest")
+    table = {}
     for robot, levels, barrier in specs:
         case = IKCase(robot, levels, barrier=barrier)
         settings = {f"cbopt {b}": cb.HQPSettings(backend=b) for b in backends}
@@ -441,16 +451,74 @@ def ik_table() -> None:
             runners[f"pink {solver}"] = case.pink_step(solver)
         runners["floor (FK + J)"] = case.floor_step()
         medians = paired_medians(runners, IK_STEPS)
-        fastest_pink = min(t for name, t in medians.items() if name.startswith("pink"))
+        fastest_pink = _fastest(medians, "pink")
         cells = "  ".join(f"{name} {t * 1e6:7.1f} ({t / fastest_pink:4.2f}×)"
                           for name, t in medians.items())  # fmt: skip
         print(f"{case.name:<26} {cells}")
+        table[case.name] = {name: t * 1e6 for name, t in medians.items()}
+    return table
+
+
+_CELL = re.compile(r"(cbopt [\w-]+|pink \w+|floor \(FK \+ J\)) +([\d.]+) \(")
+
+
+def baseline_ik_table(ref: str) -> dict[str, dict[str, float]]:
+    """The IK table of the cbopt of git revision ``ref`` (its own copy of this benchmark,
+    run in a subprocess of this run: each of its rows interleaves its cbopt with pink, so
+    its ratios to pink compare with this run's), parsed from what it prints."""
+    root = pathlib.Path(__file__).resolve().parent.parent
+    with tempfile.TemporaryDirectory() as tmp:
+        archive = subprocess.run(["git", "-C", str(root), "archive", ref], check=True,
+                                 capture_output=True).stdout  # fmt: skip
+        subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
+        code = ("import sys, warnings, logging; sys.path.insert(0, 'benchmarks'); "
+                "warnings.simplefilter('ignore'); logging.getLogger().setLevel(logging.ERROR); "
+                "import hqp_vs_pink; hqp_vs_pink.ik_table()")  # fmt: skip
+        env = {**os.environ, "PYTHONPATH": tmp}
+        out = subprocess.run([sys.executable, "-c", code], cwd=tmp, env=env, check=True,
+                             capture_output=True, text=True).stdout  # fmt: skip
+    print(f"before ({ref}):")
+    print(out, end="")
+    table = {}
+    for line in out.splitlines():
+        cells = _CELL.findall(line)
+        if cells:
+            table[line[:26].strip()] = {name: float(t) for name, t in cells}
+    return table
+
+
+def _fastest(times: dict[str, float], prefix: str) -> float:
+    return min(t for name, t in times.items() if name.startswith(prefix))
+
+
+def before_after(before: dict[str, dict[str, float]], after: dict[str, dict[str, float]]) -> None:
+    """Per case: cbopt's default (cascade, DAQP back-end) and its fastest runner, each as a
+    ratio to pink's fastest solver of the same run, before → after."""
+    print(f"\n{'case':<27} {'default / pink':>16}  {'fastest cbopt / pink':>22}")
+    for case, now in after.items():
+        if case not in before:
+            continue
+        picks = (lambda t: t["cbopt daqp"], lambda t: _fastest(t, "cbopt"))
+        cells = [" → ".join(f"{pick(t) / _fastest(t, 'pink'):4.2f}×" for t in (before[case], now))
+                 for pick in picks]  # fmt: skip
+        print(f"{case:<27} {cells[0]:>16}  {cells[1]:>22}")
 
 
 def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--before", metavar="REF",
+                        help="also run the IK table of git revision REF and print ratios "
+                             "before → after")  # fmt: skip
+    parser.add_argument("--ik-only", action="store_true", help="the IK table(s) only")
+    args = parser.parse_args()
     warnings.simplefilter("ignore")  # qpsolvers' sparse-conversion notices for OSQP
     logging.getLogger().setLevel(logging.ERROR)  # pink's notices of q a hair past a limit
-    ik_table()
+    before = baseline_ik_table(args.before) if args.before else None
+    after = ik_table()
+    if before is not None:
+        before_after(before, after)
+    if args.ik_only:
+        return
     print()
     cases = [panda_case(2), panda_case(3), ubot_case(), talos_case()]
     rows = []

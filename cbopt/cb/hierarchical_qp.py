@@ -47,7 +47,7 @@ from cbopt.cb.convergence import ConvergencePredicate, Status
 from cbopt.cb.hqp import DEFAULT_BACKEND, Equality, HQPSolution, Inequality, backends
 from cbopt.cb.hqp.cascade import LexicographicSettings, run_cascade
 from cbopt.cb.hqp.columns import touched
-from cbopt.cb.hqp.daqp_hierarchy import solve_daqp_hierarchy
+from cbopt.cb.hqp.daqp_hierarchy import DaqpHierarchySettings, solve_daqp_hierarchy
 from cbopt.cb.limits import Box, Limit, Rows, default_limits, merge_boxes
 from cbopt.cb.state import ControlState
 from cbopt.checks import FloatArray, positive
@@ -72,6 +72,8 @@ class HQPSettings:
     DAQP's hierarchical mode (:mod:`cbopt.cb.hqp.daqp_hierarchy`: the same solution where
     every level is attained or has rows of one norm, the row-normalised one elsewhere;
     no damping). A tick the DAQP hierarchy fails is solved by the cascade."""
+    hierarchy_settings: DaqpHierarchySettings = field(default_factory=DaqpHierarchySettings)
+    """Settings of the DAQP hierarchy (``hierarchy="daqp"``)."""
     fallback: tuple[str, ...] | None = None
     """Back-ends tried in order on a level QP the primary one fails; ``None`` = every
     other available one (:data:`~cbopt.cb.hqp.backends.FALLBACK_ORDER`), ``()`` = none.
@@ -156,12 +158,14 @@ class HQPStep:
     """What the last solve did: the ``command``, the lexicographic ``solution`` (the
     limits' rows first, then one level per priority that had rows), the ``composite`` and
     its controllers' convergence predicates after the update (``statuses``, in the
-    composite's order)."""
+    composite's order); ``hierarchy_fallback``: the DAQP hierarchy
+    (``HQPSettings(hierarchy="daqp")``) failed this tick and the cascade solved it."""
 
     command: FloatArray
     solution: HQPSolution
     composite: Composite
     statuses: tuple[Status, ...]
+    hierarchy_fallback: bool = False
 
     @property
     def levels(self) -> tuple[tuple[str, ...], ...]:
@@ -236,7 +240,8 @@ class HierarchicalQP:
         self.last: HQPStep | None = None
         self.hierarchy_fallbacks = 0
         """Ticks the DAQP hierarchy failed and the cascade solved (``hierarchy="daqp"``;
-        ``last.solution.backend`` then names the cascade's back-end)."""
+        :attr:`HQPStep.hierarchy_fallback` says it of the last tick)."""
+        self._fell_back = False
         self._columns_key: tuple[Controller, ...] | None = None
         self._joints: tuple[int, ...] = ()
         self._columns: slice | np.ndarray | None = None
@@ -333,8 +338,11 @@ class HierarchicalQP:
     def _observe(
         self, state: ControlState, used: list[tuple[Controller, TaskRows | None]],
         velocity: FloatArray, dt: float,
-    ) -> None:  # fmt: skip
+    ) -> tuple[Status, ...]:  # fmt: skip
+        """Update the predicates of the controllers ``used`` this tick (the composite's,
+        in its order); returns their statuses."""
         predicates = self._predicates
+        statuses = []
         for controller, rows in used:
             run = predicates.get(controller)
             if run is None or run.predicate.settings is not controller.convergence:
@@ -353,6 +361,8 @@ class HierarchicalQP:
                 )
                 run.predicate.update(potential, decrease, settled=settled)
                 run.potential, run.residual = potential, controller.residual_of(rows.error)
+            statuses.append(run.predicate.status)
+        return tuple(statuses)
 
     # ------------------------------------------------------------------ public
     def solve(self, sensors: object, composite: Composite | Controller, dt: float) -> FloatArray:
@@ -413,8 +423,9 @@ class HierarchicalQP:
         command = solution.x
         velocity = state.v + dt * command if acceleration else command
         self._drop_left(composite)
-        self._observe(state, used, velocity, dt)
-        self.last = HQPStep(command, solution, composite, self.statuses)
+        statuses = self._observe(state, used, velocity, dt)
+        self.last = HQPStep(command, solution, composite, statuses, self._fell_back)
+        self._fell_back = False
         return command
 
     def _solve_problem(self, problem: TickProblem, identity: list[bool]) -> HQPSolution:
@@ -423,16 +434,17 @@ class HierarchicalQP:
         composite's level k is the identity on those joints."""
         levels, lower, upper = problem
         columns, limit_rows = self._columns, len(levels) - len(identity)
-        if columns is not None and limit_rows:  # the limits' rows may touch other joints
-            if touched(levels[:limit_rows], self._undriven).size:
-                columns = None
+        # the limits' rows (collision avoidance …) may move other joints: then all of them
+        if columns is not None and limit_rows and touched(levels[:limit_rows], self._undriven).size:
+            columns = None
         s = self.settings
         if s.hierarchy == "daqp":
-            solution = solve_daqp_hierarchy(levels, lower, upper,
+            solution = solve_daqp_hierarchy(levels, lower, upper, s.hierarchy_settings,
                                             minimum_norm=s.solver.minimum_norm)  # fmt: skip
             if solution.ok:
                 return solution
             self.hierarchy_fallbacks += 1
+            self._fell_back = True
         flags = [False] * limit_rows + identity
         return run_cascade(levels, lower, upper, self.backends, s.solver, columns=columns,
                            identity=flags)  # fmt: skip

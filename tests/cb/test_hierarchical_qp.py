@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 import robots
@@ -349,3 +350,62 @@ def test_failed_levels_are_reported_not_raised(ubot):
     hqp.solve(ubot.q0, cb.Posture(ubot), 0.01)
     assert all(s is LevelStatus.OPTIMAL for s in hqp.last.solution.level_status)
     assert hqp.last.levels == (("posture(all)",),)
+
+
+# ---------------------------------------------------------------------- the tick's shortcuts
+def test_solving_on_the_driven_joints_gives_the_whole_problems_solution(panda):
+    """The arm's stacks leave the fingers to no controller: the tick solves on the arm's
+    columns (the posture on them the identity), and its command equals the cascade's on
+    the whole problem (``hqp.problem``, every column) — to round-off where every level has
+    its closed form, to the level QPs' accuracy where bounds bind (measured 2e-10 rad/s) —
+    with the fingers at 0 and the freedom they leave counted in the nullity."""
+    rng = np.random.default_rng(7)
+    hqp = cb.HierarchicalQP(panda)
+    start = panda.frame_placement(panda.q0, "panda_hand")
+    pose = cb.FramePose(panda, "panda_hand", start, "arm", gain=20.0)
+    position = cb.FramePosition(panda, "panda_hand", start.translation, "arm", gain=20.0)
+    orientation = cb.FrameOrientation(panda, "panda_hand", start.rotation, "arm", gain=20.0)
+    posture = cb.Posture(panda, tau="arm", gain=0.2)
+    fingers = [i for i in range(panda.nv) if i not in set(posture.tau.v_indices)]
+    bound, worst = 0, {True: 0.0, False: 0.0}  # by: some level needed a QP
+    closed_form = 0
+    for case in range(60):
+        q = panda.random_configuration(rng, margin=0.01)
+        near = panda.frame_placement(q, "panda_hand")  # a step away: the closed form
+        goal = pin.SE3(start.rotation, start.translation + rng.normal(0, 0.3, 3)) if case % 3 else (
+            pin.SE3(near.rotation, near.translation + rng.normal(0, 0.003, 3)))  # fmt: skip
+        pose.target = goal
+        position.target, orientation.target = goal.translation, goal.rotation
+        composite = (
+            cb.stack(pose, posture) if case % 2 else cb.stack(position, orientation, posture)
+        )
+        v = hqp.solve(q, composite, 0.01)
+        whole = cb.hqp.solve_lexicographic(*hqp.problem(q, composite, 0.01),
+                                           settings=hqp.settings.solver)  # fmt: skip
+        qp = whole.qp_solves > 0
+        closed_form += not qp
+        worst[qp] = max(worst[qp], float(np.abs(v - whole.x).max()))
+        assert hqp.last.solution.nullity == whole.nullity
+        assert np.all(v[fingers] == 0.0)
+        lower, upper = hqp.command_bounds(q, 0.01)
+        bound += bool(np.any(np.isclose(v, lower) | np.isclose(v, upper)))
+    print(f"largest difference {worst}; bounds active in {bound}/60, closed form {closed_form}")
+    assert worst[False] <= 1e-12 and worst[True] <= 1e-9 and bound >= 10 and closed_form >= 10
+
+
+def test_a_failed_daqp_hierarchy_tick_is_counted_and_solved_by_the_cascade(panda):
+    """DAQP stopped before its first step (iteration limit 0) fails every tick: each is
+    solved by the cascade, counted in ``hierarchy_fallbacks`` and flagged on the step."""
+    stopped = cb.hqp.DaqpHierarchySettings(iter_limit=0)
+    settings = cb.HQPSettings(hierarchy="daqp", hierarchy_settings=stopped)
+    hqp, cascade = cb.HierarchicalQP(panda, settings), cb.HierarchicalQP(panda)
+    target = panda.frame_position(panda.q0, "panda_hand") + np.array([0.05, 0.0, 0.0])
+    composite = cb.stack(cb.FramePosition(panda, "panda_hand", target), cb.Posture(panda))
+    for k in range(3):
+        v = hqp.solve(panda.q0, composite, 0.01)
+        assert hqp.hierarchy_fallbacks == k + 1 and hqp.last.hierarchy_fallback
+        assert hqp.last.solution.backend == cb.hqp.DEFAULT_BACKEND
+        np.testing.assert_array_equal(v, cascade.solve(panda.q0, composite, 0.01))
+    working = cb.HierarchicalQP(panda, cb.HQPSettings(hierarchy="daqp"))
+    working.solve(panda.q0, composite, 0.01)
+    assert working.hierarchy_fallbacks == 0 and not working.last.hierarchy_fallback

@@ -203,3 +203,25 @@ def test_bad_input_is_named(kwargs, error, words):
 def test_inequality_with_crossed_bounds_is_refused():
     with pytest.raises(InputError, match="exceeds"):
         Inequality(np.eye(1), upper=[0.0], lower=[1.0])
+
+
+# ---------------------------------------------------------------------- squeezed levels
+@pytest.mark.parametrize("n", [3, 4])  # the squeezed level's restriction square, then wide
+def test_a_level_squeezed_by_the_levels_above_is_damped(n):
+    """A single row ``x0 + x1 + ε x2 (+ ε x3)`` below a level that fixes ``x0`` and ``x1``:
+    restricted to the null space above it is ``ε`` long (an algorithmic singularity), so
+    the damping treats it as one (conditioning ``ε/‖a‖``, not its own lone singular
+    value's 1): the step stays small instead of ``1/ε``, the level above keeps its
+    residual, and an unsqueezed row (``ε = 1``) stays exact."""
+    damped = LexicographicSettings(damping=0.1, damping_threshold=0.05)
+    top = Equality(np.eye(n)[:2], np.zeros(2))
+    for eps, squeezed in ((1e-4, True), (1.0, False)):
+        row = Equality(np.array([[1.0, 1.0] + [eps] * (n - 2)]), np.array([1.0]))
+        exact = solve_lexicographic([top, row])
+        sol = solve_lexicographic([top, row], settings=damped)
+        assert sol.residuals[0] <= 1e-15  # the level above is untouched
+        assert exact.x[2:] @ np.full(n - 2, eps) == pytest.approx(1.0)  # exact: 1/ε steps
+        if squeezed:
+            assert np.abs(sol.x).max() <= 1e-2 < np.abs(exact.x).max()
+        else:
+            np.testing.assert_allclose(sol.x, exact.x, atol=1e-15)

@@ -129,7 +129,7 @@ class _PoseController(TargetController):
     def _check_target(self, value: object) -> FloatArray:
         pose = _checked_pose(value, f"{self.name} target")
         self._target_inverse = pose.inverse()
-        return pose.homogeneous.copy()
+        return pose.homogeneous  # a new array
 
     def target_pose(self) -> pin.SE3:
         """The target as a ``pinocchio.SE3``."""

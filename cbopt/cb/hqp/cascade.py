@@ -43,7 +43,7 @@ import numpy as np
 from scipy.linalg import lapack
 
 from cbopt.cb.hqp.backends import Backend, LevelQP
-from cbopt.cb.hqp.columns import embed, restrict
+from cbopt.cb.hqp.columns import embed
 from cbopt.cb.hqp.levels import Equality, Level
 from cbopt.cb.hqp.polish import polish
 from cbopt.cb.hqp.scaling import equilibrate
@@ -468,22 +468,22 @@ def run_cascade(
     (every level zero on the other columns) the cascade runs on those columns alone
     (:mod:`.columns`: the same solution), ``identity[k]`` saying that level k is the
     identity matrix on them."""
-    work, lo, hi = levels, lower, upper
-    if columns is not None:
-        work, lo, hi = restrict(levels, columns, identity), lower[columns], upper[columns]
+    lo, hi = (lower, upper) if columns is None else (lower[columns], upper[columns])
     state = _Cascade(lo.shape[0], lo, hi, backends, settings)
     statuses, ranks, attempts = [], [], []
     no_attempts: tuple[Attempt, ...] = ()
-    for key, level in enumerate(work):
+    for key, level in enumerate(levels):
         state.attempts = []
         if isinstance(level, Equality):
-            if level.identity:
+            if level.identity or (columns is not None and identity[key]):
                 status, rank = state.identity(level.b, key)
             else:
-                status, rank = state.equality(level.A, level.b, key)
+                A = level.A if columns is None else level.A[:, columns]
+                status, rank = state.equality(A, level.b, key)
         else:
             # the bounds are arrays once the level is built (Inequality.__post_init__)
-            C, c_lo, c_hi = level.C, cast(FloatArray, level.lower), cast(FloatArray, level.upper)
+            C = level.C if columns is None else level.C[:, columns]
+            c_lo, c_hi = cast(FloatArray, level.lower), cast(FloatArray, level.upper)
             status, rank = state.inequality(C, c_lo, c_hi, key), 0
         statuses.append(status)
         ranks.append(rank)

@@ -11,12 +11,9 @@ becomes the identity on them (no factorisation at all).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from typing import cast
-
 import numpy as np
 
-from cbopt.cb.hqp.levels import Equality, Inequality, Level
+from cbopt.cb.hqp.levels import Equality, Level
 from cbopt.checks import FloatArray
 
 
@@ -27,22 +24,6 @@ def touched(levels: list[Level], columns: np.ndarray) -> np.ndarray:
         M = level.A if isinstance(level, Equality) else level.C
         used |= M[:, columns].any(axis=0)
     return columns[used]
-
-
-def restrict(
-    levels: list[Level], columns: np.ndarray | slice, identity: Sequence[bool]
-) -> list[Level]:
-    """The levels on ``columns`` only (trusted: ``levels`` are checked already);
-    ``identity[k]``: level k's restriction is the identity matrix."""
-    out: list[Level] = []
-    for level, eye in zip(levels, identity, strict=True):
-        if isinstance(level, Equality):
-            out.append(Equality.trusted(level.A[:, columns], level.b, level.name, identity=eye))
-        else:
-            # the bounds are arrays once the level is built (Inequality.__post_init__)
-            lower, upper = cast(FloatArray, level.lower), cast(FloatArray, level.upper)
-            out.append(Inequality.trusted(level.C[:, columns], upper, lower, level.name))
-    return out
 
 
 def embed(

@@ -90,17 +90,6 @@ class Inequality:
         for field, value in (("C", C), ("upper", upper), ("lower", lower)):
             object.__setattr__(self, field, value)
 
-    @classmethod
-    def trusted(
-        cls, C: FloatArray, upper: FloatArray, lower: FloatArray, name: str = ""
-    ) -> Inequality:
-        """A level from float64 arrays the caller has already checked (``lower ≤ upper``,
-        no NaN; no copy, no validation: the per-tick path)."""
-        level = object.__new__(cls)
-        for field, value in (("C", C), ("upper", upper), ("lower", lower), ("name", name)):
-            object.__setattr__(level, field, value)
-        return level
-
     @property
     def n(self) -> int:
         """Number of variables (columns of ``C``)."""
