@@ -235,8 +235,11 @@ class Controller(ABC):
         """Raise :class:`InputError` when τ cannot move what σ reads: no joint of τ on the
         path from the root to one of ``frames``, or — at the robot's home posture — every
         row of the Jacobian block ``J[:, τ]`` zero (e.g. a planar arm asked to move out of
-        its plane)."""
+        its plane). When τ holds every joint that moves ``frames`` (a Jacobian of these
+        frames only), the columns outside τ are zero already: no mask is applied."""
         robot, owned = self.robot, set(self.tau.joints)
+        if frames and all(set(robot.frame_joints(f)) <= owned for f in frames):
+            self._mask = None
         for frame in frames:
             movers = robot.frame_joints(frame)
             if not owned & set(movers):

@@ -58,6 +58,8 @@ class Posture(TargetController):
                          convergence=convergence, tolerance=tolerance)  # fmt: skip
         self._rows = selector(self.tau.v_indices)
         self._identity = tangent_selection(robot, self._rows)
+        if self._identity is not None:  # τ's rows of I: zero outside τ already
+            self._mask = None
         self.clip = bool(clip)
         self.clipped: tuple[str, ...] = ()
         """The joints whose target was clipped into their limits (with ``clip``)."""

@@ -132,6 +132,8 @@ class TrajectoryTracking(Controller):
         self._rows = selector(self.tau.v_indices)
         self._q_rows = selector(self.tau.q_indices)
         self._identity = tangent_selection(robot, self._rows)
+        if self._identity is not None:  # τ's rows of I: zero outside τ already
+            self._mask = None
         self._neutral = robot.neutral()
         self.settle_speed = positive(settle_speed, "settle_speed")
         self._reference: Reference | None = None
