@@ -225,3 +225,40 @@ def test_a_level_squeezed_by_the_levels_above_is_damped(n):
             assert np.abs(sol.x).max() <= 1e-2 < np.abs(exact.x).max()
         else:
             np.testing.assert_allclose(sol.x, exact.x, atol=1e-15)
+
+
+def test_the_closed_form_without_svd_is_the_cascades_answer():
+    """Wide levels over a posture, inside the box: the Cholesky projector recursion
+    (:mod:`cbopt.cb.hqp.projected`) certifies and takes them, and its answer equals the
+    SVD cascade's (forced by an inequality level that always holds: the closed form is for
+    equality stacks only) to round-off, damping on or off; an ill-conditioned level is
+    left to the cascade."""
+    from cbopt.cb.hqp.projected import closed_form
+
+    rng = np.random.default_rng(3)
+    n, worst, compared = 7, 0.0, 0
+    for case in range(100):
+        levels = [Equality(rng.normal(size=(m, n)), rng.normal(size=m)) for m in (3, 2)]
+        levels.append(Equality(np.eye(n), rng.normal(size=n), identity=True))
+        if case % 2:
+            levels.pop()  # no posture: the minimum norm spends the freedom left
+        settings = LexicographicSettings(damping=0.1 * (case % 3 == 0), damping_threshold=0.05)
+        box = np.full(n, 1e3)
+        taken = closed_form(levels, [False] * len(levels), -box, box, columns=None,
+                            floor=0.05, rank_tolerance=1e-10, feasibility_tolerance=1e-9,
+                            minimum_norm=True)  # fmt: skip
+        if taken is None:
+            continue
+        fast = solve_lexicographic(levels, -box, box, settings=settings)
+        holds = Inequality(np.zeros((1, n)), upper=np.ones(1))
+        svd = solve_lexicographic(levels, -box, box, inequalities=holds, settings=settings)
+        np.testing.assert_array_equal(fast.x, taken[0])
+        assert fast.ranks == svd.ranks[1:] and fast.nullity == svd.nullity
+        worst = max(worst, float(np.abs(fast.x - svd.x).max() / max(1.0, np.abs(svd.x).max())))
+        compared += 1
+    print(f"largest relative difference {worst:.1e} on {compared} stacks")
+    assert worst <= 1e-12 and compared >= 50
+    squeezed = [Equality(np.eye(3)[:2], np.zeros(2)), Equality(np.array([[1.0, 1.0, 1e-4]]), [1.0])]
+    assert closed_form(squeezed, [False, False], np.full(3, -9.0), np.full(3, 9.0), columns=None,
+                       floor=0.05, rank_tolerance=1e-10, feasibility_tolerance=1e-9,
+                       minimum_norm=True) is None  # fmt: skip

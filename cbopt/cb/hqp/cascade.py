@@ -46,6 +46,7 @@ from cbopt.cb.hqp.backends import Backend, LevelQP
 from cbopt.cb.hqp.columns import embed
 from cbopt.cb.hqp.levels import Equality, Level
 from cbopt.cb.hqp.polish import polish
+from cbopt.cb.hqp.projected import NORMAL_EQUATIONS_FLOOR, closed_form, eligible
 from cbopt.cb.hqp.scaling import equilibrate
 from cbopt.cb.hqp.solution import Attempt, HQPSolution, LevelStatus
 from cbopt.checks import FloatArray
@@ -107,7 +108,6 @@ class LexicographicSettings:
 
 
 _OPTIMAL, _RELAXED, _FAILED = LevelStatus.OPTIMAL, LevelStatus.RELAXED, LevelStatus.FAILED
-_NORMAL_EQUATIONS_FLOOR = 1e-3  # σ_min/σ_max above which normal equations lose ≤ 1e-10
 
 
 def _dips_below(a: FloatArray, b: FloatArray) -> bool:
@@ -281,7 +281,7 @@ class _Cascade:
         bound ``σ_min(M) ≥ 1/‖R⁻¹‖_F`` does not show it above the damping threshold
         (then the SVD path, with its damping)."""
         s = self.settings
-        floor = max(s.damping_threshold if s.damping else 0.0, _NORMAL_EQUATIONS_FLOOR)
+        floor = max(s.damping_threshold if s.damping else 0.0, NORMAL_EQUATIONS_FLOOR)
         factor = _well_posed_normal_equations(M, floor)
         if factor is None:
             return None
@@ -469,6 +469,17 @@ def run_cascade(
     (:mod:`.columns`: the same solution), ``identity[k]`` saying that level k is the
     identity matrix on them."""
     lo, hi = (lower, upper) if columns is None else (lower[columns], upper[columns])
+    flags = identity if columns is not None else [False] * len(levels)
+    if eligible(levels, flags, lo.shape[0]):
+        s = settings
+        taken = closed_form(levels, flags, lo, hi, columns=columns,
+                            floor=s.damping_threshold if s.damping else 0.0,
+                            rank_tolerance=s.rank_tolerance,
+                            feasibility_tolerance=s.feasibility_tolerance,
+                            minimum_norm=s.minimum_norm)  # fmt: skip
+        if taken is not None:
+            x, ranks, nullity = taken
+            return _solution(levels, lower, upper, backends, columns, x, ranks, nullity)
     state = _Cascade(lo.shape[0], lo, hi, backends, settings)
     statuses, ranks, attempts = [], [], []
     no_attempts: tuple[Attempt, ...] = ()
@@ -492,20 +503,40 @@ def run_cascade(
     state.attempts = []
     final = state.minimum_norm(len(levels)) if settings.minimum_norm else _OPTIMAL
     attempts.append(tuple(state.attempts) if state.attempts else no_attempts)
-    x = state.x
+    return _solution(levels, lower, upper, backends, columns, state.x, ranks, nullity,
+                     statuses, state.qp_solves, attempts, final)  # fmt: skip
+
+
+def _solution(
+    levels: list[Level],
+    lower: FloatArray,
+    upper: FloatArray,
+    backends: Sequence[Backend],
+    columns: slice | np.ndarray | None,
+    x: FloatArray,
+    ranks: list[int],
+    nullity: int,
+    statuses: list[LevelStatus] | None = None,
+    qp_solves: int = 0,
+    attempts: list[tuple[Attempt, ...]] | None = None,
+    final: LevelStatus = _OPTIMAL,
+) -> HQPSolution:
+    """The record of a solve (on ``columns`` when given: ``x`` then embedded in the whole
+    problem, :mod:`.columns`); no ``statuses`` and no ``attempts``: every level optimal
+    in closed form."""
     if columns is not None:
+        nullity += lower.shape[0] - x.shape[0]
         x = embed(x, columns, lower, upper)
-        nullity += lower.shape[0] - lo.shape[0]
     return HQPSolution(
         x=x,
-        level_status=tuple(statuses),
+        level_status=tuple(statuses) if statuses is not None else (_OPTIMAL,) * len(levels),
         ranks=tuple(ranks),
         nullity=nullity,
         backend=backends[0].name,
-        qp_solves=state.qp_solves,
+        qp_solves=qp_solves,
         levels=tuple(levels),
         lower=lower,
         upper=upper,
-        attempts=tuple(attempts),
+        attempts=tuple(attempts) if attempts is not None else ((),) * (len(levels) + 1),
         minimum_norm_status=final,
     )
