@@ -35,8 +35,8 @@ and the Panda pose ◁ posture with self-collision avoidance, cbopt's
 ``SelfCollisionBarrier`` on the same pairs.
 
 Run: ``python benchmarks/hqp_vs_pink.py`` (needs the ``bench`` extra for pin-pink); pin BLAS
-to one thread (``OMP_NUM_THREADS=1``). ``--before REF`` first runs the IK table of git
-revision ``REF`` (its own copy of this file, in a subprocess) and then prints, per case,
+to one thread (``OMP_NUM_THREADS=1``). ``--before REF`` first runs the IK table on the library of
+git revision ``REF`` (this file's harness, in a subprocess) and then prints, per case,
 cbopt's ratio to pink's fastest before → after; ``--ik-only`` stops after the IK tables.
 """
 
@@ -47,6 +47,7 @@ import logging
 import os
 import pathlib
 import re
+import shutil
 import statistics
 import subprocess
 import sys
@@ -261,16 +262,19 @@ IK_STEPS = 1000  # timed steps per runner (after WARMUP), medians printed
 
 
 def paired_medians(runners: dict[str, Callable[[int], object]], steps: int) -> dict[str, float]:
-    """Median step time (s) of each closed loop, all run step by step in alternation, the
-    order rotated every step (the runner after a heavy one finds the caches cold)."""
+    """Median step time (s) of each closed loop, all run step by step in alternation, in
+    a new random order every step: the runner after a heavy one finds the caches cold, and
+    a fixed cyclic order (even rotated) always puts the same runner after the same one —
+    measured, it made cbopt's first runner up to 1.5× slower than an identical second."""
     for k in range(WARMUP):
         for f in runners.values():
             f(k)
     times: dict[str, list[float]] = {name: [] for name in runners}
     order = list(runners.items())
+    rng = np.random.default_rng(0)
     for k in range(WARMUP, WARMUP + steps):
-        shift = k % len(order)
-        for name, f in order[shift:] + order[:shift]:
+        for i in rng.permutation(len(order)):
+            name, f = order[i]
             start = time.perf_counter()
             f(k)
             times[name].append(time.perf_counter() - start)
@@ -463,14 +467,16 @@ _CELL = re.compile(r"(cbopt [\w-]+|pink \w+|floor \(FK \+ J\)) +([\d.]+) \(")
 
 
 def baseline_ik_table(ref: str) -> dict[str, dict[str, float]]:
-    """The IK table of the cbopt of git revision ``ref`` (its own copy of this benchmark,
-    run in a subprocess of this run: each of its rows interleaves its cbopt with pink, so
-    its ratios to pink compare with this run's), parsed from what it prints."""
-    root = pathlib.Path(__file__).resolve().parent.parent
+    """The IK table of the cbopt of git revision ``ref``: this file's :func:`ik_table` run
+    in a subprocess on that revision's library (the same harness, only the library
+    differs; each row interleaves that cbopt with pink, so its ratios to pink compare
+    with this run's), parsed from what it prints."""
+    here = pathlib.Path(__file__).resolve()
     with tempfile.TemporaryDirectory() as tmp:
-        archive = subprocess.run(["git", "-C", str(root), "archive", ref], check=True,
-                                 capture_output=True).stdout  # fmt: skip
+        archive = subprocess.run(["git", "-C", str(here.parent.parent), "archive", ref],
+                                 check=True, capture_output=True).stdout  # fmt: skip
         subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
+        shutil.copy(here, pathlib.Path(tmp, "benchmarks", here.name))
         code = ("import sys, warnings, logging; sys.path.insert(0, 'benchmarks'); "
                 "warnings.simplefilter('ignore'); logging.getLogger().setLevel(logging.ERROR); "
                 "import hqp_vs_pink; hqp_vs_pink.ik_table()")  # fmt: skip
