@@ -30,6 +30,11 @@ minimum is attained inside the feasible set) and no QP is solved. Only levels wh
 would cross a bound go to the back-end. A level flagged ``identity`` (a posture on every
 joint) needs no factorisation at all: in the orthonormal basis ``N`` its step is
 ``z = Nᵀ(b − x)``.
+
+Two shortcuts with the same answer come first: columns that no level touches are left
+out (:mod:`.columns`, ``run_cascade(columns=…)``), and a stack of equality levels of
+certified full row rank whose closed-form answer lies in the box is solved by Cholesky
+projectors without any SVD (:mod:`.projected`); anything else goes through the cascade.
 """
 
 from __future__ import annotations

@@ -77,35 +77,45 @@ def closed_form(
     floor = max(floor, NORMAL_EQUATIONS_FLOOR)
     x = np.minimum(np.maximum(0.0, lower), upper)
     n = x.shape[0]
+    # P_k = P − Mᵀ W with W = (M Mᵀ)⁻¹ M: the last level's term is kept apart until a
+    # level needs P itself (an identity level only needs P d)
     P: FloatArray | None = None  # None: the identity
+    term: tuple[FloatArray, FloatArray] | None = None
     ranks, freedom = [], n
     for k, level in enumerate(levels):
         assert isinstance(level, Equality)  # eligible() has checked
         if level.identity or identity[k]:
-            x = x + (level.b - x if P is None else P @ (level.b - x))
+            d = level.b - x
+            step = d if P is None else P @ d
+            if term is not None:
+                step = step - term[0].T @ (term[1] @ d)
+            x = x + step
             ranks.append(freedom)
-            P, freedom = np.zeros((n, n)), 0
+            P, term, freedom = np.zeros((n, n)), None, 0
             continue
+        if term is not None:
+            P = (np.eye(n) if P is None else P) - term[0].T @ term[1]
         A = level.A if columns is None else level.A[:, columns]
         M = A if P is None else A @ P
-        factor, info = _potrf(M @ M.T, lower=0, overwrite_a=1)
+        G = M @ M.T
+        size = math.sqrt(float(G.trace()))  # ‖M‖_F ≥ σ_max(M)
+        factor, info = _potrf(G, lower=0, overwrite_a=1)
         if info != 0:
             return None
         inverse, info = _trtri(factor, lower=0)
-        size = math.sqrt(float(np.einsum("ij,ij->", M, M)))  # ‖M‖_F ≥ σ_max(M)
         if P is not None:  # σ_ref: also A's longest row (a level squeezed from above)
             size = max(size, math.sqrt(float(np.einsum("ij,ij->i", A, A).max())))
-        smallest = 1.0 / float(np.linalg.norm(inverse)) if info == 0 else 0.0
+        flat = inverse.ravel("K")
+        smallest = 1.0 / math.sqrt(float(flat @ flat)) if info == 0 else 0.0  # ≤ σ_min(M)
         if smallest < floor * size or smallest <= rank_tolerance * max(1.0, size):
             return None
         y, _ = _potrs(factor, level.b - A @ x)
         x = x + M.T @ y
-        W, _ = _potrs(factor, M)  # (M Mᵀ)⁻¹ M
-        P = (np.eye(n) if P is None else P) - M.T @ W
+        term = (M, _potrs(factor, M)[0])
         ranks.append(M.shape[0])
         freedom -= M.shape[0]
-    if minimum_norm and P is not None and freedom:
-        x = x - P @ x
+    if minimum_norm and freedom and term is not None:  # x − P_K x
+        x = x - ((x if P is None else P @ x) - term[0].T @ (term[1] @ x))
     slack = np.minimum(x - lower, upper - x)  # a NaN, from an overflow, fails too
     if slack.size and not slack[slack.argmin()] >= -feasibility_tolerance:
         return None
