@@ -18,7 +18,11 @@ at the acceleration level the effort limits ``|M(q) a + h(q, v)| ≤ τ̄``); a 
 removes them (:meth:`~HierarchicalQP.add_limit`, :meth:`~HierarchicalQP.remove_limit`).
 Box limits are hard bounds of every level; inequality rows are the first levels (least
 violation where they cannot hold). Each level is solved in the null space of the levels
-above (:mod:`cbopt.cb.hqp`), so a lower priority can never disturb a higher one. The final
+above (:mod:`cbopt.cb.hqp`), so a lower priority can never disturb a higher one. Per tick
+the cascade runs on the joints the composite drives only (:mod:`cbopt.cb.hqp.columns`; a
+posture on them is then the identity), and a stack of certified well-conditioned
+equality levels whose answer lies in the box is solved in closed form
+(:mod:`cbopt.cb.hqp.projected`): the same solution, fewer factorisations. The final
 ``min ‖v‖²`` (or ``‖a‖²``) leaves joints that no controller needs at rest: a controller
 moves only its own τ joints. Continuous joints and floating bases need no special care —
 every controller works in the tangent space (``q ⊕ v dt`` is
