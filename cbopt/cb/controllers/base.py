@@ -169,6 +169,12 @@ class Controller(ABC):
         factorisation)."""
         return False
 
+    def jacobian_is_selection(self) -> bool:
+        """Whether ``J`` is τ's rows of the ``nv × nv`` identity at every state (so on τ's
+        own columns it is the identity: the HQP skips a factorisation when the stack
+        moves τ's joints only)."""
+        return False
+
     def _once(self, state: ControlState, compute: Callable[[ControlState], Any]) -> Any:
         """``compute(state)``, evaluated once per state: the hooks of one tick share
         intermediate results (a relative rotation, a reference sample …)."""
@@ -229,8 +235,11 @@ class Controller(ABC):
         """Raise :class:`InputError` when τ cannot move what σ reads: no joint of τ on the
         path from the root to one of ``frames``, or — at the robot's home posture — every
         row of the Jacobian block ``J[:, τ]`` zero (e.g. a planar arm asked to move out of
-        its plane)."""
+        its plane). When τ holds every joint that moves ``frames`` (a Jacobian of these
+        frames only), the columns outside τ are zero already: no mask is applied."""
         robot, owned = self.robot, set(self.tau.joints)
+        if frames and all(set(robot.frame_joints(f)) <= owned for f in frames):
+            self._mask = None
         for frame in frames:
             movers = robot.frame_joints(frame)
             if not owned & set(movers):

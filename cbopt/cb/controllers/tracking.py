@@ -132,6 +132,8 @@ class TrajectoryTracking(Controller):
         self._rows = selector(self.tau.v_indices)
         self._q_rows = selector(self.tau.q_indices)
         self._identity = tangent_selection(robot, self._rows)
+        if self._identity is not None:  # τ's rows of I: zero outside τ already
+            self._mask = None
         self._neutral = robot.neutral()
         self.settle_speed = positive(settle_speed, "settle_speed")
         self._reference: Reference | None = None
@@ -196,6 +198,9 @@ class TrajectoryTracking(Controller):
 
     def jacobian_is_identity(self) -> bool:
         return self._identity is not None and self.tau.size == self.robot.nv
+
+    def jacobian_is_selection(self) -> bool:
+        return self._identity is not None
 
     def _time_derivatives(self, state: ControlState) -> tuple[FloatArray, FloatArray] | None:
         _, v, a = self._sample(state)

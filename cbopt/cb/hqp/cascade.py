@@ -30,10 +30,16 @@ minimum is attained inside the feasible set) and no QP is solved. Only levels wh
 would cross a bound go to the back-end. A level flagged ``identity`` (a posture on every
 joint) needs no factorisation at all: in the orthonormal basis ``N`` its step is
 ``z = Nᵀ(b − x)``.
+
+Two shortcuts with the same answer come first: columns that no level touches are left
+out (:mod:`.columns`, ``run_cascade(columns=…)``), and a stack of equality levels of
+certified full row rank whose closed-form answer lies in the box is solved by Cholesky
+projectors without any SVD (:mod:`.projected`); anything else goes through the cascade.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import cast
@@ -42,8 +48,10 @@ import numpy as np
 from scipy.linalg import lapack
 
 from cbopt.cb.hqp.backends import Backend, LevelQP
+from cbopt.cb.hqp.columns import embed
 from cbopt.cb.hqp.levels import Equality, Level
 from cbopt.cb.hqp.polish import polish
+from cbopt.cb.hqp.projected import NORMAL_EQUATIONS_FLOOR, closed_form, eligible
 from cbopt.cb.hqp.scaling import equilibrate
 from cbopt.cb.hqp.solution import Attempt, HQPSolution, LevelStatus
 from cbopt.checks import FloatArray
@@ -78,16 +86,22 @@ class LexicographicSettings:
     minimum_norm: bool = True
     """Spend the freedom left after the last level on ``min ‖x‖²`` (unique solution)."""
     damping: float = 0.0
-    """``λ_max/σ_max`` of singularity-robust (variable) damping, 0 = exact least squares.
-    A level whose conditioning ``c = σ_min/σ_max`` (of its kept singular values) falls
-    below ``damping_threshold`` ``ε`` minimises ``‖A_k x − b_k‖² + λ²‖x_k‖²`` instead, with
-    ``λ² = (damping·σ_max)² (1 − (c/ε)²)`` (Maciejewski & Klein 1988; Chiaverini 1997,
+    """``λ_max/σ_ref`` of singularity-robust (variable) damping, 0 = exact least squares.
+    A level whose conditioning ``c = σ_min/σ_ref`` falls below ``damping_threshold``
+    ``ε`` minimises ``‖A_k x − b_k‖² + λ²‖x_k‖²`` instead, with
+    ``λ² = (damping·σ_ref)² (1 − (c/ε)²)`` (Maciejewski & Klein 1988; Chiaverini 1997,
     made scale-free) and ``x_k`` its own step: near a singularity the step stays small
     and smooth instead of saturating, and the fixed point (zero error where reachable) is
-    unchanged. The null space handed to the levels below is not damped, so priorities
-    stay strict: no lower level can change the level's residual."""
+    unchanged. ``σ_min`` is the smallest kept singular value of the level restricted to
+    the null space above, ``A_k N``, and ``σ_ref`` the larger of its largest one and the
+    longest row of ``A_k`` itself: so a level squeezed by the levels above (an
+    algorithmic singularity, Chiaverini 1997 — a single row whose restriction is nearly
+    zero) is damped like a level at its own singularity, not judged by ``A_k N`` alone,
+    whose one singular value is always "well conditioned". The null space handed to the
+    levels below is not damped, so priorities stay strict: no lower level can change the
+    level's residual."""
     damping_threshold: float = 0.0
-    """``ε``: the conditioning ``σ_min/σ_max`` below which damping starts."""
+    """``ε``: the conditioning ``σ_min/σ_ref`` below which damping starts."""
     constrained_damping: float = 0.0
     """``μ/σ_max``, 0 = none: an equality level whose least-squares step crosses a
     constraint (so that its QP is solved) minimises ``‖A_k x − b_k‖² + μ²‖x_k‖²`` instead.
@@ -99,7 +113,6 @@ class LexicographicSettings:
 
 
 _OPTIMAL, _RELAXED, _FAILED = LevelStatus.OPTIMAL, LevelStatus.RELAXED, LevelStatus.FAILED
-_NORMAL_EQUATIONS_FLOOR = 1e-3  # σ_min/σ_max above which normal equations lose ≤ 1e-10
 
 
 def _dips_below(a: FloatArray, b: FloatArray) -> bool:
@@ -110,6 +123,7 @@ def _dips_below(a: FloatArray, b: FloatArray) -> bool:
 
 
 _gesdd, _potrf, _potrs, _pocon = lapack.dgesdd, lapack.dpotrf, lapack.dpotrs, lapack.dpocon
+_trtri = lapack.dtrtri
 
 
 def _svd(M: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -223,7 +237,7 @@ class _Cascade:
         M = A if N is None else A @ N
         r = b if self.at_origin else b - A @ self.x
         if M.shape[0] >= M.shape[1]:
-            taken = self._takes_all(M, r, key)
+            taken = self._takes_all(A, M, r, key)
             if taken is not None:
                 return taken
         Ut, sigma, V = _svd(M)
@@ -237,11 +251,16 @@ class _Cascade:
         NV = V if N is None else N @ V  # the level's directions, then its null space
         status = _OPTIMAL
         if rank:
-            damping = self._damping(values[0], values[rank - 1]) if self.settings.damping else 0.0
-            y = Ut[:rank] @ r
-            kept = sigma[:rank]
-            y *= kept / (kept * kept + damping) if damping else 1.0 / kept
-            x = self.x + NV[:, :rank] @ y
+            damping = (
+                self._damping(A, N, values[0], values[rank - 1]) if self.settings.damping else 0.0
+            )
+            full = rank == len(values)  # every singular value kept: no slicing
+            kept = sigma if full else sigma[:rank]
+            y = (Ut @ r if full and Ut.shape[0] == rank else Ut[:rank] @ r) / (
+                (kept * kept + damping) / kept if damping else kept
+            )
+            step = NV[:, :rank] @ y
+            x = step if self.at_origin else self.x + step
 
             def hessian() -> FloatArray:
                 H = M.T @ M
@@ -256,17 +275,26 @@ class _Cascade:
         self.N = NV[:, rank:]
         return status, rank
 
-    def _takes_all(self, M: FloatArray, r: FloatArray, key: int) -> tuple[LevelStatus, int] | None:
-        """A level with full column rank in the null space above (a posture over every
-        remaining direction) leaves no null space to hand down, so when it is well
-        conditioned its least squares needs no SVD: the normal equations
-        ``(MᵀM) z = Mᵀr`` by Cholesky (error ~ κ²·ε, with κ ≤ 1/floor). ``None`` when the
-        level is not that well conditioned (then the SVD path, with its damping)."""
+    def _takes_all(
+        self, A: FloatArray, M: FloatArray, r: FloatArray, key: int
+    ) -> tuple[LevelStatus, int] | None:
+        """A level ``A`` with full column rank in the null space above (``M = A N``: a
+        posture over every remaining direction) leaves no null space to hand down, so when
+        it is well conditioned its least squares needs no SVD: the normal equations
+        ``(MᵀM) z = Mᵀr`` by Cholesky ``MᵀM = RᵀR`` (error ~ κ²·ε, with κ ≤ 1/floor).
+        ``None`` when the level is not that well conditioned, or, with damping, when the
+        bound ``σ_min(M) ≥ 1/‖R⁻¹‖_F`` does not show it above the damping threshold
+        (then the SVD path, with its damping)."""
         s = self.settings
-        floor = max(s.damping_threshold if s.damping else 0.0, _NORMAL_EQUATIONS_FLOOR)
+        floor = max(s.damping_threshold if s.damping else 0.0, NORMAL_EQUATIONS_FLOOR)
         factor = _well_posed_normal_equations(M, floor)
         if factor is None:
             return None
+        if s.damping and self.N is not None:  # squeezed by the levels above? (σ_ref)
+            inverse, info = _trtri(factor, lower=0)
+            reference = math.sqrt(float(np.einsum("ij,ij->i", A, A).max()))
+            if info != 0 or np.linalg.norm(inverse) * s.damping_threshold * reference > 1.0:
+                return None
         g = M.T @ r
         z, _ = _potrs(factor, g)
         status = self._accept_or_qp(self.move(z), lambda: M.T @ M, lambda: -g, key)
@@ -274,9 +302,15 @@ class _Cascade:
         self.N = np.zeros((self.n, 0))
         return status, d
 
-    def _damping(self, largest: float, smallest: float) -> float:
-        """``λ²`` of the variable damping for a level's kept singular values."""
+    def _damping(
+        self, A: FloatArray, N: FloatArray | None, largest: float, smallest: float
+    ) -> float:
+        """``λ²`` of the variable damping of level ``A`` restricted to ``N``, with kept
+        singular values from ``largest`` down to ``smallest`` (``σ_ref``: see
+        :attr:`LexicographicSettings.damping`)."""
         s = self.settings
+        if N is not None:  # σ_max(A_k N) may be far below A_k's own scale
+            largest = max(largest, math.sqrt(float(np.einsum("ij,ij->i", A, A).max())))
         conditioning = smallest / largest
         if s.damping <= 0.0 or conditioning >= s.damping_threshold:
             return 0.0
@@ -430,40 +464,84 @@ def run_cascade(
     upper: FloatArray,
     backends: Sequence[Backend],
     settings: LexicographicSettings,
+    *,
+    columns: slice | np.ndarray | None = None,
+    identity: Sequence[bool] = (),
 ) -> HQPSolution:
     """Solve validated levels (see the module docstring); inputs are not checked here.
-    ``backends`` is the primary back-end, then its fall-backs in order."""
-    n = lower.shape[0]
-    state = _Cascade(n, lower, upper, backends, settings)
+    ``backends`` is the primary back-end, then its fall-backs in order. With ``columns``
+    (every level zero on the other columns) the cascade runs on those columns alone
+    (:mod:`.columns`: the same solution), ``identity[k]`` saying that level k is the
+    identity matrix on them."""
+    lo, hi = (lower, upper) if columns is None else (lower[columns], upper[columns])
+    flags = identity if columns is not None else [False] * len(levels)
+    if eligible(levels, flags, lo.shape[0]):
+        s = settings
+        taken = closed_form(levels, flags, lo, hi, columns=columns,
+                            floor=s.damping_threshold if s.damping else 0.0,
+                            rank_tolerance=s.rank_tolerance,
+                            feasibility_tolerance=s.feasibility_tolerance,
+                            minimum_norm=s.minimum_norm)  # fmt: skip
+        if taken is not None:
+            x, ranks, nullity = taken
+            return _solution(levels, lower, upper, backends, columns, x, ranks, nullity)
+    state = _Cascade(lo.shape[0], lo, hi, backends, settings)
     statuses, ranks, attempts = [], [], []
+    no_attempts: tuple[Attempt, ...] = ()
     for key, level in enumerate(levels):
         state.attempts = []
         if isinstance(level, Equality):
-            if level.identity:
+            if level.identity or (columns is not None and identity[key]):
                 status, rank = state.identity(level.b, key)
             else:
-                status, rank = state.equality(level.A, level.b, key)
+                A = level.A if columns is None else level.A[:, columns]
+                status, rank = state.equality(A, level.b, key)
         else:
             # the bounds are arrays once the level is built (Inequality.__post_init__)
-            lo, hi = cast(FloatArray, level.lower), cast(FloatArray, level.upper)
-            status, rank = state.inequality(level.C, lo, hi, key), 0
+            C = level.C if columns is None else level.C[:, columns]
+            c_lo, c_hi = cast(FloatArray, level.lower), cast(FloatArray, level.upper)
+            status, rank = state.inequality(C, c_lo, c_hi, key), 0
         statuses.append(status)
         ranks.append(rank)
-        attempts.append(tuple(state.attempts))
+        attempts.append(tuple(state.attempts) if state.attempts else no_attempts)
     nullity = state.freedom
     state.attempts = []
     final = state.minimum_norm(len(levels)) if settings.minimum_norm else _OPTIMAL
-    attempts.append(tuple(state.attempts))
+    attempts.append(tuple(state.attempts) if state.attempts else no_attempts)
+    return _solution(levels, lower, upper, backends, columns, state.x, ranks, nullity,
+                     statuses, state.qp_solves, attempts, final)  # fmt: skip
+
+
+def _solution(
+    levels: list[Level],
+    lower: FloatArray,
+    upper: FloatArray,
+    backends: Sequence[Backend],
+    columns: slice | np.ndarray | None,
+    x: FloatArray,
+    ranks: list[int],
+    nullity: int,
+    statuses: list[LevelStatus] | None = None,
+    qp_solves: int = 0,
+    attempts: list[tuple[Attempt, ...]] | None = None,
+    final: LevelStatus = _OPTIMAL,
+) -> HQPSolution:
+    """The record of a solve (on ``columns`` when given: ``x`` then embedded in the whole
+    problem, :mod:`.columns`); no ``statuses`` and no ``attempts``: every level optimal
+    in closed form."""
+    if columns is not None:
+        nullity += lower.shape[0] - x.shape[0]
+        x = embed(x, columns, lower, upper)
     return HQPSolution(
-        x=state.x,
-        level_status=tuple(statuses),
+        x=x,
+        level_status=tuple(statuses) if statuses is not None else (_OPTIMAL,) * len(levels),
         ranks=tuple(ranks),
         nullity=nullity,
         backend=backends[0].name,
-        qp_solves=state.qp_solves,
+        qp_solves=qp_solves,
         levels=tuple(levels),
         lower=lower,
         upper=upper,
-        attempts=tuple(attempts),
+        attempts=tuple(attempts) if attempts is not None else ((),) * (len(levels) + 1),
         minimum_norm_status=final,
     )
