@@ -690,14 +690,10 @@ class RobotModel:
         """
         m = self.model
         if np.ndim(q) == 2:
-            q = as_array(q, "q", (None, m.nq))
-            n = q.shape[0]
-            v = as_array(v, "v", (n, m.nv))
-            a = as_array(a, "a", (n, m.nv))
-            tau = np.empty((n, m.nv))
-            for i in range(n):
-                tau[i] = pin.rnea(m, self.data, self.check_q(q[i]), v[i], a[i])
-            return _finite(tau, "inverse dynamics τ", "v and a")
+            q, v, a = self._trajectory(q, v, a)
+            data, rnea = self.data, pin.rnea
+            tau = np.array([rnea(m, data, *state) for state in zip(q, v, a, strict=True)])
+            return _finite(tau.reshape(-1, m.nv), "inverse dynamics τ", "v and a")
         if np.ndim(q) != 1:
             raise ShapeError(f"q must have shape (nq,) or (n_steps, nq), got {np.shape(q)}")
         q, v, a = self._state(q, v, a, "a")
@@ -714,21 +710,46 @@ class RobotModel:
         column ``k`` is the change of ``τ`` along ``q ⊕ ε e_k`` (for a continuous joint, the
         derivative with respect to its angle).
         """
+        _, dq, dv, da = self.inverse_dynamics_and_derivatives(q, v, a)
+        return dq, dv, da
+
+    def inverse_dynamics_and_derivatives(
+        self, q: ArrayLike, v: ArrayLike, a: ArrayLike
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """``(τ, ∂τ/∂q, ∂τ/∂v, ∂τ/∂a)``: :meth:`inverse_dynamics` and
+        :meth:`inverse_dynamics_derivatives` in one pass (``computeRNEADerivatives`` also
+        leaves the RNEA's ``τ`` in its data), for one state or a trajectory (shapes as
+        there)."""
         m, d = self.model, self.data
         if np.ndim(q) == 2:
-            q = as_array(q, "q", (None, m.nq))
-            n = q.shape[0]
-            v = as_array(v, "v", (n, m.nv))
-            a = as_array(a, "a", (n, m.nv))
-            out = np.empty((3, n, m.nv, m.nv))
-            for i in range(n):
-                out[:, i] = pin.computeRNEADerivatives(m, d, q[i], v[i], a[i])
-            return out[0], out[1], out[2]
+            q, v, a = self._trajectory(q, v, a)
+            n, derivatives = q.shape[0], pin.computeRNEADerivatives
+            tau, out = np.empty((n, m.nv)), np.empty((3, n, m.nv, m.nv))
+            for i, state in enumerate(zip(q, v, a, strict=True)):
+                out[:, i] = derivatives(m, d, *state)
+                tau[i] = d.tau
+            return _finite(tau, "inverse dynamics τ", "v and a"), out[0], out[1], out[2]
         if np.ndim(q) != 1:
             raise ShapeError(f"q must have shape (nq,) or (n_steps, nq), got {np.shape(q)}")
         q, v, a = self.check_q(q), self.check_v(v), self.check_v(a, "a")
         dq, dv, da = pin.computeRNEADerivatives(m, d, q, v, a)
-        return dq.copy(), dv.copy(), da.copy()
+        tau = _finite(d.tau.copy(), "inverse dynamics τ", "v and a")
+        return tau, dq.copy(), dv.copy(), da.copy()
+
+    def _trajectory(
+        self, q: ArrayLike, v: ArrayLike, a: ArrayLike
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """A trajectory's ``q`` (``(n_steps, nq)``), ``v`` and ``a`` (``(n_steps, nv)``) checked
+        as wholes: finite float64 arrays of those shapes, every sample's unit-norm parts of
+        norm 1 within ``NORM_TOLERANCE`` (as :meth:`check_q`, the first bad sample named)."""
+        q = as_array(q, "q", (None, self.nq))
+        n = q.shape[0]
+        v, a = as_array(v, "v", (n, self.nv)), as_array(a, "a", (n, self.nv))
+        for _, idx in self._unit_parts:
+            bad = np.flatnonzero(np.abs(np.linalg.norm(q[:, idx], axis=1) - 1.0) > NORM_TOLERANCE)
+            if bad.size:
+                self._raise_unnormalised(q[bad[0]], f"q[{bad[0]}]")
+        return q, v, a
 
     def kinematic_tree(self) -> tuple[TreeJoint, ...]:
         """The joints in model order (parents first) with their placements, axes and bodies

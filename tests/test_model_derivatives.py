@@ -7,7 +7,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from cbopt.errors import ModelError, ShapeError
+from cbopt.errors import InputError, ModelError, ShapeError
 from cbopt.model import RobotModel
 
 
@@ -71,3 +71,26 @@ def test_kinematic_tree_rejects_other_joints():
     model.appendBodyToJoint(joint, pin.Inertia.FromSphere(1.0, 0.1), pin.SE3.Identity())
     with pytest.raises(ModelError, match="'ball' is a JointModelSpherical"):
         RobotModel(model, name="ball").kinematic_tree()
+
+
+@pytest.mark.parametrize("trajectory", [False, True])
+def test_one_pass_torques_and_derivatives(ubot, rng, trajectory):
+    """``inverse_dynamics_and_derivatives`` is ``inverse_dynamics`` and its derivatives."""
+    q = np.array([ubot.random_configuration(rng) for _ in range(3)])
+    v, a = rng.normal(size=(2, 3, ubot.nv))
+    if not trajectory:
+        q, v, a = q[0], v[0], a[0]
+    tau, *blocks = ubot.inverse_dynamics_and_derivatives(q, v, a)
+    np.testing.assert_allclose(tau, ubot.inverse_dynamics(q, v, a), atol=1e-12)
+    for got, want in zip(blocks, ubot.inverse_dynamics_derivatives(q, v, a), strict=True):
+        np.testing.assert_array_equal(got, want)
+
+
+def test_an_unnormalised_sample_of_a_trajectory_is_named(ubot, rng):
+    q = np.array([ubot.random_configuration(rng) for _ in range(4)])
+    wheel = ubot.q_indices("left_wheel_joint")
+    q[2, wheel] *= 1.5  # (cos θ, sin θ) of norm 1.5
+    v, a = np.zeros((2, 4, ubot.nv))
+    for call in (ubot.inverse_dynamics, ubot.inverse_dynamics_and_derivatives):
+        with pytest.raises(InputError, match=r"q\[2\]: joint 'left_wheel_joint'"):
+            call(q, v, a)

@@ -78,13 +78,15 @@ MAX_ADDITIONS = 12
 
 
 class _Point(NamedTuple):
-    """An iterate: weights ``w``, cost ``J``, every row's value and the torques ``T``
-    (``(n, n_tau)``)."""
+    """An iterate: weights ``w``, cost ``J``, every row's value, the torques ``T``
+    (``(n, n_tau)``) and their Jacobian ``∂vec(T)/∂w`` (``(n n_tau, n_w)``, ``T``
+    row-major)."""
 
     w: FloatArray
     cost: float
     values: FloatArray
     tau: FloatArray
+    jac: FloatArray
 
 
 class _Step(NamedTuple):
@@ -135,31 +137,34 @@ class GaussNewtonSQP:
         return a.Sx @ W + a.ox, a.Sv @ W + a.ov, a.Sa @ W + a.oa
 
     def point(self, w: FloatArray) -> _Point:
-        """Cost, row values and torques at ``w`` (one RNEA sweep)."""
+        """Cost, row values, torques and their Jacobian at ``w`` (one Pinocchio pass: the
+        RNEA derivatives leave the torques too; a trial point of the line search is nearly
+        always accepted, and then its Jacobian is the next QP's)."""
         x, xd, xdd = self._signals(w)
-        tau = self.problem.joints.torques(x, xd, xdd)
+        tau, blocks = self.problem.joints.torques_and_derivatives(x, xd, xdd)
         r = tau * self._root[:, None]
         step = w - self._w0
         cost = float(np.sum(r * r)) + 0.5 * self._trust * float(step @ step)
         values = np.concatenate([self._A @ w + self._b, tau.ravel()[self._torque_rows]])
-        return _Point(w, cost, values, tau)
+        return _Point(w, cost, values, tau, self._jacobian(blocks))
 
     def _excess(self, values: FloatArray) -> FloatArray:
         return np.maximum(self._lower - values, 0.0) + np.maximum(values - self._upper, 0.0)
 
-    def _jacobian(self, w: FloatArray) -> FloatArray:
-        """``∂vec(T)/∂w`` (``(n n_tau, n_w)``, ``T`` row-major) from the RNEA derivatives."""
-        blocks = self.problem.joints.torque_derivatives(*self._signals(w))
-        jac = np.zeros((*blocks[0].shape, self._maps[0].shape[1]))
+    def _jacobian(self, blocks: tuple[FloatArray, FloatArray, FloatArray]) -> FloatArray:
+        """``∂vec(T)/∂w`` (``(n n_tau, n_w)``, ``T`` row-major) from the RNEA derivatives
+        ``blocks`` (module docstring)."""
+        (n, n_tau, n_dof), n_basis = blocks[0].shape, self._maps[0].shape[1]
+        jac = np.zeros((n, n_tau, n_dof, n_basis))
         for d, S in zip(blocks, self._maps, strict=True):
-            jac += np.einsum("kij,kb->kijb", d, S)
-        return jac.reshape(-1, self.problem.n_weights)
+            jac += d[:, :, :, None] * S[:, None, None, :]
+        return jac.reshape(n * n_tau, n_dof * n_basis)
 
     # ------------------------------------------------------------------ the QP
     def _step(self, p: _Point, working: np.ndarray, multipliers: FloatArray) -> _Step:
         """The Gauss–Newton QP step at ``p`` over every row (module docstring), screened and
         warm-started from the rows ``working`` and their ``multipliers``."""
-        jac = self._jacobian(p.w)
+        jac = p.jac
         jr = jac * np.repeat(self._root, self.problem.joints.n_tau)[:, None]
         r = p.tau * self._root[:, None]
         H = 2.0 * (jr.T @ jr)

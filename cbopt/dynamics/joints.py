@@ -187,9 +187,18 @@ class DrivenJoints:
         ``(n_steps, n_tau, n_dof)`` (analytical, :meth:`~cbopt.model.RobotModel.
         inverse_dynamics_derivatives`; a continuous joint's column is the derivative with
         respect to its angle)."""
-        derivatives = self._per_sample(RobotModel.inverse_dynamics_derivatives, x, xd, xdd)
+        return self.torques_and_derivatives(x, xd, xdd)[1]
+
+    def torques_and_derivatives(
+        self, x: ArrayLike, xd: ArrayLike, xdd: ArrayLike
+    ) -> tuple[FloatArray, tuple[FloatArray, FloatArray, FloatArray]]:
+        """:meth:`torques` and :meth:`torque_derivatives` in one Pinocchio pass over the
+        samples (:meth:`~cbopt.model.RobotModel.inverse_dynamics_and_derivatives`)."""
+        method = RobotModel.inverse_dynamics_and_derivatives
+        tau, *derivatives = self._per_sample(method, x, xd, xdd)
         rows, cols = self.torque_index[:, None], self.v_index[None, :]
-        return tuple(d[:, rows, cols] for d in derivatives)  # type: ignore[return-value]  # 3 in, 3 out
+        dq, dv, da = (d[:, rows, cols] for d in derivatives)
+        return tau[:, self.torque_index], (dq, dv, da)
 
     def _per_sample(
         self, method: Callable[..., object], x: ArrayLike, xd: ArrayLike, xdd: ArrayLike
