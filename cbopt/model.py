@@ -724,11 +724,14 @@ class RobotModel:
         if np.ndim(q) == 2:
             q, v, a = self._trajectory(q, v, a)
             n, derivatives = q.shape[0], pin.computeRNEADerivatives
-            tau, out = np.empty((n, m.nv)), np.empty((3, n, m.nv, m.nv))
-            for i, state in enumerate(zip(q, v, a, strict=True)):
-                out[:, i] = derivatives(m, d, *state)
-                tau[i] = d.tau
-            return _finite(tau, "inverse dynamics τ", "v and a"), out[0], out[1], out[2]
+            tau, out = np.empty((n, m.nv)), np.empty((n, 3, m.nv, m.nv))
+            # the algorithm writes into these arrays of its data at every call: copied out
+            dq, dv, da, t = d.dtau_dq, d.dtau_dv, d.M, d.tau
+            for row, torque, state in zip(out, tau, zip(q, v, a, strict=True), strict=True):
+                derivatives(m, d, *state)
+                row[0], row[1], row[2], torque[...] = dq, dv, da, t
+            tau = _finite(tau, "inverse dynamics τ", "v and a")
+            return tau, out[:, 0], out[:, 1], out[:, 2]
         if np.ndim(q) != 1:
             raise ShapeError(f"q must have shape (nq,) or (n_steps, nq), got {np.shape(q)}")
         q, v, a = self.check_q(q), self.check_v(v), self.check_v(a, "a")

@@ -29,11 +29,15 @@ the same 1400 rows again) and stops only at an absolute stationarity tolerance:
   than inside DAQP's setup at every call.
 - **Screened rows, warm-started active set.** Most of the every-sample limit and
   trust-region rows stay far from their bounds, and DAQP's work grows with its rows. Each
-  QP holds the equalities, the rows within ``settings.screening`` (a fraction of the row's
-  bound width) of a bound and the rows of the last working set; of the rows its step
-  breaks, the peaks of each violated stretch join (:func:`_peaks`) and it is solved again
-  from its own multipliers (``dual_start``), until its step meets every row — so it is
-  the step of the QP with every row. The next iteration starts from this working set.
+  QP holds the equalities, the rows of the last working set and, of the rows within
+  ``settings.screening`` (a fraction of the row's bound width) of a bound, the peaks of
+  each such stretch — the rows nearer to their bound than both neighbours (:func:`_peaks`:
+  a path that hugs its trust region touches it at its peaks; ``energy_optimal``'s two-link
+  arm on its 5 ms grid ends with 1340 of its 2680 trust rows within 1 % of the bound and
+  57 active). Of the rows its step breaks, the peaks of each violated stretch join and it
+  is solved again from its own multipliers (``dual_start``), until its step meets every
+  row — so it is the step of the QP with every row. The next iteration starts from this
+  working set.
 - **Globalisation:** an Armijo backtracking line search on the ℓ₁ merit function
   ``J + ν Σ max(0, violation)`` (``ν`` above the largest multiplier; N&W §18.3).
 - **Termination at the requested relative tolerance:** ``optimal`` when every row holds
@@ -53,7 +57,8 @@ from typing import TYPE_CHECKING, NamedTuple
 
 import daqp
 import numpy as np
-from scipy.linalg import solve_triangular
+from scipy.linalg import cholesky, solve_triangular
+from scipy.linalg.blas import dsyrk as syrk
 from tqdm.auto import tqdm
 
 from cbopt.checks import FloatArray
@@ -79,8 +84,8 @@ MAX_ADDITIONS = 12
 
 class _Point(NamedTuple):
     """An iterate: weights ``w``, cost ``J``, every row's value, the torques ``T``
-    (``(n, n_tau)``) and their Jacobian ``∂vec(T)/∂w`` (``(n n_tau, n_w)``, ``T``
-    row-major)."""
+    (``(n, n_tau)``) and their Jacobian ``∂vec(T)/∂w`` (``(n n_tau, n_w)``, ``vec``
+    column-major: a torque joint's samples are consecutive rows)."""
 
     w: FloatArray
     cost: float
@@ -113,9 +118,9 @@ class GaussNewtonSQP:
         self._A, self._b = A, b
         n, n_tau = problem.amap.t.size, problem.joints.n_tau
         index, lo, hi = [np.zeros(0, dtype=np.intp)], [lower], [upper]
-        for group in problem.nonlinear_constraints:  # entries of T (n, n_tau) row-major
+        for group in problem.nonlinear_constraints:  # entries of T (n, n_tau) column-major
             cols = np.asarray(group.columns, dtype=np.intp)
-            index.append((np.arange(n)[None, :] * n_tau + cols[:, None]).ravel())
+            index.append((cols[:, None] * n + np.arange(n)[None, :]).ravel())
             lo.append(group.lower)
             hi.append(group.upper)
         self._torque_rows = np.concatenate(index)
@@ -127,6 +132,7 @@ class GaussNewtonSQP:
         amap = problem.amap
         self._maps = (amap.Sx, amap.Sv, amap.Sa)
         self._root = np.sqrt(problem.quadrature / problem.energy_scale)  # √(c_k / E(w₀))
+        self._roots = np.tile(self._root, n_tau)[:, None]  # per row of vec(T)
         self._trust = 2.0 * problem.trust_weight / problem.n_weights
         self._w0 = problem.weights.T.ravel()
 
@@ -145,48 +151,49 @@ class GaussNewtonSQP:
         r = tau * self._root[:, None]
         step = w - self._w0
         cost = float(np.sum(r * r)) + 0.5 * self._trust * float(step @ step)
-        values = np.concatenate([self._A @ w + self._b, tau.ravel()[self._torque_rows]])
+        values = np.concatenate([self._A @ w + self._b, tau.T.ravel()[self._torque_rows]])
         return _Point(w, cost, values, tau, self._jacobian(blocks))
 
     def _excess(self, values: FloatArray) -> FloatArray:
         return np.maximum(self._lower - values, 0.0) + np.maximum(values - self._upper, 0.0)
 
     def _jacobian(self, blocks: tuple[FloatArray, FloatArray, FloatArray]) -> FloatArray:
-        """``∂vec(T)/∂w`` (``(n n_tau, n_w)``, ``T`` row-major) from the RNEA derivatives
-        ``blocks`` (module docstring)."""
+        """``∂vec(T)/∂w`` (``(n n_tau, n_w)``, ``vec`` column-major) from the RNEA
+        derivatives ``blocks`` (module docstring)."""
         (n, n_tau, n_dof), n_basis = blocks[0].shape, self._maps[0].shape[1]
-        jac = np.zeros((n, n_tau, n_dof, n_basis))
+        jac = np.zeros((n_tau, n, n_dof, n_basis))
         for d, S in zip(blocks, self._maps, strict=True):
-            jac += d[:, :, :, None] * S[:, None, None, :]
-        return jac.reshape(n * n_tau, n_dof * n_basis)
+            jac += d.transpose(1, 0, 2)[:, :, :, None] * S[None, :, None, :]
+        return jac.reshape(n_tau * n, n_dof * n_basis)
 
     # ------------------------------------------------------------------ the QP
     def _step(self, p: _Point, working: np.ndarray, multipliers: FloatArray) -> _Step:
         """The Gauss–Newton QP step at ``p`` over every row (module docstring), screened and
         warm-started from the rows ``working`` and their ``multipliers``."""
         jac = p.jac
-        jr = jac * np.repeat(self._root, self.problem.joints.n_tau)[:, None]
-        r = p.tau * self._root[:, None]
-        H = 2.0 * (jr.T @ jr)
+        jr = jac * self._roots
+        r = (p.tau * self._root[:, None]).T.ravel()
+        H = syrk(2.0, jr.T, lower=1)  # the lower triangle of 2 JᵣᵀJᵣ (no copy: Fortran order)
         H[np.diag_indices_from(H)] += self._trust
-        g = 2.0 * (jr.T @ r.ravel()) + self._trust * (p.w - self._w0)
+        g = 2.0 * (jr.T @ r) + self._trust * (p.w - self._w0)
         G = self._G  # every row's Jacobian: the linear rows' constant, the torque rows' now
         G[self._A.shape[0] :] = jac[self._torque_rows]
         lo, hi = self._lower - p.values, self._upper - p.values
         gap = np.minimum(-lo, hi)
         screening = self.settings.screening
-        keep = self._equal | working | (gap <= screening * self._width) | (screening >= 1.0)
+        near = np.maximum(screening * self._width - gap, 0.0)  # depth into the band
+        keep = self._equal | working | _peaks(near, 0.0) | (screening >= 1.0)
         tol = self.settings.feasibility_tolerance
         # the least-distance form: H = L Lᵀ, u = Lᵀd + L⁻¹g, min ½‖u‖² s.t. the rows of
         # M = G L⁻ᵀ shifted by M L⁻¹g (the products by BLAS, not in DAQP's setup)
-        L = np.linalg.cholesky(H)
-        h = solve_triangular(L, g, lower=True)
+        L = cholesky(H, lower=True, overwrite_a=True, check_finite=False)
+        h = solve_triangular(L, g, lower=True, check_finite=False)
         lam, start = np.zeros(G.shape[0]), multipliers.copy()
         d, status = np.zeros_like(p.w), "QP: no solve"
         M_all, done = np.empty_like(G), np.zeros(G.shape[0], dtype=bool)
         for addition in range(MAX_ADDITIONS + 1):
             new = np.flatnonzero(keep & ~done)  # rows of M not computed yet
-            M_all[new] = solve_triangular(L, G[new].T, lower=True).T
+            M_all[new] = solve_triangular(L, G[new].T, lower=True, check_finite=False).T
             done[new] = True
             rows = np.flatnonzero(keep)
             M = M_all[rows]
@@ -200,7 +207,7 @@ class GaussNewtonSQP:
             if flag != 1:
                 status = f"QP failed (DAQP exit flag {flag})"
                 return _Step(np.zeros_like(p.w), lam, 0.0, 0.0, status)
-            d = solve_triangular(L, u - h, lower=True, trans="T")
+            d = solve_triangular(L, u - h, lower=True, trans="T", check_finite=False)
             lam[:] = 0.0
             lam[rows] = info["lam"]
             start = lam.copy()
@@ -212,8 +219,8 @@ class GaussNewtonSQP:
             keep |= _peaks(over, tol)
             if addition == MAX_ADDITIONS - 1:
                 keep[:] = True
-        slope = float(g @ d)
-        return _Step(d, lam, slope, -(slope + 0.5 * float(d @ H @ d)), status)
+        slope, curvature = float(g @ d), float(np.sum((L.T @ d) ** 2))  # dᵀHd = ‖Lᵀd‖²
+        return _Step(d, lam, slope, -(slope + 0.5 * curvature), status)
 
     # ------------------------------------------------------------------ the iterations
     def solve(self, start: FloatArray | None = None) -> NlpOutcome:
@@ -278,10 +285,10 @@ class GaussNewtonSQP:
 
 
 def _peaks(over: FloatArray, tol: float) -> np.ndarray:
-    """The rows broken by more than ``tol`` whose excess ``over`` is at least their
-    neighbours' in row order (an every-sample group's rows are consecutive samples: the
-    peaks of a violated stretch, the rows that become active; the rest of the stretch is
-    added only if the next step still breaks it)."""
+    """The rows with ``over`` (an excess over a bound, or the depth into the screening band)
+    above ``tol`` and at least their neighbours' in row order (an every-sample group's rows
+    are consecutive samples: the peaks of a stretch, the rows that become active; the rest
+    of the stretch joins only if a step breaks it)."""
     padded = np.r_[0.0, over, 0.0]
     return (over > tol) & (over >= padded[:-2]) & (over >= padded[2:])
 

@@ -157,9 +157,7 @@ def merged_linear_rows(problem: EnergyProblem) -> tuple[Any, ...]:
     ``source[i]`` is the merged row of original row ``i``."""
     rows = problem.linear_rows
     stacked = np.ascontiguousarray(np.c_[rows.A, rows.b])
-    first: dict[bytes, int] = {}  # a row's bytes → its merged row (hashing: no sort)
-    source = np.fromiter((first.setdefault(r.tobytes(), len(first)) for r in stacked),
-                         dtype=np.intp, count=len(stacked))  # fmt: skip
+    source = _row_classes(stacked)
     unique = stacked[np.unique(source, return_index=True)[1]]
     lower, upper = np.full(len(unique), -np.inf), np.full(len(unique), np.inf)
     np.maximum.at(lower, source, rows.lower)
@@ -167,6 +165,23 @@ def merged_linear_rows(problem: EnergyProblem) -> tuple[Any, ...]:
     if (lower > upper).any():
         return rows.A, rows.b, rows.lower, rows.upper, np.arange(rows.b.size)
     return unique[:, :-1], unique[:, -1], lower, upper, source
+
+
+def _row_classes(rows: FloatArray) -> np.ndarray:
+    """Each row's class, equal rows one class, classes numbered in the order of
+    their first row: grouped by a projection of the rows (one sort), checked exactly,
+    by hashing each row's bytes only if two different rows share a projection."""
+    key = rows @ np.sqrt(np.arange(2.0, rows.shape[1] + 2.0))  # irrational weights
+    _, first, inverse = np.unique(key, return_index=True, return_inverse=True)
+    order = np.argsort(first)
+    rank = np.empty_like(order)
+    rank[order] = np.arange(order.size)
+    source = rank[inverse.ravel()]
+    if np.array_equal(rows, rows[first[inverse.ravel()]]):
+        return source
+    seen: dict[bytes, int] = {}
+    return np.fromiter((seen.setdefault(r.tobytes(), len(seen)) for r in rows),
+                       dtype=np.intp, count=len(rows))  # fmt: skip
 
 
 def _linear_part(problem: EnergyProblem, w: ca.MX) -> tuple[ca.MX, FloatArray, FloatArray]:

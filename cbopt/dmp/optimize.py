@@ -123,9 +123,10 @@ class EnergySettings:
       1 s movement with 50 Gaussians), or the DMP's own step if coarser. The NLP grows
       with the samples (on the uBot arm: 1 s at 10 ms, 3 s at 5 ms, 15 s at 1 ms).
     - ``screening``: each QP of the Gauss–Newton SQP holds the equalities, the last
-      working set and the rows within this fraction of their bound width of a bound; the
-      rows its step breaks join and it is solved again, so its step is that of the QP with
-      every row (:mod:`cbopt.dmp.energy_gn`); ``1`` keeps every row.
+      working set and, of the rows within this fraction of their bound width of a bound,
+      those nearer to it than their neighbouring samples' rows; the rows its step breaks
+      join and it is solved again, so its step is that of the QP with every row
+      (:mod:`cbopt.dmp.energy_gn`); ``1`` keeps every row.
     - ``progress`` shows a tqdm bar of the iterations when a solve lasts over 0.5 s;
       ``verbose`` prints the solver's own log.
     """
