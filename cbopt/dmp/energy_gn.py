@@ -289,8 +289,10 @@ def _peaks(over: FloatArray, tol: float) -> np.ndarray:
     above ``tol`` and at least their neighbours' in row order (an every-sample group's rows
     are consecutive samples: the peaks of a stretch, the rows that become active; the rest
     of the stretch joins only if a step breaks it)."""
-    padded = np.r_[0.0, over, 0.0]
-    return (over > tol) & (over >= padded[:-2]) & (over >= padded[2:])
+    peaks = over > tol
+    peaks[1:] &= over[1:] >= over[:-1]
+    peaks[:-1] &= over[:-1] >= over[1:]
+    return peaks
 
 
 def solve_gauss_newton(

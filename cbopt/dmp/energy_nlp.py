@@ -156,7 +156,7 @@ def merged_linear_rows(problem: EnergyProblem) -> tuple[Any, ...]:
     solve ends outside them and the elastic LP names the groups that conflict;
     ``source[i]`` is the merged row of original row ``i``."""
     rows = problem.linear_rows
-    stacked = np.ascontiguousarray(np.c_[rows.A, rows.b])
+    stacked = np.concatenate([rows.A, rows.b[:, None]], axis=1)
     source = _row_classes(stacked)
     unique = stacked[np.unique(source, return_index=True)[1]]
     lower, upper = np.full(len(unique), -np.inf), np.full(len(unique), np.inf)

@@ -41,6 +41,7 @@ import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
 from functools import cached_property
+from itertools import chain, repeat
 from typing import Any, NamedTuple, cast
 
 import numpy as np
@@ -254,7 +255,7 @@ class EnergyProblem:
         b = values(Signals(a.ox, a.ov, a.oa, None), 1)[:, 0]
         lower = np.concatenate([g.lower for g in groups] or [np.zeros(0)])
         upper = np.concatenate([g.upper for g in groups] or [np.zeros(0)])
-        names = tuple(g.name for g in groups for _ in range(g.lower.size))
+        names = tuple(chain.from_iterable(repeat(g.name, g.lower.size) for g in groups))
         return LinearRows(A, b, lower, upper, names)
 
     def linear_conflicts(self, tolerance: float) -> list[str]:

@@ -45,8 +45,9 @@ active velocity limit is exceeded by 1.2 % between the samples; optimised on the
 
 from __future__ import annotations
 
+import math
 import time as _time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from enum import StrEnum
 from types import MappingProxyType
@@ -59,7 +60,13 @@ from cbopt.checks import FloatArray, positive
 from cbopt.dmp.dmp import DMP, DMPTrajectory
 from cbopt.dmp.energy_gn import solve_gauss_newton
 from cbopt.dmp.energy_nlp import NlpOutcome, restore_torque_limits, solve
-from cbopt.dmp.energy_problem import OBJECTIVES, EnergyProblem, build_problem, numpy_ops
+from cbopt.dmp.energy_problem import (
+    OBJECTIVES,
+    EnergyProblem,
+    build_problem,
+    default_step,
+    numpy_ops,
+)
 from cbopt.dmp.subgoals import Subgoal
 from cbopt.dynamics import DrivenJoints
 from cbopt.dynamics.payload import Payload
@@ -127,6 +134,14 @@ class EnergySettings:
       those nearer to it than their neighbouring samples' rows; the rows its step breaks
       join and it is solved again, so its step is that of the QP with every row
       (:mod:`cbopt.dmp.energy_gn`); ``1`` keeps every row.
+    - ``coarse_start``: on a grid finer than the default step by a factor ``c ≥ 2`` (an
+      explicit ``dt``), the Gauss–Newton SQP first solves the same request on the grid
+      ``c dt`` and starts from its optimum (when that solve succeeds; the result's
+      ``iterations`` count both). Its iterations are ``c`` times cheaper, and on the fine
+      grid few are left: ``energy_optimal``'s two-link arm (a 6.7 s movement, 5 ms grid)
+      took 15 iterations from the learned weights, and 11 on the 30 ms grid + 5 from
+      there, ending lower (J 0.7176310 against 0.7176366). ``False``: always start from
+      the learned weights.
     - ``progress`` shows a tqdm bar of the iterations when a solve lasts over 0.5 s;
       ``verbose`` prints the solver's own log.
     """
@@ -144,6 +159,7 @@ class EnergySettings:
     feasibility_tolerance: float = 1e-7
     samples_per_basis: int = 4
     screening: float = 0.25
+    coarse_start: bool = True
     progress: bool = True
     verbose: bool = False
 
@@ -329,29 +345,33 @@ def optimize_energy(
         raise InputError(
             f"a payload needs dynamics='pinocchio'; the {settings.dynamics} RNEA does not model one"
         )
-    problem = build_problem(
-        dmp,
-        driven,
-        subgoals,
-        x0=x0,
-        goal=goal,
-        tau=tau,
-        dt=dt,
-        torque_limits=torque_limits,
-        objective=settings.objective,
-        smoothing=settings.power_smoothing,
-        trust_weight=settings.trust_weight,
-        samples_per_basis=settings.samples_per_basis,
-        max_deviation=settings.max_deviation,
-        payload=payload,
-    )
+
+    def build(step: float | None) -> EnergyProblem:
+        return build_problem(
+            dmp,
+            driven,
+            subgoals,
+            x0=x0,
+            goal=goal,
+            tau=tau,
+            dt=step,
+            torque_limits=torque_limits,
+            objective=settings.objective,
+            smoothing=settings.power_smoothing,
+            trust_weight=settings.trust_weight,
+            samples_per_basis=settings.samples_per_basis,
+            max_deviation=settings.max_deviation,
+            payload=payload,
+        )
+
+    problem = build(dt)
     if problem.problems:
         message = "infeasible before solving: " + "; ".join(problem.problems)
         return _result(
             problem, problem.weights, _Verdict(EnergyStatus.INFEASIBLE, message, 0), settings, start
         )
     try:
-        weights, verdict = _solve(problem, settings)
+        weights, verdict = _solve(problem, settings, _coarse_problem(build, problem, settings))
     except RuntimeError as exc:  # CasADi reports a breakdown of a plug-in this way
         weights, verdict = problem.weights, _Verdict(EnergyStatus.FAILED, f"solver error: {exc}", 0)
     return _result(problem, weights, verdict, settings, start)
@@ -368,19 +388,49 @@ def _violated(problem: EnergyProblem, weights: FloatArray, tolerance: float) -> 
     return {k: v for k, v in problem.violations(signals).items() if v > tolerance}
 
 
+def _gauss_newton(settings: EnergySettings) -> bool:
+    """Whether ``settings`` solve by the structured Gauss–Newton SQP: the torque objective
+    with Pinocchio's dynamics and ``sqp`` (:mod:`cbopt.dmp.energy_gn`)."""
+    return (settings.nlp_solver, settings.dynamics, settings.objective) == (
+        "sqp",
+        "pinocchio",
+        "torque",
+    )
+
+
 def _solve_nlp(
     problem: EnergyProblem, settings: EnergySettings, start: FloatArray | None = None
 ) -> NlpOutcome:
-    """The structured Gauss–Newton SQP for the torque objective with Pinocchio's dynamics
-    and ``sqp`` (:mod:`cbopt.dmp.energy_gn`), the general NLP otherwise."""
-    structured = (settings.nlp_solver, settings.dynamics, settings.objective)
-    if structured == ("sqp", "pinocchio", "torque"):
+    """The structured Gauss–Newton SQP (:func:`_gauss_newton`), the general NLP otherwise."""
+    if _gauss_newton(settings):
         return solve_gauss_newton(problem, settings, start)
     return solve(problem, settings, start)
 
 
-def _solve(problem: EnergyProblem, settings: EnergySettings) -> tuple[FloatArray, _Verdict]:
-    """Solve, and when the solution breaks a constraint, find out why:
+def _coarse_problem(
+    build: Callable[[float], EnergyProblem], problem: EnergyProblem, settings: EnergySettings
+) -> EnergyProblem | None:
+    """The same request on the grid ``c dt`` whose solution starts the Gauss–Newton SQP
+    (``settings.coarse_start``): ``c`` the largest integer with ``c dt`` at most the default
+    step (:func:`~cbopt.dmp.energy_problem.default_step`, ``samples_per_basis`` samples per
+    Gaussian); ``None`` when ``c < 2``, for the general NLP, or when the coarse request
+    is obviously infeasible."""
+    if not (settings.coarse_start and _gauss_newton(settings)):
+        return None
+    coarsest = default_step(problem.dmp, problem.tau, settings.samples_per_basis)
+    factor = math.floor(coarsest / problem.dt * (1.0 + 1e-9))
+    if factor < 2:
+        return None
+    coarse = build(factor * problem.dt)
+    return None if coarse.problems else coarse
+
+
+def _solve(
+    problem: EnergyProblem, settings: EnergySettings, coarse: EnergyProblem | None = None
+) -> tuple[FloatArray, _Verdict]:
+    """Solve — from the optimum on the ``coarse`` grid when there is one and its solve
+    succeeds (:func:`_coarse_problem`), else from the learned weights — and when the
+    solution breaks a constraint, find out why:
 
     1. the elastic LP of the linear groups names the ones that conflict (infeasible);
     2. otherwise the torque limits are to blame: the restoration NLP finds the least
@@ -388,8 +438,15 @@ def _solve(problem: EnergyProblem, settings: EnergySettings) -> tuple[FloatArray
        the energy NLP is solved again from the restored weights.
     """
     tol = settings.feasibility_tolerance
-    outcome = _solve_nlp(problem, settings)
-    iterations = outcome.iterations
+    start, iterations, origin = None, 0, ""
+    if coarse is not None:
+        first = _solve_nlp(coarse, settings)
+        iterations = first.iterations
+        if first.success:
+            start = first.weights
+            origin = f", from the optimum on the {coarse.dt:g} s grid ({first.iterations} there)"
+    outcome = _solve_nlp(problem, settings, start)
+    iterations += outcome.iterations
     if not np.isfinite(outcome.weights).all():
         return problem.weights, _Verdict(
             EnergyStatus.FAILED, f"solver: {outcome.status}, non-finite weights", iterations
@@ -409,7 +466,7 @@ def _solve(problem: EnergyProblem, settings: EnergySettings) -> tuple[FloatArray
         outcome = _solve_nlp(problem, settings, start=restored.outcome.weights)
         iterations += outcome.iterations
         violated = _violated(problem, outcome.weights, tol)
-    summary = f"solver: {outcome.status} after {iterations} iterations"
+    summary = f"solver: {outcome.status} after {iterations} iterations{origin}"
     if not violated:
         status = EnergyStatus.OPTIMAL if outcome.success else EnergyStatus.STOPPED
         return outcome.weights, _Verdict(status, summary, iterations)
