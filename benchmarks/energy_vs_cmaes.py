@@ -1,17 +1,21 @@
 """cbopt's energy optimiser against CMA-ES (dmpbbo's black-box anchor) on the same problem.
 
-Three cases: the two-link arm swinging up past two subgoals, the uBot's right arm (4 DOF,
+Four cases: the two-link arm swinging up past two subgoals, the uBot's right arm (4 DOF,
 the other joints held) reaching past a pre-grasp subgoal, and the Panda's 7-DOF arm past
 two subgoals (cbopt only: CMA-ES in 350 dimensions does not come near in its budget); 50
 Gaussians per DOF, a 10 ms grid, the default trust region (every joint within 0.3 rad of
-the learned movement). Both optimisers minimise the same cost,
+the learned movement) — and ``energy_optimal``'s own two-link case, its DMP learned from
+the CB demonstration (a 6.7 s movement) on that problem's 5 ms grid, the solve that
+problem times (cbopt only). Both optimisers minimise the same cost,
 ``E(w)/E(w₀) + λ ‖w − w₀‖²/n_w`` with ``E`` the torque energy from Pinocchio's RNEA
 (:mod:`cbopt.dmp.energy_problem`), under the same constraints:
 
 - cbopt: :func:`cbopt.dmp.optimize.optimize_energy` (the Gauss–Newton SQP over DAQP,
   rows screened, warm-started, stopped at ``relative_tolerance``: :mod:`cbopt.dmp.energy_gn`);
   its optimum ``J*`` is the reference. Beside it the same SQP with every row in every QP
-  (``screening=1``) and with ``relative_tolerance=1e-10`` (how far above the optimum the
+  (``screening=1``), from the learned weights (``coarse_start=False``: where the grid is
+  finer than the default step, the default starts from the coarser grid's optimum) and
+  with ``relative_tolerance=1e-10`` (how far above the optimum the
   default tolerance stops), and, on the two smaller arms, IPOPT on CasADi's general NLP of
   the same problem (the Pinocchio callback, its Gauss–Newton Hessian; run once; too slow on
   the Panda; CasADi's ``sqpmethod`` with its eigenvalue convexification reports
@@ -28,8 +32,8 @@ cbopt, its SQP iterations, each one rollout with derivatives) until the cost is 
 ``FEASIBLE`` (1e-3, in rad, rad/s or N·m — cbopt's solution meets them to 1e-7; cbopt's
 row is its whole solve: the full-solve time is its time to 1 %). Times are medians of 5
 solves, cbopt's variants interleaved. CMA-ES gets a budget of rollouts; when it runs out
-before 1 %, the speed-up printed is a lower bound. Aims: ≤ 0.2 s on the two-link arm,
-≤ 1 s on the uBot arm, ≤ 5 s and ``optimal`` on the Panda, ≥ 30× faster than CMA-ES.
+before 1 %, the speed-up printed is a lower bound. Aims: ≤ 0.2 s on the two-link arm (both
+grids), ≤ 1 s on the uBot arm, ≤ 5 s and ``optimal`` on the Panda, ≥ 30× faster than CMA-ES.
 Run: ``python benchmarks/energy_vs_cmaes.py``.
 """
 
@@ -58,6 +62,8 @@ from cbopt.dmp.optimize import EnergySettings, optimize_energy
 from cbopt.dmp.subgoals import Subgoal
 from cbopt.dynamics import DrivenJoints
 from cbopt.model import RobotModel
+from problems import energy_optimal
+from problems.energy_optimal import two_link_demonstration
 
 DT = 0.01
 FEASIBLE = 1e-3
@@ -65,6 +71,7 @@ WITHIN = 0.01
 MILESTONES = (0.10, 0.05, WITHIN)  # gaps to J* reported on the way
 SETTINGS = EnergySettings(progress=False)
 UNSCREENED = dataclasses.replace(SETTINGS, screening=1.0)
+COLD = dataclasses.replace(SETTINGS, coarse_start=False)
 REPEAT = 5
 PENALTY = 1e4  # ρ: a violation of 0.01 costs 1 (the learned movement's energy)
 SIGMA0 = 0.3  # CMA-ES initial step in the null-space coordinates (rad, like the weights)
@@ -78,6 +85,7 @@ class Case(NamedTuple):
     joints: str | None
     budget: int
     reference: bool = True
+    dt: float = DT
 
 
 def _reach(x0: np.ndarray, goal: np.ndarray, detour: np.ndarray, duration: float):
@@ -104,6 +112,8 @@ def cases() -> list[Case]:
     panda_subgoals = tuple(
         Subgoal(s, xp[round(s * 1000)], 0.02, name=n) for n, s in (("via", 0.6), ("pre-grasp", 1.4))
     )
+    arm_settings = energy_optimal.Settings()  # energy_optimal's own two-link case
+    arm_demo = two_link_demonstration(arm_settings)
     return [
         Case("two-link arm", arm, DMP(2).fit(t, x), arm_subgoals, None, 50_000),
         Case(
@@ -115,6 +125,7 @@ def cases() -> list[Case]:
             30_000,
         ),
         Case("Panda arm", panda, DMP(7).fit(tp, xp), panda_subgoals, "arm", 0, reference=False),
+        Case("two-link 5 ms", *arm_demo, None, 0, reference=False, dt=arm_settings.arm_dt),
     ]
 
 
@@ -129,7 +140,8 @@ class Reference(NamedTuple):
 
 class Ours(NamedTuple):
     """cbopt's median seconds, iterations, status and optimal cost ``J*``, the same for the
-    unscreened SQP, the tightly converged cost and IPOPT's run (``None``: not run)."""
+    unscreened SQP and the cold start (``coarse_start=False``), the tightly converged cost
+    and IPOPT's run (``None``: not run)."""
 
     seconds: float
     iterations: int
@@ -137,21 +149,25 @@ class Ours(NamedTuple):
     optimum: float
     unscreened_seconds: float
     unscreened_optimum: float
+    cold_seconds: float
+    cold_iterations: int
+    cold_optimum: float
     tight_optimum: float
     reference: Reference | None
 
 
 def ours(case: Case) -> Ours:
-    """cbopt (screened and unscreened, interleaved, ``REPEAT`` times each): medians."""
+    """cbopt (default, unscreened and cold-started, interleaved, ``REPEAT`` times each):
+    medians."""
     problem = _problem(case)
     ops = numpy_ops(problem.joints)
-    times: dict[EnergySettings, list[float]] = {SETTINGS: [], UNSCREENED: []}
+    times: dict[EnergySettings, list[float]] = {SETTINGS: [], UNSCREENED: [], COLD: []}
     last = {}
     for _ in range(REPEAT):
         for settings in times:
             start = time.perf_counter()
             result = optimize_energy(case.dmp, case.robot, case.subgoals, joints=case.joints,
-                                     dt=DT, settings=settings)  # fmt: skip
+                                     dt=case.dt, settings=settings)  # fmt: skip
             times[settings].append(time.perf_counter() - start)
             assert result.success, result.message
             last[settings] = result
@@ -160,7 +176,7 @@ def ours(case: Case) -> Ours:
         W = last[settings].dmp.weights.T
         return float(problem.cost(W, problem.signals(W, ops), ops))
 
-    tight = optimize_energy(case.dmp, case.robot, case.subgoals, joints=case.joints, dt=DT,
+    tight = optimize_energy(case.dmp, case.robot, case.subgoals, joints=case.joints, dt=case.dt,
                             settings=dataclasses.replace(SETTINGS, relative_tolerance=1e-10,
                                                          max_iterations=500))  # fmt: skip
     W = tight.dmp.weights.T
@@ -176,6 +192,7 @@ def ours(case: Case) -> Ours:
     result = last[SETTINGS]
     return Ours(statistics.median(times[SETTINGS]), result.iterations, str(result.status),
                 cost(SETTINGS), statistics.median(times[UNSCREENED]), cost(UNSCREENED),
+                statistics.median(times[COLD]), last[COLD].iterations, cost(COLD),
                 tight_cost, reference)  # fmt: skip
 
 
@@ -188,7 +205,7 @@ def _problem(case: Case) -> EnergyProblem:
         x0=None,
         goal=None,
         tau=None,
-        dt=DT,
+        dt=case.dt,
         torque_limits=None,
         objective="torque",
         smoothing=SETTINGS.power_smoothing,
@@ -285,6 +302,12 @@ def main() -> None:
             + f"{mine.unscreened_seconds:7.3f}s full solve, J gap {gap:+.1e}, "
             + f"screening {mine.unscreened_seconds / mine.seconds:.1f}× faster"
         )
+        if mine.cold_iterations != mine.iterations or mine.cold_optimum != mine.optimum:
+            gap = mine.cold_optimum / mine.optimum - 1
+            slower = mine.cold_seconds / mine.seconds
+            print(f"{'':<15} {'cold':<10} {mine.cold_optimum:8.5f}  {mine.cold_seconds:7.3f}s "
+                  f"{mine.cold_iterations} iterations from the learned weights (no coarse "
+                  f"start), J gap {gap:+.1e}, {slower:.1f}× slower")  # fmt: skip
         print(f"{'':<15} {'tight':<10} {mine.tight_optimum:8.5f}  relative_tolerance 1e-10: "
               f"the default stops {mine.optimum / mine.tight_optimum - 1:+.1e} above")  # fmt: skip
         ref = mine.reference

@@ -239,8 +239,10 @@ def _execute(robot: RobotModel, rollout: Trajectory, settings: Settings) -> SimT
     return run.trajectory
 
 
-def two_link(settings: Settings) -> Case:
-    """The two-link arm case (module docstring, 1)."""
+def two_link_demonstration(settings: Settings) -> tuple[RobotModel, DMP, tuple[Subgoal, ...]]:
+    """The two-link arm, the DMP learned from its CB demonstration (the reach through the
+    via point, its quiescent tail cut) and the subgoals detected in it: what the two-link
+    case optimises (``benchmarks/energy_vs_cmaes.py`` times that solve too)."""
     robot = robots.load("two_link_arm")
     program = reach_program(robot, "tip", _tip(settings.target), via=[_tip(settings.via)],
                             tau="arm", settings=settings.reach,
@@ -252,6 +254,12 @@ def two_link(settings: Settings) -> Case:
                                                 xdd=traj.a[cut.index])  # fmt: skip
     subgoals = detect_subgoals(traj.t, traj.q, demo.controller_events(),
                                time_map=lambda t: cut.map_time(t) - cut.t[0])  # fmt: skip
+    return robot, dmp, subgoals
+
+
+def two_link(settings: Settings) -> Case:
+    """The two-link arm case (module docstring, 1)."""
+    robot, dmp, subgoals = two_link_demonstration(settings)
     result = optimize_energy(dmp, robot, subgoals, dt=settings.arm_dt, settings=settings.arm_energy)
     before = _execute(robot, result.trajectory_before, settings)
     after = _execute(robot, result.trajectory, settings)
