@@ -15,7 +15,10 @@ the same 1400 rows again) and stops only at an absolute stationarity tolerance:
 - **Affine kinematics, sample-local dynamics.** ``X = Sx W + ox`` … are constant, so the
   residuals' Jacobian is ``∂T[k, i]/∂W[b, j] = ∂τ_i/∂x_j Sx[k, b] + ∂τ_i/∂ẋ_j Sv[k, b] +
   ∂τ_i/∂ẍ_j Sa[k, b]`` from Pinocchio's RNEA derivatives at each sample — one sweep per
-  iteration, no automatic differentiation; the constant rows are built once per problem.
+  iterate, which leaves the torques too (``computeRNEADerivatives`` runs the RNEA; every
+  trial point of the line search is evaluated with its Jacobian, since the first is
+  nearly always accepted and then it is the next QP's), no automatic differentiation;
+  the constant rows are built once per problem.
 - **Gauss–Newton QPs, condensed and dense.** Each iteration solves, with DAQP, the convex QP
   of the step ``d``::
 
@@ -38,6 +41,17 @@ the same 1400 rows again) and stops only at an absolute stationarity tolerance:
   is solved again from its own multipliers (``dual_start``), until its step meets every
   row — so it is the step of the QP with every row. The next iteration starts from this
   working set.
+- **Why a fine grid takes iterations.** Where the energy is concave in the path (gravity
+  torques, ``d²cos²q/dq² < 0``) the optimum presses the path against its trust region:
+  on ``energy_optimal``'s two-link arm (5 ms grid) a joint stays within 1 % of the
+  bound along nearly the whole movement, touching it at some 28 sampled peaks, and the
+  exact Hessian there is indefinite (eigenvalues −6e-3 … 1e-3). Each step moves the
+  touching samples by one or two; the full steps are always accepted yet decrease the cost
+  about twice as much as the convex model predicts, and the predicted decrease falls
+  slowly: 15 iterations to ``1e-5`` from the learned weights (11 with the exact Hessian,
+  its eigenvalues clipped, by finite differences — no gain for their cost). Started from
+  the optimum on a coarser grid (``settings.coarse_start``, :mod:`cbopt.dmp.optimize`)
+  the peaks are nearly in place: 5 iterations.
 - **Globalisation:** an Armijo backtracking line search on the ℓ₁ merit function
   ``J + ν Σ max(0, violation)`` (``ν`` above the largest multiplier; N&W §18.3).
 - **Termination at the requested relative tolerance:** ``optimal`` when every row holds
@@ -46,7 +60,7 @@ the same 1400 rows again) and stops only at an absolute stationarity tolerance:
   KKT point) and the Gauss–Newton estimate of ``J(w) − J(w*)``; where the torques'
   curvature, which Gauss–Newton leaves out, lowers the cost faster than the model says it
   underestimates (measured: ``energy_optimal``'s two-link arm on its 5 ms grid stopped at
-  ``1e-5`` with the cost 5.6e-5 above the optimum found at ``1e-9``). Otherwise it stops
+  ``1e-5`` with the cost 4.7e-5 above the optimum found at ``1e-10``). Otherwise it stops
   at ``max_iterations`` or when the line search cannot decrease the merit function; the
   outcome's ``status`` names the criterion.
 """

@@ -18,12 +18,14 @@ linear and only the torques are nonlinear. A trust region keeps every driven joi
 held load (:class:`~cbopt.dynamics.Payload`) is in the torques over its interval. The NLP
 is solved by a Gauss–Newton SQP built once per problem (:mod:`cbopt.dmp.energy_gn`: the
 Hessian from Pinocchio's analytical RNEA derivatives, dense least-distance QPs solved by
-DAQP over the rows near their bounds, warm-started from the last active set, and a stop at
-``settings.relative_tolerance``): 0.04 s on a two-link arm, 0.07 s on a 4-DOF uBot arm,
-3 s on a 7-DOF Panda with two subgoals (10 ms grid, medians on a shared 2-core machine;
-CasADi's ``sqpmethod`` before: 0.08 s, 0.7–1.4 s, 20–25 s), over a thousand times faster
-than CMA-ES
-(``benchmarks/energy_vs_cmaes.py``).
+DAQP over the rows near their bounds, warm-started from the last active set, a stop at
+``settings.relative_tolerance``, and on a grid finer than the default step a start from
+the optimum on a coarser one): 0.01 s on a two-link arm, 0.1 s on a 4-DOF uBot arm,
+0.55 s on a 7-DOF Panda with two subgoals (10 ms grid), 0.23 s on ``energy_optimal``'s
+two-link arm on its 5 ms grid (a 6.7 s movement; 0.57–0.62 s before the coarse start and
+the one-pass dynamics, 0.30 s CPU → 0.17 s) — wall-clock medians on a shared, loaded 2-core
+machine; CasADi's ``sqpmethod`` before: 0.08 s, 0.7–1.4 s, 20–25 s on the 10 ms grids —
+over a thousand times faster than CMA-ES (``benchmarks/energy_vs_cmaes.py``).
 
 An impossible request is a result, not an exception: ``status == "infeasible"`` and the
 message names each conflict — found before solving (a subgoal, the start or the goal
@@ -106,7 +108,8 @@ class EnergySettings:
     - ``solver``: ``"sqp"``, ``"ipopt"``, or ``"auto"``: ``sqp`` for the torque objective
       with ``dynamics="pinocchio"``, the Gauss–Newton SQP of :mod:`cbopt.dmp.energy_gn`
       (each iteration one convex QP; 2, 5 and 11 iterations on the benchmark's two-link,
-      uBot and Panda arms; 15 on ``energy_optimal``'s two-link 5 ms grid), IPOPT
+      uBot and Panda arms; 11 on the 30 ms grid + 5 on ``energy_optimal``'s two-link 5 ms
+      grid, see ``coarse_start``), IPOPT
       otherwise, where the Hessian is indefinite. ``"sqp"`` with another objective or the
       symbolic dynamics is CasADi's ``sqpmethod`` (with the symbolic RNEA's exact Hessian
       it must convexify it and then needs ~80
@@ -122,8 +125,8 @@ class EnergySettings:
       (the result's ``message`` names the criterion that stopped it). With the default
       ``1e-5`` the energies of ``benchmarks/energy_vs_cmaes.py``'s three arms are within
       1.1e-5 of those CasADi's ``sqpmethod`` reached at ``tol_du = 1e-6`` (the solver
-      before); on ``energy_optimal``'s two-link arm (5 ms grid) the cost ends 5.6e-5 above
-      the optimum found at ``1e-9``. ``feasibility_tolerance``: the largest constraint
+      before); on ``energy_optimal``'s two-link arm (5 ms grid) the cost ends 4.7e-5 above
+      the optimum found at ``1e-10``. ``feasibility_tolerance``: the largest constraint
       violation (rad, rad/s, rad/s², N·m) accepted in a solution.
     - ``samples_per_basis``: the default grid (``dt=None``) has this many samples per
       Gaussian of the movement, ``dt = τ / (samples_per_basis · n_basis)`` (5 ms for a
