@@ -78,6 +78,12 @@ from cbopt.model import RobotModel
 DYNAMICS = ("pinocchio", "symbolic")
 SOLVERS = ("auto", "sqp", "ipopt")
 QP_SOLVERS = ("daqp", "qpoases")
+#: The coarse grid of ``EnergySettings.coarse_start`` has this many times the default
+#: step's samples per Gaussian: at the default step itself (×1) ``energy_optimal``'s
+#: two-link arm with a 0.5 rad trust region ended in another local optimum (−44.7 %
+#: energy instead of −47.1 %); with ×2 each point of its Pareto curve is the cold start's
+#: within 0.1 % of the energy.
+COARSE_RESOLUTION = 2
 #: The default trust region ``δ`` (rad): every driven joint stays this close to the learned
 #: movement at every grid sample (:data:`~cbopt.dmp.energy_problem.DEVIATION_GROUP`).
 DEFAULT_DEVIATION = 0.3
@@ -108,7 +114,7 @@ class EnergySettings:
     - ``solver``: ``"sqp"``, ``"ipopt"``, or ``"auto"``: ``sqp`` for the torque objective
       with ``dynamics="pinocchio"``, the Gauss–Newton SQP of :mod:`cbopt.dmp.energy_gn`
       (each iteration one convex QP; 2, 5 and 11 iterations on the benchmark's two-link,
-      uBot and Panda arms; 11 on the 30 ms grid + 5 on ``energy_optimal``'s two-link 5 ms
+      uBot and Panda arms; 11 on the 15 ms grid + 5 on ``energy_optimal``'s two-link 5 ms
       grid, see ``coarse_start``), IPOPT
       otherwise, where the Hessian is indefinite. ``"sqp"`` with another objective or the
       symbolic dynamics is CasADi's ``sqpmethod`` (with the symbolic RNEA's exact Hessian
@@ -137,14 +143,15 @@ class EnergySettings:
       those nearer to it than their neighbouring samples' rows; the rows its step breaks
       join and it is solved again, so its step is that of the QP with every row
       (:mod:`cbopt.dmp.energy_gn`); ``1`` keeps every row.
-    - ``coarse_start``: on a grid finer than the default step by a factor ``c ≥ 2`` (an
-      explicit ``dt``), the Gauss–Newton SQP first solves the same request on the grid
-      ``c dt`` and starts from its optimum (when that solve succeeds; the result's
-      ``iterations`` count both). Its iterations are ``c`` times cheaper, and on the fine
-      grid few are left: ``energy_optimal``'s two-link arm (a 6.7 s movement, 5 ms grid)
-      took 15 iterations from the learned weights, and 11 on the 30 ms grid + 5 from
-      there, ending lower (J 0.7176310 against 0.7176366). ``False``: always start from
-      the learned weights.
+    - ``coarse_start``: on a grid finer than half the default step by a factor ``c ≥ 2``
+      (an explicit ``dt``), the Gauss–Newton SQP first solves the same request on the grid
+      ``c dt`` (:data:`COARSE_RESOLUTION`) and starts from its optimum (when that solve
+      succeeds; the result's ``iterations`` count both). Its iterations are ``c`` times
+      cheaper, and on the fine grid few are left: ``energy_optimal``'s two-link arm (a
+      6.7 s movement, 5 ms grid) took 15 iterations from the learned weights, and 11 on
+      the 15 ms grid + 5 from there, to the same optimum (J within 1e-5). A nonconvex
+      problem can end in another local optimum from another start; ``False``: always
+      start from the learned weights.
     - ``progress`` shows a tqdm bar of the iterations when a solve lasts over 0.5 s;
       ``verbose`` prints the solver's own log.
     """
@@ -414,13 +421,14 @@ def _coarse_problem(
     build: Callable[[float], EnergyProblem], problem: EnergyProblem, settings: EnergySettings
 ) -> EnergyProblem | None:
     """The same request on the grid ``c dt`` whose solution starts the Gauss–Newton SQP
-    (``settings.coarse_start``): ``c`` the largest integer with ``c dt`` at most the default
-    step (:func:`~cbopt.dmp.energy_problem.default_step`, ``samples_per_basis`` samples per
-    Gaussian); ``None`` when ``c < 2``, for the general NLP, or when the coarse request
-    is obviously infeasible."""
+    (``settings.coarse_start``): ``c`` the largest integer with ``c dt`` at most half the
+    default step (:func:`~cbopt.dmp.energy_problem.default_step`: twice
+    ``samples_per_basis`` samples per Gaussian); ``None`` when ``c < 2``, for the general
+    NLP, or when the coarse request is obviously infeasible."""
     if not (settings.coarse_start and _gauss_newton(settings)):
         return None
-    coarsest = default_step(problem.dmp, problem.tau, settings.samples_per_basis)
+    resolution = COARSE_RESOLUTION * settings.samples_per_basis
+    coarsest = default_step(problem.dmp, problem.tau, resolution)
     factor = math.floor(coarsest / problem.dt * (1.0 + 1e-9))
     if factor < 2:
         return None

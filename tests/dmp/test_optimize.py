@@ -291,18 +291,18 @@ def test_a_7_dof_panda_past_two_subgoals_reaches_optimal():
 
 
 def test_a_fine_grid_starts_from_the_coarse_grids_optimum(arm_result):
-    """On a grid 3× finer than the default step the SQP first solves the same request on
-    the default step's grid (``coarse_start``) and ends where the cold start does, every
-    constraint holding; the message names the coarse grid. On the default grid there is
-    no coarser one."""
+    """On a grid 3× finer than half the default step the SQP first solves the same request
+    on that grid (``coarse_start``) and ends where the cold start does, every constraint
+    holding; the message names the coarse grid. On the default grid there is no coarser
+    one."""
     case = two_link()
     slower = tuple(Subgoal(3.0 * sg.time, sg.q, sg.tol, name=sg.name) for sg in case.subgoals)
-    fine = {"tau": 3.0, "dt": 0.005, "subgoals": slower}  # default step 3 s / 200 = 15 ms
+    fine = {"tau": 3.0, "dt": 0.0025, "subgoals": slower}  # default step 3 s / 200 = 15 ms
     warm = _optimise(case, **fine)
     cold = _optimise(case, settings=EnergySettings(progress=False, coarse_start=False), **fine)
     assert warm.status is EnergyStatus.OPTIMAL and cold.status is EnergyStatus.OPTIMAL
-    assert "0.015 s grid" in warm.message and "grid" not in cold.message
+    assert "0.0075 s grid" in warm.message and "grid" not in cold.message
     assert warm.energy_after == pytest.approx(cold.energy_after, rel=1e-4)
     assert max(warm.violations.values()) <= 1e-6
-    assert warm.dt == cold.dt == pytest.approx(0.005)
+    assert warm.dt == cold.dt == pytest.approx(0.0025)
     assert "grid" not in _optimise(case, tau=3.0, dt=None, subgoals=slower).message
