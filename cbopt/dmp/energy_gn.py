@@ -43,15 +43,16 @@ the same 1400 rows again) and stops only at an absolute stationarity tolerance:
   working set.
 - **Why a fine grid takes iterations.** Where the energy is concave in the path (gravity
   torques, ``d²cos²q/dq² < 0``) the optimum presses the path against its trust region:
-  on ``energy_optimal``'s two-link arm (5 ms grid) a joint stays within 1 % of the
-  bound along nearly the whole movement, touching it at some 28 sampled peaks, and the
-  exact Hessian there is indefinite (eigenvalues −6e-3 … 1e-3). Each step moves the
-  touching samples by one or two; the full steps are always accepted yet decrease the cost
-  about twice as much as the convex model predicts, and the predicted decrease falls
-  slowly: 15 iterations to ``1e-5`` from the learned weights (11 with the exact Hessian,
-  its eigenvalues clipped, by finite differences — no gain for their cost). Started from
-  the optimum on a coarser grid (``settings.coarse_start``, :mod:`cbopt.dmp.optimize`)
-  the peaks are nearly in place: 5 iterations.
+  on ``energy_optimal``'s two-link arm (5 ms grid) 1340 of the 2680 trust rows end
+  within 1 % of their bound and 57 are active, mostly pairs of neighbouring samples (the
+  peaks where the path touches the bound), and the exact Hessian is indefinite
+  (eigenvalues −6e-3 … 4e-3). Each step moves the touching samples by one or two; the
+  full steps are always accepted yet decrease the cost about twice as much as the convex
+  model predicts, and the predicted decrease falls slowly: 15 iterations to ``1e-5``
+  from the learned weights (11 with the exact Hessian by finite differences, its
+  eigenvalues clipped — no gain for their cost). Started from the optimum on a coarser
+  grid (``settings.coarse_start``, :mod:`cbopt.dmp.optimize`) the peaks are nearly in
+  place: 5 iterations.
 - **Globalisation:** an Armijo backtracking line search on the ℓ₁ merit function
   ``J + ν Σ max(0, violation)`` (``ν`` above the largest multiplier; N&W §18.3).
 - **Termination at the requested relative tolerance:** ``optimal`` when every row holds

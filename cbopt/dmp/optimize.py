@@ -20,12 +20,13 @@ is solved by a Gauss–Newton SQP built once per problem (:mod:`cbopt.dmp.energy
 Hessian from Pinocchio's analytical RNEA derivatives, dense least-distance QPs solved by
 DAQP over the rows near their bounds, warm-started from the last active set, a stop at
 ``settings.relative_tolerance``, and on a grid finer than the default step a start from
-the optimum on a coarser one): 0.01 s on a two-link arm, 0.1 s on a 4-DOF uBot arm,
-0.55 s on a 7-DOF Panda with two subgoals (10 ms grid), 0.23 s on ``energy_optimal``'s
-two-link arm on its 5 ms grid (a 6.7 s movement; 0.57–0.62 s before the coarse start and
-the one-pass dynamics; CPU 0.39 s → 0.19 s) — wall-clock medians on a shared, loaded 2-core
-machine; CasADi's ``sqpmethod`` before: 0.08 s, 0.7–1.4 s, 20–25 s on the 10 ms grids —
-over a thousand times faster than CMA-ES (``benchmarks/energy_vs_cmaes.py``).
+the optimum on a coarser one): 0.01 s on a two-link arm, 0.05–0.1 s on a 4-DOF uBot arm,
+0.4–0.55 s on a 7-DOF Panda with two subgoals (10 ms grid), 0.19–0.23 s on
+``energy_optimal``'s two-link arm on its 5 ms grid (a 6.7 s movement; 0.41–0.62 s before
+the coarse start and the one-pass dynamics, 0.28 s without the coarse start) — wall-clock
+medians on a shared 2-core machine; CasADi's ``sqpmethod`` before: 0.08 s, 0.7–1.4 s,
+20–25 s on the 10 ms grids — over a thousand times faster than CMA-ES
+(``benchmarks/energy_vs_cmaes.py``).
 
 An impossible request is a result, not an exception: ``status == "infeasible"`` and the
 message names each conflict — found before solving (a subgoal, the start or the goal
