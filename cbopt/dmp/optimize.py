@@ -454,9 +454,12 @@ def _solve(
     if coarse is not None:
         first = _solve_nlp(coarse, settings)
         iterations = first.iterations
+        grid = f"the {coarse.dt:g} s grid"
         if first.success:
             start = first.weights
-            origin = f", from the optimum on the {coarse.dt:g} s grid ({first.iterations} there)"
+            origin = f", from the optimum on {grid} ({first.iterations} there)"
+        else:
+            origin = f", from the learned weights ({grid}'s solve ended: {first.status})"
     outcome = _solve_nlp(problem, settings, start)
     iterations += outcome.iterations
     if not np.isfinite(outcome.weights).all():
