@@ -18,11 +18,14 @@ linear and only the torques are nonlinear. A trust region keeps every driven joi
 held load (:class:`~cbopt.dynamics.Payload`) is in the torques over its interval. The NLP
 is solved by a Gauss–Newton SQP built once per problem (:mod:`cbopt.dmp.energy_gn`: the
 Hessian from Pinocchio's analytical RNEA derivatives, dense least-distance QPs solved by
-DAQP over the rows near their bounds, warm-started from the last active set, and a stop at
-``settings.relative_tolerance``): 0.04 s on a two-link arm, 0.07 s on a 4-DOF uBot arm,
-3 s on a 7-DOF Panda with two subgoals (10 ms grid, medians on a shared 2-core machine;
-CasADi's ``sqpmethod`` before: 0.08 s, 0.7–1.4 s, 20–25 s), over a thousand times faster
-than CMA-ES
+DAQP over the rows near their bounds, warm-started from the last active set, a stop at
+``settings.relative_tolerance``, and on a grid finer than the default step a start from
+the optimum on a coarser one): 0.01 s on a two-link arm, 0.05–0.1 s on a 4-DOF uBot arm,
+0.4–0.55 s on a 7-DOF Panda with two subgoals (10 ms grid), 0.19–0.23 s on
+``energy_optimal``'s two-link arm on its 5 ms grid (a 6.7 s movement; 0.41–0.62 s before
+the coarse start and the one-pass dynamics, 0.28 s without the coarse start) — wall-clock
+medians on a shared 2-core machine; CasADi's ``sqpmethod`` before: 0.08 s, 0.7–1.4 s,
+20–25 s on the 10 ms grids — over a thousand times faster than CMA-ES
 (``benchmarks/energy_vs_cmaes.py``).
 
 An impossible request is a result, not an exception: ``status == "infeasible"`` and the
@@ -45,8 +48,9 @@ active velocity limit is exceeded by 1.2 % between the samples; optimised on the
 
 from __future__ import annotations
 
+import math
 import time as _time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from enum import StrEnum
 from types import MappingProxyType
@@ -59,7 +63,13 @@ from cbopt.checks import FloatArray, positive
 from cbopt.dmp.dmp import DMP, DMPTrajectory
 from cbopt.dmp.energy_gn import solve_gauss_newton
 from cbopt.dmp.energy_nlp import NlpOutcome, restore_torque_limits, solve
-from cbopt.dmp.energy_problem import OBJECTIVES, EnergyProblem, build_problem, numpy_ops
+from cbopt.dmp.energy_problem import (
+    OBJECTIVES,
+    EnergyProblem,
+    build_problem,
+    default_step,
+    numpy_ops,
+)
 from cbopt.dmp.subgoals import Subgoal
 from cbopt.dynamics import DrivenJoints
 from cbopt.dynamics.payload import Payload
@@ -69,6 +79,12 @@ from cbopt.model import RobotModel
 DYNAMICS = ("pinocchio", "symbolic")
 SOLVERS = ("auto", "sqp", "ipopt")
 QP_SOLVERS = ("daqp", "qpoases")
+#: The coarse grid of ``EnergySettings.coarse_start`` has this many times the default
+#: step's samples per Gaussian: at the default step itself (×1) ``energy_optimal``'s
+#: two-link arm with a 0.5 rad trust region ended in another local optimum (−44.7 %
+#: energy instead of −47.1 %); with ×2 each point of its Pareto curve is the cold start's
+#: within 0.1 % of the energy.
+COARSE_RESOLUTION = 2
 #: The default trust region ``δ`` (rad): every driven joint stays this close to the learned
 #: movement at every grid sample (:data:`~cbopt.dmp.energy_problem.DEVIATION_GROUP`).
 DEFAULT_DEVIATION = 0.3
@@ -99,7 +115,8 @@ class EnergySettings:
     - ``solver``: ``"sqp"``, ``"ipopt"``, or ``"auto"``: ``sqp`` for the torque objective
       with ``dynamics="pinocchio"``, the Gauss–Newton SQP of :mod:`cbopt.dmp.energy_gn`
       (each iteration one convex QP; 2, 5 and 11 iterations on the benchmark's two-link,
-      uBot and Panda arms; 15 on ``energy_optimal``'s two-link 5 ms grid), IPOPT
+      uBot and Panda arms; 11 on the 15 ms grid + 5 on ``energy_optimal``'s two-link 5 ms
+      grid, see ``coarse_start``), IPOPT
       otherwise, where the Hessian is indefinite. ``"sqp"`` with another objective or the
       symbolic dynamics is CasADi's ``sqpmethod`` (with the symbolic RNEA's exact Hessian
       it must convexify it and then needs ~80
@@ -115,17 +132,27 @@ class EnergySettings:
       (the result's ``message`` names the criterion that stopped it). With the default
       ``1e-5`` the energies of ``benchmarks/energy_vs_cmaes.py``'s three arms are within
       1.1e-5 of those CasADi's ``sqpmethod`` reached at ``tol_du = 1e-6`` (the solver
-      before); on ``energy_optimal``'s two-link arm (5 ms grid) the cost ends 5.6e-5 above
-      the optimum found at ``1e-9``. ``feasibility_tolerance``: the largest constraint
+      before); on ``energy_optimal``'s two-link arm (5 ms grid) the cost ends 4.7e-5 above
+      the optimum found at ``1e-10``. ``feasibility_tolerance``: the largest constraint
       violation (rad, rad/s, rad/s², N·m) accepted in a solution.
     - ``samples_per_basis``: the default grid (``dt=None``) has this many samples per
       Gaussian of the movement, ``dt = τ / (samples_per_basis · n_basis)`` (5 ms for a
       1 s movement with 50 Gaussians), or the DMP's own step if coarser. The NLP grows
       with the samples (on the uBot arm: 1 s at 10 ms, 3 s at 5 ms, 15 s at 1 ms).
     - ``screening``: each QP of the Gauss–Newton SQP holds the equalities, the last
-      working set and the rows within this fraction of their bound width of a bound; the
-      rows its step breaks join and it is solved again, so its step is that of the QP with
-      every row (:mod:`cbopt.dmp.energy_gn`); ``1`` keeps every row.
+      working set and, of the rows within this fraction of their bound width of a bound,
+      those nearer to it than their neighbouring samples' rows; the rows its step breaks
+      join and it is solved again, so its step is that of the QP with every row
+      (:mod:`cbopt.dmp.energy_gn`); ``1`` keeps every row.
+    - ``coarse_start``: on a grid finer than half the default step by a factor ``c ≥ 2``
+      (an explicit ``dt``), the Gauss–Newton SQP first solves the same request on the grid
+      ``c dt`` (:data:`COARSE_RESOLUTION`) and starts from its optimum (when that solve
+      succeeds; the result's ``iterations`` count both). Its iterations are ``c`` times
+      cheaper, and on the fine grid few are left: ``energy_optimal``'s two-link arm (a
+      6.7 s movement, 5 ms grid) took 15 iterations from the learned weights, and 11 on
+      the 15 ms grid + 5 from there, to the same optimum (J within 1e-5). A nonconvex
+      problem can end in another local optimum from another start; ``False``: always
+      start from the learned weights.
     - ``progress`` shows a tqdm bar of the iterations when a solve lasts over 0.5 s;
       ``verbose`` prints the solver's own log.
     """
@@ -143,6 +170,7 @@ class EnergySettings:
     feasibility_tolerance: float = 1e-7
     samples_per_basis: int = 4
     screening: float = 0.25
+    coarse_start: bool = True
     progress: bool = True
     verbose: bool = False
 
@@ -328,29 +356,33 @@ def optimize_energy(
         raise InputError(
             f"a payload needs dynamics='pinocchio'; the {settings.dynamics} RNEA does not model one"
         )
-    problem = build_problem(
-        dmp,
-        driven,
-        subgoals,
-        x0=x0,
-        goal=goal,
-        tau=tau,
-        dt=dt,
-        torque_limits=torque_limits,
-        objective=settings.objective,
-        smoothing=settings.power_smoothing,
-        trust_weight=settings.trust_weight,
-        samples_per_basis=settings.samples_per_basis,
-        max_deviation=settings.max_deviation,
-        payload=payload,
-    )
+
+    def build(step: float | None) -> EnergyProblem:
+        return build_problem(
+            dmp,
+            driven,
+            subgoals,
+            x0=x0,
+            goal=goal,
+            tau=tau,
+            dt=step,
+            torque_limits=torque_limits,
+            objective=settings.objective,
+            smoothing=settings.power_smoothing,
+            trust_weight=settings.trust_weight,
+            samples_per_basis=settings.samples_per_basis,
+            max_deviation=settings.max_deviation,
+            payload=payload,
+        )
+
+    problem = build(dt)
     if problem.problems:
         message = "infeasible before solving: " + "; ".join(problem.problems)
         return _result(
             problem, problem.weights, _Verdict(EnergyStatus.INFEASIBLE, message, 0), settings, start
         )
     try:
-        weights, verdict = _solve(problem, settings)
+        weights, verdict = _solve(problem, settings, _coarse_problem(build, problem, settings))
     except RuntimeError as exc:  # CasADi reports a breakdown of a plug-in this way
         weights, verdict = problem.weights, _Verdict(EnergyStatus.FAILED, f"solver error: {exc}", 0)
     return _result(problem, weights, verdict, settings, start)
@@ -367,19 +399,50 @@ def _violated(problem: EnergyProblem, weights: FloatArray, tolerance: float) -> 
     return {k: v for k, v in problem.violations(signals).items() if v > tolerance}
 
 
+def _gauss_newton(settings: EnergySettings) -> bool:
+    """Whether ``settings`` solve by the structured Gauss–Newton SQP: the torque objective
+    with Pinocchio's dynamics and ``sqp`` (:mod:`cbopt.dmp.energy_gn`)."""
+    return (settings.nlp_solver, settings.dynamics, settings.objective) == (
+        "sqp",
+        "pinocchio",
+        "torque",
+    )
+
+
 def _solve_nlp(
     problem: EnergyProblem, settings: EnergySettings, start: FloatArray | None = None
 ) -> NlpOutcome:
-    """The structured Gauss–Newton SQP for the torque objective with Pinocchio's dynamics
-    and ``sqp`` (:mod:`cbopt.dmp.energy_gn`), the general NLP otherwise."""
-    structured = (settings.nlp_solver, settings.dynamics, settings.objective)
-    if structured == ("sqp", "pinocchio", "torque"):
+    """The structured Gauss–Newton SQP (:func:`_gauss_newton`), the general NLP otherwise."""
+    if _gauss_newton(settings):
         return solve_gauss_newton(problem, settings, start)
     return solve(problem, settings, start)
 
 
-def _solve(problem: EnergyProblem, settings: EnergySettings) -> tuple[FloatArray, _Verdict]:
-    """Solve, and when the solution breaks a constraint, find out why:
+def _coarse_problem(
+    build: Callable[[float], EnergyProblem], problem: EnergyProblem, settings: EnergySettings
+) -> EnergyProblem | None:
+    """The same request on the grid ``c dt`` whose solution starts the Gauss–Newton SQP
+    (``settings.coarse_start``): ``c`` the largest integer with ``c dt`` at most half the
+    default step (:func:`~cbopt.dmp.energy_problem.default_step`: twice
+    ``samples_per_basis`` samples per Gaussian); ``None`` when ``c < 2``, for the general
+    NLP, or when the coarse request is obviously infeasible."""
+    if not (settings.coarse_start and _gauss_newton(settings)):
+        return None
+    resolution = COARSE_RESOLUTION * settings.samples_per_basis
+    coarsest = default_step(problem.dmp, problem.tau, resolution)
+    factor = math.floor(coarsest / problem.dt * (1.0 + 1e-9))
+    if factor < 2:
+        return None
+    coarse = build(factor * problem.dt)
+    return None if coarse.problems else coarse
+
+
+def _solve(
+    problem: EnergyProblem, settings: EnergySettings, coarse: EnergyProblem | None = None
+) -> tuple[FloatArray, _Verdict]:
+    """Solve — from the optimum on the ``coarse`` grid when there is one and its solve
+    succeeds (:func:`_coarse_problem`), else from the learned weights — and when the
+    solution breaks a constraint, find out why:
 
     1. the elastic LP of the linear groups names the ones that conflict (infeasible);
     2. otherwise the torque limits are to blame: the restoration NLP finds the least
@@ -387,8 +450,18 @@ def _solve(problem: EnergyProblem, settings: EnergySettings) -> tuple[FloatArray
        the energy NLP is solved again from the restored weights.
     """
     tol = settings.feasibility_tolerance
-    outcome = _solve_nlp(problem, settings)
-    iterations = outcome.iterations
+    start, iterations, origin = None, 0, ""
+    if coarse is not None:
+        first = _solve_nlp(coarse, settings)
+        iterations = first.iterations
+        grid = f"the {coarse.dt:g} s grid"
+        if first.success:
+            start = first.weights
+            origin = f", from the optimum on {grid} ({first.iterations} there)"
+        else:
+            origin = f", from the learned weights ({grid}'s solve ended: {first.status})"
+    outcome = _solve_nlp(problem, settings, start)
+    iterations += outcome.iterations
     if not np.isfinite(outcome.weights).all():
         return problem.weights, _Verdict(
             EnergyStatus.FAILED, f"solver: {outcome.status}, non-finite weights", iterations
@@ -408,7 +481,7 @@ def _solve(problem: EnergyProblem, settings: EnergySettings) -> tuple[FloatArray
         outcome = _solve_nlp(problem, settings, start=restored.outcome.weights)
         iterations += outcome.iterations
         violated = _violated(problem, outcome.weights, tol)
-    summary = f"solver: {outcome.status} after {iterations} iterations"
+    summary = f"solver: {outcome.status} after {iterations} iterations{origin}"
     if not violated:
         status = EnergyStatus.OPTIMAL if outcome.success else EnergyStatus.STOPPED
         return outcome.weights, _Verdict(status, summary, iterations)
