@@ -4,7 +4,11 @@ ran — its error (a failing cell is a row too), the warnings it issued, its wal
 worker (``host:pid``) and the cbopt version there.
 
 Warnings are recorded, never raised: a cell behaves the same under any warning filter, in
-the sweep's process and on a worker alike.
+the sweep's process and on a worker alike. For the same reason a cell runs with one BLAS/
+OpenMP thread (``threadpoolctl``): a multi-threaded BLAS sums in another order, so a cell
+evaluated in the sweep's own process (all cores) would differ in its last bits from the
+same cell on a Dask worker (which pins one thread) — and one thread per cell is also what
+a sweep that runs one cell per core wants.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ import warnings
 from collections.abc import Mapping
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from cbopt.errors import SweepError
 from cbopt.sweep.grid import CellTask
@@ -44,13 +49,13 @@ def worker_name() -> str:
 
 
 def run_cell(cell: Cell, task: CellTask) -> dict[str, Metric]:
-    """Evaluate ``cell(seed=…, **params)`` for ``task`` and return its row (module
-    docstring); an exception the cell raises becomes the row's ``error`` (``"Type:
-    message"``) with no metrics."""
+    """Evaluate ``cell(seed=…, **params)`` for ``task`` on one BLAS thread and return its
+    row (module docstring); an exception the cell raises becomes the row's ``error``
+    (``"Type: message"``) with no metrics."""
     start = time.perf_counter()
     error: str | None = None
     metrics: dict[str, Metric] = {}
-    with warnings.catch_warnings(record=True) as caught:
+    with threadpool_limits(limits=1), warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
             metrics = flat_metrics(cell(seed=task.seed, **task.params), task)
