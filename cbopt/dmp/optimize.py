@@ -75,6 +75,7 @@ from cbopt.dynamics import DrivenJoints
 from cbopt.dynamics.payload import Payload
 from cbopt.errors import InputError, UnknownNameError
 from cbopt.model import RobotModel
+from cbopt.threads import blas_threads, check_thread_count
 
 DYNAMICS = ("pinocchio", "symbolic")
 SOLVERS = ("auto", "sqp", "ipopt")
@@ -153,6 +154,11 @@ class EnergySettings:
       the 15 ms grid + 5 from there, to the same optimum (J within 1e-5). A nonconvex
       problem can end in another local optimum from another start; ``False``: always
       start from the learned weights.
+    - ``blas_threads``: the BLAS/OpenMP threads of the solve
+      (:func:`cbopt.threads.blas_threads`; ``None``: the process's own setting). Default
+      1: the solver's products are too small to gain from threads — on a 2-core machine
+      ``energy_optimal``'s two-link solve took 0.6 s on OpenBLAS's two threads and 0.2 s
+      on one — and one thread makes a result independent of the machine's core count.
     - ``progress`` shows a tqdm bar of the iterations when a solve lasts over 0.5 s;
       ``verbose`` prints the solver's own log.
     """
@@ -171,6 +177,7 @@ class EnergySettings:
     samples_per_basis: int = 4
     screening: float = 0.25
     coarse_start: bool = True
+    blas_threads: int | None = 1
     progress: bool = True
     verbose: bool = False
 
@@ -204,6 +211,7 @@ class EnergySettings:
             raise InputError(
                 f"EnergySettings.screening must be a fraction in (0, 1], got {self.screening!r}"
             )
+        check_thread_count(self.blas_threads, "EnergySettings.blas_threads")
         for name in ("max_iterations", "samples_per_basis"):
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:
@@ -375,17 +383,18 @@ def optimize_energy(
             payload=payload,
         )
 
-    problem = build(dt)
-    if problem.problems:
-        message = "infeasible before solving: " + "; ".join(problem.problems)
-        return _result(
-            problem, problem.weights, _Verdict(EnergyStatus.INFEASIBLE, message, 0), settings, start
-        )
-    try:
-        weights, verdict = _solve(problem, settings, _coarse_problem(build, problem, settings))
-    except RuntimeError as exc:  # CasADi reports a breakdown of a plug-in this way
-        weights, verdict = problem.weights, _Verdict(EnergyStatus.FAILED, f"solver error: {exc}", 0)
-    return _result(problem, weights, verdict, settings, start)
+    with blas_threads(settings.blas_threads):
+        problem = build(dt)
+        if problem.problems:
+            message = "infeasible before solving: " + "; ".join(problem.problems)
+            verdict = _Verdict(EnergyStatus.INFEASIBLE, message, 0)
+            return _result(problem, problem.weights, verdict, settings, start)
+        try:
+            weights, verdict = _solve(problem, settings, _coarse_problem(build, problem, settings))
+        except RuntimeError as exc:  # CasADi reports a breakdown of a plug-in this way
+            weights = problem.weights
+            verdict = _Verdict(EnergyStatus.FAILED, f"solver error: {exc}", 0)
+        return _result(problem, weights, verdict, settings, start)
 
 
 class _Verdict(NamedTuple):

@@ -4,11 +4,11 @@ ran — its error (a failing cell is a row too), the warnings it issued, its wal
 worker (``host:pid``) and the cbopt version there.
 
 Warnings are recorded, never raised: a cell behaves the same under any warning filter, in
-the sweep's process and on a worker alike. For the same reason a cell runs with one BLAS/
-OpenMP thread (``threadpoolctl``): a multi-threaded BLAS sums in another order, so a cell
-evaluated in the sweep's own process (all cores) would differ in its last bits from the
-same cell on a Dask worker (which pins one thread) — and one thread per cell is also what
-a sweep that runs one cell per core wants.
+the sweep's process and on a worker alike. For the same reason a cell runs with one
+BLAS/OpenMP thread (:func:`cbopt.threads.blas_threads`): a multi-threaded BLAS sums in
+another order, so a cell evaluated in the sweep's own process (all cores) would differ in
+its last bits from the same cell on a Dask worker (which pins one thread) — and one thread
+per cell is also what a sweep that runs one cell per core wants.
 """
 
 from __future__ import annotations
@@ -22,11 +22,11 @@ import warnings
 from collections.abc import Mapping
 
 import numpy as np
-from threadpoolctl import threadpool_limits
 
 from cbopt.errors import SweepError
 from cbopt.sweep.grid import CellTask
 from cbopt.sweep.problem import Cell, Metric
+from cbopt.threads import blas_threads
 
 #: The columns of every row besides the parameters and the metrics.
 IDENTITY = ("cell_id", "problem", "seed")
@@ -55,7 +55,7 @@ def run_cell(cell: Cell, task: CellTask) -> dict[str, Metric]:
     start = time.perf_counter()
     error: str | None = None
     metrics: dict[str, Metric] = {}
-    with threadpool_limits(limits=1), warnings.catch_warnings(record=True) as caught:
+    with blas_threads(1), warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
             metrics = flat_metrics(cell(seed=task.seed, **task.params), task)
