@@ -101,7 +101,7 @@ from cbopt.world import World
 from problems import command_line, write_metrics
 
 #: How long the default run takes (s): ``cbopt run energy_optimal``, measured on a 2-core machine.
-RUN_TIME_S = 50.0
+RUN_TIME_S = 40.0
 
 BEFORE, AFTER = DMP_COLOR, "#2ca02c"  # learned DMP blue, optimised green
 #: The box task's transition model (Q-learning on it with the task's settings), and the
