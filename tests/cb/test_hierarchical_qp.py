@@ -50,8 +50,10 @@ def test_two_hundred_configurations_with_active_bounds(
     """No failure, bounds hold, lower levels leave higher residuals alone (≤ 1e-9), and on
     every 4th case the solution is certified lexicographically optimal (KKT at every
     level, by bounded least squares) and equals SLSQP's independent solve wherever
-    SLSQP's own answer passes that certificate (SLSQP fails silently on many uBot stacks:
-    many active bounds under equality constraints)."""
+    SLSQP's own answer passes that certificate to 1e-9 (SLSQP fails silently on many uBot
+    stacks: many active bounds under equality constraints; and on an ill-conditioned
+    stack an answer certified only to 1e-6 was 1.1e-5 away, depending on BLAS's thread
+    count, so the reference must be certified tighter than the comparison)."""
     robot = robots.load(name)
     rng = np.random.default_rng(404)
     hqp, partial = cb.HierarchicalQP(robot, EXACT), cb.HierarchicalQP(robot, EXACT)
@@ -78,7 +80,7 @@ def test_two_hundred_configurations_with_active_bounds(
                 certificate, *lexicographic_certificate(pairs, sol.lower, sol.upper, v)
             )
             reference = lexicographic_reference(pairs, sol.lower, sol.upper)
-            if max(lexicographic_certificate(pairs, sol.lower, sol.upper, reference)) < 1e-6:
+            if max(lexicographic_certificate(pairs, sol.lower, sol.upper, reference)) < 1e-9:
                 compared += 1
                 deviation = max(deviation, float(np.abs(v - reference).max()))
     print(f"{name}: bounds active in {active}/200, leak {leak:.1e}, KKT residual "
