@@ -75,26 +75,29 @@ def closed_form(
     ``None`` where the closed form is not certified; ``minimum_norm`` as the cascade's
     setting, ``identity[k]``: level k is the identity on those columns."""
     floor = max(floor, NORMAL_EQUATIONS_FLOOR)
-    x = np.minimum(np.maximum(0.0, lower), upper)
-    n = x.shape[0]
-    # P_k = P − Mᵀ W with W = (M Mᵀ)⁻¹ M: the last level's term is kept apart until a
-    # level needs P itself (an identity level only needs P d)
+    n = lower.shape[0]
+    # x_0 = min(max(0, l), u); None while it is 0 (then b − A x_0 = b)
+    x: FloatArray | None = None
+    if n and (lower[lower.argmax()] > 0.0 or upper[upper.argmin()] < 0.0):
+        x = np.minimum(np.maximum(0.0, lower), upper)
+    # P_k = P − Mᵀ (M Mᵀ)⁻¹ M: the last level's term is kept apart, as (M, its Gram
+    # matrix's Cholesky factor), until a level needs P itself (an identity level and the
+    # minimum norm only need P d: two products and a solve with one right-hand side)
     P: FloatArray | None = None  # None: the identity
     term: tuple[FloatArray, FloatArray] | None = None
     ranks, freedom = [], n
     for k, level in enumerate(levels):
         assert isinstance(level, Equality)  # eligible() has checked
         if level.identity or identity[k]:
-            d = level.b - x
-            step = d if P is None else P @ d
-            if term is not None:
-                step = step - term[0].T @ (term[1] @ d)
-            x = x + step
+            d = level.b.copy() if x is None else level.b - x
+            step = _project(P, term, d)
+            x = step if x is None else x + step
             ranks.append(freedom)
-            P, term, freedom = np.zeros((n, n)), None, 0
+            freedom = 0  # P_k = 0: the identity level is the last one (eligible())
             continue
         if term is not None:
-            P = (np.eye(n) if P is None else P) - term[0].T @ term[1]
+            M_last, factor_last = term
+            P = (np.eye(n) if P is None else P) - M_last.T @ _potrs(factor_last, M_last)[0]
         A = level.A if columns is None else level.A[:, columns]
         M = A if P is None else A @ P
         G = M @ M.T
@@ -109,14 +112,28 @@ def closed_form(
         smallest = 1.0 / math.sqrt(float(flat @ flat)) if info == 0 else 0.0  # ≤ σ_min(M)
         if smallest < floor * size or smallest <= rank_tolerance * max(1.0, size):
             return None
-        y, _ = _potrs(factor, level.b - A @ x)
-        x = x + M.T @ y
-        term = (M, _potrs(factor, M)[0])
+        y, _ = _potrs(factor, level.b if x is None else level.b - A @ x)
+        x = M.T @ y if x is None else x + M.T @ y
+        term = (M, factor)
         ranks.append(M.shape[0])
         freedom -= M.shape[0]
-    if minimum_norm and freedom and term is not None:  # x − P_K x
-        x = x - ((x if P is None else P @ x) - term[0].T @ (term[1] @ x))
+    if x is None:  # no level: the box's minimum-norm point, 0
+        return np.zeros(n), ranks, freedom
+    if minimum_norm and freedom and term is not None:  # x − P_K x (P_K ≠ 0)
+        x = x - _project(P, term, x)
     slack = np.minimum(x - lower, upper - x)  # a NaN, from an overflow, fails too
     if slack.size and not slack[slack.argmin()] >= -feasibility_tolerance:
         return None
     return x, ranks, freedom
+
+
+def _project(
+    P: FloatArray | None, term: tuple[FloatArray, FloatArray] | None, d: FloatArray
+) -> FloatArray:
+    """``P_k d = P d − Mᵀ (M Mᵀ)⁻¹ M d`` with ``term = (M, R)``, ``RᵀR = M Mᵀ`` (module
+    docstring; ``P`` ``None``: the identity, ``term`` ``None``: no last term)."""
+    step = d if P is None else P @ d
+    if term is None:
+        return step
+    M, factor = term
+    return step - M.T @ _potrs(factor, M @ d)[0]

@@ -53,6 +53,12 @@ from cbopt.model import RobotModel
 _UNBOUNDED = 1e10  # model limits at or beyond this (or ≤ 0 for speeds) mean "none given"
 
 
+def _frozen(values: FloatArray) -> FloatArray:
+    """``values``, made read-only (a constant box shared by every tick)."""
+    values.setflags(write=False)
+    return values
+
+
 def _per_dof(value: ArrayLike, name: str, nv: int) -> FloatArray:
     """A finite, positive scalar or ``(nv,)`` vector as ``(nv,)``."""
     arr = np.broadcast_to(np.asarray(value, dtype=np.float64), (nv,)) if np.ndim(value) == 0 \
@@ -75,10 +81,13 @@ class VelocityLimit(Limit):
         if np.isnan(values).any() or (values < 0).any():
             raise InputError(f"velocity_limit must be ≥ 0 (inf for none), got {raw}")
         values[(values <= 0) | (values >= _UNBOUNDED)] = np.inf
+        values.setflags(write=False)
         self.limit = values
+        """``v̄`` ``(nv,)`` (read-only: the velocity box is built once)."""
+        self._box = Box(_frozen(-values), values)
 
     def velocity(self, state: ControlState, dt: float) -> Box:
-        return Box(-self.limit, self.limit)
+        return self._box
 
     def acceleration(self, state: ControlState, dt: float) -> Box:
         v = state.v
@@ -134,11 +143,20 @@ class PositionLimit(Limit):
         self._lower_v, self._upper_v = np.full(nv, -np.inf), np.full(nv, np.inf)
         self._lower_v[self._v_idx], self._upper_v[self._v_idx] = self._lower, self._upper
         self._nv = nv
+        # q's coordinates of the velocity DOF: a slice (a view) where they are q[:nv]
+        self._q_select: slice | np.ndarray = (
+            slice(0, nv) if np.array_equal(self._q_of_v, np.arange(nv)) else self._q_of_v
+        )
+        self._scaled: tuple[float, FloatArray, FloatArray] = (0.0, self._lower_v, self._upper_v)
 
     def velocity(self, state: ControlState, dt: float) -> Box:
+        # γ (l − q)/dt = γl/dt − (γ/dt) q, with γl/dt and γu/dt kept for the last dt
         g = self.gain / dt
-        qv = state.q[self._q_of_v]
-        return Box(g * (self._lower_v - qv), g * (self._upper_v - qv))
+        scaled = self._scaled
+        if scaled[0] != g:
+            scaled = self._scaled = (g, g * self._lower_v, g * self._upper_v)
+        gq = g * state.q[self._q_select]
+        return Box(scaled[1] - gq, scaled[2] - gq)
 
     def _viable(self, distance: FloatArray, dt: float) -> FloatArray:
         """Largest next speed towards a limit ``distance`` away that can still stop in
