@@ -407,23 +407,23 @@ class HierarchicalQP:
     # ------------------------------------------------------------------ one tick
     def _problem(
         self, state: ControlState, composite: Composite, dt: float, acceleration: bool
-    ) -> tuple[TickProblem, list[tuple[Controller, TaskRows | None]], list[bool]]:
+    ) -> tuple[TickProblem, list[tuple[Controller, TaskRows | None]], list[bool], slice | None]:
         dt = positive(dt, "dt")
         if composite.robot is not self.robot:
             raise InputError(
                 f"the composite drives {composite.robot.name!r}, this HQP {self.robot.name!r}"
             )
-        levels, used, identity = self._levels(state, composite, acceleration)
+        levels, used, identity, block = self._levels(state, composite, acceleration)
         box, rows = self._limit_constraints(state, dt, acceleration)
-        return TickProblem([*rows, *levels], box.lower, box.upper), used, identity
+        return TickProblem([*rows, *levels], box.lower, box.upper), used, identity, block
 
     def _run(
         self, sensors: object, composite: Composite | Controller, dt: float, *, acceleration: bool
     ) -> FloatArray:
         composite = Composite.of(composite)
         state = ControlState.of(self.robot, sensors)
-        problem, used, identity = self._problem(state, composite, dt, acceleration)  # checks dt
-        solution = self._solve_problem(problem, identity)
+        problem, used, identity, block = self._problem(state, composite, dt, acceleration)
+        solution = self._solve_problem(problem, identity, block)
         command = solution.x
         velocity = state.v + dt * command if acceleration else command
         self._drop_left(composite)
@@ -432,10 +432,13 @@ class HierarchicalQP:
         self._fell_back = False
         return command
 
-    def _solve_problem(self, problem: TickProblem, identity: list[bool]) -> HQPSolution:
+    def _solve_problem(
+        self, problem: TickProblem, identity: list[bool], block: slice | None
+    ) -> HQPSolution:
         """The cascade solves on the joints the composite drives when no limit's rows touch
         the others (:mod:`cbopt.cb.hqp.columns`: the same solution); ``identity[k]``: the
-        composite's level k is the identity on those joints."""
+        composite's level k is the identity on those joints; ``block``: its last level is
+        the identity outside that diagonal block (a floating-base posture)."""
         levels, lower, upper = problem
         columns, limit_rows = self._columns, len(levels) - len(identity)
         # the limits' rows (collision avoidance …) may move other joints: then all of them
@@ -451,18 +454,24 @@ class HierarchicalQP:
             self._fell_back = True
         flags = [False] * limit_rows + identity
         return run_cascade(levels, lower, upper, self.backends, s.solver, columns=columns,
-                           identity=flags)  # fmt: skip
+                           identity=flags, block=block)  # fmt: skip
 
     def _levels(
         self, state: ControlState, composite: Composite, acceleration: bool
-    ) -> tuple[list[Equality | Inequality], list[tuple[Controller, TaskRows | None]], list[bool]]:
+    ) -> tuple[
+        list[Equality | Inequality], list[tuple[Controller, TaskRows | None]], list[bool],
+        slice | None,
+    ]:  # fmt: skip
         """One equality level per priority, stacking its controllers' rows; controllers
         without a reference add no rows (predicate ``−``). Also, per level, whether it is
-        the identity on the joints the composite drives."""
+        the identity on the joints the composite drives, and the block of the last level
+        when it is the identity outside a diagonal block
+        (:meth:`~cbopt.cb.Controller.jacobian_block`)."""
         levels: list[Equality | Inequality] = []
         used: list[tuple[Controller, TaskRows | None]] = []
         on_columns: list[bool] = []  # per level: the identity on the touched columns
         joints = self._columns_of(composite)
+        block = None
         for level, weights in zip(composite.levels, composite.weights, strict=True):
             rows, scales = [], []
             for controller, weight in zip(level, weights, strict=True):
@@ -477,6 +486,7 @@ class HierarchicalQP:
                 only = level[0] if len(level) == 1 else None
                 identity = only is not None and only.jacobian_is_identity()
                 levels.append(Equality.trusted(rows[0].A, rows[0].b, identity=identity))
+                block = None if only is None else only.jacobian_block()
                 on_columns.append(identity or (only is not None and only.tau.v_indices == joints
                                                and only.jacobian_is_selection()))  # fmt: skip
             elif rows:  # Σ_i w_i ‖J_i v − b_i‖²: each controller's rows scaled by √w_i
@@ -485,7 +495,8 @@ class HierarchicalQP:
                 b = np.concatenate([s * r.b if s != 1.0 else r.b for s, r in pairs])
                 levels.append(Equality.trusted(A, b))
                 on_columns.append(False)
-        return levels, used, on_columns
+                block = None
+        return levels, used, on_columns, block
 
     def _columns_of(self, composite: Composite) -> tuple[int, ...]:
         """The joints the composite's controllers drive (the union of their τ, sorted);

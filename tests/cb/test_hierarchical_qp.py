@@ -168,6 +168,58 @@ def test_floating_base_talos_keeps_its_feet_while_lowering_its_com():
     assert abs(q[base][2] - q0[base][2]) > 0.03  # the base came down
 
 
+def test_a_floating_base_posture_is_the_identity_outside_the_base_block(panda):
+    """``Posture.jacobian_block``: on Talos (a free flyer, then one-DOF joints) the
+    posture's Jacobian is the identity outside the free flyer's 6 × 6 diagonal block, at
+    random configurations and targets; no block on a fixed base or a posture on part of
+    the robot."""
+    talos = robots.load("talos")
+    rng = np.random.default_rng(11)
+    posture = cb.Posture(talos)
+    block = posture.jacobian_block()
+    assert block == slice(0, 6)
+    outside = np.ones((talos.nv, talos.nv), dtype=bool)
+    outside[block, block] = False
+    for _ in range(5):
+        posture.target = talos.random_configuration(rng, margin=0.01)
+        J = posture.jacobian(talos.random_configuration(rng, margin=0.01))
+        assert np.array_equal(J[outside], np.eye(talos.nv)[outside])
+    assert cb.Posture(panda).jacobian_block() is None
+    assert cb.Posture(talos, tau="left_arm").jacobian_block() is None
+
+
+def test_talos_ticks_with_the_block_closed_form_equal_the_general_cascade():
+    """Talos, feet ◁ CoM ◁ posture in closed loop with a moving CoM target: each tick's
+    command equals the general solve of the same problem (``hqp.problem``, no block
+    structure: the SVD cascade) to 1e-9, on ticks where the block closed form
+    (:func:`~cbopt.cb.hqp.projected.block_identity_level`) is taken — certified, in the
+    box — as on those it is not."""
+    from cbopt.cb.hqp.projected import closed_form
+
+    talos = robots.load("talos")
+    feet = [cb.FramePose(talos, sole, talos.frame_placement(talos.q0, sole), gain=5.0)
+            for sole in ("left_sole_link", "right_sole_link")]  # fmt: skip
+    start = talos.com(talos.q0)
+    com = cb.CenterOfMass(talos, start, gain=5.0)
+    posture = cb.Posture(talos, gain=5.0)
+    composite = cb.stack(tuple(feet), com, posture)
+    hqp, q = cb.HierarchicalQP(talos), talos.q0
+    s, worst, taken = hqp.settings.solver, 0.0, 0
+    for k in range(80):
+        com.target = start + 0.03 * np.array([np.cos(k / 10) - 1.0, np.sin(k / 10), -0.5])
+        levels, lower, upper = hqp.problem(q, composite, 0.01)
+        taken += closed_form(levels, [False] * len(levels), lower, upper, columns=None,
+                             floor=s.damping_threshold, rank_tolerance=s.rank_tolerance,
+                             feasibility_tolerance=s.feasibility_tolerance, minimum_norm=True,
+                             block=posture.jacobian_block()) is not None  # fmt: skip
+        v = hqp.solve(q, composite, 0.01)
+        general = cb.hqp.solve_lexicographic(levels, lower, upper, settings=s)
+        worst = max(worst, float(np.abs(v - general.x).max()))
+        q = talos.integrate(q, v * 0.01)
+    print(f"largest difference {worst:.1e}; block closed form on {taken}/80 ticks")
+    assert worst <= 1e-9 and taken >= 20
+
+
 # ---------------------------------------------------------------------- convergence in loop
 def test_convergence_predicate_in_closed_loop(arm):
     target = arm.frame_position(np.array([-0.9, 0.9]), "tip")

@@ -262,3 +262,64 @@ def test_the_closed_form_without_svd_is_the_cascades_answer():
     assert closed_form(squeezed, [False, False], np.full(3, -9.0), np.full(3, 9.0), columns=None,
                        floor=0.05, rank_tolerance=1e-10, feasibility_tolerance=1e-9,
                        minimum_norm=True) is None  # fmt: skip
+
+
+def test_the_block_identity_closed_form_is_the_cascades_answer():
+    """Wide levels over a square last level that is the identity outside a diagonal
+    block (a posture over a floating base): the closed form
+    (:func:`~cbopt.cb.hqp.projected.block_identity_level`) takes it where the block is
+    well conditioned and equals the SVD cascade's answer to round-off, damping on or off;
+    a near-singular block is left to the cascade."""
+    from cbopt.cb.hqp.projected import closed_form
+
+    rng = np.random.default_rng(5)
+    n, block, worst, compared = 12, slice(0, 6), 0.0, 0
+    for case in range(100):
+        levels = [Equality(rng.normal(size=(m, n)), rng.normal(size=m)) for m in (4, 2)]
+        D = np.eye(n)
+        D[block, block] += 0.3 * rng.normal(size=(6, 6))
+        levels = levels[: case % 3] + [Equality(D, rng.normal(size=n))]  # 0–2 levels above
+        settings = LexicographicSettings(damping=0.1 * (case % 2 == 0), damping_threshold=0.05)
+        box = np.full(n, 1e3)
+        taken = closed_form(levels, [False] * len(levels), -box, box, columns=None,
+                            floor=0.05, rank_tolerance=1e-10, feasibility_tolerance=1e-9,
+                            minimum_norm=True, block=block)  # fmt: skip
+        if taken is None:
+            continue
+        holds = Inequality(np.zeros((1, n)), upper=np.ones(1))  # forces the SVD cascade
+        svd = solve_lexicographic(levels, -box, box, inequalities=holds, settings=settings)
+        assert taken[1] == list(svd.ranks[1:]) and taken[2] == svd.nullity == 0
+        worst = max(worst, float(np.abs(taken[0] - svd.x).max() / max(1.0, np.abs(svd.x).max())))
+        compared += 1
+    print(f"largest relative difference {worst:.1e} on {compared} stacks")
+    assert worst <= 1e-12 and compared >= 50
+    singular = np.eye(n)
+    singular[0, 0] = 1e-4
+    box = np.full(n, 9.0)
+    assert closed_form([Equality(singular, np.ones(n))], [False], -box, box, columns=None,
+                       floor=0.05, rank_tolerance=1e-10, feasibility_tolerance=1e-9,
+                       minimum_norm=True, block=block) is None  # fmt: skip
+
+
+def test_with_constrained_damping_the_closed_form_needs_every_step_in_the_box():
+    """``x₁ + x₂ = 4`` ◁ posture at (3, 1), ``x₂ ≤ 1.5``: the answer (3, 1) is in the box
+    but the first level's step (2, 2) is not. Without constrained damping that is the
+    cascade's answer too; with it the cascade damps that step's QP, so the closed form
+    must stand aside (``steps_in_box``) and the solve is the cascade's."""
+    from cbopt.cb.hqp.projected import closed_form
+
+    levels = [Equality(np.array([[1.0, 1.0]]), [4.0]),
+              Equality(np.eye(2), [3.0, 1.0], identity=True)]  # fmt: skip
+    lower, upper = np.array([-5.0, -5.0]), np.array([5.0, 1.5])
+    options = dict(columns=None, floor=0.0, rank_tolerance=1e-10, feasibility_tolerance=1e-9,
+                   minimum_norm=True)  # fmt: skip
+    taken = closed_form(levels, [False, False], lower, upper, **options)
+    assert taken is not None
+    np.testing.assert_allclose(taken[0], [3.0, 1.0], atol=1e-12)
+    assert closed_form(levels, [False, False], lower, upper, steps_in_box=True, **options) is None
+    damped = LexicographicSettings(constrained_damping=0.5)
+    holds = Inequality(np.zeros((1, 2)), upper=np.ones(1))  # forces the cascade
+    fast = solve_lexicographic(levels, lower, upper, settings=damped)
+    cascade = solve_lexicographic(levels, lower, upper, inequalities=holds, settings=damped)
+    np.testing.assert_allclose(fast.x, cascade.x, atol=1e-12)
+    assert np.abs(fast.x - taken[0]).max() > 1e-3  # the damped step moved it

@@ -175,6 +175,13 @@ class Controller(ABC):
         moves τ's joints only)."""
         return False
 
+    def jacobian_block(self) -> slice | None:
+        """A slice ``s`` when ``J`` is ``nv × nv`` and equals the identity except on the
+        diagonal block ``J[s, s]`` at every state (zero in ``J[s, ~s]`` and ``J[~s, s]``:
+        a posture over a floating base, whose block is the base's log Jacobian), so the
+        HQP can invert it block by block; ``None`` otherwise."""
+        return None
+
     def _once(self, state: ControlState, compute: Callable[[ControlState], Any]) -> Any:
         """``compute(state)``, evaluated once per state: the hooks of one tick share
         intermediate results (a relative rotation, a reference sample …)."""

@@ -60,6 +60,9 @@ class Posture(TargetController):
         self._identity = tangent_selection(robot, self._rows)
         if self._identity is not None:  # τ's rows of I: zero outside τ already
             self._mask = None
+        self._block = (
+            base_block(robot) if self._identity is None and self.tau.size == robot.nv else None
+        )
         self.clip = bool(clip)
         self.clipped: tuple[str, ...] = ()
         """The joints whose target was clipped into their limits (with ``clip``)."""
@@ -114,6 +117,22 @@ class Posture(TargetController):
 
     def jacobian_is_selection(self) -> bool:
         return self._identity is not None
+
+    def jacobian_block(self) -> slice | None:
+        return self._block
+
+
+def base_block(robot: RobotModel) -> slice | None:
+    """The velocity DOF of ``robot``'s one joint with several (a floating base), when all
+    its other joints have one: there ``∂(q ⊖ q_ref)/∂q`` is the identity except on that
+    joint's diagonal block (Pinocchio's ``dDifference`` is block-diagonal per joint).
+    ``None`` for any other robot."""
+    model = robot.model
+    wide = [j for j in range(1, model.njoints) if model.nvs[j] > 1]
+    if len(wide) != 1:
+        return None
+    start = model.idx_vs[wide[0]]
+    return slice(start, start + model.nvs[wide[0]])
 
 
 def tangent_selection(robot: RobotModel, rows: slice | np.ndarray) -> FloatArray | None:

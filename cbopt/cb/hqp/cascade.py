@@ -467,21 +467,26 @@ def run_cascade(
     *,
     columns: slice | np.ndarray | None = None,
     identity: Sequence[bool] = (),
+    block: slice | None = None,
 ) -> HQPSolution:
     """Solve validated levels (see the module docstring); inputs are not checked here.
     ``backends`` is the primary back-end, then its fall-backs in order. With ``columns``
     (every level zero on the other columns) the cascade runs on those columns alone
     (:mod:`.columns`: the same solution), ``identity[k]`` saying that level k is the
-    identity matrix on them."""
+    identity matrix on them. ``block`` (without ``columns``): the last level is square
+    and the identity outside its diagonal block ``A[block, block]`` (a posture over a
+    floating base; :func:`~.projected.block_identity_level`)."""
     lo, hi = (lower, upper) if columns is None else (lower[columns], upper[columns])
     flags = identity if columns is not None else [False] * len(levels)
-    if eligible(levels, flags, lo.shape[0]):
+    block = block if columns is None else None
+    if eligible(levels, flags, lo.shape[0], block):
         s = settings
         taken = closed_form(levels, flags, lo, hi, columns=columns,
                             floor=s.damping_threshold if s.damping else 0.0,
                             rank_tolerance=s.rank_tolerance,
                             feasibility_tolerance=s.feasibility_tolerance,
-                            minimum_norm=s.minimum_norm)  # fmt: skip
+                            minimum_norm=s.minimum_norm, block=block,
+                            steps_in_box=s.constrained_damping > 0.0)  # fmt: skip
         if taken is not None:
             x, ranks, nullity = taken
             return _solution(levels, lower, upper, backends, columns, x, ranks, nullity)
