@@ -133,14 +133,27 @@ class ControllerReport(NamedTuple):
 
 
 class _Run:
-    """A controller's predicate in one run of the QP, with what the last tick measured."""
+    """A controller's predicate in one run of the QP, with what the last tick measured: the
+    potential, and the error, whose residual is computed when first asked for."""
 
-    __slots__ = ("potential", "predicate", "residual", "revision")
+    __slots__ = ("_residual", "controller", "error", "potential", "predicate", "revision")
 
-    def __init__(self, revision: int, predicate: ConvergencePredicate) -> None:
-        self.revision, self.predicate = revision, predicate
+    def __init__(self, controller: Controller, predicate: ConvergencePredicate) -> None:
+        self.controller, self.revision, self.predicate = controller, controller.revision, predicate
         self.potential: float | None = None
-        self.residual: float | None = None
+        self.error: FloatArray | None = None
+        self._residual: float | None = None
+
+    def measured(self, potential: float | None, error: FloatArray | None) -> None:
+        """What this tick measured (``None``: no reference)."""
+        self.potential, self.error, self._residual = potential, error, None
+
+    @property
+    def residual(self) -> float | None:
+        """``controller.residual_of(error)`` (``None`` without an error)."""
+        if self._residual is None and self.error is not None:
+            self._residual = self.controller.residual_of(self.error)
+        return self._residual
 
 
 @documented
@@ -320,9 +333,10 @@ class HierarchicalQP:
         if run is None:
             return ControllerReport(controller.name, Status.NOT_RUNNING, None, None,
                                     controller.tolerance, False, False)  # fmt: skip
-        reached = run.residual is not None and run.residual <= controller.tolerance
+        residual = run.residual
+        reached = residual is not None and residual <= controller.tolerance
         return ControllerReport(controller.name, run.predicate.status, run.potential,
-                                run.residual, controller.tolerance, reached,
+                                residual, controller.tolerance, reached,
                                 run.predicate.blocked)  # fmt: skip
 
     @property
@@ -351,20 +365,20 @@ class HierarchicalQP:
             run = predicates.get(controller)
             if run is None or run.predicate.settings is not controller.convergence:
                 run = predicates[controller] = _Run(
-                    controller.revision, ConvergencePredicate(controller.convergence)
+                    controller, ConvergencePredicate(controller.convergence)
                 )
             elif run.revision != controller.revision:  # a new target: start over
                 run.revision = controller.revision
                 run.predicate.stop()
             if rows is None:
                 run.predicate.undefined()
-                run.potential = run.residual = None
+                run.measured(None, None)
             else:
                 potential, decrease, settled = controller.convergence_sample(
                     state, rows, velocity, dt
                 )
                 run.predicate.update(potential, decrease, settled=settled)
-                run.potential, run.residual = potential, controller.residual_of(rows.error)
+                run.measured(potential, rows.error)
             statuses.append(run.predicate.status)
         return tuple(statuses)
 
