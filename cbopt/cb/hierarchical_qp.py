@@ -22,7 +22,10 @@ above (:mod:`cbopt.cb.hqp`), so a lower priority can never disturb a higher one.
 the cascade runs on the joints the composite drives only (:mod:`cbopt.cb.hqp.columns`; a
 posture on them is then the identity), and a stack of certified well-conditioned
 equality levels whose answer lies in the box is solved in closed form
-(:mod:`cbopt.cb.hqp.projected`): the same solution, fewer factorisations. The final
+(:mod:`cbopt.cb.hqp.projected`; a posture over a floating base through its 6 × 6 base
+block, :meth:`~cbopt.cb.Controller.jacobian_block`): the same solution, fewer
+factorisations. After a tick whose closed form was refused, the next ones go straight to
+the cascade for a while (1, 2, 4 … 16 ticks), which gives the same solution. The final
 ``min ‖v‖²`` (or ``‖a‖²``) leaves joints that no controller needs at rest: a controller
 moves only its own τ joints. Continuous joints and floating bases need no special care —
 every controller works in the tangent space (``q ⊕ v dt`` is
@@ -259,6 +262,7 @@ class HierarchicalQP:
         """Ticks the DAQP hierarchy failed and the cascade solved (``hierarchy="daqp"``;
         :attr:`HQPStep.hierarchy_fallback` says it of the last tick)."""
         self._fell_back = False
+        self._closed_form_wait = self._closed_form_backoff = 0
         self._columns_key: tuple[Controller, ...] | None = None
         self._joints: tuple[int, ...] = ()
         self._columns: slice | np.ndarray | None = None
@@ -467,8 +471,25 @@ class HierarchicalQP:
             self.hierarchy_fallbacks += 1
             self._fell_back = True
         flags = [False] * limit_rows + identity
-        return run_cascade(levels, lower, upper, self.backends, s.solver, columns=columns,
-                           identity=flags, block=block)  # fmt: skip
+        wait = self._closed_form_wait
+        if wait:
+            self._closed_form_wait = wait - 1
+        solution = run_cascade(levels, lower, upper, self.backends, s.solver,
+                               columns=columns, identity=flags, block=block,
+                               try_closed_form=not wait)  # fmt: skip
+        self._back_off(solution.closed_form)
+        return solution
+
+    def _back_off(self, closed_form: bool | None) -> None:
+        """After a tick whose closed form was refused, skip it for the next 1, 2, 4 … 16
+        ticks (doubling while it keeps being refused, from 0 again once it is taken): the
+        cascade gives the same solution, and a stack that the closed form refuses (a
+        damped level, an answer on the box) usually stays so for a while."""
+        if closed_form is True:
+            self._closed_form_backoff = 0
+        elif closed_form is False:
+            self._closed_form_backoff = min(2 * self._closed_form_backoff or 1, 16)
+            self._closed_form_wait = self._closed_form_backoff
 
     def _levels(
         self, state: ControlState, composite: Composite, acceleration: bool

@@ -461,3 +461,26 @@ def test_a_failed_daqp_hierarchy_tick_is_counted_and_solved_by_the_cascade(panda
     working = cb.HierarchicalQP(panda, cb.HQPSettings(hierarchy="daqp"))
     working.solve(panda.q0, composite, 0.01)
     assert working.hierarchy_fallbacks == 0 and not working.last.hierarchy_fallback
+
+
+def test_a_refused_closed_form_is_skipped_for_a_while_with_the_same_commands(panda):
+    """A far pose target at a high gain: the velocity bounds bind, so the closed form is
+    refused (its answer outside the box) and the HQP goes straight to the cascade for the
+    next 1, 2, 4 … ticks (``HQPSolution.closed_form`` ``None``); the commands equal the
+    general solve of the same problems throughout, and once the hand is near the target
+    the closed form is taken again."""
+    start = panda.frame_placement(panda.q0, "panda_hand")
+    goal = pin.SE3(start.rotation, start.translation + np.array([0.3, 0.2, -0.3]))
+    pose = cb.FramePose(panda, "panda_hand", goal, "arm", gain=40.0)
+    composite = cb.stack(pose, cb.Posture(panda, tau="arm", gain=1.0))
+    hqp, q, flags, worst = cb.HierarchicalQP(panda), panda.q0, [], 0.0
+    for _ in range(300):
+        problem = hqp.problem(q, composite, 0.01)
+        v = hqp.solve(q, composite, 0.01)
+        general = cb.hqp.solve_lexicographic(*problem, settings=hqp.settings.solver)
+        worst = max(worst, float(np.abs(v - general.x).max()))
+        flags.append(hqp.last.solution.closed_form)
+        q = panda.integrate(q, v * 0.01)
+    print(f"largest difference {worst:.1e}; flags {flags[:12]}")
+    assert flags[:7] == [False, None, False, None, None, False, None]
+    assert worst <= 1e-9 and flags[-1] is True

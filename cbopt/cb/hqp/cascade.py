@@ -468,6 +468,7 @@ def run_cascade(
     columns: slice | np.ndarray | None = None,
     identity: Sequence[bool] = (),
     block: slice | None = None,
+    try_closed_form: bool = True,
 ) -> HQPSolution:
     """Solve validated levels (see the module docstring); inputs are not checked here.
     ``backends`` is the primary back-end, then its fall-backs in order. With ``columns``
@@ -475,11 +476,14 @@ def run_cascade(
     (:mod:`.columns`: the same solution), ``identity[k]`` saying that level k is the
     identity matrix on them. ``block`` (without ``columns``): the last level is square
     and the identity outside its diagonal block ``A[block, block]`` (a posture over a
-    floating base; :func:`~.projected.block_identity_level`)."""
+    floating base; :func:`~.projected.block_identity_level`). ``try_closed_form``:
+    ``False`` goes straight to the cascade (:attr:`HQPSolution.closed_form` says what
+    happened)."""
     lo, hi = (lower, upper) if columns is None else (lower[columns], upper[columns])
     flags = identity if columns is not None else [False] * len(levels)
     block = block if columns is None else None
-    if eligible(levels, flags, lo.shape[0], block):
+    tried: bool | None = None
+    if try_closed_form and eligible(levels, flags, lo.shape[0], block):
         s = settings
         taken = closed_form(levels, flags, lo, hi, columns=columns,
                             floor=s.damping_threshold if s.damping else 0.0,
@@ -489,7 +493,9 @@ def run_cascade(
                             steps_in_box=s.constrained_damping > 0.0)  # fmt: skip
         if taken is not None:
             x, ranks, nullity = taken
-            return _solution(levels, lower, upper, backends, columns, x, ranks, nullity)
+            return _solution(levels, lower, upper, backends, columns, x, ranks, nullity,
+                             closed_form=True)  # fmt: skip
+        tried = False
     state = _Cascade(lo.shape[0], lo, hi, backends, settings)
     statuses, ranks, attempts = [], [], []
     no_attempts: tuple[Attempt, ...] = ()
@@ -514,7 +520,7 @@ def run_cascade(
     final = state.minimum_norm(len(levels)) if settings.minimum_norm else _OPTIMAL
     attempts.append(tuple(state.attempts) if state.attempts else no_attempts)
     return _solution(levels, lower, upper, backends, columns, state.x, ranks, nullity,
-                     statuses, state.qp_solves, attempts, final)  # fmt: skip
+                     statuses, state.qp_solves, attempts, final, closed_form=tried)  # fmt: skip
 
 
 def _solution(
@@ -530,6 +536,8 @@ def _solution(
     qp_solves: int = 0,
     attempts: list[tuple[Attempt, ...]] | None = None,
     final: LevelStatus = _OPTIMAL,
+    *,
+    closed_form: bool | None,
 ) -> HQPSolution:
     """The record of a solve (on ``columns`` when given: ``x`` then embedded in the whole
     problem, :mod:`.columns`); no ``statuses`` and no ``attempts``: every level optimal
@@ -549,4 +557,5 @@ def _solution(
         upper=upper,
         attempts=tuple(attempts) if attempts is not None else ((),) * (len(levels) + 1),
         minimum_norm_status=final,
+        closed_form=closed_form,
     )

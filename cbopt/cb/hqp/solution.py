@@ -79,6 +79,10 @@ class HQPSolution:
     minimum_norm_status
         How the final ``min ‖x‖²`` step ended (``FAILED`` leaves ``x`` optimal for every
         level, but not the minimum-norm one).
+    closed_form
+        ``True``: solved by the certified closed form (:mod:`~cbopt.cb.hqp.projected`);
+        ``False``: that was tried and refused (a level not certified, an answer outside
+        the box), the cascade solved it; ``None``: not tried.
 
     ``backend_used`` and ``fallback`` say per step who solved it; ``residuals`` (per
     level, ``‖A_k x − b_k‖`` or the norm of an inequality level's violation, in the
@@ -101,6 +105,7 @@ class HQPSolution:
     """The box's upper bound on ``x`` (``None``: unbounded above)."""
     attempts: tuple[tuple[Attempt, ...], ...] = field(repr=False, default=())
     minimum_norm_status: LevelStatus = LevelStatus.OPTIMAL
+    closed_form: bool | None = None
 
     @property
     def backend_used(self) -> tuple[str | None, ...]:
