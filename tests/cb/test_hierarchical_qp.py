@@ -188,10 +188,13 @@ def test_a_floating_base_posture_is_the_identity_outside_the_base_block(panda):
     assert cb.Posture(talos, tau="left_arm").jacobian_block() is None
 
 
-def test_talos_ticks_with_the_block_closed_form_equal_the_general_cascade():
-    """Talos, feet ◁ CoM ◁ posture in closed loop with a moving CoM target: each tick's
-    command equals the general solve of the same problem (``hqp.problem``, no block
-    structure: the SVD cascade) to 1e-9, on ticks where the block closed form
+@pytest.mark.parametrize("with_com", [True, False])
+def test_talos_ticks_with_the_block_closed_form_equal_the_general_cascade(with_com):
+    """Talos, feet ◁ CoM ◁ posture with a moving CoM target (or feet ◁ posture with a
+    moving left foot, a feet level conditioned below the damping threshold: damped) in
+    closed loop:
+    each tick's command equals the general solve of the same problem (``hqp.problem``, no
+    block structure: the SVD cascade) to 1e-9, on ticks where the block closed form
     (:func:`~cbopt.cb.hqp.projected.block_identity_level`) is taken — certified, in the
     box — as on those it is not."""
     from cbopt.cb.hqp.projected import closed_form
@@ -202,16 +205,21 @@ def test_talos_ticks_with_the_block_closed_form_equal_the_general_cascade():
     start = talos.com(talos.q0)
     com = cb.CenterOfMass(talos, start, gain=5.0)
     posture = cb.Posture(talos, gain=5.0)
-    composite = cb.stack(tuple(feet), com, posture)
+    composite = cb.stack(tuple(feet), com, posture) if with_com else cb.stack(tuple(feet), posture)
     hqp, q = cb.HierarchicalQP(talos), talos.q0
     s, worst, taken = hqp.settings.solver, 0.0, 0
     for k in range(80):
-        com.target = start + 0.03 * np.array([np.cos(k / 10) - 1.0, np.sin(k / 10), -0.5])
+        offset = 0.03 * np.array([np.cos(k / 10) - 1.0, np.sin(k / 10), -0.5])
+        com.target = start + offset
+        if not with_com:  # the left foot moves instead
+            foot = talos.frame_placement(talos.q0, "left_sole_link")
+            feet[0].target = pin.SE3(foot.rotation, foot.translation + offset)
         levels, lower, upper = hqp.problem(q, composite, 0.01)
         taken += closed_form(levels, [False] * len(levels), lower, upper, columns=None,
                              floor=s.damping_threshold, rank_tolerance=s.rank_tolerance,
                              feasibility_tolerance=s.feasibility_tolerance, minimum_norm=True,
-                             block=posture.jacobian_block()) is not None  # fmt: skip
+                             block=posture.jacobian_block(),
+                             damping=s.damping) is not None  # fmt: skip
         v = hqp.solve(q, composite, 0.01)
         general = cb.hqp.solve_lexicographic(levels, lower, upper, settings=s)
         worst = max(worst, float(np.abs(v - general.x).max()))

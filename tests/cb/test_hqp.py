@@ -323,3 +323,38 @@ def test_with_constrained_damping_the_closed_form_needs_every_step_in_the_box():
     cascade = solve_lexicographic(levels, lower, upper, inequalities=holds, settings=damped)
     np.testing.assert_allclose(fast.x, cascade.x, atol=1e-12)
     assert np.abs(fast.x - taken[0]).max() > 1e-3  # the damped step moved it
+
+
+def test_a_damped_level_in_closed_form_is_the_cascades_damped_level():
+    """Levels of conditioning between 1e-3 and the damping threshold: the closed form takes
+    them damped, ``λ² = (damping σ_ref)² (1 − (c/ε)²)`` through the Gram matrix's
+    eigenvectors, and equals the SVD cascade's damped answer to round-off; without damping
+    the same stacks are exact least squares in both."""
+    from cbopt.cb.hqp.projected import closed_form
+
+    rng = np.random.default_rng(9)
+    n, worst, compared = 8, 0.0, 0
+    for case in range(60):
+        U, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+        V, _ = np.linalg.qr(rng.normal(size=(n, 3)))
+        sigma = np.array([1.0, 0.5, rng.uniform(0.002, 0.04)])  # c in (1e-3, 0.05)
+        levels = [
+            Equality((U * sigma) @ V.T, rng.normal(size=3) * 0.01),
+            Equality(rng.normal(size=(2, n)), rng.normal(size=2) * 0.01),
+        ]
+        if case % 2:
+            levels.append(Equality(np.eye(n), rng.normal(size=n) * 0.01, identity=True))
+        damping = 0.1 * (case % 3 != 0)
+        settings = LexicographicSettings(damping=damping, damping_threshold=0.05)
+        box = np.full(n, 1e3)
+        taken = closed_form(levels, [False] * len(levels), -box, box, columns=None,
+                            floor=0.05 if damping else 0.0, rank_tolerance=1e-10,
+                            feasibility_tolerance=1e-9, minimum_norm=True,
+                            damping=damping)  # fmt: skip
+        assert taken is not None
+        holds = Inequality(np.zeros((1, n)), upper=np.ones(1))  # forces the SVD cascade
+        svd = solve_lexicographic(levels, -box, box, inequalities=holds, settings=settings)
+        worst = max(worst, float(np.abs(taken[0] - svd.x).max() / max(1.0, np.abs(svd.x).max())))
+        compared += 1
+    print(f"largest relative difference {worst:.1e} on {compared} stacks")
+    assert worst <= 1e-10

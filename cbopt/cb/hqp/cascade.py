@@ -490,7 +490,8 @@ def run_cascade(
                             rank_tolerance=s.rank_tolerance,
                             feasibility_tolerance=s.feasibility_tolerance,
                             minimum_norm=s.minimum_norm, block=block,
-                            steps_in_box=s.constrained_damping > 0.0)  # fmt: skip
+                            steps_in_box=s.constrained_damping > 0.0,
+                            damping=s.damping)  # fmt: skip
         if taken is not None:
             x, ranks, nullity = taken
             return _solution(levels, lower, upper, backends, columns, x, ranks, nullity,

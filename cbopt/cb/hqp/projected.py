@@ -26,7 +26,11 @@ max(σ_max(M_k), longest row of A_k)`` as in
 :attr:`~.cascade.LexicographicSettings.damping`), and at least 1e-3 in any case, so that
 the normal equations lose at most ~κ²·ε ≈ 1e-10 — and its rank full. (The eigenvalues are
 exact to ``ε σ_max²``; where that decides, the cascade's damping is continuous and still
-~0 there.)
+~0 there.) With damping on, a level conditioned between 1e-3 and the threshold is taken
+damped as the cascade damps it, ``Mᵀ U diag(1/(σ² + λ²)) Uᵀ r`` from the Gram matrix's
+eigenvectors ``U`` (``= V Σ (Σ² + λ²)⁻¹ Uᵀ r`` of the SVD), its null space undamped; its
+step must then lie in the box, as must every step under ``constrained_damping`` (the
+cascade's QP there would be damped, and its answer differ).
 
 A last level that is square and the identity outside a diagonal block — a posture over a
 floating base, :meth:`~cbopt.cb.Controller.jacobian_block` — is solved through that block
@@ -86,6 +90,7 @@ def closed_form(
     minimum_norm: bool,
     block: slice | None = None,
     steps_in_box: bool = False,
+    damping: float = 0.0,
 ) -> tuple[FloatArray, list[int], int] | None:
     """``(x, ranks, nullity)`` of the stack (module docstring; ``lower``, ``upper`` and
     ``x`` on ``columns`` when given, the levels' matrices then sliced to them), or
@@ -94,8 +99,11 @@ def closed_form(
     last level is square and the identity outside its diagonal block ``A[block, block]``
     (:func:`block_identity_level`; no ``columns`` then); ``steps_in_box``: every level's
     step must lie in the box too (with the cascade's ``constrained_damping`` a step
-    outside it is damped there, and the answer then differs)."""
-    floor = max(floor, NORMAL_EQUATIONS_FLOOR)
+    outside it is damped there, and the answer then differs); ``damping``: the cascade's
+    (with ``floor`` its threshold), so that a level of conditioning between
+    ``NORMAL_EQUATIONS_FLOOR`` and the threshold is taken damped as the cascade damps it
+    — its step then in the box too."""
+    threshold, floor = floor, max(floor, NORMAL_EQUATIONS_FLOOR)
     n = lower.shape[0]
     # x_0 = min(max(0, l), u); None while it is 0 (then b − A x_0 = b)
     x: FloatArray | None = None
@@ -130,13 +138,22 @@ def closed_form(
             M = M - _potrs(factor_j, M_j @ A.T)[0].T @ M_j
         # σ_ref: also A's longest row (a level squeezed from above)
         reference = float(np.einsum("ij,ij->i", A, A).max()) if terms else 0.0
-        factor = _certified_cholesky(M, reference, floor, rank_tolerance)
-        if factor is None:
+        certified = _certified_cholesky(M, reference, floor, rank_tolerance, damping, threshold)
+        if certified is None:
             return None
+        factor, damped = certified
         above.append(A)
-        y, _ = _potrs(factor, level.b if x is None else level.b - A @ x)
+        r = level.b if x is None else level.b - A @ x
+        if damped is None:
+            y, _ = _potrs(factor, r)
+        else:  # the damped step, Mᵀ U diag(1/(σ² + λ²)) Uᵀ r
+            U, weights = damped
+            y = U @ (weights * (U.T @ r))
         x = M.T @ y if x is None else x + M.T @ y
-        if steps_in_box and k < last and not _in_box(x, lower, upper, feasibility_tolerance):
+        # a step outside the box: the cascade's QP there would be damped (and differ)
+        if (steps_in_box or damped is not None) and not _in_box(
+            x, lower, upper, feasibility_tolerance
+        ):
             return None
         terms.append((M, factor))
         ranks.append(M.shape[0])
@@ -157,24 +174,44 @@ def _in_box(x: FloatArray, lower: FloatArray, upper: FloatArray, tolerance: floa
 
 
 def _certified_cholesky(
-    M: FloatArray, reference: float, floor: float, rank_tolerance: float
-) -> FloatArray | None:
-    """The Cholesky factor ``R`` of ``G = M Mᵀ`` when ``M``'s conditioning
-    ``σ_min/σ_ref ≥ floor`` and its rank is full (``σ_min > rank_tolerance ·
-    max(1, σ_ref)``), with ``σ_ref = max(σ_max(M), √reference)`` (module docstring);
-    else ``None``. The ``σ²`` are ``G``'s eigenvalues (LAPACK's ``dsyevd``, to round-off
-    ``ε σ_max²``: where that decides, ``σ_min/σ_ref`` is within ~1e-15 of the threshold,
-    where the cascade's damping ``λ² ∝ 1 − (c/ε)²`` is still ~0)."""
+    M: FloatArray,
+    reference: float,
+    floor: float,
+    rank_tolerance: float,
+    damping: float = 0.0,
+    threshold: float = 0.0,
+) -> tuple[FloatArray, tuple[FloatArray, FloatArray] | None] | None:
+    """``(R, damped)``: the Cholesky factor ``R`` of ``G = M Mᵀ`` when ``M``'s
+    conditioning ``c = σ_min/σ_ref ≥ floor`` and its rank is full (``σ_min >
+    rank_tolerance · max(1, σ_ref)``), with ``σ_ref = max(σ_max(M), √reference)`` (module
+    docstring), ``damped`` then ``None``; with ``damping``, also where
+    ``NORMAL_EQUATIONS_FLOOR ≤ c < threshold``, the cascade's damped level: ``damped =
+    (U, 1/(σ² + λ²))`` with ``G = U diag(σ²) Uᵀ`` and ``λ² = (damping · σ_ref)² (1 −
+    (c/threshold)²)`` (:attr:`~.cascade.LexicographicSettings.damping`), so that its step
+    is ``Mᵀ U diag(1/(σ² + λ²)) Uᵀ r``. Else ``None``. The ``σ²`` are ``G``'s
+    eigenvalues (LAPACK's ``dsyevd``, to round-off ``ε σ_max²``: where that decides, ``c``
+    is within ~1e-15 of the threshold, where the damping ``λ² ∝ 1 − (c/ε)²`` is still
+    ~0)."""
     G = M @ M.T
     values, _, info = _syevd(G, compute_v=0, lower=0)  # ascending; G kept
     if info != 0:
         return None
     smallest = math.sqrt(max(float(values[0]), 0.0))
     size = math.sqrt(max(float(values[-1]), reference))
-    if smallest < floor * size or smallest <= rank_tolerance * max(1.0, size):
+    if smallest <= rank_tolerance * max(1.0, size):
         return None
+    damped = None
+    if smallest < floor * size:
+        conditioning = smallest / size
+        if not (damping and NORMAL_EQUATIONS_FLOOR <= conditioning < threshold):
+            return None
+        squares, U, info = _syevd(G, compute_v=1, lower=0)
+        if info != 0:
+            return None
+        lam2 = (damping * size) ** 2 * (1.0 - (conditioning / threshold) ** 2)
+        damped = (U, 1.0 / (squares + lam2))
     factor, info = _potrf(G, lower=0, overwrite_a=1)
-    return factor if info == 0 else None
+    return (factor, damped) if info == 0 else None
 
 
 def block_identity_level(
@@ -214,10 +251,10 @@ def block_identity_level(
         C = above[0] if len(above) == 1 else np.vstack(above)
         B = C.copy()
         B[:, block] = C[:, block] @ inverse
-        factor = _certified_cholesky(B, 0.0, NORMAL_EQUATIONS_FLOOR, rank_tolerance)
-        if factor is None:
+        certified = _certified_cholesky(B, 0.0, NORMAL_EQUATIONS_FLOOR, rank_tolerance)
+        if certified is None:
             return None
-        w, _ = _potrs(factor, C @ x - B @ b)
+        w, _ = _potrs(certified[0], C @ x - B @ b)
         y = b + B.T @ w
     y[block] = inverse @ y[block]
     return y
