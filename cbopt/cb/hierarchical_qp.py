@@ -22,7 +22,10 @@ above (:mod:`cbopt.cb.hqp`), so a lower priority can never disturb a higher one.
 the cascade runs on the joints the composite drives only (:mod:`cbopt.cb.hqp.columns`; a
 posture on them is then the identity), and a stack of certified well-conditioned
 equality levels whose answer lies in the box is solved in closed form
-(:mod:`cbopt.cb.hqp.projected`): the same solution, fewer factorisations. The final
+(:mod:`cbopt.cb.hqp.projected`; a posture over a floating base through its 6 × 6 base
+block, :meth:`~cbopt.cb.Controller.jacobian_block`): the same solution, fewer
+factorisations. After a tick whose closed form was refused, the next ones go straight to
+the cascade for a while (1, 2, 4 … 16 ticks), which gives the same solution. The final
 ``min ‖v‖²`` (or ``‖a‖²``) leaves joints that no controller needs at rest: a controller
 moves only its own τ joints. Continuous joints and floating bases need no special care —
 every controller works in the tangent space (``q ⊕ v dt`` is
@@ -133,14 +136,27 @@ class ControllerReport(NamedTuple):
 
 
 class _Run:
-    """A controller's predicate in one run of the QP, with what the last tick measured."""
+    """A controller's predicate in one run of the QP, with what the last tick measured: the
+    potential, and the error, whose residual is computed when first asked for."""
 
-    __slots__ = ("potential", "predicate", "residual", "revision")
+    __slots__ = ("_residual", "controller", "error", "potential", "predicate", "revision")
 
-    def __init__(self, revision: int, predicate: ConvergencePredicate) -> None:
-        self.revision, self.predicate = revision, predicate
+    def __init__(self, controller: Controller, predicate: ConvergencePredicate) -> None:
+        self.controller, self.revision, self.predicate = controller, controller.revision, predicate
         self.potential: float | None = None
-        self.residual: float | None = None
+        self.error: FloatArray | None = None
+        self._residual: float | None = None
+
+    def measured(self, potential: float | None, error: FloatArray | None) -> None:
+        """What this tick measured (``None``: no reference)."""
+        self.potential, self.error, self._residual = potential, error, None
+
+    @property
+    def residual(self) -> float | None:
+        """``controller.residual_of(error)`` (``None`` without an error)."""
+        if self._residual is None and self.error is not None:
+            self._residual = self.controller.residual_of(self.error)
+        return self._residual
 
 
 @documented
@@ -246,6 +262,7 @@ class HierarchicalQP:
         """Ticks the DAQP hierarchy failed and the cascade solved (``hierarchy="daqp"``;
         :attr:`HQPStep.hierarchy_fallback` says it of the last tick)."""
         self._fell_back = False
+        self._closed_form_wait = self._closed_form_backoff = 0
         self._columns_key: tuple[Controller, ...] | None = None
         self._joints: tuple[int, ...] = ()
         self._columns: slice | np.ndarray | None = None
@@ -320,9 +337,10 @@ class HierarchicalQP:
         if run is None:
             return ControllerReport(controller.name, Status.NOT_RUNNING, None, None,
                                     controller.tolerance, False, False)  # fmt: skip
-        reached = run.residual is not None and run.residual <= controller.tolerance
+        residual = run.residual
+        reached = residual is not None and residual <= controller.tolerance
         return ControllerReport(controller.name, run.predicate.status, run.potential,
-                                run.residual, controller.tolerance, reached,
+                                residual, controller.tolerance, reached,
                                 run.predicate.blocked)  # fmt: skip
 
     @property
@@ -351,20 +369,20 @@ class HierarchicalQP:
             run = predicates.get(controller)
             if run is None or run.predicate.settings is not controller.convergence:
                 run = predicates[controller] = _Run(
-                    controller.revision, ConvergencePredicate(controller.convergence)
+                    controller, ConvergencePredicate(controller.convergence)
                 )
             elif run.revision != controller.revision:  # a new target: start over
                 run.revision = controller.revision
                 run.predicate.stop()
             if rows is None:
                 run.predicate.undefined()
-                run.potential = run.residual = None
+                run.measured(None, None)
             else:
                 potential, decrease, settled = controller.convergence_sample(
                     state, rows, velocity, dt
                 )
                 run.predicate.update(potential, decrease, settled=settled)
-                run.potential, run.residual = potential, controller.residual_of(rows.error)
+                run.measured(potential, rows.error)
             statuses.append(run.predicate.status)
         return tuple(statuses)
 
@@ -407,23 +425,23 @@ class HierarchicalQP:
     # ------------------------------------------------------------------ one tick
     def _problem(
         self, state: ControlState, composite: Composite, dt: float, acceleration: bool
-    ) -> tuple[TickProblem, list[tuple[Controller, TaskRows | None]], list[bool]]:
+    ) -> tuple[TickProblem, list[tuple[Controller, TaskRows | None]], list[bool], slice | None]:
         dt = positive(dt, "dt")
         if composite.robot is not self.robot:
             raise InputError(
                 f"the composite drives {composite.robot.name!r}, this HQP {self.robot.name!r}"
             )
-        levels, used, identity = self._levels(state, composite, acceleration)
+        levels, used, identity, block = self._levels(state, composite, acceleration)
         box, rows = self._limit_constraints(state, dt, acceleration)
-        return TickProblem([*rows, *levels], box.lower, box.upper), used, identity
+        return TickProblem([*rows, *levels], box.lower, box.upper), used, identity, block
 
     def _run(
         self, sensors: object, composite: Composite | Controller, dt: float, *, acceleration: bool
     ) -> FloatArray:
         composite = Composite.of(composite)
         state = ControlState.of(self.robot, sensors)
-        problem, used, identity = self._problem(state, composite, dt, acceleration)  # checks dt
-        solution = self._solve_problem(problem, identity)
+        problem, used, identity, block = self._problem(state, composite, dt, acceleration)
+        solution = self._solve_problem(problem, identity, block)
         command = solution.x
         velocity = state.v + dt * command if acceleration else command
         self._drop_left(composite)
@@ -432,10 +450,13 @@ class HierarchicalQP:
         self._fell_back = False
         return command
 
-    def _solve_problem(self, problem: TickProblem, identity: list[bool]) -> HQPSolution:
+    def _solve_problem(
+        self, problem: TickProblem, identity: list[bool], block: slice | None
+    ) -> HQPSolution:
         """The cascade solves on the joints the composite drives when no limit's rows touch
         the others (:mod:`cbopt.cb.hqp.columns`: the same solution); ``identity[k]``: the
-        composite's level k is the identity on those joints."""
+        composite's level k is the identity on those joints; ``block``: its last level is
+        the identity outside that diagonal block (a floating-base posture)."""
         levels, lower, upper = problem
         columns, limit_rows = self._columns, len(levels) - len(identity)
         # the limits' rows (collision avoidance …) may move other joints: then all of them
@@ -450,19 +471,42 @@ class HierarchicalQP:
             self.hierarchy_fallbacks += 1
             self._fell_back = True
         flags = [False] * limit_rows + identity
-        return run_cascade(levels, lower, upper, self.backends, s.solver, columns=columns,
-                           identity=flags)  # fmt: skip
+        wait = self._closed_form_wait
+        if wait:
+            self._closed_form_wait = wait - 1
+        solution = run_cascade(levels, lower, upper, self.backends, s.solver,
+                               columns=columns, identity=flags, block=block,
+                               try_closed_form=not wait)  # fmt: skip
+        self._back_off(solution.closed_form)
+        return solution
+
+    def _back_off(self, closed_form: bool | None) -> None:
+        """After a tick whose closed form was refused, skip it for the next 1, 2, 4 … 16
+        ticks (doubling while it keeps being refused, from 0 again once it is taken): the
+        cascade gives the same solution, and a stack that the closed form refuses (a
+        damped level, an answer on the box) usually stays so for a while."""
+        if closed_form is True:
+            self._closed_form_backoff = 0
+        elif closed_form is False:
+            self._closed_form_backoff = min(2 * self._closed_form_backoff or 1, 16)
+            self._closed_form_wait = self._closed_form_backoff
 
     def _levels(
         self, state: ControlState, composite: Composite, acceleration: bool
-    ) -> tuple[list[Equality | Inequality], list[tuple[Controller, TaskRows | None]], list[bool]]:
+    ) -> tuple[
+        list[Equality | Inequality], list[tuple[Controller, TaskRows | None]], list[bool],
+        slice | None,
+    ]:  # fmt: skip
         """One equality level per priority, stacking its controllers' rows; controllers
         without a reference add no rows (predicate ``−``). Also, per level, whether it is
-        the identity on the joints the composite drives."""
+        the identity on the joints the composite drives, and the block of the last level
+        when it is the identity outside a diagonal block
+        (:meth:`~cbopt.cb.Controller.jacobian_block`)."""
         levels: list[Equality | Inequality] = []
         used: list[tuple[Controller, TaskRows | None]] = []
         on_columns: list[bool] = []  # per level: the identity on the touched columns
         joints = self._columns_of(composite)
+        block = None
         for level, weights in zip(composite.levels, composite.weights, strict=True):
             rows, scales = [], []
             for controller, weight in zip(level, weights, strict=True):
@@ -477,6 +521,7 @@ class HierarchicalQP:
                 only = level[0] if len(level) == 1 else None
                 identity = only is not None and only.jacobian_is_identity()
                 levels.append(Equality.trusted(rows[0].A, rows[0].b, identity=identity))
+                block = None if only is None else only.jacobian_block()
                 on_columns.append(identity or (only is not None and only.tau.v_indices == joints
                                                and only.jacobian_is_selection()))  # fmt: skip
             elif rows:  # Σ_i w_i ‖J_i v − b_i‖²: each controller's rows scaled by √w_i
@@ -485,7 +530,8 @@ class HierarchicalQP:
                 b = np.concatenate([s * r.b if s != 1.0 else r.b for s, r in pairs])
                 levels.append(Equality.trusted(A, b))
                 on_columns.append(False)
-        return levels, used, on_columns
+                block = None
+        return levels, used, on_columns, block
 
     def _columns_of(self, composite: Composite) -> tuple[int, ...]:
         """The joints the composite's controllers drive (the union of their τ, sorted);

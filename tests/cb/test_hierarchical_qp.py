@@ -170,6 +170,66 @@ def test_floating_base_talos_keeps_its_feet_while_lowering_its_com():
     assert abs(q[base][2] - q0[base][2]) > 0.03  # the base came down
 
 
+def test_a_floating_base_posture_is_the_identity_outside_the_base_block(panda):
+    """``Posture.jacobian_block``: on Talos (a free flyer, then one-DOF joints) the
+    posture's Jacobian is the identity outside the free flyer's 6 × 6 diagonal block, at
+    random configurations and targets; no block on a fixed base or a posture on part of
+    the robot."""
+    talos = robots.load("talos")
+    rng = np.random.default_rng(11)
+    posture = cb.Posture(talos)
+    block = posture.jacobian_block()
+    assert block == slice(0, 6)
+    outside = np.ones((talos.nv, talos.nv), dtype=bool)
+    outside[block, block] = False
+    for _ in range(5):
+        posture.target = talos.random_configuration(rng, margin=0.01)
+        J = posture.jacobian(talos.random_configuration(rng, margin=0.01))
+        assert np.array_equal(J[outside], np.eye(talos.nv)[outside])
+    assert cb.Posture(panda).jacobian_block() is None
+    assert cb.Posture(talos, tau="left_arm").jacobian_block() is None
+
+
+@pytest.mark.parametrize("with_com", [True, False])
+def test_talos_ticks_with_the_block_closed_form_equal_the_general_cascade(with_com):
+    """Talos, feet ◁ CoM ◁ posture with a moving CoM target (or feet ◁ posture with a
+    moving left foot, a feet level conditioned below the damping threshold: damped) in
+    closed loop:
+    each tick's command equals the general solve of the same problem (``hqp.problem``, no
+    block structure: the SVD cascade) to 1e-9, on ticks where the block closed form
+    (:func:`~cbopt.cb.hqp.projected.block_identity_level`) is taken — certified, in the
+    box — as on those it is not."""
+    from cbopt.cb.hqp.projected import closed_form
+
+    talos = robots.load("talos")
+    feet = [cb.FramePose(talos, sole, talos.frame_placement(talos.q0, sole), gain=5.0)
+            for sole in ("left_sole_link", "right_sole_link")]  # fmt: skip
+    start = talos.com(talos.q0)
+    com = cb.CenterOfMass(talos, start, gain=5.0)
+    posture = cb.Posture(talos, gain=5.0)
+    composite = cb.stack(tuple(feet), com, posture) if with_com else cb.stack(tuple(feet), posture)
+    hqp, q = cb.HierarchicalQP(talos), talos.q0
+    s, worst, taken = hqp.settings.solver, 0.0, 0
+    for k in range(80):
+        offset = 0.03 * np.array([np.cos(k / 10) - 1.0, np.sin(k / 10), -0.5])
+        com.target = start + offset
+        if not with_com:  # the left foot moves instead
+            foot = talos.frame_placement(talos.q0, "left_sole_link")
+            feet[0].target = pin.SE3(foot.rotation, foot.translation + offset)
+        levels, lower, upper = hqp.problem(q, composite, 0.01)
+        taken += closed_form(levels, [False] * len(levels), lower, upper, columns=None,
+                             floor=s.damping_threshold, rank_tolerance=s.rank_tolerance,
+                             feasibility_tolerance=s.feasibility_tolerance, minimum_norm=True,
+                             block=posture.jacobian_block(),
+                             damping=s.damping) is not None  # fmt: skip
+        v = hqp.solve(q, composite, 0.01)
+        general = cb.hqp.solve_lexicographic(levels, lower, upper, settings=s)
+        worst = max(worst, float(np.abs(v - general.x).max()))
+        q = talos.integrate(q, v * 0.01)
+    print(f"largest difference {worst:.1e}; block closed form on {taken}/80 ticks")
+    assert worst <= 1e-9 and taken >= 20
+
+
 # ---------------------------------------------------------------------- convergence in loop
 def test_convergence_predicate_in_closed_loop(arm):
     target = arm.frame_position(np.array([-0.9, 0.9]), "tip")
@@ -411,3 +471,26 @@ def test_a_failed_daqp_hierarchy_tick_is_counted_and_solved_by_the_cascade(panda
     working = cb.HierarchicalQP(panda, cb.HQPSettings(hierarchy="daqp"))
     working.solve(panda.q0, composite, 0.01)
     assert working.hierarchy_fallbacks == 0 and not working.last.hierarchy_fallback
+
+
+def test_a_refused_closed_form_is_skipped_for_a_while_with_the_same_commands(panda):
+    """A far pose target at a high gain: the velocity bounds bind, so the closed form is
+    refused (its answer outside the box) and the HQP goes straight to the cascade for the
+    next 1, 2, 4 … ticks (``HQPSolution.closed_form`` ``None``); the commands equal the
+    general solve of the same problems throughout, and once the hand is near the target
+    the closed form is taken again."""
+    start = panda.frame_placement(panda.q0, "panda_hand")
+    goal = pin.SE3(start.rotation, start.translation + np.array([0.3, 0.2, -0.3]))
+    pose = cb.FramePose(panda, "panda_hand", goal, "arm", gain=40.0)
+    composite = cb.stack(pose, cb.Posture(panda, tau="arm", gain=1.0))
+    hqp, q, flags, worst = cb.HierarchicalQP(panda), panda.q0, [], 0.0
+    for _ in range(300):
+        problem = hqp.problem(q, composite, 0.01)
+        v = hqp.solve(q, composite, 0.01)
+        general = cb.hqp.solve_lexicographic(*problem, settings=hqp.settings.solver)
+        worst = max(worst, float(np.abs(v - general.x).max()))
+        flags.append(hqp.last.solution.closed_form)
+        q = panda.integrate(q, v * 0.01)
+    print(f"largest difference {worst:.1e}; flags {flags[:12]}")
+    assert flags[:7] == [False, None, False, None, None, False, None]
+    assert worst <= 1e-9 and flags[-1] is True

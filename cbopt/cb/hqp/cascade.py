@@ -467,24 +467,36 @@ def run_cascade(
     *,
     columns: slice | np.ndarray | None = None,
     identity: Sequence[bool] = (),
+    block: slice | None = None,
+    try_closed_form: bool = True,
 ) -> HQPSolution:
     """Solve validated levels (see the module docstring); inputs are not checked here.
     ``backends`` is the primary back-end, then its fall-backs in order. With ``columns``
     (every level zero on the other columns) the cascade runs on those columns alone
     (:mod:`.columns`: the same solution), ``identity[k]`` saying that level k is the
-    identity matrix on them."""
+    identity matrix on them. ``block`` (without ``columns``): the last level is square
+    and the identity outside its diagonal block ``A[block, block]`` (a posture over a
+    floating base; :func:`~.projected.block_identity_level`). ``try_closed_form``:
+    ``False`` goes straight to the cascade (:attr:`HQPSolution.closed_form` says what
+    happened)."""
     lo, hi = (lower, upper) if columns is None else (lower[columns], upper[columns])
     flags = identity if columns is not None else [False] * len(levels)
-    if eligible(levels, flags, lo.shape[0]):
+    block = block if columns is None else None
+    tried: bool | None = None
+    if try_closed_form and eligible(levels, flags, lo.shape[0], block):
         s = settings
         taken = closed_form(levels, flags, lo, hi, columns=columns,
                             floor=s.damping_threshold if s.damping else 0.0,
                             rank_tolerance=s.rank_tolerance,
                             feasibility_tolerance=s.feasibility_tolerance,
-                            minimum_norm=s.minimum_norm)  # fmt: skip
+                            minimum_norm=s.minimum_norm, block=block,
+                            steps_in_box=s.constrained_damping > 0.0,
+                            damping=s.damping)  # fmt: skip
         if taken is not None:
             x, ranks, nullity = taken
-            return _solution(levels, lower, upper, backends, columns, x, ranks, nullity)
+            return _solution(levels, lower, upper, backends, columns, x, ranks, nullity,
+                             closed_form=True)  # fmt: skip
+        tried = False
     state = _Cascade(lo.shape[0], lo, hi, backends, settings)
     statuses, ranks, attempts = [], [], []
     no_attempts: tuple[Attempt, ...] = ()
@@ -509,7 +521,7 @@ def run_cascade(
     final = state.minimum_norm(len(levels)) if settings.minimum_norm else _OPTIMAL
     attempts.append(tuple(state.attempts) if state.attempts else no_attempts)
     return _solution(levels, lower, upper, backends, columns, state.x, ranks, nullity,
-                     statuses, state.qp_solves, attempts, final)  # fmt: skip
+                     statuses, state.qp_solves, attempts, final, closed_form=tried)  # fmt: skip
 
 
 def _solution(
@@ -525,6 +537,8 @@ def _solution(
     qp_solves: int = 0,
     attempts: list[tuple[Attempt, ...]] | None = None,
     final: LevelStatus = _OPTIMAL,
+    *,
+    closed_form: bool | None,
 ) -> HQPSolution:
     """The record of a solve (on ``columns`` when given: ``x`` then embedded in the whole
     problem, :mod:`.columns`); no ``statuses`` and no ``attempts``: every level optimal
@@ -544,4 +558,5 @@ def _solution(
         upper=upper,
         attempts=tuple(attempts) if attempts is not None else ((),) * (len(levels) + 1),
         minimum_norm_status=final,
+        closed_form=closed_form,
     )
