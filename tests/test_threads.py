@@ -28,5 +28,5 @@ def test_a_block_runs_on_the_count_asked_and_the_process_setting_comes_back():
 def test_a_bad_thread_count_is_refused(count):
     with pytest.raises(InputError, match="integer ≥ 1 or None"):
         blas_threads(count)
-    with pytest.raises(InputError, match="EnergySettings.blas_threads"):
+    with pytest.raises(InputError, match=r"EnergySettings\.blas_threads"):
         EnergySettings(blas_threads=count)
