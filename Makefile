@@ -18,9 +18,11 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(VENV)/bin/cbopt demo --out out
 
-# tests/test_notebooks.py executes the notebooks (and checks that every figure is shown)
+# tests/test_notebooks.py executes the notebooks (and checks that every figure is shown).
+# One pytest-xdist worker per core, a test file's tests on one worker (its module fixtures
+# built once): 8.8 → 5.8 min on the 2-core machine, every test passing either way.
 test: $(STAMP)
-	$(PY) -m pytest tests
+	$(PY) -m pytest -n auto --dist loadfile tests
 
 bench: $(STAMP)
 	$(PY) -m pip install --quiet -e '.[dev,bench]'
