@@ -212,6 +212,11 @@ class EnergySettings:
                 f"EnergySettings.screening must be a fraction in (0, 1], got {self.screening!r}"
             )
         check_thread_count(self.blas_threads, "EnergySettings.blas_threads")
+        for name in ("coarse_start", "progress", "verbose"):
+            if not isinstance(getattr(self, name), bool):
+                raise InputError(
+                    f"EnergySettings.{name} must be True or False, got {getattr(self, name)!r}"
+                )
         for name in ("max_iterations", "samples_per_basis"):
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:

@@ -176,6 +176,9 @@ def test_bad_dmp_and_model():
         ({"max_iterations": 0}, InputError, "max_iterations must be an integer ≥ 1"),
         ({"max_iterations": 2.5}, InputError, "max_iterations"),
         ({"samples_per_basis": 0}, InputError, "samples_per_basis must be an integer ≥ 1"),
+        ({"coarse_start": "yes"}, InputError, "coarse_start must be True or False"),
+        ({"progress": 3}, InputError, "progress must be True or False"),
+        ({"verbose": None}, InputError, "verbose must be True or False"),
     ],
 )
 def test_bad_settings(kwargs, error, words):
