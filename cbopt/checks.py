@@ -134,6 +134,16 @@ def count(value: object, name: str, minimum: int = 1, limit: str | None = None) 
     return int(value)
 
 
+def flags(owner: object, names: tuple[str, ...], prefix: str = "") -> None:
+    """An :class:`InputError` unless each attribute ``names`` of ``owner`` is a bool (a
+    truthy string or number would be taken silently otherwise); ``prefix`` names the
+    owner in the message (e.g. ``"EnergySettings."``)."""
+    for name in names:
+        value = getattr(owner, name)
+        if not isinstance(value, bool):
+            raise InputError(f"{prefix}{name} must be True or False, got {value!r}")
+
+
 def positive(value: float, name: str, *, allow_zero: bool = False) -> float:
     """Return ``value`` as a float, checking it is finite and > 0 (or ≥ 0)."""
     x = number(value, name)

@@ -57,7 +57,7 @@ from cbopt.cb.hqp.columns import touched
 from cbopt.cb.hqp.daqp_hierarchy import DaqpHierarchySettings, solve_daqp_hierarchy
 from cbopt.cb.limits import Box, Limit, Rows, default_limits, merge_boxes
 from cbopt.cb.state import ControlState
-from cbopt.checks import FloatArray, positive
+from cbopt.checks import FloatArray, flags, instance_of, name_of, number, positive
 from cbopt.errors import InputError, UnknownNameError
 from cbopt.fields import documented
 from cbopt.model import RobotModel
@@ -104,6 +104,16 @@ class HQPSettings:
     settles smoothly on the closest reachable point; well-conditioned levels (the uBot's
     and Panda's reaching tasks in normal postures, posture levels) stay exact. Strictness
     is unaffected (see :class:`~cbopt.cb.hqp.LexicographicSettings`)."""
+
+    def __post_init__(self) -> None:
+        name_of(self.backend, "HQPSettings.backend")
+        name_of(self.hierarchy, "HQPSettings.hierarchy")
+        daqp_settings = self.hierarchy_settings
+        instance_of(daqp_settings, DaqpHierarchySettings, "HQPSettings.hierarchy_settings")
+        instance_of(self.solver, LexicographicSettings, "HQPSettings.solver")
+        number(self.position_gain, "HQPSettings.position_gain")
+        number(self.acceleration_limit, "HQPSettings.acceleration_limit")
+        flags(self, ("torque_limits",), "HQPSettings.")
 
 
 class ControllerReport(NamedTuple):

@@ -59,7 +59,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike
 
-from cbopt.checks import FloatArray, positive
+from cbopt.checks import FloatArray, flags, positive
 from cbopt.dmp.dmp import DMP, DMPTrajectory
 from cbopt.dmp.energy_gn import solve_gauss_newton
 from cbopt.dmp.energy_nlp import NlpOutcome, restore_torque_limits, solve
@@ -212,11 +212,7 @@ class EnergySettings:
                 f"EnergySettings.screening must be a fraction in (0, 1], got {self.screening!r}"
             )
         check_thread_count(self.blas_threads, "EnergySettings.blas_threads")
-        for name in ("coarse_start", "progress", "verbose"):
-            if not isinstance(getattr(self, name), bool):
-                raise InputError(
-                    f"EnergySettings.{name} must be True or False, got {getattr(self, name)!r}"
-                )
+        flags(self, ("coarse_start", "progress", "verbose"), "EnergySettings.")
         for name in ("max_iterations", "samples_per_basis"):
             value = getattr(self, name)
             if not isinstance(value, int) or value < 1:

@@ -46,7 +46,7 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from cbopt.checks import FloatArray, positive
+from cbopt.checks import FloatArray, flags, positive
 from cbopt.errors import InputError, SimulationError, UnknownNameError
 from cbopt.model import RobotModel
 from cbopt.sim.collision import CollisionScene, Pair
@@ -163,9 +163,7 @@ class ContactSettings:
         positive(self.tolerance, "tolerance")
         positive(self.overlap_tolerance, "overlap_tolerance")
         positive(self.torsional_friction, "torsional_friction", allow_zero=True)
-        for name in ("warm_start", "torsion_warm_start", "sleep", "convex_meshes"):
-            if not isinstance(getattr(self, name), bool):
-                raise InputError(f"{name} must be True or False, got {getattr(self, name)!r}")
+        flags(self, ("warm_start", "torsion_warm_start", "sleep", "convex_meshes"))
         positive(self.sleep_speed, "sleep_speed")
         positive(self.sleep_time, "sleep_time")
 

@@ -406,6 +406,31 @@ def test_bad_input_is_named(ubot, panda):
         cb.HierarchicalQP(ubot, cb.HQPSettings(position_gain=0.0))
 
 
+@pytest.mark.parametrize(
+    ("settings", "named"),
+    [
+        (lambda: cb.HQPSettings(backend=3), "HQPSettings.backend"),
+        (lambda: cb.HQPSettings(hierarchy=None), "HQPSettings.hierarchy"),
+        (lambda: cb.HQPSettings(position_gain="0.5"), "HQPSettings.position_gain"),
+        (lambda: cb.HQPSettings(acceleration_limit=[1.0]), "HQPSettings.acceleration_limit"),
+        (lambda: cb.HQPSettings(torque_limits="no"), "HQPSettings.torque_limits"),
+        (lambda: cb.HQPSettings(solver=None), "HQPSettings.solver"),
+        (lambda: cb.HQPSettings(hierarchy_settings={}), "HQPSettings.hierarchy_settings"),
+        (lambda: LexicographicSettings(damping=-0.1), "LexicographicSettings.damping"),
+        (lambda: LexicographicSettings(damping_threshold=float("nan")), "damping_threshold"),
+        (lambda: LexicographicSettings(rank_tolerance=0.0), "LexicographicSettings.rank_tol"),
+        (lambda: LexicographicSettings(minimum_norm="yes"), "LexicographicSettings.minimum_n"),
+        (lambda: cb.hqp.DaqpHierarchySettings(primal_tol=-1.0), "DaqpHierarchySettings.primal"),
+        (lambda: cb.hqp.DaqpHierarchySettings(iter_limit=2.5), "DaqpHierarchySettings.iter_l"),
+    ],
+)
+def test_bad_settings_are_named_when_built(settings, named):
+    """A wrong type or value in the QP's settings is refused where it is written, naming
+    the field (a truthy string for a flag or a negative damping was taken silently)."""
+    with pytest.raises(InputError, match=named):
+        settings()
+
+
 def test_failed_levels_are_reported_not_raised(ubot):
     """Every level status is in the step record; a healthy stack reports all optimal."""
     hqp = cb.HierarchicalQP(ubot)

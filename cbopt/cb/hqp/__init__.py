@@ -67,6 +67,7 @@ from cbopt.cb.hqp.solution import Attempt, HQPSolution, LevelStatus
 from cbopt.errors import InputError
 
 DEFAULT_BACKEND = "daqp"
+_DEFAULT_SETTINGS = LexicographicSettings()
 
 __all__ = [
     "DEFAULT_BACKEND",
@@ -138,4 +139,4 @@ def solve_lexicographic(
             f"the {solver.name!r} back-end solves equality levels without bounds only; "
             f"use one of {[b for b in backends.available() if b != solver.name]}"
         )
-    return run_cascade(stack, lo, hi, solvers, settings or LexicographicSettings())
+    return run_cascade(stack, lo, hi, solvers, settings or _DEFAULT_SETTINGS)

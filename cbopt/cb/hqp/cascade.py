@@ -54,7 +54,7 @@ from cbopt.cb.hqp.polish import polish
 from cbopt.cb.hqp.projected import NORMAL_EQUATIONS_FLOOR, closed_form, eligible
 from cbopt.cb.hqp.scaling import equilibrate
 from cbopt.cb.hqp.solution import Attempt, HQPSolution, LevelStatus
-from cbopt.checks import FloatArray
+from cbopt.checks import FloatArray, flags, positive
 from cbopt.fields import documented
 
 
@@ -110,6 +110,13 @@ class LexicographicSettings:
     parallel to the task's); this keeps that step small, as the singularity damping does
     for an unconstrained level. The null space handed down is not damped: priorities
     stay strict. Steps inside every constraint are exact."""
+
+    def __post_init__(self) -> None:
+        for name in ("rank_tolerance", "feasibility_tolerance", "answer_tolerance", "row_floor"):
+            positive(getattr(self, name), f"LexicographicSettings.{name}")
+        for name in ("polish_tolerance", "damping", "damping_threshold", "constrained_damping"):
+            positive(getattr(self, name), f"LexicographicSettings.{name}", allow_zero=True)
+        flags(self, ("minimum_norm",), "LexicographicSettings.")
 
 
 _OPTIMAL, _RELAXED, _FAILED = LevelStatus.OPTIMAL, LevelStatus.RELAXED, LevelStatus.FAILED

@@ -33,7 +33,7 @@ import numpy as np
 
 from cbopt.cb.hqp.levels import Equality, Level
 from cbopt.cb.hqp.solution import Attempt, HQPSolution, LevelStatus
-from cbopt.checks import FloatArray
+from cbopt.checks import FloatArray, count, positive
 from cbopt.fields import documented
 
 _INF = 1e30  # DAQP reads |bound| ≥ 1e30 as no bound
@@ -56,6 +56,11 @@ class DaqpHierarchySettings:
     feasibility_tolerance: float = 1e-6
     """An inequality level violated by more than this is ``RELAXED`` (its least
     violation)."""
+
+    def __post_init__(self) -> None:
+        for name in ("primal_tol", "answer_tolerance", "feasibility_tolerance"):
+            positive(getattr(self, name), f"DaqpHierarchySettings.{name}")
+        count(self.iter_limit, "DaqpHierarchySettings.iter_limit", minimum=0)
 
 
 def _level_rows(level: Level) -> tuple[FloatArray, FloatArray, FloatArray]:
