@@ -169,5 +169,10 @@ class CBOptWarning(UserWarning):
     e.g. ``fit_info.reproduces``, says the same)."""
 
 
+class ModelWarning(CBOptWarning):
+    """A robot description was loaded with a repair that the message names (e.g. a
+    published home posture outside the robot's own joint limits, moved inside them)."""
+
+
 class FitWarning(CBOptWarning):
     """A fitted movement does not reproduce its demonstration within the fit's tolerance."""

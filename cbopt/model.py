@@ -41,6 +41,10 @@ from cbopt.errors import (
 
 _WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _LOCAL = pin.ReferenceFrame.LOCAL
+#: kg·m²: the absolute slack of :meth:`RobotModel._check_inertias` (a gram at 30 µm). A
+#: near-point-mass body's moments are round-off: example-robot-data's iCub has bodies with
+#: moments (−5.4e-20, −5.4e-20, 0) and (−1.8e-22, 0, 4.1e-18), no reason to refuse it.
+_INERTIA_SLACK = 1e-12
 
 #: Pinocchio joint models of :meth:`RobotModel.kinematic_tree`: short name → (kind, index of
 #: the coordinate axis); ``None`` for the unaligned kinds, whose axis is read from the joint.
@@ -178,7 +182,8 @@ class RobotModel:
         """Every body's inertia physical: finite, mass ≥ 0, rotational inertia about the
         centre of mass symmetric positive semi-definite with principal moments obeying the
         triangle inequality ``I₁ + I₂ ≥ I₃`` (a rigid body's moments are sums of
-        ``∫ r⊥² dm``), all within a relative ``1e-9``."""
+        ``∫ r⊥² dm``), all within a relative ``1e-9`` of the largest moment or
+        :data:`_INERTIA_SLACK`, whichever is larger."""
         m = self.model
         for j in range(1, m.njoints):
             body = m.inertias[j]
@@ -189,7 +194,7 @@ class RobotModel:
             if mass < 0:
                 raise ModelError(f"{where} has a negative mass {mass:g} kg; expected ≥ 0")
             moments = np.linalg.eigvalsh(0.5 * (inertia + inertia.T))
-            slack = 1e-9 * max(float(np.abs(moments).max()), 1e-12)
+            slack = max(1e-9 * float(np.abs(moments).max()), _INERTIA_SLACK)
             if (
                 np.abs(inertia - inertia.T).max() > slack
                 or moments[0] < -slack

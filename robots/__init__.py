@@ -31,19 +31,28 @@ limb a joint belongs to — readable groups (joints in model order):
 
 Every other robot (``talos_arm``, ``baxter``, the quadrupeds …) keeps ``all`` and the chain
 groups: a readable name is given only where the table is sure of it.
+
+A stock robot's home posture ``q0`` is example-robot-data's (its neutral configuration
+where it has none). Some of those break the robot's own joint limits (``kinova``,
+``laikago``, ``panda_collision``, ``simple_humanoid``, the Allegro and Psyonic hands in
+the version pinned here): such a robot loads with a
+:class:`~cbopt.errors.ModelWarning` naming each coordinate, its value and its limits, and
+its ``q0`` has those coordinates at the nearest limit (the others as published).
 """
 
 from __future__ import annotations
 
 import json
 import re
+import warnings
 from collections.abc import Sequence
 from functools import cache
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 
-from cbopt.errors import ModelError, UnknownNameError
+from cbopt.errors import LimitError, ModelError, ModelWarning, UnknownNameError
 from cbopt.model import RobotModel
 
 HERE = Path(__file__).resolve().parent
@@ -136,17 +145,21 @@ def _load_stock(name: str) -> RobotModel:
         raise ModelError(f"example-robot-data could not load {name!r}: {exc}") from exc
     model = wrapper.model
     q0 = getattr(wrapper, "q0", None)
-    if q0 is None or np.shape(q0) != (model.nq,):
-        q0 = None
+    q0 = pin.neutral(model) if q0 is None or np.shape(q0) != (model.nq,) else np.array(q0)
     joints = [model.names[j] for j in range(1, model.njoints) if model.joints[j].nv > 0]
-    return RobotModel(
-        model,
-        wrapper.collision_model,
-        wrapper.visual_model,
-        name=name,
-        groups={**_readable_groups(name, joints), **_chain_segments(model)},
-        q0=q0,
-    )
+    groups = {**_readable_groups(name, joints), **_chain_segments(model)}
+    models = (model, wrapper.collision_model, wrapper.visual_model)
+    try:
+        return RobotModel(*models, name=name, groups=groups, q0=q0)
+    except LimitError as exc:  # example-robot-data's own home posture breaks its limits
+        inside = np.clip(q0, model.lowerPositionLimit, model.upperPositionLimit)
+        warnings.warn(
+            f"{exc} (example-robot-data's own data): the robot's q0 moves those "
+            "coordinates to the nearest limit",
+            ModelWarning,
+            stacklevel=3,
+        )
+        return RobotModel(*models, name=name, groups=groups, q0=inside)
 
 
 def _readable_groups(name: str, joints: Sequence[str]) -> dict[str, list[str]]:

@@ -10,7 +10,7 @@ import pinocchio as pin
 import pytest
 
 import robots
-from cbopt.errors import UnknownNameError
+from cbopt.errors import ModelWarning, UnknownNameError
 from robots import generate
 
 
@@ -130,6 +130,29 @@ def test_stock_robots_load(name):
     q = robot.q0
     for frame in robot.frames[:3]:
         assert robot.frame_jacobian(q, frame).shape == (6, robot.nv)
+
+
+def test_a_published_home_posture_outside_the_limits_is_moved_inside_and_said():
+    """example-robot-data's kinova has joint 3 at −π/2, below its own limit 0.33 rad: the
+    robot loads, the warning names the joint, its value and limits, and q0 has that joint
+    at the limit and every other coordinate as published."""
+    import example_robot_data
+
+    published = example_robot_data.load("kinova").q0
+    with pytest.warns(ModelWarning, match=r"j2s6s200_joint_3 = -1\.5707 outside \[0\.33"):
+        kinova = robots.load("kinova")
+    kinova.check_limits(kinova.q0)  # the home posture is a valid state now
+    moved = np.flatnonzero(kinova.q0 != published)
+    (i,) = kinova.q_indices("j2s6s200_joint_3")
+    assert moved.tolist() == [i] and kinova.q0[i] == kinova.lower[i]
+
+
+def test_round_off_inertias_of_point_mass_bodies_are_accepted():
+    """iCub's URDF has near-massless bodies whose principal moments are round-off
+    (−5.4e-20 kg·m², a triangle inequality off by 4e-18): it loads, and it still refuses
+    a real violation (tests/test_hardening.py)."""
+    icub = robots.load("icub_reduced")
+    assert icub.nv > 0 and np.isfinite(icub.mass_matrix(icub.q0)).all()
 
 
 def test_panda_arm_chain(panda):
