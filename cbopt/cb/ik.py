@@ -10,9 +10,11 @@ gain ``k = 1/s``) until
   are the controllers of every level but the last when there are several levels (the
   last, a posture typically, regularises and is rarely reachable), else all of them;
   ``goals=`` names them instead;
-- the step ``‖v‖ dt`` falls below ``step_tolerance`` with some goal not reached, or no
-  fraction of it improves the goals: the closest point that the limits and the levels
-  above allow — ``"stalled"``;
+- the step ``‖v‖ dt`` falls below ``step_tolerance`` with some goal not reached, no
+  fraction of it improves the goals, or the last 10 steps together lowered no level's
+  summed squared goal residual by more than a relative 1e-6 (an unreachable target: the
+  goals sit still while the last level, a posture, keeps moving): the closest point that
+  the limits and the levels above allow — ``"stalled"``;
 - ``max_iterations`` run out — ``"max_iterations"``;
 - a level QP failed (no back-end solved it) — ``"failed"``.
 
@@ -180,6 +182,7 @@ def inverse_kinematics(
 
     level_of = [k for k, level in enumerate(composite.levels) for _ in level]
     costs = _costs(residuals, is_goal, level_of)
+    history = [costs]
     while not done() and iterations < max_iterations:
         v = hqp.solve(state, composite, dt)
         iterations += 1
@@ -199,7 +202,8 @@ def inverse_kinematics(
             break
         q, state, costs = trial.q, trial, trial_costs
         residuals, reached = trial_residuals, trial_reached
-        if float(np.linalg.norm(step)) <= step_tolerance and not done():
+        history.append(costs)
+        if not done() and (float(np.linalg.norm(step)) <= step_tolerance or _no_progress(history)):
             status = IKStatus.STALLED
             break
     if done():
@@ -210,6 +214,19 @@ def inverse_kinematics(
 
 _HALVINGS = 12  # a step shrunk by 2¹² without improving anything: stalled
 _COST_TOLERANCE = 1e-12  # relative change of a level's goal cost that counts as a change
+_STALL_WINDOW = 10  # steps over which the goals must progress …
+_STALL_PROGRESS = 1e-6  # … by this fraction of some level's goal cost, or the solve stalled
+
+
+def _no_progress(history: list[list[float]]) -> bool:
+    """Whether the last :data:`_STALL_WINDOW` steps lowered no level's goal cost by more
+    than :data:`_STALL_PROGRESS` of it (measured on an unreachable UR5 target 3 m away:
+    the residual is constant to 8 digits after 40 steps, whose posture level still moves;
+    a slow but real approach gains percents per window)."""
+    if len(history) <= _STALL_WINDOW:
+        return False
+    before, now = history[-1 - _STALL_WINDOW], history[-1]
+    return all(b - a <= _STALL_PROGRESS * b for a, b in zip(now, before, strict=True))
 
 
 def _costs(

@@ -51,6 +51,21 @@ def test_an_unreachable_pose_ends_stalled_with_its_residual(panda):
     assert result.iterations < 200
 
 
+def test_a_target_out_of_reach_stalls_while_the_posture_still_moves():
+    """The UR5's tool 3 m out: from step ≈ 40 on its residual is constant to 8 digits
+    while the posture level keeps moving the arm (no vanishing step): the solve must say
+    stalled then, not run its whole budget into ``max_iterations``."""
+    ur5 = robots.load("ur5")
+    start = ur5.frame_placement(ur5.q0, "tool0")
+    far = cb.FramePose(ur5, "tool0", pin.SE3(start.rotation, start.translation + [3.0, 0, 0]))
+    result = cb.inverse_kinematics(ur5, ur5.q0, [far, cb.Posture(ur5)])
+    assert result.status is cb.IKStatus.STALLED and result.iterations < 100, result
+    resumed = cb.inverse_kinematics(ur5, result.q, [far, cb.Posture(ur5)])  # gains nothing
+    assert resumed.status is cb.IKStatus.STALLED
+    assert resumed.residuals[0] == pytest.approx(result.residuals[0], rel=1e-6)
+    assert 2.0 < result.residuals[0] < 3.1
+
+
 def test_solve_ik_is_one_step_of_the_hierarchical_qp(panda):
     lift = pin.SE3(np.eye(3), np.array([0, 0, 0.05]))
     target = panda.frame_placement(panda.q0, "panda_hand") * lift
