@@ -23,6 +23,11 @@ def panda():
     return robots.load("panda")
 
 
+@pytest.fixture(scope="session")
+def talos():
+    return robots.load("talos")
+
+
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)

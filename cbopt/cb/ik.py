@@ -21,7 +21,14 @@ gain ``k = 1/s``) until
 Each step is backtracked: a step that would raise the summed squared residual of the
 goals of the highest level it changes is halved (up to 12 times), so full Gauss–Newton
 steps cannot chatter about an unreachable target (the stretched-out singularity) and the
-solve settles instead.
+solve settles instead. A linear step keeps the levels it holds (a foot where it stands) only
+to first order, and a strict comparison would refuse every step of the levels below for
+that drift (a humanoid shifting its centre of mass over its feet crept 200 steps and
+stopped 1.4 cm short). So a level whose goals stay within a tenth of their tolerances,
+before and after the step, counts as unchanged; and a step refused because a level whose
+goals were reached got worse is judged together with the next one or two steps from it
+(the watchdog of Chamberlain et al. 1982: those steps correct the drift to second order),
+and taken with them when together they are no worse; each step counts as an iteration.
 
 The tasks are anything :func:`~cbopt.cb.stack` takes: a controller, a
 :class:`~cbopt.cb.Composite`, or a list of items, highest priority first (a tuple in the
@@ -30,9 +37,10 @@ list is one level, its controllers optionally :class:`~cbopt.cb.Weighted`).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from enum import StrEnum
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -88,6 +96,17 @@ class IKResult:
     def success(self) -> bool:
         """Whether every goal is reached."""
         return self.status is IKStatus.REACHED
+
+
+class _Point(NamedTuple):
+    """A configuration of :func:`inverse_kinematics`: its state, the controllers'
+    residuals and reached flags, the levels' goal costs, whether every goal is reached."""
+
+    state: ControlState
+    residuals: tuple[float | None, ...]
+    reached: tuple[bool, ...]
+    costs: list[float]
+    done: bool
 
 
 def _composite(tasks: Item | Sequence[Item]) -> Composite:
@@ -174,39 +193,63 @@ def inverse_kinematics(
         raise InputError(f"max_iterations must be ≥ 0, got {max_iterations}")
     q = robot.check_q(q0, "q0").copy()
     status, iterations = IKStatus.MAX_ITERATIONS, 0
-    state = ControlState(robot, q)
-    residuals, reached = _residuals(composite, state)
-
-    def done() -> bool:
-        return all(r for r, g in zip(reached, is_goal, strict=True) if g)
-
     level_of = [k for k, level in enumerate(composite.levels) for _ in level]
-    costs = _costs(residuals, is_goal, level_of)
-    history = [costs]
-    while not done() and iterations < max_iterations:
-        v = hqp.solve(state, composite, dt)
+    floors = _costs(tuple(_HELD * c.tolerance for c in composite.controllers), is_goal, level_of)
+
+    def at(q: FloatArray) -> _Point:
+        state = ControlState(robot, q)
+        residuals, reached = _residuals(composite, state)
+        done = all(r for r, g in zip(reached, is_goal, strict=True) if g)
+        return _Point(state, residuals, reached, _costs(residuals, is_goal, level_of), done)
+
+    def solve(point: _Point) -> FloatArray | None:
+        nonlocal iterations
+        v = hqp.solve(point.state, composite, dt)
         iterations += 1
-        if hqp.last is not None and not hqp.last.solution.ok:
+        return None if hqp.last is not None and not hqp.last.solution.ok else v * dt
+
+    here = at(q)
+    history = [here.costs]
+    held = [_level_reached([i for i, k in enumerate(level_of) if k == level and is_goal[i]])
+            for level in range(len(composite.levels))]  # fmt: skip
+    while not here.done and iterations < max_iterations:
+        step = solve(here)
+        if step is None:
             status = IKStatus.FAILED
             break
-        step = v * dt
-        for _ in range(_HALVINGS):  # backtracking: never worsen the goals lexicographically
-            trial = ControlState(robot, robot.integrate(q, step))
-            trial_residuals, trial_reached = _residuals(composite, trial)
-            trial_costs = _costs(trial_residuals, is_goal, level_of)
-            if _not_worse(trial_costs, costs):
-                break
-            step = 0.5 * step
-        else:
+        trial = at(robot.integrate(here.state.q, step))
+        worse = _worse_level(trial.costs, here.costs, floors)
+        if worse is not None and held[worse](here):
+            # watchdog (Chamberlain et al. 1982): a level whose goals were reached drifts
+            # to second order under a linear step — the next steps from the trial correct
+            # it, so judge them together before backtracking
+            ahead = trial
+            for _ in range(_LOOKAHEAD):
+                onward = solve(ahead) if iterations < max_iterations else None
+                if onward is None:  # out of budget, or a failed QP: backtrack instead
+                    break
+                ahead = at(robot.integrate(ahead.state.q, onward))
+                if _not_worse(ahead.costs, here.costs, floors):
+                    trial, step = ahead, onward
+                    break
+        halvings = 0  # backtracking: never worsen the goals lexicographically
+        while not _not_worse(trial.costs, here.costs, floors) and halvings < _HALVINGS:
+            halvings += 1
+            if halvings < _HALVINGS:
+                step = 0.5 * step
+                trial = at(robot.integrate(here.state.q, step))
+        if halvings == _HALVINGS:
             status = IKStatus.STALLED  # no step along v helps: a stationary point
             break
-        q, state, costs = trial.q, trial, trial_costs
-        residuals, reached = trial_residuals, trial_reached
-        history.append(costs)
-        if not done() and (float(np.linalg.norm(step)) <= step_tolerance or _no_progress(history)):
+        here = trial
+        history.append(here.costs)
+        if not here.done and (
+            float(np.linalg.norm(step)) <= step_tolerance or _no_progress(history)
+        ):
             status = IKStatus.STALLED
             break
-    if done():
+    q, residuals, reached = here.state.q, here.residuals, here.reached
+    if here.done:
         status = IKStatus.REACHED
     names = tuple(c.name for c in composite.controllers)
     return IKResult(q, status, iterations, names, residuals, reached, is_goal)
@@ -214,6 +257,8 @@ def inverse_kinematics(
 
 _HALVINGS = 12  # a step shrunk by 2¹² without improving anything: stalled
 _COST_TOLERANCE = 1e-12  # relative change of a level's goal cost that counts as a change
+_LOOKAHEAD = 2  # steps the watchdog takes from a refused trial before backtracking
+_HELD = 0.1  # a level whose goals are within this fraction of their tolerances is held
 _STALL_WINDOW = 10  # steps over which the goals must progress …
 _STALL_PROGRESS = 1e-6  # … by this fraction of some level's goal cost, or the solve stalled
 
@@ -240,16 +285,31 @@ def _costs(
     return costs
 
 
-def _not_worse(new: list[float], old: list[float]) -> bool:
+def _worse_level(new: list[float], old: list[float], floors: list[float]) -> int | None:
     """Lexicographic order of the levels' goal costs: the first level that changes (beyond
-    round-off) must have decreased."""
-    for a, b in zip(new, old, strict=True):
+    round-off, and not within its ``floors`` both times: its goals held to
+    :data:`_HELD` of their tolerances) must have decreased. ``None`` if it did (or nothing
+    changed), else that level."""
+    for k, (a, b, floor) in enumerate(zip(new, old, floors, strict=True)):
+        if a <= floor and b <= floor:
+            continue
         margin = _COST_TOLERANCE * max(1.0, b)
         if a < b - margin:
-            return True
+            return None
         if a > b + margin:
-            return False
-    return True
+            return k
+    return None
+
+
+def _not_worse(new: list[float], old: list[float], floors: list[float]) -> bool:
+    """Whether ``new`` is not lexicographically worse than ``old`` (:func:`_worse_level`)."""
+    return _worse_level(new, old, floors) is None
+
+
+def _level_reached(goals: list[int]) -> Callable[[_Point], bool]:
+    """Whether the ``goals`` (controller indices) of a level are reached at a point (a
+    level without goals never is)."""
+    return lambda point: bool(goals) and all(point.reached[i] for i in goals)
 
 
 def _goals(composite: Composite, goals: Sequence[Controller] | None) -> tuple[bool, ...]:

@@ -6,16 +6,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-import robots
 from cbopt import cb
 from cbopt.errors import InputError, NonFiniteError, ShapeError, UnknownNameError
 
 H = 1e-6  # central-difference step (rad or m along one tangent direction)
-
-
-@pytest.fixture(scope="module")
-def talos():
-    return robots.load("talos")
 
 
 def fd_jacobian(robot, error, q):

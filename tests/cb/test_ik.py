@@ -66,6 +66,26 @@ def test_a_target_out_of_reach_stalls_while_the_posture_still_moves():
     assert 2.0 < result.residuals[0] < 3.1
 
 
+@pytest.mark.parametrize("tolerance", [None, 1e-8])
+def test_a_humanoid_shifts_its_centre_of_mass_over_its_held_feet(talos, tolerance):
+    """Talos's feet are held where they stand (level 1: reached at the start, exactly) while
+    the CoM moves 2, 1, −3 cm: a linear step keeps the feet only to first order, which
+    a strict line search refused step after step (200 steps, still 1.4 cm off); the
+    watchdog judges the step with the next one, which corrects the drift."""
+    kw = {} if tolerance is None else {"tolerance": tolerance}
+    q0 = talos.q0
+    soles = ("left_sole_link", "right_sole_link")
+    feet = tuple(cb.FramePose(talos, s, talos.frame_placement(q0, s), **kw) for s in soles)
+    target = talos.com(q0) + np.array([0.02, 0.01, -0.03])
+    com = cb.CenterOfMass(talos, target, **kw)
+    result = cb.inverse_kinematics(talos, q0, [feet, com, cb.Posture(talos)])
+    assert result.status is cb.IKStatus.REACHED and result.iterations <= 10, result
+    for foot in feet:
+        drift = pin.log6(foot.target_pose().actInv(talos.frame_placement(result.q, foot.frame)))
+        assert np.linalg.norm(drift.vector) <= foot.tolerance
+    assert np.linalg.norm(talos.com(result.q) - target) <= com.tolerance
+
+
 def test_solve_ik_is_one_step_of_the_hierarchical_qp(panda):
     lift = pin.SE3(np.eye(3), np.array([0, 0, 0.05]))
     target = panda.frame_placement(panda.q0, "panda_hand") * lift

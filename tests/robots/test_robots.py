@@ -176,11 +176,6 @@ def test_ur5_readable_groups():
     assert [g for g in ur5.groups if not g.startswith("chain_")] == ["all", "arm"]
 
 
-@pytest.fixture(scope="module")
-def talos():
-    return robots.load("talos")
-
-
 def test_talos_readable_groups(talos):
     limbs = {
         "left_leg": [f"leg_left_{i}_joint" for i in range(1, 7)],
