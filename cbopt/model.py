@@ -93,6 +93,14 @@ class TreeJoint(NamedTuple):
     armature: float
 
 
+def _resource_key(resource: object) -> object:
+    """A hashable stand-in for a list of joint / group names (the object itself when it is
+    not a sequence of strings: :meth:`RobotModel.joints_of` then names what is wrong)."""
+    if isinstance(resource, Sequence) and all(isinstance(r, str) for r in resource):
+        return tuple(resource)
+    return id(resource)
+
+
 class RobotModel:
     """A robot: kinematics, dynamics, limits, named joint groups and frames.
 
@@ -147,6 +155,17 @@ class RobotModel:
                 self._joint_id(joint)
             all_groups[group] = tuple(joints)
         self.groups: Mapping[str, tuple[str, ...]] = all_groups
+        self._index_cache: dict[tuple[str, object], np.ndarray] = {}
+        self._frame_joints: dict[str, tuple[str, ...]] = {}  # the tree never changes
+        one_dof = [j for j in self._joint_ids.values() if model.nqs[j] == model.nvs[j]]
+        self._one_dof_coordinates = (
+            np.array([model.idx_qs[j] + k for j in one_dof for k in range(model.nqs[j])], int),
+            np.array([model.idx_vs[j] + k for j in one_dof for k in range(model.nvs[j])], int),
+        )
+        self.coordinate_joints: tuple[str, ...] = tuple(
+            j for j in self.joint_names for _ in self.q_indices(j)
+        )
+        """The joint of each coordinate of ``q``, ``(nq,)`` names."""
         self._unit_parts = tuple(
             (model.names[j], np.arange(model.idx_qs[j], model.idx_qs[j] + model.nqs[j]))
             for j in range(1, model.njoints)
@@ -351,21 +370,29 @@ class RobotModel:
 
     def v_indices(self, resource: str | Sequence[str]) -> np.ndarray:
         """Indices into ``v`` (and ``τ``) of the joints of a group / joint / list of them."""
-        idx: list[int] = []
-        for joint in self.joints_of(resource):
-            j = self._joint_ids[joint]
-            start = self.model.idx_vs[j]
-            idx.extend(range(start, start + self.model.nvs[j]))
-        return np.asarray(idx, dtype=int)
+        return self._indices(resource, "v").copy()
 
     def q_indices(self, resource: str | Sequence[str]) -> np.ndarray:
         """Indices into ``q`` of the joints of a group / joint / list of them."""
-        idx: list[int] = []
-        for joint in self.joints_of(resource):
-            j = self._joint_ids[joint]
-            start = self.model.idx_qs[j]
-            idx.extend(range(start, start + self.model.nqs[j]))
-        return np.asarray(idx, dtype=int)
+        return self._indices(resource, "q").copy()
+
+    def _indices(self, resource: str | Sequence[str], space: str) -> np.ndarray:
+        """The indices of ``resource`` into ``q`` or ``v`` (``space``), computed once per
+        resource (the groups and joints never change: building a controller asks for
+        them several times; 8 µs each on the Panda's arm group)."""
+        key = (space, resource if isinstance(resource, str) else _resource_key(resource))
+        cached = self._index_cache.get(key)
+        if cached is None:
+            starts, sizes = (
+                (self.model.idx_qs, self.model.nqs) if space == "q"
+                else (self.model.idx_vs, self.model.nvs)
+            )  # fmt: skip
+            idx: list[int] = []
+            for joint in self.joints_of(resource):
+                j = self._joint_ids[joint]
+                idx.extend(range(starts[j], starts[j] + sizes[j]))
+            cached = self._index_cache[key] = np.asarray(idx, dtype=int)
+        return cached
 
     def supporting_joints(self, resource: str | Sequence[str]) -> tuple[str, ...]:
         """The joints on the paths from the root to each joint of a group / joint / list of
@@ -382,9 +409,14 @@ class RobotModel:
     def frame_joints(self, frame: str) -> tuple[str, ...]:
         """The joints (with velocity DOF) that move ``frame``: those on the path from the
         root to the joint it is attached to, in model order."""
-        parent = self.model.frames[self._frame_id(frame)].parentJoint
-        ids = {int(j) for j in self.model.supports[parent]}
-        return tuple(n for n, j in self._joint_ids.items() if j in ids)
+        joints = self._frame_joints.get(frame)
+        if joints is None:
+            parent = self.model.frames[self._frame_id(frame)].parentJoint
+            ids = {int(j) for j in self.model.supports[parent]}
+            joints = self._frame_joints[frame] = tuple(
+                n for n, j in self._joint_ids.items() if j in ids
+            )
+        return joints
 
     # ------------------------------------------------------------------ parts of the robot
     def expand(
@@ -509,12 +541,9 @@ class RobotModel:
         """Indices into ``q`` of the bounded coordinates (of ``joints``, default all) and
         their joints' names."""
         q_idx, _ = self.bounded_coordinates()
-        names = [j for j in self.joint_names for _ in self.q_indices(j)]
-        owner = dict(zip(range(self.nq), names, strict=True))
         if joints is not None:
-            wanted = set(self.q_indices(joints).tolist())
-            q_idx = np.array([i for i in q_idx if i in wanted], dtype=int)
-        return q_idx, [owner[int(i)] for i in q_idx]
+            q_idx = q_idx[np.isin(q_idx, self._indices(joints, "q"))]
+        return q_idx, [self.coordinate_joints[i] for i in q_idx]
 
     def check_limits(
         self,
@@ -631,19 +660,10 @@ class RobotModel:
         ``q[q_idx]`` moves with ``v[v_idx]`` — one-DOF joints (``nq = nv``) whose limits
         are finite and below 1e10. Continuous joints (cos/sin) and floating bases have
         none."""
-        m = self.model
-        q_idx: list[int] = []
-        v_idx: list[int] = []
-        for j in self._joint_ids.values():
-            iq, iv, nq = m.idx_qs[j], m.idx_vs[j], m.nqs[j]
-            if nq != m.nvs[j]:
-                continue
-            for k in range(nq):
-                lo, hi = m.lowerPositionLimit[iq + k], m.upperPositionLimit[iq + k]
-                if abs(lo) < 1e10 and abs(hi) < 1e10:
-                    q_idx.append(iq + k)
-                    v_idx.append(iv + k)
-        return np.asarray(q_idx, dtype=int), np.asarray(v_idx, dtype=int)
+        q_idx, v_idx = self._one_dof_coordinates
+        lo, hi = self.model.lowerPositionLimit[q_idx], self.model.upperPositionLimit[q_idx]
+        bounded = (np.abs(lo) < 1e10) & (np.abs(hi) < 1e10)  # the limits as they are now
+        return q_idx[bounded], v_idx[bounded]
 
     def kinematics(self, q: ArrayLike, v: ArrayLike | None = None) -> Kinematics:
         """A :class:`Kinematics` snapshot of the state ``(q, v)``: one forward pass for

@@ -115,9 +115,7 @@ def _composite(tasks: Item | Sequence[Item]) -> Composite:
     return Composite.of(tasks)  # type: ignore[arg-type]  # of() names what it cannot take
 
 
-_IK_SETTINGS = HQPSettings(
-    solver=LexicographicSettings(damping=0.1, damping_threshold=0.01, constrained_damping=0.2)
-)
+_IK_SETTINGS = HQPSettings(solver=LexicographicSettings(damping=0.1, damping_threshold=0.01))
 
 
 def _qp(
@@ -178,10 +176,11 @@ def inverse_kinematics(
     ``max_iterations`` the budget, ``step_tolerance`` the ``‖v‖ dt`` (rad, m) below which
     the solve has stalled, ``goals`` the controllers that must be reached (default: the
     module docstring's), ``qp`` a QP to reuse (as for :func:`solve_ik`; a new one has the
-    default limits, damps only levels conditioned worse than 0.01, so that the
-    Gauss–Newton steps keep converging fast close to the goal, and damps the levels whose
-    step meets a constraint with ``constrained_damping = 0.2``, against chatter at the
-    limits and barriers: :class:`~cbopt.cb.hqp.LexicographicSettings`)."""
+    default limits and damps only levels conditioned worse than 0.01, so that the
+    Gauss–Newton steps keep converging fast close to the goal; the backtracking, not a
+    damping, keeps the steps from chattering at the limits and barriers — the closed
+    loop's ``constrained_damping`` made a Talos CoM shift whose knee closes on its limit
+    take 14–31 steps instead of 2–8: :class:`~cbopt.cb.hqp.LexicographicSettings`)."""
     composite = _composite(tasks)
     hqp = _qp(robot, composite, qp, _IK_SETTINGS)
     is_goal = _goals(composite, goals)
@@ -219,25 +218,30 @@ def inverse_kinematics(
             break
         trial = at(robot.integrate(here.state.q, step))
         worse = _worse_level(trial.costs, here.costs, floors)
+        taken = worse is None
         if worse is not None and held[worse](here):
             # watchdog (Chamberlain et al. 1982): a level whose goals were reached drifts
             # to second order under a linear step — the next steps from the trial correct
             # it, so judge them together before backtracking
+            kept = [level(here) for level in held]
             ahead = trial
             for _ in range(_LOOKAHEAD):
                 onward = solve(ahead) if iterations < max_iterations else None
                 if onward is None:  # out of budget, or a failed QP: backtrack instead
                     break
-                ahead = at(robot.integrate(ahead.state.q, onward))
-                if _not_worse(ahead.costs, here.costs, floors):
-                    trial, step = ahead, onward
+                before, ahead = ahead, at(robot.integrate(ahead.state.q, onward))
+                if _not_worse(ahead.costs, here.costs, floors) or _restoring(
+                    ahead.costs, before.costs, here.costs, kept, floors
+                ):
+                    trial, step, taken = ahead, onward, True
                     break
         halvings = 0  # backtracking: never worsen the goals lexicographically
-        while not _not_worse(trial.costs, here.costs, floors) and halvings < _HALVINGS:
+        while not taken and halvings < _HALVINGS:
             halvings += 1
             if halvings < _HALVINGS:
                 step = 0.5 * step
                 trial = at(robot.integrate(here.state.q, step))
+                taken = _not_worse(trial.costs, here.costs, floors)
         if halvings == _HALVINGS:
             status = IKStatus.STALLED  # no step along v helps: a stationary point
             break
@@ -257,7 +261,8 @@ def inverse_kinematics(
 
 _HALVINGS = 12  # a step shrunk by 2¹² without improving anything: stalled
 _COST_TOLERANCE = 1e-12  # relative change of a level's goal cost that counts as a change
-_LOOKAHEAD = 2  # steps the watchdog takes from a refused trial before backtracking
+_LOOKAHEAD = 4  # steps the watchdog takes from a refused trial before backtracking
+_CONTRACTION = 0.25  # cost ratio per watchdog step of a level being restored
 _HELD = 0.1  # a level whose goals are within this fraction of their tolerances is held
 _STALL_WINDOW = 10  # steps over which the goals must progress …
 _STALL_PROGRESS = 1e-6  # … by this fraction of some level's goal cost, or the solve stalled
@@ -304,6 +309,25 @@ def _worse_level(new: list[float], old: list[float], floors: list[float]) -> int
 def _not_worse(new: list[float], old: list[float], floors: list[float]) -> bool:
     """Whether ``new`` is not lexicographically worse than ``old`` (:func:`_worse_level`)."""
     return _worse_level(new, old, floors) is None
+
+
+def _restoring(
+    new: list[float], last: list[float], old: list[float], kept: list[bool], floors: list[float]
+) -> bool:
+    """Whether the watchdog's point ``new`` (after ``last``, from ``old``) restores the
+    levels that were reached at ``old`` (``kept``): each within its floor or its cost cut
+    to :data:`_CONTRACTION` of ``last``'s (a residual halved per step, as Gauss–Newton or a
+    joint closing on its limit at ``position_gain = 0.5`` restores it), while the other
+    levels are not worse than at ``old`` (:func:`_not_worse` with the kept levels left
+    out). The next steps go on restoring them: each decreases the highest level first."""
+    if not any(kept):
+        return False
+    for k, keep in enumerate(kept):
+        if keep and new[k] > max(floors[k], _CONTRACTION * last[k]):
+            return False
+    others = [0.0 if keep else c for c, keep in zip(new, kept, strict=True)]
+    before = [0.0 if keep else c for c, keep in zip(old, kept, strict=True)]
+    return _not_worse(others, before, floors)
 
 
 def _level_reached(goals: list[int]) -> Callable[[_Point], bool]:

@@ -206,7 +206,6 @@ class Simulator:
         self._effort_limits = effort_limits
         self._saturation = EffortSaturation(model, "actuators", enabled=effort_limits)
         self._lower, self._upper = model.lower, model.upper
-        self._joint_of_q = [j for j in model.joint_names for _ in model.q_indices(j)]
         self._build(self.world)
         self.reset(q0, v0)
 
@@ -551,7 +550,7 @@ class Simulator:
         for kind, mask in (("joint_limit", outside & ~self._outside),
                            ("joint_limit_end", self._outside & ~outside)):  # fmt: skip
             if mask.any():
-                joints = sorted({self._joint_of_q[i] for i in np.flatnonzero(mask)})
+                joints = sorted({self.robot.coordinate_joints[i] for i in np.flatnonzero(mask)})
                 self.events.append(Event(t, kind, "joints", {"joints": joints}))
         self._outside, self._outside_any = outside, bool(outside.any())
 
