@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import contextlib
 import copy
-import warnings
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from typing import Any, NamedTuple
@@ -37,12 +36,12 @@ from tqdm.auto import tqdm
 
 from cbopt import sizes
 from cbopt.checks import FloatArray, as_array, instance_of, positive, seed_of
-from cbopt.errors import InputError, ModelWarning, SimulationError, UnknownNameError
+from cbopt.errors import InputError, SimulationError, UnknownNameError
 from cbopt.fields import documented
 from cbopt.model import RobotModel
 from cbopt.sim.actuators import EffortSaturation
 from cbopt.sim.contacts import ContactDynamics, ContactPoint, ContactSettings
-from cbopt.sim.damping import JointDamping
+from cbopt.sim.passive import JointDamping, JointFriction
 from cbopt.sim.recording import Recorder, SimTrajectory
 from cbopt.trajectory import Event
 from cbopt.world import Obstacle, World, as_pose
@@ -51,21 +50,6 @@ _WORLD = pin.Convention.WORLD
 #: A coordinate or velocity beyond this (10⁶ m, rad, m/s or rad/s) is a diverged
 #: simulation, not motion.
 _DIVERGED = 1e6
-
-
-def _warn_of_dry_friction(robot: RobotModel) -> None:
-    """A :class:`~cbopt.errors.ModelWarning` naming the joints whose dry friction (a
-    URDF's ``<dynamics friction>``) the simulator leaves out."""
-    friction = np.asarray(robot.model.friction)
-    if friction.any():
-        names = sorted({robot.joint_names[k] for k in range(len(robot.joint_names))
-                        if friction[robot.v_indices(robot.joint_names[k])].any()})  # fmt: skip
-        warnings.warn(
-            f"{robot.name}: the joints' dry friction (model.friction, up to "
-            f"{friction.max():g} N·m) is not simulated: {', '.join(names)}",
-            ModelWarning,
-            stacklevel=3,
-        )
 
 
 @dataclass(frozen=True)
@@ -191,11 +175,10 @@ class Simulator:
     effort_limits
         Saturate torques at the model's effort limits (joints whose limit is 0 or
         infinite are not limited).
-    joint_damping
-        Apply the model's viscous joint damping ``model.damping`` (a URDF's
-        ``<dynamics damping>``), implicitly (:mod:`cbopt.sim.damping`). Its dry friction
-        (``model.friction``) is not simulated: a model that has some gets a
-        :class:`~cbopt.errors.ModelWarning` naming the joints.
+    joint_dynamics
+        Apply the model's passive joint forces, a URDF's ``<dynamics damping friction>``:
+        viscous damping ``model.damping`` (implicit) and dry friction ``model.friction``
+        (:mod:`cbopt.sim.passive`).
 
     Raises :class:`~cbopt.errors.InputError` if an object starts inside another (robot
     link, box, table, obstacle present at t = 0, floor).
@@ -213,7 +196,7 @@ class Simulator:
         contact: ContactSettings | None = None,
         noise: SensorNoise | None = None,
         effort_limits: bool = True,
-        joint_damping: bool = True,
+        joint_dynamics: bool = True,
     ) -> None:
         instance_of(model, RobotModel, "model")
         self.robot = model
@@ -228,9 +211,8 @@ class Simulator:
         instance_of(effort_limits, bool, "effort_limits")
         self._effort_limits = effort_limits
         self._saturation = EffortSaturation(model, "actuators", enabled=effort_limits)
-        instance_of(joint_damping, bool, "joint_damping")
-        self._joint_damping = joint_damping
-        _warn_of_dry_friction(model)
+        instance_of(joint_dynamics, bool, "joint_dynamics")
+        self._joint_dynamics = joint_dynamics
         self._lower, self._upper = model.lower, model.upper
         self._build(self.world)
         self.reset(q0, v0)
@@ -263,7 +245,9 @@ class Simulator:
         self._obstacle_names = tuple(o.name for o in world.obstacles)
         self._has_box = world.box is not None
         self._tau_full = np.zeros(self._model.nv)
-        self._damping = JointDamping(self.robot, self._model.nv, enabled=self._joint_damping)
+        nv, on = self._model.nv, self._joint_dynamics
+        self._damping = JointDamping(self.robot, nv, enabled=on)
+        self._friction = JointFriction(self.robot, nv, enabled=on)
         self._link_index = {name: i for i, name in enumerate(self._dyn.links)}
 
     # ------------------------------------------------------------------ state
@@ -550,6 +534,8 @@ class Simulator:
         v_free = v + dt * pin.aba(m, d, q_mid, v + half * a_predicted, tau_full, _WORLD)
         if self._damping.active:
             v_free = self._damping(m, d, q_mid, v_free, dt)
+        if self._friction.active:
+            v_free = self._friction(m, d, q_mid, v_free, dt)
         v_next = self._dyn.solve(q_mid, v, v_free, dt, d)
         q_next = pin.integrate(m, q_mid, half * v_next)
         # every |q_i|, |v_i| < 10⁶ if Σ q_i² + Σ v_i² < 10¹² (NaN fails): else look closer

@@ -1,6 +1,7 @@
-"""Viscous joint damping from the robot description: the energy it removes is the
-continuous ∫ q̇ᵀ B q̇ dt, it stays stable at any damping, it can be turned off, and the
-dry friction that is not simulated is said."""
+"""Passive joint forces from the robot description: the energy viscous damping removes is
+the continuous ∫ q̇ᵀ B q̇ dt and it stays stable at any damping; dry friction holds a joint
+below its bound and lets it slide with the bound taken off above it; both can be left
+out."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import pinocchio as pin
 import pytest
 
 import robots
-from cbopt.errors import ModelError, ModelWarning
+from cbopt.errors import ModelError
 from cbopt.sim import Simulator
 from cbopt.world import World
 
@@ -58,18 +59,19 @@ def test_stiff_damping_stays_stable_and_slows_the_arm_to_a_crawl():
 
 def test_damping_can_be_left_out():
     arm = _damped_arm(0.3)
-    free = _swing(arm, duration=2.0, joint_damping=False)
+    free = _swing(arm, duration=2.0, joint_dynamics=False)
     energy = _energies(arm, free)
     assert np.abs(energy - energy[0]).max() <= 0.1  # J: conserved (test_dynamics' bound)
     damped = _swing(arm, duration=2.0)
     assert _energies(arm, damped)[-1] < energy[-1] - 0.5
 
 
-def test_an_undamped_model_steps_as_before(ubot):
-    """The uBot has no damping: its step is unchanged (the stored reference run of
+def test_a_model_without_passive_forces_steps_as_before(ubot):
+    """The uBot has no damping or friction: its step is unchanged (the stored reference run of
     tests/sim/test_reference_run.py checks it bit for bit)."""
-    assert not np.any(ubot.model.damping)
-    assert not Simulator(ubot)._damping.active
+    assert not np.any(ubot.model.damping) and not np.any(ubot.model.friction)
+    sim = Simulator(ubot)
+    assert not sim._damping.active and not sim._friction.active
 
 
 def test_negative_damping_is_refused():
@@ -77,8 +79,41 @@ def test_negative_damping_is_refused():
         Simulator(_damped_arm([0.1, -0.2]), World(floor=None))
 
 
-def test_dry_friction_that_is_not_simulated_is_named():
+def _rubbing_arm(friction):
     arm = robots.load("two_link_arm")
-    arm.model.friction[:] = [0.0, 0.5]
-    with pytest.warns(ModelWarning, match="dry friction.*not simulated: elbow"):
-        Simulator(arm, World(floor=None))
+    arm.model.friction[:] = friction
+    return arm
+
+
+def _pushed(arm, push, duration=0.2):
+    """The arm from rest at q = (0.3, 0.4), its gravity compensated, plus ``push`` (N·m)."""
+    sim = Simulator(arm, World(floor=None), q0=np.array([0.3, 0.4]), effort_limits=False)
+    return sim.run(lambda t, s: arm.gravity(s.q) + push, duration)
+
+
+def test_dry_friction_holds_a_joint_pushed_below_its_bound():
+    arm = _rubbing_arm([5.0, 5.0])
+    held = _pushed(arm, np.array([3.0, -2.0]))
+    assert np.abs(held.v).max() < 1e-9 and np.abs(held.q - held.q[0]).max() < 1e-9
+    free = _pushed(robots.load("two_link_arm"), np.array([3.0, -2.0]))
+    assert np.abs(free.q[-1] - free.q[0]).max() > 0.05  # without friction it moves
+
+
+def test_above_its_bound_a_joint_slides_with_the_bound_taken_off():
+    """Shoulder f = 5 N·m pushed with 8 N·m, the elbow held by f = 1000: a one-joint body
+    of inertia M₀₀ driven by 8 − 5 = 3 N·m, the shoulder's speed 3 t / M₀₀ (to 1 %)."""
+    arm = _rubbing_arm([5.0, 1000.0])
+    slid = _pushed(arm, np.array([8.0, 0.0]), duration=0.1)
+    inertia = arm.mass_matrix(slid.q[0])[0, 0]
+    assert np.abs(slid.v[:, 1]).max() < 1e-9  # the elbow stays put
+    expected = 3.0 / inertia * slid.t
+    assert np.abs(slid.v[:, 0] - expected).max() <= 0.01 * expected[-1]
+
+
+def test_friction_can_be_left_out_and_a_bad_coefficient_is_refused():
+    arm = _rubbing_arm([5.0, 5.0])
+    sim = Simulator(arm, World(floor=None), q0=np.array([0.3, 0.4]), joint_dynamics=False)
+    moved = sim.run(lambda t, s: arm.gravity(s.q) + np.array([3.0, -2.0]), 0.2)
+    assert np.abs(moved.q[-1] - moved.q[0]).max() > 0.05
+    with pytest.raises(ModelError, match="friction must be finite and ≥ 0"):
+        Simulator(_rubbing_arm([np.nan, 0.0]), World(floor=None))
