@@ -52,27 +52,41 @@ def _coefficients(robot: RobotModel, name: str) -> FloatArray:
     return values
 
 
-class JointDamping:
-    """The implicit viscous joint damping of ``robot`` (module docstring) in a simulated model
-    of ``nv`` velocity coordinates whose first ``robot.nv`` are the robot's (the rest, a
-    free box, undamped); ``enabled=False`` leaves it out. :attr:`active`: whether there is
-    any damping to apply.
+class _PassiveForce:
+    """A passive joint force of ``robot`` (module docstring) in a simulated model of ``nv``
+    velocity coordinates whose first ``robot.nv`` are the robot's (the rest, a free box,
+    feel none); ``enabled=False`` leaves it out. :attr:`active`: whether it acts at all.
 
     Parameters
     ----------
     robot
-        The robot whose ``model.damping`` is applied.
+        The robot whose ``model.<coefficients>`` are applied.
     nv
         Velocity coordinates of the simulated model.
     enabled
         Apply it (the default of :class:`~cbopt.sim.Simulator`).
     """
 
+    coefficients: str  # "damping" or "friction": the pinocchio.Model field
+
     def __init__(self, robot: RobotModel, nv: int, *, enabled: bool = True) -> None:
-        b = _coefficients(robot, "damping")
+        values = _coefficients(robot, self.coefficients)
+        self.active = enabled and bool(values.any())
+        self._set_up(values, nv)
+
+    def _set_up(self, values: FloatArray, nv: int) -> None:
+        raise NotImplementedError
+
+
+class JointDamping(_PassiveForce):
+    """The implicit viscous damping ``model.damping`` of ``robot``'s joints in a model of
+    ``nv`` velocity coordinates, left out with ``enabled=False`` (:class:`_PassiveForce`)."""
+
+    coefficients = "damping"
+
+    def _set_up(self, values: FloatArray, nv: int) -> None:
         self.damping = np.zeros(nv)
-        self.damping[: robot.nv] = b
-        self.active = enabled and bool(b.any())
+        self.damping[: values.size] = values
         self._diagonal = np.diag_indices(nv)
 
     def __call__(
@@ -90,32 +104,20 @@ class JointDamping:
         return np.asarray(v_free - dt * x)
 
 
-class JointFriction:
-    """The dry friction of ``robot``'s joints (module docstring) in a simulated model of
-    ``nv`` velocity coordinates whose first ``robot.nv`` are the robot's; ``enabled=False``
-    leaves it out. :attr:`active`: whether any joint has friction.
+class JointFriction(_PassiveForce):
+    """The dry friction ``model.friction`` of ``robot``'s joints in a model of ``nv``
+    velocity coordinates, left out with ``enabled=False`` (:class:`_PassiveForce`)."""
 
-    Parameters
-    ----------
-    robot
-        The robot whose ``model.friction`` is applied.
-    nv
-        Velocity coordinates of the simulated model.
-    enabled
-        Apply it (the default of :class:`~cbopt.sim.Simulator`).
-    """
+    coefficients = "friction"
 
-    def __init__(self, robot: RobotModel, nv: int, *, enabled: bool = True) -> None:
-        f = _coefficients(robot, "friction")
-        self.joints = np.flatnonzero(f > 0)
+    def _set_up(self, values: FloatArray, nv: int) -> None:
+        self.joints = np.flatnonzero(values > 0)
         """Velocity coordinates with friction."""
-        self.friction = f[self.joints]
+        self.friction = values[self.joints]
         """Their bounds ``f_j`` (N·m or N)."""
-        self.active = enabled and bool(self.joints.size)
         k = self.joints.size
         self._block = np.ix_(self.joints, self.joints)
         self._no_rows = (np.zeros((0, k)), np.zeros(k, dtype=np.intc))
-        self._nv = nv
 
     def __call__(
         self, model: pin.Model, data: pin.Data, q: FloatArray, v: FloatArray, dt: float
