@@ -151,10 +151,14 @@ def solve_ik(
 
 
 def _residuals(
-    composite: Composite, state: ControlState
+    composite: Composite, state: ControlState, wanted: tuple[bool, ...] | None = None
 ) -> tuple[tuple[float | None, ...], tuple[bool, ...]]:
-    residuals = tuple(c.residual(state) if c.has_reference() else None
-                      for c in composite.controllers)  # fmt: skip
+    """Each controller's residual at ``state`` (``None`` without a reference, or where
+    ``wanted`` says it is not needed) and whether it is within its tolerance."""
+    controllers = composite.controllers
+    wanted = (True,) * len(controllers) if wanted is None else wanted
+    residuals = tuple(c.residual(state) if w and c.has_reference() else None
+                      for c, w in zip(controllers, wanted, strict=True))  # fmt: skip
     reached = tuple(r is not None and r <= c.tolerance
                     for c, r in zip(composite.controllers, residuals, strict=True))  # fmt: skip
     return residuals, reached
@@ -197,7 +201,7 @@ def inverse_kinematics(
 
     def at(q: FloatArray) -> _Point:
         state = ControlState(robot, q)
-        residuals, reached = _residuals(composite, state)
+        residuals, reached = _residuals(composite, state, is_goal)  # the goals only
         done = all(r for r, g in zip(reached, is_goal, strict=True) if g)
         return _Point(state, residuals, reached, _costs(residuals, is_goal, level_of), done)
 
@@ -252,7 +256,8 @@ def inverse_kinematics(
         ):
             status = IKStatus.STALLED
             break
-    q, residuals, reached = here.state.q, here.residuals, here.reached
+    q = here.state.q
+    residuals, reached = _residuals(composite, here.state)  # every controller's
     if here.done:
         status = IKStatus.REACHED
     names = tuple(c.name for c in composite.controllers)
