@@ -116,7 +116,7 @@ class JointFriction(_PassiveForce):
         self.friction = values[self.joints]
         """Their bounds ``f_j`` (N·m or N)."""
         k = self.joints.size
-        self._block = np.ix_(self.joints, self.joints)
+        self._lower = np.tril_indices(nv, -1)
         self._no_rows = (np.zeros((0, k)), np.zeros(k, dtype=np.intc))
 
     def __call__(
@@ -124,16 +124,17 @@ class JointFriction(_PassiveForce):
     ) -> FloatArray:
         """``v + M⁻¹ Sᵀ p`` with the maximal-dissipation impulses ``p`` (module
         docstring)."""
-        upper = pin.computeMinverse(model, data, q)  # its upper triangle is M⁻¹'s
-        inverse = np.triu(upper) + np.triu(upper, 1).T
+        inverse = pin.computeMinverse(model, data, q).copy()  # its upper triangle is M⁻¹'s
+        inverse[self._lower] = inverse.T[self._lower]
+        columns = inverse[:, self.joints]
         bound = dt * self.friction
         p, _, flag, _ = daqp.solve(
-            inverse[self._block], v[self.joints], self._no_rows[0], bound, -bound,
+            columns[self.joints], v[self.joints], self._no_rows[0], bound, -bound,
             self._no_rows[1],
         )  # fmt: skip
         if flag <= 0:
             raise SimulationError(f"the joints' dry-friction QP was not solved (DAQP flag {flag})")
-        return np.asarray(v + inverse[:, self.joints] @ np.asarray(p))
+        return np.asarray(v + columns @ p)
 
 
 _potrf, _potrs = lapack.dpotrf, lapack.dpotrs
