@@ -26,9 +26,11 @@ to first order, and a strict comparison would refuse every step of the levels be
 that drift (a humanoid shifting its centre of mass over its feet crept 200 steps and
 stopped 1.4 cm short). So a level whose goals stay within a tenth of their tolerances,
 before and after the step, counts as unchanged; and a step refused because a level whose
-goals were reached got worse is judged together with the next one or two steps from it
-(the watchdog of Chamberlain et al. 1982: those steps correct the drift to second order),
-and taken with them when together they are no worse; each step counts as an iteration.
+goals were reached got worse is judged together with the next one to four steps from it
+(the watchdog of Chamberlain et al. 1982: those steps correct the drift), and taken with
+them as soon as together they are no worse — or restore that level (its goal cost cut to
+a quarter per step: Gauss–Newton, or a joint closing on its limit at half the distance a
+step) while leaving every other level no worse; each step counts as an iteration.
 
 The tasks are anything :func:`~cbopt.cb.stack` takes: a controller, a
 :class:`~cbopt.cb.Composite`, or a list of items, highest priority first (a tuple in the
