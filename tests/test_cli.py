@@ -17,6 +17,7 @@ import problems
 from cbopt import cli, files
 from cbopt.errors import InputError, UnknownNameError
 from problems import robot_gallery
+from tests.signals import default_sigint
 
 
 def test_list_says_what_each_problem_does_and_how_long_it_takes(capsys):
@@ -207,7 +208,8 @@ def test_an_interrupted_run_leaves_the_older_report_whole(tmp_path, signum):
     old = _listing(out / name)
     with open(tmp_path / "stdout", "w") as stdout, open(tmp_path / "stderr", "w") as stderr:
         run = subprocess.Popen([sys.executable, "-m", "cbopt.cli", "demo", "--quick", "--out",
-                                str(out)], stdout=stdout, stderr=stderr)  # fmt: skip
+                                str(out)], stdout=stdout, stderr=stderr,
+                               preexec_fn=default_sigint)  # fmt: skip
         deadline = time.monotonic() + 600
         while not list(out.glob(f".{name}{files.PARTIAL}*/*.png")):
             assert run.poll() is None, "the run ended before its first figure"

@@ -26,6 +26,7 @@ from cbopt.sweep import Parameter, SweepProblem, read_results, run_sweep
 from cbopt.sweep.cell import RUN_DEPENDENT
 from cbopt.sweep.figures import write_figures
 from cbopt.sweep.table import ResultsTable
+from tests.signals import default_sigint
 
 SMALL = {"sim_dt": 5e-3, "arm_dt": 0.04, "n_basis": 30}
 TOML = """problem = "energy_optimal"
@@ -112,7 +113,7 @@ def test_a_sweep_stopped_by_ctrl_c_resumes_with_its_missing_cells(serial, one_wo
     spec_file.write_text(TOML.format(output=path))
     command = [sys.executable, "-m", "cbopt.cli", "sweep", str(spec_file), "--workers", "1",
                "--quiet"]  # fmt: skip
-    sweep = subprocess.Popen(command, stderr=subprocess.PIPE, text=True)
+    sweep = subprocess.Popen(command, stderr=subprocess.PIPE, text=True, preexec_fn=default_sigint)
     table = ResultsTable(path)
     deadline = time.monotonic() + 240
     while sweep.poll() is None and len(table.done()) < 3 and time.monotonic() < deadline:

@@ -24,6 +24,7 @@ import casadi as ca
 import numpy as np
 from tqdm.auto import tqdm
 
+from cbopt import interrupts
 from cbopt.checks import FloatArray
 from cbopt.dmp.energy_problem import EnergyProblem, Ops, numpy_ops
 from cbopt.dynamics import InverseDynamicsCallback, symbolic_inverse_dynamics
@@ -104,7 +105,7 @@ class _Progress(ca.Callback):
     def eval(self, arg: Sequence[ca.DM]) -> list[ca.DM]:
         self._bar.update(1)
         self._bar.set_postfix(cost=f"{float(arg[self._names.index('f')]):.6g}", refresh=False)
-        return [ca.DM(0)]
+        return [ca.DM(1 if interrupts.pending() else 0)]  # 1 stops the solver: Ctrl-C
 
 
 def _solver_options(settings: EnergySettings) -> tuple[str, dict]:

@@ -74,6 +74,7 @@ from cbopt.dmp.subgoals import Subgoal
 from cbopt.dynamics import DrivenJoints
 from cbopt.dynamics.payload import Payload
 from cbopt.errors import InputError, UnknownNameError
+from cbopt.interrupts import kept_interrupts
 from cbopt.model import RobotModel
 from cbopt.threads import blas_threads, check_thread_count
 
@@ -352,7 +353,9 @@ def optimize_energy(
     ``status == "infeasible"`` with each conflict named in ``message``, without a solve;
     one the solver finds infeasible likewise. Bad arguments (wrong shapes, unknown joints,
     a subgoal outside the movement, a negative tolerance …) raise
-    :class:`~cbopt.errors.CBOptError` subclasses.
+    :class:`~cbopt.errors.CBOptError` subclasses. A Ctrl-C raises ``KeyboardInterrupt``
+    wherever it lands, IPOPT's iterations and CasADi's callbacks included (which would
+    swallow it: :mod:`cbopt.interrupts`).
     """
     start = _time.perf_counter()
     settings = EnergySettings() if settings is None else settings
@@ -384,7 +387,8 @@ def optimize_energy(
             payload=payload,
         )
 
-    with blas_threads(settings.blas_threads):
+    # CasADi swallows a Ctrl-C raised inside it (cbopt.interrupts): raised again here
+    with kept_interrupts(), blas_threads(settings.blas_threads):
         problem = build(dt)
         if problem.problems:
             message = "infeasible before solving: " + "; ".join(problem.problems)
