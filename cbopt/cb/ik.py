@@ -16,7 +16,11 @@ gain ``k = 1/s``) until
   goals sit still while the last level, a posture, keeps moving): the closest point that
   the limits and the levels above allow — ``"stalled"``;
 - ``max_iterations`` run out — ``"max_iterations"``;
-- a level QP failed (no back-end solved it) — ``"failed"``.
+- a level QP of a goal's level, or of the limits' rows above them, failed (no back-end
+  solved it) — ``"failed"``. A level below every goal that fails (a posture: DAQP,
+  ProxQP and OSQP all failed Baxter's on a thin wedge that an elbow at its lower bound
+  and a finger at its upper bound left in its null space) leaves that step as the levels
+  above set it — feasible, and optimal for every goal — and the solve goes on.
 
 Each step is backtracked: a step that would raise the summed squared residual of the
 goals of the highest level it changes is halved (up to 12 times), so full Gauss–Newton
@@ -49,7 +53,8 @@ from numpy.typing import ArrayLike
 
 from cbopt.cb.composite import Composite, Item, stack
 from cbopt.cb.controllers.base import Controller
-from cbopt.cb.hierarchical_qp import HierarchicalQP, HQPSettings
+from cbopt.cb.hierarchical_qp import HierarchicalQP, HQPSettings, HQPStep
+from cbopt.cb.hqp import LevelStatus
 from cbopt.cb.hqp.cascade import LexicographicSettings
 from cbopt.cb.state import ControlState
 from cbopt.checks import FloatArray, positive
@@ -199,6 +204,7 @@ def inverse_kinematics(
     q = robot.check_q(q0, "q0").copy()
     status, iterations = IKStatus.MAX_ITERATIONS, 0
     level_of = [k for k, level in enumerate(composite.levels) for _ in level]
+    last_goal = max(k for k, goal in zip(level_of, is_goal, strict=True) if goal)
     floors = _costs(tuple(_HELD * c.tolerance for c in composite.controllers), is_goal, level_of)
 
     def at(q: FloatArray) -> _Point:
@@ -211,7 +217,8 @@ def inverse_kinematics(
         nonlocal iterations
         v = hqp.solve(point.state, composite, dt)
         iterations += 1
-        return None if hqp.last is not None and not hqp.last.solution.ok else v * dt
+        last = hqp.last
+        return None if last is not None and _failed_goal(last, last_goal) else v * dt
 
     here = at(q)
     history = [here.costs]
@@ -273,6 +280,16 @@ _CONTRACTION = 0.25  # cost ratio per watchdog step of a level being restored
 _HELD = 0.1  # a level whose goals are within this fraction of their tolerances is held
 _STALL_WINDOW = 10  # steps over which the goals must progress …
 _STALL_PROGRESS = 1e-6  # … by this fraction of some level's goal cost, or the solve stalled
+
+
+def _failed_goal(step: HQPStep, last_goal: int) -> bool:
+    """Whether a level QP failed at or above the composite's level ``last_goal`` (the
+    limits' rows come first; a priority level without rows this tick has no QP)."""
+    status = step.solution.level_status
+    with_rows = [k for k, level in enumerate(step.composite.levels)
+                 if any(c.has_reference() for c in level)]  # fmt: skip
+    goal_rows = len(status) - len(with_rows) + sum(k <= last_goal for k in with_rows)
+    return LevelStatus.FAILED in status[:goal_rows]
 
 
 def _no_progress(history: list[list[float]]) -> bool:

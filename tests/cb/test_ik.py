@@ -66,6 +66,70 @@ def test_a_target_out_of_reach_stalls_while_the_posture_still_moves():
     assert 2.0 < result.residuals[0] < 3.1
 
 
+class Refusing(cb.hqp.backends.Backend):
+    """A back-end that solves no level QP."""
+
+    name = "refusing"
+
+    def solve(self, qp):
+        return cb.hqp.backends.base.LevelResult(None, False, "refused")
+
+
+@pytest.fixture
+def refusing():
+    cb.hqp.backends.register(Refusing)
+    yield "refusing"
+    cb.hqp.backends._REGISTRY.pop("refusing")
+
+
+def test_a_failing_goal_level_ends_the_solve_failed(panda, refusing):
+    # a target 40 cm away at a gain of 100/s: the velocity limits bind, so the goal's
+    # level needs its QP (no closed form), which no back-end solves
+    start = panda.frame_placement(panda.q0, "panda_hand")
+    goal = pin.SE3(start.rotation, start.translation + [0.0, 0.4, 0.0])
+    pose = cb.FramePose(panda, "panda_hand", goal, "arm", gain=100.0)
+    qp = cb.HierarchicalQP(panda, cb.HQPSettings(backend=refusing, fallback=()))
+    result = cb.inverse_kinematics(panda, panda.q0, [pose, cb.Posture(panda, tau="arm")],
+                                   dt=0.01, qp=qp)  # fmt: skip
+    assert result.status is cb.IKStatus.FAILED and not result.success
+    assert result.iterations == 1 and np.array_equal(result.q, panda.q0)
+
+
+def test_a_failing_posture_level_below_the_goal_does_not_end_the_solve():
+    """Baxter's left finger tip sent to a pose of a random configuration: on the way, an
+    elbow at its lower bound and the finger at its upper bound leave the posture level a
+    thin wedge that no back-end solves (DAQP says infeasible, ProxQP and OSQP run out of
+    iterations). That step keeps the goal's solution and the solve goes on, to a
+    constrained stationary point it then reports as stalled — the gradient of ½‖e‖² zero
+    on the free joints and pointing out of the box at the bounded ones (KKT)."""
+    baxter = robots.load("baxter")
+    rng = np.random.default_rng(0)
+    low, high = baxter.lower, baxter.upper
+    rng.uniform(low, high)  # the second configuration of this stream is the case
+    frame = "l_gripper_l_finger_tip"
+    target = baxter.frame_placement(rng.uniform(low, high), frame)
+    pose = cb.FramePose(baxter, frame, target, tolerance=1e-6)
+    qp = cb.HierarchicalQP(baxter, cb.ik._IK_SETTINGS)
+    failures = 0
+    solve = qp.solve
+
+    def counting(*args, **kwargs):
+        nonlocal failures
+        v = solve(*args, **kwargs)
+        failures += qp.last.solution.level_status[-1] is cb.hqp.LevelStatus.FAILED
+        return v
+
+    qp.solve = counting  # type: ignore[method-assign]
+    result = cb.inverse_kinematics(baxter, baxter.q0, [pose, cb.Posture(baxter)], qp=qp)
+    assert failures, "the case no longer exercises a failing posture level"
+    assert result.status is cb.IKStatus.STALLED, result
+    rows = pose.velocity_task(result.q)
+    gradient = rows.A.T @ rows.error
+    at_low, at_high = result.q <= low + 1e-6, result.q >= high - 1e-6
+    assert np.abs(gradient[~(at_low | at_high)]).max() < 1e-5
+    assert (gradient[at_low] >= -1e-9).all() and (gradient[at_high] <= 1e-9).all()
+
+
 @pytest.mark.parametrize("tolerance", [None, 1e-8])
 def test_a_humanoid_shifts_its_centre_of_mass_over_its_held_feet(talos, tolerance):
     """Talos's feet are held where they stand (level 1: reached at the start, exactly) while
