@@ -38,7 +38,9 @@ step) while leaving every other level no worse; each step counts as an iteration
 
 The tasks are anything :func:`~cbopt.cb.stack` takes: a controller, a
 :class:`~cbopt.cb.Composite`, or a list of items, highest priority first (a tuple in the
-list is one level, its controllers optionally :class:`~cbopt.cb.Weighted`).
+list is one level, its controllers optionally :class:`~cbopt.cb.Weighted`). A goal
+without a reference (a target never set) could never be reached and is refused
+(:class:`~cbopt.errors.InputError`); another controller without one adds no rows.
 """
 
 from __future__ import annotations
@@ -195,6 +197,7 @@ def inverse_kinematics(
     composite = _composite(tasks)
     hqp = _qp(robot, composite, qp, _IK_SETTINGS)
     is_goal = _goals(composite, goals)
+    _check_goals(composite, is_goal)
     dt = positive(dt, "dt")
     step_tolerance = positive(step_tolerance, "step_tolerance")
     if isinstance(max_iterations, bool) or not isinstance(max_iterations, int | np.integer):
@@ -375,3 +378,15 @@ def _goals(composite: Composite, goals: Sequence[Controller] | None) -> tuple[bo
             + (f"; not among them: {names}" if unknown else "")
         )
     return tuple(c in chosen for c in controllers)
+
+
+def _check_goals(composite: Composite, is_goal: tuple[bool, ...]) -> None:
+    """A goal without a reference could never be reached: refused by name."""
+    unset = [c.name for c, goal in zip(composite.controllers, is_goal, strict=True)
+             if goal and not c.has_reference()]  # fmt: skip
+    if unset:
+        raise InputError(
+            f"goal {', '.join(unset)} has no reference: set its target first"
+            if len(unset) == 1
+            else f"goals {', '.join(unset)} have no reference: set their targets first"
+        )

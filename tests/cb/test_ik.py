@@ -194,6 +194,12 @@ def test_ik_bad_input_is_named(panda, ubot):
         cb.solve_ik(panda, panda.q0, [pose], 0.0)
     with pytest.raises(InputError, match="HierarchicalQP of 'panda'"):
         cb.solve_ik(panda, panda.q0, [pose], DT, qp=cb.HierarchicalQP(ubot))
+    unset = cb.FramePose(panda, "panda_link4", None, name="elbow")
+    with pytest.raises(InputError, match="goal elbow has no reference"):  # never reachable
+        cb.inverse_kinematics(panda, panda.q0, [pose, unset, cb.Posture(panda)])
+    # a controller without a reference that is not a goal adds no rows, as in solve_ik
+    result = cb.inverse_kinematics(panda, panda.q0, [pose, unset], goals=[pose])
+    assert result.residuals[1] is None and not result.reached[1]
 
 
 # ---------------------------------------------------------------------- weights in a level
