@@ -25,7 +25,13 @@ gain ``k = 1/s``) until
 Each step is backtracked: a step that would raise the summed squared residual of the
 goals of the highest level it changes is halved (up to 12 times), so full Gauss–Newton
 steps cannot chatter about an unreachable target (the stretched-out singularity) and the
-solve settles instead. A linear step keeps the levels it holds (a foot where it stands) only
+solve settles instead. Above every level in that order stand the limits' violations
+(:meth:`~cbopt.cb.limits.Limit.violation`): a step may not increase them, and one that
+lowers them is taken whatever it does to the goals — the collision dampers are only the
+distances' linearisation, which a step of one second overshoots (measured: the Panda's
+hand 1.4 cm inside a sphere it should have kept 2 cm from, the UR5's wrist 5 cm), and a
+start outside the limits is brought back first. "Reached" needs the limits held (to
+1e-9) as well as the goals. A linear step keeps the levels it holds (a foot where it stands) only
 to first order, and a strict comparison would refuse every step of the levels below for
 that drift (a humanoid shifting its centre of mass over its feet crept 200 steps and
 stopped 1.4 cm short). So a level whose goals stay within a tenth of their tolerances,
@@ -100,6 +106,11 @@ class IKResult:
     """Each controller's residual within its tolerance at ``q``."""
     goals: tuple[bool, ...]
     """Which controllers are goals (module docstring)."""
+    limit_violation: float
+    """How far ``q`` is outside the QP's limits (:meth:`~cbopt.cb.limits.Limit.violation`:
+    joint positions beyond their bounds, rad or m, and collision pairs closer than their
+    safety distance, m, summed); at most 1e-9 (round-off) when every limit holds, as
+    "reached" requires."""
 
     @property
     def success(self) -> bool:
@@ -109,7 +120,8 @@ class IKResult:
 
 class _Point(NamedTuple):
     """A configuration of :func:`inverse_kinematics`: its state, the controllers'
-    residuals and reached flags, the levels' goal costs, whether every goal is reached."""
+    residuals and reached flags, the costs of the line search (the limits' violation,
+    then each level's goal cost), whether every goal is reached within the limits."""
 
     state: ControlState
     residuals: tuple[float | None, ...]
@@ -208,13 +220,20 @@ def inverse_kinematics(
     status, iterations = IKStatus.MAX_ITERATIONS, 0
     level_of = [k for k, level in enumerate(composite.levels) for _ in level]
     last_goal = max(k for k, goal in zip(level_of, is_goal, strict=True) if goal)
-    floors = _costs(tuple(_HELD * c.tolerance for c in composite.controllers), is_goal, level_of)
+    # the order of the line search: the limits' violation first, then each level's goals
+    goal_floors = _costs(tuple(_HELD * c.tolerance for c in composite.controllers), is_goal,
+                         level_of)  # fmt: skip
+    floors = [_LIMIT_TOLERANCE, *goal_floors]
 
     def at(q: FloatArray) -> _Point:
         state = ControlState(robot, q)
         residuals, reached = _residuals(composite, state, is_goal)  # the goals only
-        done = all(r for r, g in zip(reached, is_goal, strict=True) if g)
-        return _Point(state, residuals, reached, _costs(residuals, is_goal, level_of), done)
+        violation = sum(limit.violation(state) for limit in hqp.limits)
+        done = violation <= _LIMIT_TOLERANCE and all(
+            r for r, g in zip(reached, is_goal, strict=True) if g
+        )
+        costs = [violation, *_costs(residuals, is_goal, level_of)]
+        return _Point(state, residuals, reached, costs, done)
 
     def solve(point: _Point) -> FloatArray | None:
         nonlocal iterations
@@ -225,8 +244,9 @@ def inverse_kinematics(
 
     here = at(q)
     history = [here.costs]
-    held = [_level_reached([i for i, k in enumerate(level_of) if k == level and is_goal[i]])
-            for level in range(len(composite.levels))]  # fmt: skip
+    held = [_level_reached([]), *(
+        _level_reached([i for i, k in enumerate(level_of) if k == level and is_goal[i]])
+        for level in range(len(composite.levels)))]  # fmt: skip
     while not here.done and iterations < max_iterations:
         step = solve(here)
         if step is None:
@@ -273,10 +293,11 @@ def inverse_kinematics(
     if here.done:
         status = IKStatus.REACHED
     names = tuple(c.name for c in composite.controllers)
-    return IKResult(q, status, iterations, names, residuals, reached, is_goal)
+    return IKResult(q, status, iterations, names, residuals, reached, is_goal, here.costs[0])
 
 
 _HALVINGS = 12  # a step shrunk by 2¹² without improving anything: stalled
+_LIMIT_TOLERANCE = 1e-9  # rad, m: a limit violated by no more than this (round-off) holds
 _COST_TOLERANCE = 1e-12  # relative change of a level's goal cost that counts as a change
 _LOOKAHEAD = 4  # steps the watchdog takes from a refused trial before backtracking
 _CONTRACTION = 0.25  # cost ratio per watchdog step of a level being restored

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -345,6 +347,67 @@ def test_the_damper_row_is_the_distance_rate(ball_scene):
     )
     rate = np.array([(ahead[p] - behind[p]) / (2 * h) for p in near])
     assert np.allclose(rows.C @ v, rate, atol=1e-5)
+
+
+def test_a_link_starting_inside_an_obstacle_is_pushed_out():
+    """A sphere placed across the Panda's forearm at the start (2.3 cm deep): coal's
+    witness points of overlapping pieces are the deepest points, so the normal runs
+    against them; every step then increases the distance (it went 4 cm deeper when the
+    normal was taken along them) until the safety distance is kept."""
+    panda = robots.load("panda")
+    hand = panda.frame_position(panda.q0, "panda_hand")
+    ball = Obstacle.sphere("ball", 0.06, hand + [0.0, 0.0, -0.15])
+    barrier = cb.limits.CollisionAvoidance(panda, [ball], safety_distance=0.02,
+                                           influence_distance=0.08)  # fmt: skip
+    hqp = cb.HierarchicalQP(panda)
+    hqp.add_limit(barrier)
+    reach = cb.FramePosition(panda, "panda_hand", ball.pose.translation, "arm", gain=2.0)
+    q = panda.q0
+    closest = [min(barrier.distances(q).values())]
+    assert closest[0] < -0.02
+    for _ in range(100):
+        v = cb.solve_ik(panda, q, [reach, cb.Posture(panda, tau="arm")], DT, qp=hqp)
+        q = panda.integrate(q, v * DT)
+        closest.append(min(barrier.distances(q).values()))
+    inside = [d for d in closest if d < 0.02 - 1e-3]
+    assert all(b > a for a, b in itertools.pairwise(inside))
+    assert min(closest[len(inside) :]) >= 0.02 - 1e-3
+
+
+@pytest.mark.parametrize(
+    "offset", [[0.15, 0.0, -0.05], [0.0, 0.0, -0.15]], ids=["outside", "inside"]
+)
+def test_inverse_kinematics_keeps_the_safety_distance(offset):
+    """The hand aimed at the centre of a sphere with inverse_kinematics (steps of 1 s):
+    the dampers' linearisation overshot such a step (the hand ended 1.4 cm inside the
+    sphere, said "stalled"); with the limits' violation first in the line search the solve
+    ends at the safety distance — also from a start with the forearm inside the sphere —,
+    and says that it holds."""
+    panda = robots.load("panda")
+    ball = Obstacle.sphere("ball", 0.06, panda.frame_position(panda.q0, "panda_hand") + offset)
+    barrier = cb.limits.CollisionAvoidance(panda, [ball], safety_distance=0.02,
+                                           influence_distance=0.08)  # fmt: skip
+    qp = cb.HierarchicalQP(panda, cb.ik._IK_SETTINGS)
+    qp.add_limit(barrier)
+    reach = cb.FramePosition(panda, "panda_hand", ball.pose.translation, "arm")
+    result = cb.inverse_kinematics(panda, panda.q0, [reach, cb.Posture(panda, tau="arm")], qp=qp)
+    assert result.status is cb.IKStatus.STALLED and not result.reached[0]
+    assert min(barrier.distances(result.q).values()) >= 0.02 - 1e-9
+    assert result.limit_violation <= 1e-9
+
+
+def test_a_goal_met_outside_the_joint_limits_is_not_reached_there(panda):
+    """The hand's pose at a configuration with joint 4 0.2 rad beyond its limit, from that
+    configuration: reached at once, but not within the limits — the solve first brings the
+    joint back, and whatever it ends with holds the limits."""
+    q = panda.q0.copy()
+    (i,) = panda.q_indices("panda_joint4")
+    q[i] = panda.upper[i] + 0.2
+    pose = cb.FramePose(panda, "panda_hand", panda.frame_placement(q, "panda_hand"), "arm")
+    result = cb.inverse_kinematics(panda, q, [pose, cb.Posture(panda, tau="arm")])
+    assert result.iterations > 0 and result.limit_violation <= 1e-9
+    assert result.q[i] <= panda.upper[i] + 1e-9
+    assert result.success == (result.residuals[0] <= pose.tolerance)
 
 
 def test_a_humanoid_arm_crossing_its_torso_stays_apart():

@@ -17,7 +17,9 @@ level), shape ``(nv,)`` — must satisfy, as one of
 
 A new limit implements :meth:`Limit.velocity` and/or :meth:`Limit.acceleration` (each
 ``(state, dt) → Box | Rows | None``, ``state`` the tick's
-:class:`~cbopt.cb.state.ControlState`), documented with its inequality.
+:class:`~cbopt.cb.state.ControlState`), documented with its inequality, and
+:meth:`Limit.violation` where it keeps something of the configuration (a joint
+position, a distance).
 """
 
 from __future__ import annotations
@@ -59,6 +61,14 @@ class Limit:
     def acceleration(self, state: ControlState, dt: float) -> Box | Rows | None:
         """The constraint on the joint acceleration ``a`` over ``dt`` (``None``: none)."""
         return None
+
+    def violation(self, state: ControlState) -> float:
+        """How far ``state`` is outside what this limit keeps (its own units: rad, m;
+        ``0.0`` when it holds). A solver whose steps are long for the limit's
+        linearisation (:func:`~cbopt.cb.inverse_kinematics`, one second a step by default)
+        puts it above every goal: a step may not increase it. ``0.0`` unless a limit says
+        otherwise (a bound on the command alone, as a speed limit, has none)."""
+        return 0.0
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.name!r})"

@@ -31,8 +31,10 @@ damper's rows nearly parallel to the task's); measured on the Panda against a sp
 and on Talos's arm against its torso, it chatters at the velocity limits unless the
 constrained levels are damped: use the QP with
 ``HQPSettings(solver=LexicographicSettings(damping=0.1, damping_threshold=0.05,
-constrained_damping=0.2))`` (:class:`~cbopt.cb.hqp.LexicographicSettings`), as
-:func:`~cbopt.cb.inverse_kinematics` does by default.
+constrained_damping=0.2))`` (:class:`~cbopt.cb.hqp.LexicographicSettings`). In
+:func:`~cbopt.cb.inverse_kinematics`, whose steps are long (one second), the line search
+keeps the pairs apart instead: :meth:`CollisionAvoidance.violation` (the closest pair's
+shortfall from ``d_s``) may not grow from one step to the next.
 """
 
 from __future__ import annotations
@@ -169,8 +171,26 @@ class CollisionAvoidance(Limit):
         moment = [r[1] * n[2] - r[2] * n[1], r[2] * n[0] - r[0] * n[2], r[0] * n[1] - r[1] * n[0]]
         return np.array([n[0], n[1], n[2], *moment]) @ J
 
-    def _near(self) -> list[int]:
-        """The pairs whose world AABBs are within ``d_i`` (coal's broad-phase test)."""
+    def violation(self, state: ControlState) -> float:
+        """``max(0, d_s − d)`` of the closest pair (m): the dampers' rows are the
+        distances' linearisation, which a long step overshoots."""
+        return self.safety_distance - self._closest(state.q)
+
+    def _closest(self, q: FloatArray) -> float:
+        """The smallest distance (m) at ``q`` of the pairs closer than ``d_s``; ``d_s``
+        when there is none (the narrow phase on the pairs that coal's broad phase finds
+        within ``d_s``)."""
+        pin.updateGeometryPlacements(self.robot.model, self._data, self._geometry,
+                                     self._geometry_data, q)  # fmt: skip
+        closest = self.safety_distance
+        for k in self._near(closest):
+            d = float(pin.computeDistance(self._geometry, self._geometry_data, k).min_distance)
+            closest = min(closest, d)
+        return closest
+
+    def _near(self, within: float) -> list[int]:
+        """The pairs whose world AABBs are at most ``within`` apart (coal's broad-phase
+        test)."""
         boxes = {}
         for i in self._pieces:
             placement = self._geometry_data.oMg[i]
@@ -178,9 +198,8 @@ class CollisionAvoidance(Limit):
             obj.setTransform(coal.Transform3s(placement.rotation, placement.translation))
             obj.computeAABB()
             boxes[i] = obj.getAABB()
-        d_i = self.influence_distance
         return [k for k, (i, j) in enumerate(self._pair_indices)
-                if boxes[i].distance(boxes[j]) < d_i]  # fmt: skip
+                if boxes[i].distance(boxes[j]) <= within]  # fmt: skip
 
     def velocity(self, state: ControlState, dt: float) -> Rows | None:
         model, data = self.robot.model, self._data
@@ -191,7 +210,7 @@ class CollisionAvoidance(Limit):
         rate = min(self.speed / (d_i - d_s), back)
         rows, lower = [], []
         self.last_distances = {}
-        for k in self._near():
+        for k in self._near(d_i):
             result = pin.computeDistance(self._geometry, self._geometry_data, k)
             d = float(result.min_distance)
             self.last_distances[self.pairs[k]] = d
@@ -199,7 +218,7 @@ class CollisionAvoidance(Limit):
                 continue
             i, j = self._pair_indices[k]
             p1, p2 = result.getNearestPoint1(), result.getNearestPoint2()
-            n = _normal(p1, p2, result.normal)
+            n = _normal(p1, p2, d, result.normal)
             if n is None:
                 continue
             rows.append(self._rate(self._joints[j], p2, n) - self._rate(self._joints[i], p1, n))
@@ -210,14 +229,16 @@ class CollisionAvoidance(Limit):
         return Rows(np.vstack(rows), lo, np.full(lo.size, np.inf))
 
 
-def _normal(p1: FloatArray, p2: FloatArray, reported: FloatArray) -> FloatArray | None:
-    """The unit normal from the first piece to the second: along the witness points when
-    they are apart (coal leaves ``normal`` unset for some mesh pairs), else coal's
-    contact normal; ``None`` when neither defines one."""
+def _normal(p1: FloatArray, p2: FloatArray, d: float, reported: FloatArray) -> FloatArray | None:
+    """The unit normal ``n`` from the first piece to the second, ``p₂ − p₁ = d n``: along
+    the witness points when they are apart (coal leaves ``normal`` unset for some mesh
+    pairs) — against them when the pieces overlap (``d < 0``: coal's witness points are
+    then the deepest points, ``p₂`` inside the first piece) —, else coal's contact normal;
+    ``None`` when neither defines one."""
     gap = p2 - p1
     length = float(np.sqrt(gap @ gap))
     if length > _NORMAL_FLOOR:
-        return gap / length
+        return gap / (length if d >= 0.0 else -length)
     reported = np.asarray(reported)
     size = float(np.sqrt(reported @ reported))
     return reported / size if size > 0.5 else None

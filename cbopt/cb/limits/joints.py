@@ -158,6 +158,12 @@ class PositionLimit(Limit):
         gq = g * state.q[self._q_select]
         return Box(scaled[1] - gq, scaled[2] - gq)
 
+    def violation(self, state: ControlState) -> float:
+        """``Σ max(0, q − u, l − q)`` over the bounded coordinates (rad, m)."""
+        q = state.q[self._q_idx]
+        beyond = np.maximum(np.maximum(q - self._upper, self._lower - q), 0.0)
+        return float(beyond.sum())
+
     def _viable(self, distance: FloatArray, dt: float) -> FloatArray:
         """Largest next speed towards a limit ``distance`` away that can still stop in
         time; beyond the limit, the return speed ``γ · distance / dt``."""
