@@ -6,13 +6,16 @@ The cells are the energy problem's two-link arm at small settings (about 1.5 s e
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import shutil
 import signal
+import socket
 import subprocess
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import cloudpickle
@@ -144,6 +147,21 @@ def flaky(*, seed: int, x: int) -> dict:
 
 
 FLAKY = SweepProblem(flaky, {"x": Parameter(0, 0, 9)}, name="flaky")
+
+
+def test_a_sweep_beside_another_cluster_takes_no_port_of_it(one_worker, tmp_path):
+    """Its scheduler's HTTP server takes a free port: no "Port 8787 is already in use"
+    warning when a notebook's cluster (here the fixture's, and this socket) holds it."""
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])  # the worker has no tests/
+    with socket.socket() as held, warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        with contextlib.suppress(OSError):  # already held (by the fixture's scheduler)
+            held.bind(("", 8787))
+            held.listen()
+        sweep = {"problem": FLAKY, "output": tmp_path / "t.parquet", "grid": {"x": [1]}}
+        result = run_sweep(sweep, workers=1, progress=False)
+    assert result.computed == 1
+    assert not [w for w in caught if "already in use" in str(w.message)]
 
 
 def test_a_failing_cell_is_recorded_and_the_others_complete(one_worker, tmp_path):

@@ -174,9 +174,12 @@ def _client(scheduler: str | None, workers: int | None, timeout: float) -> Itera
         try:
             with dask.config.set({"distributed.comm.timeouts.connect": f"{timeout}s"}):
                 if address is None:
+                    # the scheduler serves HTTP (health, metrics; the dashboard with
+                    # bokeh) even without a dashboard, by default on 8787 — which a
+                    # notebook's own cluster often holds: a free port instead, no warning
                     cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1,
                                            threads_per_worker=1, processes=True,
-                                           dashboard_address=None,
+                                           dashboard_address=":0",
                                            silence_logs=logging.ERROR)  # fmt: skip
                     stack.callback(cluster.close, timeout=timeout)
                     client = Client(cluster, timeout=timeout)
