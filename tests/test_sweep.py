@@ -78,7 +78,7 @@ def serial(serial_path) -> pd.DataFrame:
 def one_worker():
     """An existing cluster of one worker (the sweep reaches it by its address)."""
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as cluster:  # fmt: skip
+                      dashboard_address=":0") as cluster:  # fmt: skip
         yield cluster.scheduler_address
 
 
@@ -149,13 +149,13 @@ def flaky(*, seed: int, x: int) -> dict:
 FLAKY = SweepProblem(flaky, {"x": Parameter(0, 0, 9)}, name="flaky")
 
 
-def test_a_sweep_beside_another_cluster_takes_no_port_of_it(one_worker, tmp_path):
+def test_a_sweep_beside_another_cluster_takes_no_port_of_it(tmp_path):
     """Its scheduler's HTTP server takes a free port: no "Port 8787 is already in use"
-    warning when a notebook's cluster (here the fixture's, and this socket) holds it."""
+    warning when a notebook's cluster (here this socket) holds it."""
     cloudpickle.register_pickle_by_value(sys.modules[__name__])  # the worker has no tests/
     with socket.socket() as held, warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        with contextlib.suppress(OSError):  # already held (by the fixture's scheduler)
+        with contextlib.suppress(OSError):  # already held (another cluster of the machine)
             held.bind(("", 8787))
             held.listen()
         sweep = {"problem": FLAKY, "output": tmp_path / "t.parquet", "grid": {"x": [1]}}
