@@ -25,22 +25,29 @@ gain ``k = 1/s``) until
 Each step is backtracked: a step that would raise the summed squared residual of the
 goals of the highest level it changes is halved (up to 12 times), so full Gauss–Newton
 steps cannot chatter about an unreachable target (the stretched-out singularity) and the
-solve settles instead. Above every level in that order stand the limits' violations
-(:meth:`~cbopt.cb.limits.Limit.violation`): a step may not increase them, and one that
-lowers them is taken whatever it does to the goals — the collision dampers are only the
-distances' linearisation, which a step of one second overshoots (measured: the Panda's
-hand 1.4 cm inside a sphere it should have kept 2 cm from, the UR5's wrist 5 cm), and a
-start outside the limits is brought back first. "Reached" needs the limits held (to
-1e-9) as well as the goals. A linear step keeps the levels it holds (a foot where it stands) only
-to first order, and a strict comparison would refuse every step of the levels below for
-that drift (a humanoid shifting its centre of mass over its feet crept 200 steps and
-stopped 1.4 cm short). So a level whose goals stay within a tenth of their tolerances,
-before and after the step, counts as unchanged; and a step refused because a level whose
-goals were reached got worse is judged together with the next one to four steps from it
-(the watchdog of Chamberlain et al. 1982: those steps correct the drift), and taken with
-them as soon as together they are no worse — or restore that level (its goal cost cut to
-a quarter per step: Gauss–Newton, or a joint closing on its limit at half the distance a
-step) while leaving every other level no worse; each step counts as an iteration.
+solve settles instead. The QP's singularity damping fades with the goals' residual
+``‖e‖`` (the square root of their summed squared residuals): its coefficient is scaled
+by ``min(1, ‖e‖/0.1)`` — a damping that vanishes with the error, as Sugihara's (2011)
+Levenberg–Marquardt IK, so that the last steps are Gauss–Newton's even where the
+Jacobian is ill-conditioned: there a fixed damping of 0.1 crept at 2 % a step (measured
+on 60 random reachable targets of the Panda, UR5, Z1 and Kinova, tolerance 1e-6: 48
+reached and 9 out of iterations with it, 56 and 1 with the fade). Above every level in
+that order stand the limits' violations (:meth:`~cbopt.cb.limits.Limit.violation`): a
+step may not increase them, and one that lowers them is taken whatever it does to the
+goals — the collision dampers are only the distances' linearisation, which a step of one
+second overshoots (measured: the Panda's hand 1.4 cm inside a sphere it should have kept
+2 cm from, the UR5's wrist 5 cm), and a start outside the limits is brought back first.
+"Reached" needs the limits held (to 1e-9) as well as the goals. A linear step keeps the
+levels it holds (a foot where it stands) only to first order, and a strict comparison
+would refuse every step of the levels below for that drift (a humanoid shifting its
+centre of mass over its feet crept 200 steps and stopped 1.4 cm short). So a level whose
+goals stay within a tenth of their tolerances, before and after the step, counts as
+unchanged; and a step refused because a level whose goals were reached got worse is
+judged together with the next one to four steps from it (the watchdog of Chamberlain et
+al. 1982: those steps correct the drift), and taken with them as soon as together they
+are no worse — or restore that level (its goal cost cut to a quarter per step:
+Gauss–Newton, or a joint closing on its limit at half the distance a step) while leaving
+every other level no worse; each step counts as an iteration.
 
 The tasks are anything :func:`~cbopt.cb.stack` takes: a controller, a
 :class:`~cbopt.cb.Composite`, or a list of items, highest priority first (a tuple in the
@@ -51,8 +58,9 @@ without a reference (a target never set) could never be reached and is refused
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from enum import StrEnum
 from typing import NamedTuple
 
@@ -237,7 +245,12 @@ def inverse_kinematics(
 
     def solve(point: _Point) -> FloatArray | None:
         nonlocal iterations
-        v = hqp.solve(point.state, composite, dt)
+        settings = hqp.settings
+        hqp.settings = _faded(settings, math.sqrt(sum(point.costs[1:])))
+        try:
+            v = hqp.solve(point.state, composite, dt)
+        finally:
+            hqp.settings = settings
         iterations += 1
         last = hqp.last
         return None if last is not None and _failed_goal(last, last_goal) else v * dt
@@ -297,6 +310,7 @@ def inverse_kinematics(
 
 
 _HALVINGS = 12  # a step shrunk by 2¹² without improving anything: stalled
+_DAMPING_SCALE = 0.1  # m, rad: below this residual of the goals the damping fades with it
 _LIMIT_TOLERANCE = 1e-9  # rad, m: a limit violated by no more than this (round-off) holds
 _COST_TOLERANCE = 1e-12  # relative change of a level's goal cost that counts as a change
 _LOOKAHEAD = 4  # steps the watchdog takes from a refused trial before backtracking
@@ -304,6 +318,16 @@ _CONTRACTION = 0.25  # cost ratio per watchdog step of a level being restored
 _HELD = 0.1  # a level whose goals are within this fraction of their tolerances is held
 _STALL_WINDOW = 10  # steps over which the goals must progress …
 _STALL_PROGRESS = 1e-6  # … by this fraction of some level's goal cost, or the solve stalled
+
+
+def _faded(settings: HQPSettings, error: float) -> HQPSettings:
+    """``settings`` with the singularity damping scaled by ``min(1, ‖e‖/``
+    :data:`_DAMPING_SCALE```)``, ``‖e‖`` the goals' residual (module docstring)."""
+    solver = settings.solver
+    fade = min(1.0, error / _DAMPING_SCALE)
+    if not solver.damping or fade == 1.0:
+        return settings
+    return replace(settings, solver=replace(solver, damping=solver.damping * fade))
 
 
 def _failed_goal(step: HQPStep, last_goal: int) -> bool:

@@ -42,6 +42,30 @@ def test_a_reachable_pose_is_reached_from_twenty_random_starts(panda):
         assert result.residuals[0] == pytest.approx(pose.residual(result.q))
 
 
+def test_the_damping_fades_with_the_error_near_a_singularity(panda, monkeypatch):
+    """A reachable target whose solve passes an ill-conditioned hand Jacobian: with the
+    damping fading with the residual (Sugihara 2011) it is reached in a few tens of
+    steps; with the damping fixed at 0.1 it crept at a few percent a step and ran out of
+    iterations at 8e-6. A QP passed in keeps its own settings."""
+    rng = np.random.default_rng(3)
+    for _ in range(6):  # the sixth configuration of this stream is the case
+        q = rng.uniform(np.maximum(panda.lower, -np.pi), np.minimum(panda.upper, np.pi))
+    target = panda.frame_placement(q, "panda_hand")
+
+    def tasks():
+        pose = cb.FramePose(panda, "panda_hand", target, "arm", tolerance=1e-6)
+        return [pose, cb.Posture(panda, tau="arm")]
+
+    qp = cb.HierarchicalQP(panda, cb.ik._IK_SETTINGS)
+    settings = qp.settings
+    result = cb.inverse_kinematics(panda, panda.q0, tasks(), qp=qp)
+    assert result.success and result.iterations < 50, result
+    assert qp.settings is settings
+    monkeypatch.setattr(cb.ik, "_DAMPING_SCALE", 1e-300)  # the damping fixed: the premise
+    fixed = cb.inverse_kinematics(panda, panda.q0, tasks())
+    assert fixed.status is cb.IKStatus.MAX_ITERATIONS and fixed.residuals[0] > 1e-6
+
+
 def test_an_unreachable_pose_ends_stalled_with_its_residual(panda):
     far = cb.FramePose(panda, "panda_hand", pin.SE3(np.eye(3), np.array([2.0, 0.0, 0.5])), "arm")
     result = cb.inverse_kinematics(panda, panda.q0, [far, cb.Posture(panda, tau="arm")])
