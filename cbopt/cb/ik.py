@@ -31,7 +31,13 @@ by ``min(1, ‖e‖/0.1)`` — a damping that vanishes with the error, as Sugiha
 Levenberg–Marquardt IK, so that the last steps are Gauss–Newton's even where the
 Jacobian is ill-conditioned: there a fixed damping of 0.1 crept at 2 % a step (measured
 on 60 random reachable targets of the Panda, UR5, Z1 and Kinova, tolerance 1e-6: 48
-reached and 9 out of iterations with it, 56 and 1 with the fade). Above every level in
+reached and 9 out of iterations with it, 56 and 1 with the fade). A step that no
+halving makes better is computed again before the solve says it stalled: first for the
+goals' levels alone — the posture's motion along the goals' null space can spoil them at
+second order faster than the step corrects them (a Talos arm near a singular
+configuration, ``σ_min/σ_max = 5e-4``, stalled 6e-5 from its target; the goals alone
+reached it in 2 steps) —, then with the QP's own damping where it was faded; the steps
+that follow are computed that way too. Above every level in
 that order stand the limits' violations (:meth:`~cbopt.cb.limits.Limit.violation`): a
 step may not increase them, and one that lowers them is taken whatever it does to the
 goals — the collision dampers are only the distances' linearisation, which a step of one
@@ -243,12 +249,18 @@ def inverse_kinematics(
         costs = [violation, *_costs(residuals, is_goal, level_of)]
         return _Point(state, residuals, reached, costs, done)
 
+    # the levels below every goal (a posture) left out of a retried step
+    goal_levels = (Composite(composite._weighted()[: last_goal + 1])
+                   if last_goal + 1 < len(composite.levels) else None)  # fmt: skip
+    retry = _AS_SET
+
     def solve(point: _Point) -> FloatArray | None:
         nonlocal iterations
         settings = hqp.settings
-        hqp.settings = _faded(settings, math.sqrt(sum(point.costs[1:])))
+        hqp.settings = settings if retry == _OWN_DAMPING else _faded(settings, _error(point))
+        tasks = goal_levels if retry == _GOALS_ONLY and goal_levels is not None else composite
         try:
-            v = hqp.solve(point.state, composite, dt)
+            v = hqp.solve(point.state, tasks, dt)
         finally:
             hqp.settings = settings
         iterations += 1
@@ -291,8 +303,12 @@ def inverse_kinematics(
                 step = 0.5 * step
                 trial = at(robot.integrate(here.state.q, step))
                 taken = _not_worse(trial.costs, here.costs, floors)
-        if halvings == _HALVINGS:
-            status = IKStatus.STALLED  # no step along v helps: a stationary point
+        if halvings == _HALVINGS:  # no step along v helps: retried, else a stationary point
+            retry = _next_retry(retry, goal_levels is not None,
+                                _faded(hqp.settings, _error(here)) is not hqp.settings)  # fmt: skip
+            if retry != _AS_SET:
+                continue
+            status = IKStatus.STALLED
             break
         here = trial
         history.append(here.costs)
@@ -318,6 +334,25 @@ _CONTRACTION = 0.25  # cost ratio per watchdog step of a level being restored
 _HELD = 0.1  # a level whose goals are within this fraction of their tolerances is held
 _STALL_WINDOW = 10  # steps over which the goals must progress …
 _STALL_PROGRESS = 1e-6  # … by this fraction of some level's goal cost, or the solve stalled
+
+
+_AS_SET, _GOALS_ONLY, _OWN_DAMPING = 0, 1, 2  # how a step is computed (module docstring)
+
+
+def _next_retry(retry: int, below_goals: bool, faded: bool) -> int:
+    """After a step that no halving made better: the next way to compute it that applies
+    — the goals' levels alone (when levels below them exist), then the QP's own damping
+    (when it was faded) — or :data:`_AS_SET` when none is left (stalled)."""
+    if retry < _GOALS_ONLY and below_goals:
+        return _GOALS_ONLY
+    if retry < _OWN_DAMPING and faded:
+        return _OWN_DAMPING
+    return _AS_SET
+
+
+def _error(point: _Point) -> float:
+    """``‖e‖``: the square root of the goals' summed squared residuals at ``point``."""
+    return math.sqrt(sum(point.costs[1:]))
 
 
 def _faded(settings: HQPSettings, error: float) -> HQPSettings:

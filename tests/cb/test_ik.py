@@ -66,6 +66,29 @@ def test_the_damping_fades_with_the_error_near_a_singularity(panda, monkeypatch)
     assert fixed.status is cb.IKStatus.MAX_ITERATIONS and fixed.residuals[0] > 1e-6
 
 
+def test_a_step_spoilt_by_the_posture_is_retried_for_the_goals_alone(monkeypatch):
+    """Talos's arm near a singular configuration (σ_min/σ_max = 5e-4), 6e-5 from a
+    reachable target: the posture's motion along the hand's null space spoils the hand at
+    second order faster than the step corrects it, so no halving helps; the step is then
+    computed for the hand alone and the target is reached (it stalled there before)."""
+    arm = robots.load("talos_arm")
+    rng = np.random.default_rng(0)
+    for _ in range(3):  # the third configuration of this stream is the case
+        q = rng.uniform(arm.lower, arm.upper)
+    frame = "gripper_left_motor_double_link"
+    target = arm.frame_placement(q, frame)
+
+    def solve():
+        pose = cb.FramePose(arm, frame, target, tolerance=1e-6)
+        return cb.inverse_kinematics(arm, arm.q0, [pose, cb.Posture(arm)])
+
+    result = solve()
+    assert result.success, result
+    monkeypatch.setattr(cb.ik, "_next_retry", lambda *args: cb.ik._AS_SET)  # the premise
+    unretried = solve()
+    assert unretried.status is cb.IKStatus.STALLED and unretried.residuals[0] > 1e-6
+
+
 def test_an_unreachable_pose_ends_stalled_with_its_residual(panda):
     far = cb.FramePose(panda, "panda_hand", pin.SE3(np.eye(3), np.array([2.0, 0.0, 0.5])), "arm")
     result = cb.inverse_kinematics(panda, panda.q0, [far, cb.Posture(panda, tau="arm")])
