@@ -16,9 +16,9 @@ Where to start
 
 The package map (lower layers never import higher ones)
 ------------------------------------------------------
-``cbopt.errors``, ``cbopt.checks``, ``cbopt.sizes``
+``cbopt.errors``, ``cbopt.checks``, ``cbopt.sizes``, ``cbopt.interrupts``
     The exception hierarchy (every error a :class:`~cbopt.errors.CBOptError`), argument
-    checks, allocation limits.
+    checks, allocation limits; a Ctrl-C that native code swallows, raised again.
 ``cbopt.model``, ``cbopt.trajectory``, ``cbopt.world``, ``cbopt.sampling``, ``cbopt.files``
     :class:`~cbopt.model.RobotModel` (kinematics, dynamics, joint groups, limits);
     :class:`~cbopt.trajectory.Trajectory` and :class:`~cbopt.trajectory.Event`; the table,
