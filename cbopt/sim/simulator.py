@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import math
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from typing import Any, NamedTuple
@@ -438,7 +439,21 @@ class Simulator:
                 f"{b} {verb} inside {a} at t = {self.t:.4g} s (interpenetration "
                 f"{depth * 1e3:.2f} mm > {self.contact_settings.overlap_tolerance * 1e3:.2f} mm)"
                 + (f"; {len(deep) - 1} more overlapping pair(s)" if len(deep) > 1 else "")
+                + self._floor_hint(deep)
             )
+
+    def _floor_hint(self, deep: list[tuple[str, str, float]]) -> str:
+        """How far to raise a floating base whose links start inside the floor (a stock
+        legged robot's published posture stands a few millimetres in it), or ``""``."""
+        floor = self.world.floor
+        sunk = [depth for a, b, depth in deep if floor is not None and floor.name in (a, b)]
+        if not sunk or self.robot.model.joints[1].shortname() != "JointModelFreeFlyer":
+            return ""
+        lift = math.ceil(max(sunk) * 1e4) / 1e4  # touching, to 0.1 mm
+        return (
+            f"; to stand it on the floor, raise its floating base by {lift * 1e3:.1f} mm: "
+            f"q0 = robot.q0.copy(); q0[2] += {lift:.4f}; Simulator(robot, world, q0=q0)"
+        )
 
     def _set_present(self, name: str, present: bool, by: str) -> None:
         if self._dyn.is_present(name) == present:

@@ -4,13 +4,16 @@ physically valid inertias, and the stated dimensions; stock robots load by name.
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pinocchio as pin
 import pytest
 
 import robots
-from cbopt.errors import ModelWarning, UnknownNameError
+from cbopt.errors import InputError, ModelWarning, UnknownNameError
+from cbopt.sim import JointTracker, Simulator
+from cbopt.world import World
 from robots import generate
 
 
@@ -222,3 +225,19 @@ def test_urdf_parses_with_pinocchio_directly():
     for name in robots.PROJECT_ROBOTS:
         model = pin.buildModelFromUrdf(str(robots.HERE / f"{name}.urdf"))
         assert model.nv == robots.load(name).nv
+
+
+def test_a_legged_robot_standing_in_the_floor_is_told_how_far_to_raise_it():
+    """go1's published posture stands its feet 13.8 mm in the floor: the simulator refuses
+    it, saying how far to raise the floating base; raised so, it starts and stands."""
+    go1 = robots.load("go1")
+    with pytest.raises(InputError, match=r"raise its floating base by 13\.9 mm") as info:
+        Simulator(go1, World())
+    lift = float(re.search(r"q0\[2\] \+= ([\d.]+)", str(info.value)).group(1))
+    q0 = go1.q0.copy()
+    q0[2] += lift
+    sim = Simulator(go1, World(), q0=q0)
+    sim.run(JointTracker(go1), 0.2)
+    feet = {c.first if "foot" in c.first else c.second for c in sim.contacts()
+            if "foot" in c.first + c.second}  # fmt: skip
+    assert len(feet) == 4 and abs(sim.q[2] - q0[2]) < 0.03
