@@ -33,7 +33,7 @@ import numpy as np
 import pinocchio as pin
 
 from cbopt.checks import FloatArray
-from cbopt.errors import SimulationError
+from cbopt.errors import ModelError, SimulationError
 from cbopt.model import RobotModel
 from cbopt.world import Floor, World
 
@@ -482,11 +482,24 @@ def _finite_contacts(result: coal.CollisionResult) -> bool:
 
 def _convexify(geom: pin.GeometryModel) -> None:
     """Replace every mesh (BVH) by its convex hull (qhull), as MuJoCo does for collisions:
-    GJK/EPA and contact patches on a hull are fast and well defined."""
+    GJK/EPA and contact patches on a hull are fast and well defined. The hull's facets are
+    triangulated; where coal cannot store that (a vertex with more than 255 neighbours,
+    "Too many neighbors": centauro's 2 484-vertex pelvis, a big facet fanned out) they are
+    kept as polygons — the same hull."""
     for obj in geom.geometryObjects:
         mesh = obj.geometry
         if _is_mesh(mesh) and mesh.num_vertices >= 4:
-            mesh.buildConvexHull(True, "Qt")
+            try:
+                mesh.buildConvexHull(True, "Qt")
+            except RuntimeError as triangulated:
+                try:
+                    mesh.buildConvexHull(False, "")
+                except RuntimeError:
+                    reason = str(triangulated).strip().splitlines()[-1]
+                    raise ModelError(
+                        f"coal cannot build the convex hull of the collision mesh "
+                        f"{obj.name!r} ({mesh.num_vertices} vertices): {reason}"
+                    ) from triangulated
             obj.geometry = mesh.convex
 
 

@@ -227,17 +227,34 @@ def test_urdf_parses_with_pinocchio_directly():
         assert model.nv == robots.load(name).nv
 
 
+def _raised(robot, refusal: Exception) -> np.ndarray:
+    """The home posture with the floating base raised as the simulator's refusal says."""
+    q0 = robot.q0.copy()
+    q0[2] += float(re.search(r"q0\[2\] \+= ([\d.]+)", str(refusal)).group(1))
+    return q0
+
+
 def test_a_legged_robot_standing_in_the_floor_is_told_how_far_to_raise_it():
     """go1's published posture stands its feet 13.8 mm in the floor: the simulator refuses
     it, saying how far to raise the floating base; raised so, it starts and stands."""
     go1 = robots.load("go1")
     with pytest.raises(InputError, match=r"raise its floating base by 13\.9 mm") as info:
         Simulator(go1, World())
-    lift = float(re.search(r"q0\[2\] \+= ([\d.]+)", str(info.value)).group(1))
-    q0 = go1.q0.copy()
-    q0[2] += lift
+    q0 = _raised(go1, info.value)
     sim = Simulator(go1, World(), q0=q0)
     sim.run(JointTracker(go1), 0.2)
     feet = {c.first if "foot" in c.first else c.second for c in sim.contacts()
             if "foot" in c.first + c.second}  # fmt: skip
     assert len(feet) == 4 and abs(sim.q[2] - q0[2]) < 0.03
+
+
+def test_a_mesh_whose_triangulated_hull_coal_cannot_store_keeps_polygon_facets():
+    """centauro's pelvis mesh (2 484 vertices): coal refuses its triangulated hull (a
+    vertex with more than 255 neighbours) — the simulator was a RuntimeError from coal —;
+    its hull with polygon facets is the same convex set, and the robot then simulates."""
+    centauro = robots.load("centauro")
+    with pytest.raises(InputError, match="raise its floating base") as info:
+        Simulator(centauro, World())  # built its hulls, then found the wheels in the floor
+    sim = Simulator(centauro, World(), q0=_raised(centauro, info.value))
+    sim.run(JointTracker(centauro), 0.05)
+    assert sim.contacts()  # the wheels on the floor
