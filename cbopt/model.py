@@ -173,6 +173,15 @@ class RobotModel:
         )
         self._check_inertias()
         self._check_limits()
+        for kind, geometry in (("collision", collision_model), ("visual", visual_model)):
+            foreign = foreign_geometry(model, geometry)
+            if foreign:
+                raise ModelError(
+                    f"{self.name}: {len(foreign)} {kind} geometry object(s) hang from joints "
+                    f"or frames the model does not have ({', '.join(foreign[:3])}"
+                    f"{' …' if len(foreign) > 3 else ''}): a geometry model of another "
+                    "(unreduced) model?"
+                )
         self._q0 = self.neutral() if q0 is None else self.check_q(q0, "q0").copy()
         self.check_limits(self._q0, f"{self.name}'s home posture q0")
 
@@ -897,6 +906,15 @@ def _vector_or_rows(
             f"got {arr.shape}{hint}"
         )
     return as_array(arr, name, arr.shape)
+
+
+def foreign_geometry(model: pin.Model, geometry: pin.GeometryModel | None) -> list[str]:
+    """The geometry objects of ``geometry`` whose parent joint or frame is not in ``model``
+    (a geometry model built for the model before it was reduced)."""
+    if geometry is None:
+        return []
+    return [g.name for g in geometry.geometryObjects
+            if g.parentJoint >= model.njoints or g.parentFrame >= model.nframes]  # fmt: skip
 
 
 class Kinematics:

@@ -53,7 +53,7 @@ import numpy as np
 import pinocchio as pin
 
 from cbopt.errors import LimitError, ModelError, ModelWarning, UnknownNameError
-from cbopt.model import RobotModel
+from cbopt.model import RobotModel, foreign_geometry
 
 HERE = Path(__file__).resolve().parent
 PROJECT_ROBOTS = ("two_link_arm", "ubot")
@@ -148,7 +148,16 @@ def _load_stock(name: str) -> RobotModel:
     q0 = pin.neutral(model) if q0 is None or np.shape(q0) != (model.nq,) else np.array(q0)
     joints = [model.names[j] for j in range(1, model.njoints) if model.joints[j].nv > 0]
     groups = {**_readable_groups(name, joints), **_chain_segments(model)}
-    models = (model, wrapper.collision_model, wrapper.visual_model)
+    models = (
+        model,
+        *(
+            _without_foreign(name, model, geometry, kind)
+            for kind, geometry in (
+                ("collision", wrapper.collision_model),
+                ("visual", wrapper.visual_model),
+            )
+        ),
+    )
     try:
         return RobotModel(*models, name=name, groups=groups, q0=q0)
     except LimitError as exc:  # example-robot-data's own home posture breaks its limits
@@ -160,6 +169,28 @@ def _load_stock(name: str) -> RobotModel:
             stacklevel=3,
         )
         return RobotModel(*models, name=name, groups=groups, q0=inside)
+
+
+def _without_foreign(
+    name: str, model: pin.Model, geometry: pin.GeometryModel | None, kind: str
+) -> pin.GeometryModel | None:
+    """``geometry`` without the objects of joints and frames ``model`` does not have, said
+    with a :class:`~cbopt.errors.ModelWarning` (example-robot-data's ``talos_legs`` reduces
+    the model to the legs but keeps the whole robot's 52 collision objects: 39 hang from
+    joints that are gone)."""
+    foreign = foreign_geometry(model, geometry)
+    if not foreign or geometry is None:
+        return geometry
+    warnings.warn(
+        f"{name}: example-robot-data's {kind} model has {len(foreign)} object(s) of links "
+        f"that its model does not have ({', '.join(foreign[:3])} …): left out",
+        ModelWarning,
+        stacklevel=5,  # robots.load's caller
+    )
+    kept = geometry.copy()
+    for obj in foreign:
+        kept.removeGeometryObject(obj)
+    return kept
 
 
 def _readable_groups(name: str, joints: Sequence[str]) -> dict[str, list[str]]:

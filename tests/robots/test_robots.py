@@ -11,7 +11,8 @@ import pinocchio as pin
 import pytest
 
 import robots
-from cbopt.errors import InputError, ModelWarning, UnknownNameError
+from cbopt.errors import InputError, ModelError, ModelWarning, UnknownNameError
+from cbopt.model import RobotModel
 from cbopt.sim import JointTracker, Simulator
 from cbopt.world import World
 from robots import generate
@@ -150,6 +151,29 @@ def test_a_published_home_posture_outside_the_limits_is_moved_inside_and_said():
     assert moved.tolist() == [i] and kinova.q0[i] == kinova.lower[i]
 
 
+def test_collision_objects_of_links_a_reduced_model_lacks_are_left_out_and_said():
+    """example-robot-data's talos_legs is the legs' reduced model with the whole robot's
+    52 collision objects, 39 of them hanging from joints it does not have (the simulator
+    failed with an IndexError): they are left out with a warning, the 13 of its own links
+    stay, and the robot simulates."""
+    with pytest.warns(ModelWarning, match=r"talos_legs: .* collision model has 39 object"):
+        legs = robots.load("talos_legs")
+    own = legs.collision_model.geometryObjects
+    assert len(own) == 13 and all(g.parentJoint < legs.model.njoints for g in own)
+    with pytest.raises(InputError, match="raise its floating base") as info:
+        Simulator(legs, World())
+    sim = Simulator(legs, World(), q0=_raised(legs, info.value))
+    sim.run(JointTracker(legs), 0.02)
+
+
+def test_a_geometry_model_of_another_model_is_refused(panda):
+    """A user's RobotModel with the collision model of a bigger robot: a ModelError that
+    says so, not an IndexError later."""
+    talos = robots.load("talos")
+    with pytest.raises(ModelError, match=r"collision geometry object\(s\) hang from joints"):
+        RobotModel(panda.model, talos.collision_model, name="mixed")
+
+
 def test_round_off_inertias_of_point_mass_bodies_are_accepted():
     """iCub's URDF has near-massless bodies whose principal moments are round-off
     (−5.4e-20 kg·m², a triangle inequality off by 4e-18): it loads, and it still refuses
@@ -204,7 +228,8 @@ def test_talos_readable_groups(talos):
 
 
 def test_readable_groups_exist_only_where_their_joints_do():
-    legs = robots.load("talos_legs")  # a floating base and two legs, nothing above
+    with pytest.warns(ModelWarning, match="left out"):  # its collision model: see above
+        legs = robots.load("talos_legs")  # a floating base and two legs, nothing above
     assert {g for g in legs.groups if "chain_" not in g} == {"all", "left_leg", "right_leg"}
     assert legs.groups["right_leg"] == tuple(f"leg_right_{i}_joint" for i in range(1, 7))
     one_arm = robots.load("talos_arm")  # not in the table: only ``all`` and the chains
