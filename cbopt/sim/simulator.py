@@ -37,7 +37,7 @@ from tqdm.auto import tqdm
 
 from cbopt import sizes
 from cbopt.checks import FloatArray, as_array, instance_of, positive, seed_of
-from cbopt.errors import InputError, SimulationError, UnknownNameError
+from cbopt.errors import InputError, ModelError, SimulationError, UnknownNameError
 from cbopt.fields import documented
 from cbopt.model import RobotModel
 from cbopt.sim.actuators import EffortSaturation
@@ -152,6 +152,26 @@ class SimSnapshot(NamedTuple):
     """The contact forces the sensors read (the last step's), ``(n_links, 3)`` N."""
 
 
+_MASSLESS = 1e-12  # kg·m², kg: a diagonal entry of M(q) this small is no inertia at all
+
+
+def _check_inertial(robot: RobotModel) -> None:
+    """Every joint must move some inertia: a joint whose diagonal entry of ``M(q₀)`` (the
+    inertia about its axis of every body it carries, plus its armature) vanishes makes
+    ``M`` singular, and the forward dynamics undefined — example-robot-data's Bravo 7
+    gripper fingers and Romeo's fingers are massless bodies, and the first step was NaN."""
+    diagonal = np.diag(robot.mass_matrix(robot.q0))
+    dead = [joint for joint in robot.joint_names
+            if diagonal[robot.v_indices(joint)].min() <= _MASSLESS]  # fmt: skip
+    if dead:
+        raise ModelError(
+            f"{robot.name}: {', '.join(dead)} move(s) no mass or inertia (their diagonal of "
+            "M(q) is 0), so the forward dynamics are undefined: give those links an "
+            "inertia in the model, or the joints an armature (rotor inertia: "
+            "robot.model.armature[robot.v_indices(joint)] = 1e-4, say)"
+        )
+
+
 class Simulator:
     """Rigid-body simulation of a robot in a :class:`~cbopt.world.World`.
 
@@ -215,6 +235,7 @@ class Simulator:
         instance_of(joint_dynamics, bool, "joint_dynamics")
         self._joint_dynamics = joint_dynamics
         self._lower, self._upper = model.lower, model.upper
+        _check_inertial(model)
         self._build(self.world)
         self.reset(q0, v0)
 
