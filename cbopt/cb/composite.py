@@ -101,6 +101,13 @@ class Composite:
             levels.extend(Composite.of(item)._weighted())
         return Composite(levels)
 
+    def upto(self, count: int) -> Composite:
+        """The stack of this one's first ``count`` levels (1 ≤ ``count`` ≤ its length),
+        weights kept."""
+        if not 1 <= count <= len(self.levels):
+            raise InputError(f"a composite of {len(self.levels)} levels has no first {count}")
+        return Composite(self._weighted()[:count])
+
     def _weighted(self) -> list[tuple[Weighted, ...]]:
         return [tuple(map(Weighted, level, ws)) for level, ws in zip(self.levels, self.weights,
                                                                       strict=True)]  # fmt: skip

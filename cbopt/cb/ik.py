@@ -250,7 +250,7 @@ def inverse_kinematics(
         return _Point(state, residuals, reached, costs, done)
 
     # the levels below every goal (a posture) left out of a retried step
-    goal_levels = (Composite(composite._weighted()[: last_goal + 1])
+    goal_levels = (composite.upto(last_goal + 1)
                    if last_goal + 1 < len(composite.levels) else None)  # fmt: skip
     retry = _AS_SET
 
@@ -304,8 +304,8 @@ def inverse_kinematics(
                 trial = at(robot.integrate(here.state.q, step))
                 taken = _not_worse(trial.costs, here.costs, floors)
         if halvings == _HALVINGS:  # no step along v helps: retried, else a stationary point
-            retry = _next_retry(retry, goal_levels is not None,
-                                _faded(hqp.settings, _error(here)) is not hqp.settings)  # fmt: skip
+            faded = _fade(hqp.settings, _error(here)) < 1.0
+            retry = _next_retry(retry, goal_levels is not None, faded)
             if retry != _AS_SET:
                 continue
             status = IKStatus.STALLED
@@ -355,13 +355,18 @@ def _error(point: _Point) -> float:
     return math.sqrt(sum(point.costs[1:]))
 
 
+def _fade(settings: HQPSettings, error: float) -> float:
+    """The factor ``min(1, ‖e‖/``:data:`_DAMPING_SCALE```)`` on the singularity damping of
+    ``settings`` at the goals' residual ``‖e‖`` (module docstring); 1 without damping."""
+    return min(1.0, error / _DAMPING_SCALE) if settings.solver.damping else 1.0
+
+
 def _faded(settings: HQPSettings, error: float) -> HQPSettings:
-    """``settings`` with the singularity damping scaled by ``min(1, ‖e‖/``
-    :data:`_DAMPING_SCALE```)``, ``‖e‖`` the goals' residual (module docstring)."""
-    solver = settings.solver
-    fade = min(1.0, error / _DAMPING_SCALE)
-    if not solver.damping or fade == 1.0:
+    """``settings`` with the singularity damping scaled by :func:`_fade`."""
+    fade = _fade(settings, error)
+    if fade == 1.0:
         return settings
+    solver = settings.solver
     return replace(settings, solver=replace(solver, damping=solver.damping * fade))
 
 

@@ -36,6 +36,17 @@ def test_same_priority_controllers_share_a_level(parts):
     assert len(composite) == 2
 
 
+def test_the_first_levels_of_a_stack_keep_their_weights(parts):
+    left, right, posture = parts
+    composite = cb.stack((cb.Weighted(left, 2.0), right), posture)
+    head = composite.upto(1)
+    assert head.levels == ((left, right),) and head.weights == ((2.0, 1.0),)
+    assert composite.upto(2).levels == composite.levels
+    for count in (0, 3):
+        with pytest.raises(InputError, match=f"no first {count}"):
+            composite.upto(count)
+
+
 def test_bad_composites_are_refused(parts, panda):
     left, _, posture = parts
     with pytest.raises(InputError, match="twice"):
