@@ -3,6 +3,12 @@ PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV := .venv
 STAMP := $(VENV)/.installed
 PY := $(VENV)/bin/python
+# Bytecode, and pytest's rewritten test modules, are cached under .venv even where the
+# environment sets PYTHONDONTWRITEBYTECODE (the source tree stays clean): otherwise every
+# pytest worker, CLI subprocess, meshcat server and notebook kernel compiles the sources
+# again (collecting the suite: 10.5 s → 3.5 s per worker, measured on the 2-core machine).
+export PYTHONPYCACHEPREFIX := $(abspath $(VENV))/pycache
+export PYTHONDONTWRITEBYTECODE :=
 
 .PHONY: demo test bench lint venv clean
 
