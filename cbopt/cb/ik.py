@@ -329,6 +329,7 @@ _HALVINGS = 12  # a step shrunk by 2¹² without improving anything: stalled
 _DAMPING_SCALE = 0.1  # m, rad: below this residual of the goals the damping fades with it
 _LIMIT_TOLERANCE = 1e-9  # rad, m: a limit violated by no more than this (round-off) holds
 _COST_TOLERANCE = 1e-12  # relative change of a level's goal cost that counts as a change
+_ERROR_ROUNDOFF = 1e-14  # m, rad: an error's round-off; a cost b moves by ~√b times it
 _LOOKAHEAD = 4  # steps the watchdog takes from a refused trial before backtracking
 _CONTRACTION = 0.25  # cost ratio per watchdog step of a level being restored
 _HELD = 0.1  # a level whose goals are within this fraction of their tolerances is held
@@ -406,11 +407,17 @@ def _worse_level(new: list[float], old: list[float], floors: list[float]) -> int
     """Lexicographic order of the levels' goal costs: the first level that changes (beyond
     round-off, and not within its ``floors`` both times: its goals held to
     :data:`_HELD` of their tolerances) must have decreased. ``None`` if it did (or nothing
-    changed), else that level."""
+    changed), else that level. Round-off is a relative 1e-12 of a cost ``b = Σ‖e‖²`` or,
+    for small costs, the ``2 ‖e‖ δe`` that an error's own round-off ``δe`` moves it by:
+    an absolute 1e-12 hid the last stretch of a goal of tolerance 1e-6 (a cost of 1e-12),
+    where a step of twice the Gauss–Newton step (``k dt = 2``) flips the error at an
+    unchanged cost — taken as "no change" over and over until the solve stalled (65 of 120
+    random reachable targets of the Panda, UR5, Z1 and Kinova reached; 107 with this
+    margin, as with ``k dt = 1``)."""
     for k, (a, b, floor) in enumerate(zip(new, old, floors, strict=True)):
         if a <= floor and b <= floor:
             continue
-        margin = _COST_TOLERANCE * max(1.0, b)
+        margin = max(_COST_TOLERANCE * b, _ERROR_ROUNDOFF * math.sqrt(b))
         if a < b - margin:
             return None
         if a > b + margin:

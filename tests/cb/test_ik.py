@@ -89,6 +89,29 @@ def test_a_step_spoilt_by_the_posture_is_retried_for_the_goals_alone(monkeypatch
     assert unretried.status is cb.IKStatus.STALLED and unretried.residuals[0] > 1e-6
 
 
+#: Panda configurations whose hand poses, from the home posture at k·dt = 2, ended
+#: "stalled" 2.6e-5, 4.2e-6, 4.9e-6 and 1.5e-5 from the target (the line search counted
+#: cost changes below 1e-12 as round-off: the last stretch to a tolerance of 1e-6).
+TWICE_GAUSS_NEWTON = (
+    (0.7249, 1.4004, 1.5975, -2.3401, -1.158, 2.6184, -2.8668, 0.0328, 0.0319),
+    (2.4795, 0.1845, -1.8511, -0.4095, 0.8204, 1.7016, -0.7169, 0.0164, 0.0096),
+    (2.6659, 1.2481, -2.6035, -2.0077, -1.0546, 0.3226, 0.7337, 0.0319, 0.0125),
+    (0.9112, -1.4064, -0.692, -2.6082, 0.9413, 2.4887, -0.7136, 0.0149, 0.0216),
+)
+
+
+@pytest.mark.parametrize("configuration", TWICE_GAUSS_NEWTON)
+def test_steps_of_twice_gauss_newton_still_reach_a_tight_tolerance(panda, configuration):
+    """With k·dt = 2 every full step flips the error at an unchanged cost; near a cost of
+    1e-12 such a step must still count as no better (and be halved into Gauss–Newton's)."""
+    target = panda.frame_placement(np.array(configuration), "panda_hand")
+    pose = cb.FramePose(panda, "panda_hand", target, gain=2.0, tolerance=1e-6)
+    result = cb.inverse_kinematics(panda, panda.q0, [pose, cb.Posture(panda, gain=2.0)])
+    assert result.status is cb.IKStatus.REACHED, result
+    reached = panda.frame_placement(result.q, "panda_hand")
+    assert np.linalg.norm(pin.log6(target.actInv(reached)).vector) <= 1e-6
+
+
 def test_an_unreachable_pose_ends_stalled_with_its_residual(panda):
     far = cb.FramePose(panda, "panda_hand", pin.SE3(np.eye(3), np.array([2.0, 0.0, 0.5])), "arm")
     result = cb.inverse_kinematics(panda, panda.q0, [far, cb.Posture(panda, tau="arm")])
