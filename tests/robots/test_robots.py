@@ -281,8 +281,8 @@ def test_a_mesh_whose_triangulated_hull_coal_cannot_store_keeps_polygon_facets()
     with pytest.raises(InputError, match="raise its floating base") as info:
         Simulator(centauro, World())  # built its hulls, then found the wheels in the floor
     sim = Simulator(centauro, World(), q0=_raised(centauro, info.value))
-    # unactuated: a torque-driven centauro run changes the later runs of this process
-    # (tests/sim/test_reference_run.py by 1.2e-3 — library state outside cbopt, open)
+    # unactuated: under the joint tracker some of its torques saturate at every step
+    # (measured), a run that would say nothing more about the hulls
     sim.run(lambda t, sensors: np.zeros(centauro.nv), 0.05)
     assert sim.contacts() and np.isfinite(sim.q).all()  # the wheels on the floor
 

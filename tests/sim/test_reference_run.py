@@ -12,10 +12,18 @@ build's rounding passes, while any change of the algorithm fails: the smallest o
 Anderson acceleration of the contact solver, moved the box by 4e-7 m. To re-record after a
 deliberate change of the algorithm, run this file as a script:
 ``python tests/sim/test_reference_run.py``.
+
+The stored run is compared with a run in a fresh process: coal's collision queries depend on
+the queries its process made before (the table–box face contact's normal is tilted 5e-6 rad
+in a fresh process and exact after some other simulations: a centauro standing up under the
+joint tracker), and the box task amplifies that to 1e-3 N within the second. The run in this
+process — after whatever tests ran here first — must equal itself when repeated.
 """
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -54,9 +62,11 @@ def _run(sim: Simulator | None = None) -> dict[str, np.ndarray]:
     return {name: values[::EVERY] for name, values in record.items()}
 
 
-def test_the_run_is_the_stored_one():
+def test_the_run_is_the_stored_one(tmp_path):
     stored = np.load(REFERENCE)
-    run = _run()
+    fresh = tmp_path / "run.npz"
+    subprocess.run([sys.executable, __file__, str(fresh)], check=True, timeout=300)
+    run = np.load(fresh)
     for name in FIELDS:
         np.testing.assert_allclose(run[name], stored[name], rtol=0.0, atol=TOLERANCE,
                                    err_msg=name)  # fmt: skip
@@ -65,6 +75,13 @@ def test_the_run_is_the_stored_one():
     assert z[-1] > z[0] + 0.14
 
 
-if __name__ == "__main__":
-    np.savez_compressed(REFERENCE, **_run())
-    print(f"wrote {REFERENCE}")
+def test_a_run_repeated_in_one_process_is_the_same():
+    first, second = _run(), _run()
+    for name in FIELDS:
+        np.testing.assert_array_equal(first[name], second[name], err_msg=name)
+
+
+if __name__ == "__main__":  # python tests/sim/test_reference_run.py [FILE] (default: REFERENCE)
+    out = Path(sys.argv[1]) if len(sys.argv) > 1 else REFERENCE
+    np.savez_compressed(out, **_run())
+    print(f"wrote {out}")
