@@ -407,7 +407,7 @@ def _worse_level(new: list[float], old: list[float], floors: list[float]) -> int
     """Lexicographic order of the levels' goal costs: the first level that changes (beyond
     round-off, and not within its ``floors`` both times: its goals held to
     :data:`_HELD` of their tolerances) must have decreased. ``None`` if it did (or nothing
-    changed), else that level. Round-off is a relative 1e-12 of a cost ``b = Σ‖e‖²`` or,
+    changed), else that level. Round-off is a relative 1e-12 of a goal cost ``b = Σ‖e‖²`` or,
     for small costs, the ``2 ‖e‖ δe`` that an error's own round-off ``δe`` moves it by:
     an absolute 1e-12 hid the last stretch of a goal of tolerance 1e-6 (a cost of 1e-12),
     where a step of twice the Gauss–Newton step (``k dt = 2``) flips the error at an
@@ -417,7 +417,9 @@ def _worse_level(new: list[float], old: list[float], floors: list[float]) -> int
     for k, (a, b, floor) in enumerate(zip(new, old, floors, strict=True)):
         if a <= floor and b <= floor:
             continue
-        margin = max(_COST_TOLERANCE * b, _ERROR_ROUNDOFF * math.sqrt(b))
+        # the limits' violation (k = 0: m, rad, through coal's distances) keeps 1e-12
+        margin = (max(_COST_TOLERANCE * b, _ERROR_ROUNDOFF * math.sqrt(b)) if k
+                  else _COST_TOLERANCE * max(1.0, b))  # fmt: skip
         if a < b - margin:
             return None
         if a > b + margin:
