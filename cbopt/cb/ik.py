@@ -37,7 +37,21 @@ goals' levels alone — the posture's motion along the goals' null space can spo
 second order faster than the step corrects them (a Talos arm near a singular
 configuration, ``σ_min/σ_max = 5e-4``, stalled 6e-5 from its target; the goals alone
 reached it in 2 steps) —, then with the QP's own damping where it was faded; the steps
-that follow are computed that way too. Above every level in
+that follow are computed that way too. The goals' levels alone also compute the steps
+once the whole set lags near the goals: a step taken within ``‖e‖ < 0.1`` that leaves
+more than a quarter of the goals' summed squared residual (more than ``1/4 + 3/4·ρ`` of
+it, where the linear model itself leaves ``ρ = max_i (1 − k_i dt)²`` at the goals' gains
+``k_i``; none for ``k dt ≥ 2``). There the posture's motion along the goals' null space
+spoils them at second order, and they close only as fast as that motion dies away: a
+Panda hand under a posture of gain 0.1 took 41–47 steps where the hand alone takes 7–9
+(measured on 30 random reachable targets each of the Panda, UR5, Z1 and Kinova from the
+home posture, tolerance 1e-6, median steps of the Panda's and Z1's solves: 11.5 → 9.5
+and 11 → 9 with a posture of gain 1, 32 → 9 and 22 → 8 with 0.1, 23.5 → 10 and 17.5 →
+8.5 with 3; no target reached before is missed now, two more are reached). Should the
+goals alone lag too, or fail to improve on a point — an ill-conditioned goal, whose
+damped steps crawl where the posture's motion carries the arm away from the
+singularity —, the whole set computes the steps again, and the goals alone are tried
+again after 1, 2, 4 … 16 steps. Above every level in
 that order stand the limits' violations (:meth:`~cbopt.cb.limits.Limit.violation`): a
 step may not increase them, and one that lowers them is taken whatever it does to the
 goals — the collision dampers are only the distances' linearisation, which a step of one
@@ -253,6 +267,10 @@ def inverse_kinematics(
     goal_levels = (composite.upto(last_goal + 1)
                    if last_goal + 1 < len(composite.levels) else None)  # fmt: skip
     retry = _AS_SET
+    lagging = _Lagging()
+    # what the linear model leaves of the goals' squared residual after a step
+    goal_gains = [c.gain for c, goal in zip(composite.controllers, is_goal, strict=True) if goal]
+    expected = max((1.0 - k * dt) ** 2 for k in goal_gains)
 
     def solve(point: _Point) -> FloatArray | None:
         nonlocal iterations
@@ -303,6 +321,10 @@ def inverse_kinematics(
                 step = 0.5 * step
                 trial = at(robot.integrate(here.state.q, step))
                 taken = _not_worse(trial.costs, here.costs, floors)
+        if halvings == _HALVINGS and lagging.active:  # the goals alone fail here: the set
+            lagging.give_up()
+            retry = _AS_SET
+            continue
         if halvings == _HALVINGS:  # no step along v helps: retried, else a stationary point
             faded = _fade(hqp.settings, _error(here)) < 1.0
             retry = _next_retry(retry, goal_levels is not None, faded)
@@ -310,6 +332,7 @@ def inverse_kinematics(
                 continue
             status = IKStatus.STALLED
             break
+        retry = lagging.after(_lags(trial, here, expected), retry, goal_levels is not None)
         here = trial
         history.append(here.costs)
         if not here.done and (
@@ -349,6 +372,52 @@ def _next_retry(retry: int, below_goals: bool, faded: bool) -> int:
     if retry < _OWN_DAMPING and faded:
         return _OWN_DAMPING
     return _AS_SET
+
+
+class _Lagging:
+    """The steps computed for the goals' levels alone because the whole set lagged
+    (:func:`_lags`; module docstring): whether they are now (``active``), and after they
+    lagged too — or failed to improve on a point — the steps to wait before they are
+    tried again (1, 2, 4 … 16, doubling each time)."""
+
+    def __init__(self) -> None:
+        self.active = False
+        self._wait = self._backoff = 0
+
+    def give_up(self) -> None:
+        """Back to the whole set, and wait before trying the goals alone again."""
+        self.active = False
+        self._backoff = min(2 * self._backoff or 1, 16)
+        self._wait = self._backoff
+
+    def after(self, lags: bool, retry: int, below_goals: bool) -> int:
+        """How the next step is computed, after a step taken with ``retry`` that lagged
+        (``lags``) or not; ``below_goals``: levels below the goals exist."""
+        if self.active:
+            if lags:  # the goals alone lag too (an ill-conditioned goal): the set again
+                self.give_up()
+                return _AS_SET
+            return retry
+        if self._wait:
+            self._wait -= 1
+        elif lags and retry == _AS_SET and below_goals:
+            self.active = True
+            return _GOALS_ONLY
+        return retry
+
+
+def _lags(new: _Point, old: _Point, expected: float) -> bool:
+    """Whether a step taken near the goals (``‖e‖ <`` :data:`_DAMPING_SCALE` before it) left
+    more of their summed squared residual than the linear model leaves, ``expected`` (the
+    fraction ``max_i (1 − k_i dt)²`` over the goals' gains ``k_i``: 0 for Gauss–Newton's
+    ``k dt = 1``), by a margin: more than ``c + (1 − c)·expected``, ``c`` =
+    :data:`_CONTRACTION` (a step of ``k dt ≥ 2`` never lags). Where a Gauss–Newton step
+    on the goals alone would square their residual, the levels below them (a posture)
+    moving the configuration along the goals' null space spoil the goals at second order,
+    and the goals then close only as fast as that motion dies away (module docstring)."""
+    before = sum(old.costs[1:])
+    bar = _CONTRACTION + (1.0 - _CONTRACTION) * min(expected, 1.0)
+    return before < _DAMPING_SCALE**2 and sum(new.costs[1:]) > bar * before
 
 
 def _error(point: _Point) -> float:

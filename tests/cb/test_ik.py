@@ -85,6 +85,7 @@ def test_a_step_spoilt_by_the_posture_is_retried_for_the_goals_alone(monkeypatch
     result = solve()
     assert result.success, result
     monkeypatch.setattr(cb.ik, "_next_retry", lambda *args: cb.ik._AS_SET)  # the premise
+    monkeypatch.setattr(cb.ik, "_lags", lambda *args: False)
     unretried = solve()
     assert unretried.status is cb.IKStatus.STALLED and unretried.residuals[0] > 1e-6
 
@@ -110,6 +111,36 @@ def test_steps_of_twice_gauss_newton_still_reach_a_tight_tolerance(panda, config
     assert result.status is cb.IKStatus.REACHED, result
     reached = panda.frame_placement(result.q, "panda_hand")
     assert np.linalg.norm(pin.log6(target.actInv(reached)).vector) <= 1e-6
+
+
+#: Panda configurations whose hand poses, from the home posture under a posture of gain
+#: 0.1, took 41, 45, 47 and 47 steps: the posture's motion along the hand's null space
+#: (10 % of what is left of it a step) spoilt the hand at second order, and the hand then
+#: closed at 0.9² a step, only as fast as that motion died away.
+SLOW_POSTURE = (
+    (-2.2668, 1.759, -1.6326, -1.532, 1.965, 1.9179, -1.1819, 0.0255, 0.021),
+    (-0.3614, 1.5225, 2.4964, -0.9075, -1.2499, 2.3156, 0.8111, 0.0142, 0.0275),
+    (2.3814, -0.0617, -1.6467, -0.2191, 2.4345, 0.449, 2.2081, 0.0256, 0.0173),
+    (1.0688, -0.4118, 1.4473, -1.9651, -1.1928, 0.7162, 0.4896, 0.0098, 0.0061),
+)
+
+
+@pytest.mark.parametrize("configuration", SLOW_POSTURE)
+def test_a_posture_still_moving_does_not_hold_the_goal_back(panda, configuration, monkeypatch):
+    """Near the target a step that leaves the hand's squared error above a quarter of what
+    it was is followed by steps for the hand alone: Gauss–Newton's again, a few steps."""
+    target = panda.frame_placement(np.array(configuration), "panda_hand")
+
+    def solve():
+        pose = cb.FramePose(panda, "panda_hand", target, tolerance=1e-6)
+        return cb.inverse_kinematics(panda, panda.q0, [pose, cb.Posture(panda, gain=0.1)])
+
+    result = solve()
+    assert result.status is cb.IKStatus.REACHED and result.iterations <= 12, result
+    reached = panda.frame_placement(result.q, "panda_hand")
+    assert np.linalg.norm(pin.log6(target.actInv(reached)).vector) <= 1e-6
+    monkeypatch.setattr(cb.ik, "_lags", lambda *args: False)  # the premise
+    assert solve().iterations >= 40
 
 
 def test_an_unreachable_pose_ends_stalled_with_its_residual(panda):
