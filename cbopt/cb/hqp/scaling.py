@@ -48,10 +48,16 @@ def equilibrate(qp: LevelQP, row_floor: float) -> LevelQP:
     H, g, G, lower, upper = qp.H, qp.g, qp.G, qp.lower, qp.upper
     if G is not None and G.shape[0]:
         norms = np.sqrt(np.einsum("ij,ij->i", G, G))
-        keep = norms > row_floor * max(1.0, float(norms.max()))
-        nu = norms[keep]
-        G, lower, upper = G[keep] / nu[:, None], lower[keep] / nu, upper[keep] / nu
-    c = max(float(np.max(np.diag(H), initial=0.0)), float(np.max(np.abs(g), initial=0.0)))
+        floor = row_floor * max(1.0, float(norms.max()))
+        if norms.min() > floor:  # every row kept (the usual case): no copies to select them
+            G, lower, upper = G / norms[:, None], lower / norms, upper / norms
+        else:
+            keep = norms > floor
+            nu = norms[keep]
+            G, lower, upper = G[keep] / nu[:, None], lower[keep] / nu, upper[keep] / nu
+    # c = max(0, max_i H_ii, ‖g‖∞) (a NaN has been refused before)
+    c = max(0.0, float(H.diagonal().max()) if H.size else 0.0,
+            float(np.abs(g).max()) if g.size else 0.0)  # fmt: skip
     if c > 0.0:
         H, g = H / c, g / c
     return LevelQP(H, g, G, lower, upper, qp.key)

@@ -54,7 +54,7 @@ class LevelQP:
         Gz = z if self.G is None else self.G @ z
         if not Gz.size:
             return 0.0
-        return max(0.0, float(np.max(np.maximum(self.lower - Gz, Gz - self.upper))))
+        return max(0.0, float(np.maximum(self.lower - Gz, Gz - self.upper).max()))
 
 
 @dataclass(frozen=True, eq=False)

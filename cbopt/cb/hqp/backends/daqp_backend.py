@@ -80,8 +80,8 @@ class DaqpBackend(Backend):
         ]  # fmt: skip
 
     def solve(self, qp: LevelQP) -> LevelResult:
-        upper = np.clip(qp.upper, -_INF, _INF)
-        lower = np.clip(qp.lower, -_INF, _INF)
+        upper = np.minimum(np.maximum(qp.upper, -_INF), _INF)  # np.clip, without its wrapper
+        lower = np.minimum(np.maximum(qp.lower, -_INF), _INF)
         A = np.zeros((0, qp.n)) if qp.G is None else np.ascontiguousarray(qp.G)
         sense = np.zeros(upper.size, dtype=c_int)
         iterations, text = 0, "not run"
