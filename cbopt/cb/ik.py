@@ -67,7 +67,13 @@ judged together with the next one to four steps from it (the watchdog of Chamber
 al. 1982: those steps correct the drift), and taken with them as soon as together they
 are no worse — or restore that level (its goal cost cut to a quarter per step:
 Gauss–Newton, or a joint closing on its limit at half the distance a step) while leaving
-every other level no worse; each step counts as an iteration.
+every other level no worse. Should those steps not do it, one to four steps for the levels
+up to that one alone are tried from the trial: Gauss–Newton on them, they bring it back
+within a tenth of its tolerances, quadratically, keeping what the step gained below, and
+are taken once together no worse (Talos's feet knocked 8 cm off by a first left-hand step
+of 2 rad, which the steps of the whole set kept off: the solve crept by halved steps and
+stalled at its start, 2.7 from the target; now reached in 22 steps); each step counts as
+an iteration.
 
 The tasks are anything :func:`~cbopt.cb.stack` takes: a controller, a
 :class:`~cbopt.cb.Composite`, or a list of items, highest priority first (a tuple in the
@@ -272,11 +278,15 @@ def inverse_kinematics(
     goal_gains = [c.gain for c, goal in zip(composite.controllers, is_goal, strict=True) if goal]
     expected = max((1.0 - k * dt) ** 2 for k in goal_gains)
 
-    def solve(point: _Point) -> FloatArray | None:
+    # the stacks of the first k levels: a watchdog restores a drifted level with them alone
+    prefixes = [composite.upto(k) for k in range(1, len(composite.levels) + 1)]
+
+    def solve(point: _Point, levels: Composite | None = None) -> FloatArray | None:
         nonlocal iterations
         settings = hqp.settings
         hqp.settings = settings if retry == _OWN_DAMPING else _faded(settings, _error(point))
         tasks = goal_levels if retry == _GOALS_ONLY and goal_levels is not None else composite
+        tasks = tasks if levels is None else levels
         try:
             v = hqp.solve(point.state, tasks, dt)
         finally:
@@ -284,6 +294,27 @@ def inverse_kinematics(
         iterations += 1
         last = hqp.last
         return None if last is not None and _failed_goal(last, last_goal) else v * dt
+
+    def watchdog(trial: _Point, worse: int) -> _Point | None:
+        """The watchdog of Chamberlain et al. (1982; module docstring) after a ``trial``
+        that made the reached level ``worse`` (its index in the costs) worse — a linear
+        step drifts it to second order: the next one to four steps from the trial, of the
+        whole set, then of the levels up to that one alone; the point where together they
+        are taken, or ``None`` (backtrack)."""
+        kept = [level(here) for level in held]
+        for levels in (None, prefixes[worse - 1]):
+            ahead = trial
+            for _ in range(_LOOKAHEAD):
+                onward = solve(ahead, levels) if iterations < max_iterations else None
+                if onward is None:  # out of budget, or a failed QP: backtrack instead
+                    break
+                before, ahead = ahead, at(robot.integrate(ahead.state.q, onward))
+                if _not_worse(ahead.costs, here.costs, floors):
+                    return ahead
+                if levels is None and _restoring(ahead.costs, before.costs, here.costs, kept,
+                                                 floors):  # fmt: skip
+                    return ahead
+        return None
 
     here = at(q)
     history = [here.costs]
@@ -299,21 +330,10 @@ def inverse_kinematics(
         worse = _worse_level(trial.costs, here.costs, floors)
         taken = worse is None
         if worse is not None and held[worse](here):
-            # watchdog (Chamberlain et al. 1982): a level whose goals were reached drifts
-            # to second order under a linear step — the next steps from the trial correct
-            # it, so judge them together before backtracking
-            kept = [level(here) for level in held]
-            ahead = trial
-            for _ in range(_LOOKAHEAD):
-                onward = solve(ahead) if iterations < max_iterations else None
-                if onward is None:  # out of budget, or a failed QP: backtrack instead
-                    break
-                before, ahead = ahead, at(robot.integrate(ahead.state.q, onward))
-                if _not_worse(ahead.costs, here.costs, floors) or _restoring(
-                    ahead.costs, before.costs, here.costs, kept, floors
-                ):
-                    trial, step, taken = ahead, onward, True
-                    break
+            restored = watchdog(trial, worse)
+            if restored is not None:
+                trial, taken = restored, True
+                step = robot.difference(here.state.q, restored.state.q)
         halvings = 0  # backtracking: never worsen the goals lexicographically
         while not taken and halvings < _HALVINGS:
             halvings += 1

@@ -276,6 +276,28 @@ def test_random_centre_of_mass_shifts_over_held_feet_are_all_reached(talos):
     assert np.median(steps) <= 5 and max(steps) <= 20, steps
 
 
+def test_feet_knocked_off_by_a_hand_step_are_restored_by_the_feet_alone(talos):
+    """Talos's left hand sent to a pose of the arm at (−0.135, 1.8732, …), the feet held:
+    the first step (2 rad) knocks the feet 8 cm off, and the next steps of the whole set,
+    the hand still pulling, keep them off; the solve crept by halved steps and stalled at
+    its start, 2.7 from the target. Steps for the feet alone restore them and keep the
+    hand's gain: reached, the feet and the hand checked by Pinocchio."""
+    q0, hand = talos.q0, "gripper_left_base_link"
+    q = q0.copy()
+    q[talos.q_indices("left_arm")] = (-0.135, 1.8732, 0.9209, -1.4398, -1.8469, 0.6185, 0.0354)
+    target = talos.frame_placement(q, hand)
+    soles = {s: talos.frame_placement(q0, s) for s in ("left_sole_link", "right_sole_link")}
+    feet = tuple(cb.FramePose(talos, s, T, tolerance=1e-6) for s, T in soles.items())
+    reach = cb.FramePose(talos, hand, target, tolerance=1e-6)
+    result = cb.inverse_kinematics(talos, q0, [feet, reach, cb.Posture(talos)])
+    assert result.status is cb.IKStatus.REACHED and result.iterations <= 40, result
+    for frame, T in [*soles.items(), (hand, target)]:
+        assert (
+            np.linalg.norm(pin.log6(T.actInv(talos.frame_placement(result.q, frame))).vector)
+            <= 1e-6
+        )
+
+
 def test_solve_ik_is_one_step_of_the_hierarchical_qp(panda):
     lift = pin.SE3(np.eye(3), np.array([0, 0, 0.05]))
     target = panda.frame_placement(panda.q0, "panda_hand") * lift
