@@ -157,10 +157,12 @@ def _threads() -> int:
     return len(os.listdir("/proc/self/task"))
 
 
-def test_fifty_scenes_give_back_every_descriptor(arm):
+def test_thirty_scenes_give_back_every_descriptor(arm):
+    """A descriptor kept per scene, or per server killed under its scene (three of them),
+    would leave more than the two the check allows."""
     Scene(arm, server=True).close()  # first use: lazy imports, zmq's first context
     fds, threads, pids = _descriptors(), _threads(), []
-    for k in range(50):
+    for k in range(30):
         with Scene(arm, server=ServerSettings(reply_timeout=1)) as scene:
             assert scene.server is not None
             pids.append(scene.server.pid)
