@@ -83,6 +83,8 @@ def as_vector(value: ArrayLike, name: str, size: int, *, finite: bool = True) ->
 def number(value: object, name: str) -> float:
     """``value`` as a float: a real number (a bool, a string, ``None``, a complex number
     or an array is an :class:`ArgumentTypeError` naming ``name``)."""
+    if value.__class__ is float:  # the common case, a plain float: nothing to check
+        return value
     if value is None or isinstance(value, bool | str | bytes | complex | np.complexfloating):
         raise ArgumentTypeError(f"{name} must be a real number, got {value!r}")
     if isinstance(value, np.ndarray) and np.iscomplexobj(value):
