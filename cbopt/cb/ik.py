@@ -39,15 +39,17 @@ configuration, ``σ_min/σ_max = 5e-4``, stalled 6e-5 from its target; the goals
 reached it in 2 steps) —, then with the QP's own damping where it was faded; the steps
 that follow are computed that way too. The goals' levels alone also compute the steps
 once the whole set lags near the goals: a step taken within ``‖e‖ < 0.1`` that leaves
-more than a quarter of the goals' summed squared residual (more than ``1/4 + 3/4·ρ`` of
-it, where the linear model itself leaves ``ρ = max_i (1 − k_i dt)²`` at the goals' gains
-``k_i``; none for ``k dt ≥ 2``). There the posture's motion along the goals' null space
+more than a hundredth of the goals' summed squared residual — a tenth of ``‖e‖``, where
+Gauss–Newton squares it — (more than ``c + (1 − c)·ρ`` of it, ``c`` = 0.01, where the
+linear model itself leaves ``ρ = max_i (1 − k_i dt)²`` at the goals' gains ``k_i``; none
+for ``k dt ≥ 2``). There the posture's motion along the goals' null space
 spoils them at second order, and they close only as fast as that motion dies away: a
 Panda hand under a posture of gain 0.1 took 41–47 steps where the hand alone takes 7–9
 (measured on 30 random reachable targets each of the Panda, UR5, Z1 and Kinova from the
-home posture, tolerance 1e-6, median steps of the Panda's and Z1's solves: 11.5 → 9.5
-and 11 → 9 with a posture of gain 1, 32 → 9 and 22 → 8 with 0.1, 23.5 → 10 and 17.5 →
-8.5 with 3; no target reached before is missed now, two more are reached). Should the
+home posture, tolerance 1e-6, median steps of the Panda's and Z1's solves: 11.5 → 9
+and 11 → 8 with a posture of gain 1, 32 → 8 and 22 → 7.5 with 0.1, 23.5 → 10 and 17.5 →
+8 with 3; no target reached before is missed now, two more are reached; a threshold of
+a quarter instead of a hundredth gave 9.5, 9, 10 and 9, 8, 8.5). Should the
 goals alone lag too, or fail to improve on a point — an ill-conditioned goal, whose
 damped steps crawl where the posture's motion carries the arm away from the
 singularity —, the whole set computes the steps again, and the goals alone are tried
@@ -375,6 +377,7 @@ _COST_TOLERANCE = 1e-12  # relative change of a level's goal cost that counts as
 _ERROR_ROUNDOFF = 1e-14  # m, rad: an error's round-off; a cost b moves by ~√b times it
 _LOOKAHEAD = 4  # steps the watchdog takes from a refused trial before backtracking
 _CONTRACTION = 0.25  # cost ratio per watchdog step of a level being restored
+_LAG = 0.01  # a step near the goals leaving more of their cost than this lags (a tenth of ‖e‖)
 _HELD = 0.1  # a level whose goals are within this fraction of their tolerances is held
 _STALL_WINDOW = 10  # steps over which the goals must progress …
 _STALL_PROGRESS = 1e-6  # … by this fraction of some level's goal cost, or the solve stalled
@@ -430,13 +433,13 @@ def _lags(new: _Point, old: _Point, expected: float) -> bool:
     """Whether a step taken near the goals (``‖e‖ <`` :data:`_DAMPING_SCALE` before it) left
     more of their summed squared residual than the linear model leaves, ``expected`` (the
     fraction ``max_i (1 − k_i dt)²`` over the goals' gains ``k_i``: 0 for Gauss–Newton's
-    ``k dt = 1``), by a margin: more than ``c + (1 − c)·expected``, ``c`` =
-    :data:`_CONTRACTION` (a step of ``k dt ≥ 2`` never lags). Where a Gauss–Newton step
+    ``k dt = 1``), by a margin: more than ``c + (1 − c)·expected``, ``c`` = :data:`_LAG`
+    (a step of ``k dt ≥ 2`` never lags). Where a Gauss–Newton step
     on the goals alone would square their residual, the levels below them (a posture)
     moving the configuration along the goals' null space spoil the goals at second order,
     and the goals then close only as fast as that motion dies away (module docstring)."""
     before = sum(old.costs[1:])
-    bar = _CONTRACTION + (1.0 - _CONTRACTION) * min(expected, 1.0)
+    bar = _LAG + (1.0 - _LAG) * min(expected, 1.0)
     return before < _DAMPING_SCALE**2 and sum(new.costs[1:]) > bar * before
 
 

@@ -127,8 +127,9 @@ SLOW_POSTURE = (
 
 @pytest.mark.parametrize("configuration", SLOW_POSTURE)
 def test_a_posture_still_moving_does_not_hold_the_goal_back(panda, configuration, monkeypatch):
-    """Near the target a step that leaves the hand's squared error above a quarter of what
-    it was is followed by steps for the hand alone: Gauss–Newton's again, a few steps."""
+    """Near the target a step that leaves more than a tenth of the hand's error (where
+    Gauss–Newton would square it) is followed by steps for the hand alone: Gauss–Newton's
+    again, a few steps."""
     target = panda.frame_placement(np.array(configuration), "panda_hand")
 
     def solve():
