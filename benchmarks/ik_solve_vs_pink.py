@@ -7,7 +7,8 @@ every solve started from the robot's home posture:
 - arms (Panda hand, UR5 and UR10 tool, Kinova and Unitree Z1 last link): a frame pose
   target over a posture;
 - Talos: both feet held where they stand, the centre of mass moved by a random offset of
-  up to 3 cm per axis, a posture last.
+  up to 3 cm per axis, a posture last; and, the feet held, the left hand sent to the pose
+  it has with the left arm's joints drawn within their limits (the others at home).
 
 cbopt: ``inverse_kinematics`` with its defaults (strict levels, backtracked Gauss–Newton
 steps), the pose and CoM tolerances 1e-6 (m, rad). pink: ``solve_ik`` with DAQP (its fastest
@@ -44,6 +45,7 @@ POSTURE_COST = 1e-6  # pink's posture weight (1e-3 biases the pose beyond the to
 ARMS = (("panda", "panda_hand"), ("ur5", "tool0"), ("ur10", "tool0"), ("kinova", None),
         ("z1", None))  # fmt: skip
 SOLES = ("left_sole_link", "right_sole_link")
+TALOS_HAND = "gripper_left_base_link"
 
 
 class Solve:
@@ -119,41 +121,101 @@ def arm_case(name: str, frame: str | None) -> tuple[str, list[tuple[Callable, Ca
     return f"{name} ({frame})", pairs
 
 
+def _held_feet(talos: cb.RobotModel) -> dict[str, pin.SE3]:
+    """The soles' placements at the home posture, held by every Talos solve."""
+    return {sole: talos.frame_placement(talos.q0, sole) for sole in SOLES}
+
+
+def _feet_drift(talos: cb.RobotModel, q: np.ndarray, soles: dict[str, pin.SE3]) -> float:
+    return max(pose_error(talos, q, s, T) for s, T in soles.items())
+
+
+def _our_feet(talos: cb.RobotModel, soles: dict[str, pin.SE3]) -> tuple[cb.FramePose, ...]:
+    return tuple(cb.FramePose(talos, s, T, tolerance=TOLERANCE) for s, T in soles.items())
+
+
+def _pink_feet(soles: dict[str, pin.SE3]) -> list:
+    from pink.tasks import FrameTask
+
+    tasks = []
+    for sole, T in soles.items():
+        task = FrameTask(sole, position_cost=1.0, orientation_cost=1.0)
+        task.set_target(T)
+        tasks.append(task)
+    return tasks
+
+
+def _pink_posture(q0: np.ndarray):
+    from pink.tasks import PostureTask
+
+    posture = PostureTask(cost=POSTURE_COST)
+    posture.set_target(q0)
+    return posture
+
+
 def talos_case() -> tuple[str, list[tuple[Callable, Callable]]]:
     """Talos's CoM shifts over its held feet: per offset, a cbopt solve and a pink loop."""
-    from pink.tasks import ComTask, FrameTask, PostureTask
+    from pink.tasks import ComTask
 
     talos = robots.load("talos")
     q0 = talos.q0
-    soles = {sole: talos.frame_placement(q0, sole) for sole in SOLES}
+    soles = _held_feet(talos)
     rng = np.random.default_rng(0)
     pairs = []
     for _ in range(TARGETS):
         goal = talos.com(q0) + rng.uniform(-0.03, 0.03, 3)
 
         def done(q, goal=goal) -> bool:
-            feet = max(pose_error(talos, q, s, T) for s, T in soles.items())
-            return max(feet, float(np.linalg.norm(talos.com(q) - goal))) <= TOLERANCE
+            com = float(np.linalg.norm(talos.com(q) - goal))
+            return max(_feet_drift(talos, q, soles), com) <= TOLERANCE
 
         def ours(goal=goal, done=done) -> Solve:
-            feet = tuple(cb.FramePose(talos, s, T, tolerance=TOLERANCE) for s, T in soles.items())
             com = cb.CenterOfMass(talos, goal, tolerance=TOLERANCE)
-            return cbopt_solve(talos, [feet, com, cb.Posture(talos)], done)
+            return cbopt_solve(talos, [_our_feet(talos, soles), com, cb.Posture(talos)], done)
 
         def theirs(goal=goal, done=done) -> Solve:
-            tasks = []
-            for sole, T in soles.items():
-                task = FrameTask(sole, position_cost=1.0, orientation_cost=1.0)
-                task.set_target(T)
-                tasks.append(task)
             com = ComTask(cost=1.0)
             com.set_target(goal)
-            posture = PostureTask(cost=POSTURE_COST)
-            posture.set_target(q0)
-            return pink_loop(talos, [*tasks, com, posture], done)
+            return pink_loop(talos, [*_pink_feet(soles), com, _pink_posture(q0)], done)
 
         pairs.append((ours, theirs))
     return "talos (feet held, CoM ±3 cm)", pairs
+
+
+def talos_hand_case() -> tuple[str, list[tuple[Callable, Callable]]]:
+    """Talos's left hand sent to reachable poses over its held feet (the left arm's joints
+    drawn within their limits, every other joint at home): per pose, a cbopt solve and a
+    pink loop."""
+    from pink.tasks import FrameTask
+
+    talos = robots.load("talos")
+    q0, model = talos.q0, talos.model
+    soles = _held_feet(talos)
+    arm = talos.q_indices("left_arm")
+    lower = np.maximum(model.lowerPositionLimit[arm], -np.pi)
+    upper = np.minimum(model.upperPositionLimit[arm], np.pi)
+    rng = np.random.default_rng(0)
+    pairs = []
+    for _ in range(TARGETS):
+        q = q0.copy()
+        q[arm] = rng.uniform(lower, upper)
+        target = talos.frame_placement(q, TALOS_HAND)
+
+        def done(q, target=target) -> bool:
+            hand = pose_error(talos, q, TALOS_HAND, target)
+            return max(_feet_drift(talos, q, soles), hand) <= TOLERANCE
+
+        def ours(target=target, done=done) -> Solve:
+            hand = cb.FramePose(talos, TALOS_HAND, target, tolerance=TOLERANCE)
+            return cbopt_solve(talos, [_our_feet(talos, soles), hand, cb.Posture(talos)], done)
+
+        def theirs(target=target, done=done) -> Solve:
+            hand = FrameTask(TALOS_HAND, position_cost=1.0, orientation_cost=1.0)
+            hand.set_target(target)
+            return pink_loop(talos, [*_pink_feet(soles), hand, _pink_posture(q0)], done)
+
+        pairs.append((ours, theirs))
+    return "talos (feet held, left hand pose)", pairs
 
 
 def summary(solves: list[Solve]) -> tuple[str, float]:
@@ -167,7 +229,7 @@ def main() -> None:
     warnings.simplefilter("ignore")
     logging.getLogger().setLevel(logging.ERROR)  # pink's notices of q a hair past a limit
     pin.seed(1)
-    cases = [arm_case(name, frame) for name, frame in ARMS] + [talos_case()]
+    cases = [arm_case(name, frame) for name, frame in ARMS] + [talos_case(), talos_hand_case()]
     print(
         f"whole IK solves from the home posture, tolerance {TOLERANCE:g}, budget {BUDGET} "
         "steps; per library: reached, median steps (of the reached), median ms/solve"
