@@ -12,8 +12,9 @@ gain ``k = 1/s``) until
   ``goals=`` names them instead;
 - the step ``‖v‖ dt`` falls below ``step_tolerance`` with some goal not reached, no
   fraction of it improves the goals, or the last 10 steps together lowered no level's
-  summed squared goal residual by more than a relative 1e-6 (an unreachable target: the
-  goals sit still while the last level, a posture, keeps moving): the closest point that
+  summed squared goal residual by more than a relative 1e-6, a level whose goals stay
+  within a tenth of their tolerances counting for none (an unreachable target: the goals
+  sit still while the last level, a posture, keeps moving): the closest point that
   the limits and the levels above allow — ``"stalled"``;
 - ``max_iterations`` run out — ``"max_iterations"``;
 - a level QP of a goal's level, or of the limits' rows above them, failed (no back-end
@@ -72,10 +73,10 @@ Gauss–Newton, or a joint closing on its limit at half the distance a step) whi
 every other level no worse. Should those steps not do it, one to four steps for the levels
 up to that one alone are tried from the trial: Gauss–Newton on them, they bring it back
 within a tenth of its tolerances, quadratically, keeping what the step gained below, and
-are taken once together no worse (Talos's feet knocked 8 cm off by a first left-hand step
-of 2 rad, which the steps of the whole set kept off: the solve crept by halved steps and
-stalled at its start, 2.7 from the target; now reached in 22 steps); each step counts as
-an iteration.
+are taken once together no worse — given up once it is back and the rest still worse
+(Talos's feet knocked 8 cm off by a first left-hand step of 2 rad, which the steps of the
+whole set kept off: the solve crept by halved steps and stalled at its start, 2.7 from
+the target; now reached in 21 steps); each step counts as an iteration.
 
 The tasks are anything :func:`~cbopt.cb.stack` takes: a controller, a
 :class:`~cbopt.cb.Composite`, or a list of items, highest priority first (a tuple in the
@@ -316,6 +317,8 @@ def inverse_kinematics(
                 if levels is None and _restoring(ahead.costs, before.costs, here.costs, kept,
                                                  floors):  # fmt: skip
                     return ahead
+                if levels is not None and ahead.costs[worse] <= floors[worse]:
+                    break  # restored, and still worse below: more of these steps cannot help
         return None
 
     here = at(q)
@@ -358,7 +361,7 @@ def inverse_kinematics(
         here = trial
         history.append(here.costs)
         if not here.done and (
-            float(np.linalg.norm(step)) <= step_tolerance or _no_progress(history)
+            float(np.linalg.norm(step)) <= step_tolerance or _no_progress(history, floors)
         ):
             status = IKStatus.STALLED
             break
@@ -473,15 +476,19 @@ def _failed_goal(step: HQPStep, last_goal: int) -> bool:
     return LevelStatus.FAILED in status[:goal_rows]
 
 
-def _no_progress(history: list[list[float]]) -> bool:
+def _no_progress(history: list[list[float]], floors: list[float]) -> bool:
     """Whether the last :data:`_STALL_WINDOW` steps lowered no level's goal cost by more
     than :data:`_STALL_PROGRESS` of it (measured on an unreachable UR5 target 3 m away:
     the residual is constant to 8 digits after 40 steps, whose posture level still moves;
-    a slow but real approach gains percents per window)."""
+    a slow but real approach gains percents per window). A level within its ``floors``
+    at both ends (its goals held to a tenth of their tolerances) makes no progress that
+    counts: Talos's feet and centre of mass went on shrinking from 1e-13 to 1e-14 while
+    both hands, out of reach, sat 0.14 off, and the solve ran its 200 steps."""
     if len(history) <= _STALL_WINDOW:
         return False
     before, now = history[-1 - _STALL_WINDOW], history[-1]
-    return all(b - a <= _STALL_PROGRESS * b for a, b in zip(now, before, strict=True))
+    return all(b - a <= _STALL_PROGRESS * b or (a <= floor and b <= floor)
+               for a, b, floor in zip(now, before, floors, strict=True))  # fmt: skip
 
 
 def _costs(

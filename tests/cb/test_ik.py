@@ -299,6 +299,33 @@ def test_feet_knocked_off_by_a_hand_step_are_restored_by_the_feet_alone(talos):
         )
 
 
+def test_goals_held_below_their_tolerances_are_no_progress(talos, monkeypatch):
+    """Talos's feet and centre of mass held, both hands sent where their arms cannot take
+    them together with that centre of mass: the hands sit 0.05 and 0.14 off while the feet
+    and the CoM go on shrinking from 1e-13 to 1e-14 — no progress that counts, so the solve
+    says stalled (it ran its 200 steps, told "max_iterations")."""
+    q0 = talos.q0
+    q = q0.copy()
+    q[talos.q_indices("left_arm")] = (0.4367, 0.9137, -0.4785, -2.354, -0.404, 0.367, 0.6073)
+    q[talos.q_indices("right_arm")] = (1.4109, -1.9371, 2.389, -1.914, 1.6361, -0.9571, -0.1325)
+    soles = {s: talos.frame_placement(q0, s) for s in ("left_sole_link", "right_sole_link")}
+
+    def solve():
+        feet = tuple(cb.FramePose(talos, s, T, tolerance=1e-6) for s, T in soles.items())
+        com = cb.CenterOfMass(talos, talos.com(q0) + np.array([-0.0171, 0.0143, 0.0132]),
+                              tolerance=1e-6)  # fmt: skip
+        hands = tuple(cb.FramePose(talos, f, talos.frame_placement(q, f), tolerance=1e-6)
+                      for f in ("gripper_left_base_link", "gripper_right_base_link"))  # fmt: skip
+        return cb.inverse_kinematics(talos, q0, [feet, com, hands, cb.Posture(talos)])
+
+    result = solve()
+    assert result.status is cb.IKStatus.STALLED and result.iterations < 100, result
+    assert max(result.residuals[:3]) <= 1e-7 and min(result.residuals[3:5]) > 0.01
+    counted = cb.ik._no_progress  # every level counted, held or not:
+    monkeypatch.setattr(cb.ik, "_no_progress", lambda h, floors: counted(h, [-1.0] * len(floors)))
+    assert solve().status is cb.IKStatus.MAX_ITERATIONS  # the premise
+
+
 def test_solve_ik_is_one_step_of_the_hierarchical_qp(panda):
     lift = pin.SE3(np.eye(3), np.array([0, 0, 0.05]))
     target = panda.frame_placement(panda.q0, "panda_hand") * lift
