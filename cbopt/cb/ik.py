@@ -272,17 +272,15 @@ def inverse_kinematics(
         costs = [violation, *_costs(residuals, is_goal, level_of)]
         return _Point(state, residuals, reached, costs, done)
 
-    # the levels below every goal (a posture) left out of a retried step
-    goal_levels = (composite.upto(last_goal + 1)
-                   if last_goal + 1 < len(composite.levels) else None)  # fmt: skip
+    # the stacks of the first k levels: a watchdog restores a drifted level with them alone
+    prefixes = [composite.upto(k) for k in range(1, len(composite.levels) + 1)]
+    # the levels below every goal (a posture) left out of a retried or lagging step
+    goal_levels = prefixes[last_goal] if last_goal + 1 < len(composite.levels) else None
     retry = _AS_SET
     lagging = _Lagging()
     # what the linear model leaves of the goals' squared residual after a step
     goal_gains = [c.gain for c, goal in zip(composite.controllers, is_goal, strict=True) if goal]
     expected = max((1.0 - k * dt) ** 2 for k in goal_gains)
-
-    # the stacks of the first k levels: a watchdog restores a drifted level with them alone
-    prefixes = [composite.upto(k) for k in range(1, len(composite.levels) + 1)]
 
     def solve(point: _Point, levels: Composite | None = None) -> FloatArray | None:
         nonlocal iterations
