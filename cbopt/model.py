@@ -262,13 +262,14 @@ class RobotModel:
     # ------------------------------------------------------------------ sizes and limits
     @property
     def nq(self) -> int:
-        """Size of the configuration vector ``q``."""
-        return int(self.model.nq)
+        """Size of the configuration vector ``q`` (the model's, kept at construction: the
+        tree never changes)."""
+        return self._q_shape[0]
 
     @property
     def nv(self) -> int:
         """Number of velocity DOF (size of ``v``, ``a`` and ``τ``)."""
-        return int(self.model.nv)
+        return self._v_shape[0]
 
     @property
     def lower(self) -> FloatArray:
