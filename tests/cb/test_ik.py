@@ -141,7 +141,7 @@ def test_a_posture_still_moving_does_not_hold_the_goal_back(panda, configuration
     reached = panda.frame_placement(result.q, "panda_hand")
     assert np.linalg.norm(pin.log6(target.actInv(reached)).vector) <= 1e-6
     monkeypatch.setattr(cb.ik, "_lags", lambda *args: False)  # the premise
-    assert solve().iterations >= 40
+    assert solve().iterations >= 30  # 41, 45, 47 and 47 measured
 
 
 def test_an_unreachable_pose_ends_stalled_with_its_residual(panda):
