@@ -183,6 +183,7 @@ class _Cascade:
         self.lower, self.upper = lower, upper
         self._tolerance = -settings.feasibility_tolerance
         self.rows: list[tuple[FloatArray, FloatArray, FloatArray]] = []  # (C, lo, hi)
+        self._boxed: np.ndarray | None = None  # the coordinates with a finite bound
         self.backends = backends
         self.settings = settings
         self.qp_solves = 0
@@ -214,9 +215,10 @@ class _Cascade:
         blocks, los, his = [], [], []
         if N is None and not self.rows:
             return None, np.minimum(self.lower - x, 0.0), np.maximum(self.upper - x, 0.0)
-        boxed = np.flatnonzero(np.isfinite(self.lower) | np.isfinite(self.upper))
-        if boxed.size:
-            b = boxed
+        b = self._boxed
+        if b is None:  # the bounded coordinates, once per solve
+            b = self._boxed = np.flatnonzero(np.isfinite(self.lower) | np.isfinite(self.upper))
+        if b.size:
             blocks.append(np.eye(self.n)[b] if N is None else N[b])
             los.append(np.minimum(self.lower[b] - x[b], 0.0))
             his.append(np.maximum(self.upper[b] - x[b], 0.0))
@@ -228,6 +230,8 @@ class _Cascade:
         if not blocks:
             d = self.freedom
             return np.zeros((0, d)), np.zeros(0), np.zeros(0)
+        if len(blocks) == 1:  # the box alone (the usual case): nothing to stack
+            return blocks[0], los[0], his[0]
         return np.vstack(blocks), np.concatenate(los), np.concatenate(his)
 
     def move(self, z: FloatArray) -> FloatArray:
