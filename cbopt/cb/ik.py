@@ -51,10 +51,16 @@ home posture, tolerance 1e-6, median steps of the Panda's and Z1's solves: 11.5 
 and 11 → 8 with a posture of gain 1, 32 → 8 and 22 → 7.5 with 0.1, 23.5 → 10 and 17.5 →
 8 with 3; no target reached before is missed now, two more are reached; a threshold of
 a quarter instead of a hundredth gave 9.5, 9, 10 and 9, 8, 8.5). Should the
-goals alone lag too, or fail to improve on a point — an ill-conditioned goal, whose
-damped steps crawl where the posture's motion carries the arm away from the
-singularity —, the whole set computes the steps again, and the goals alone are tried
-again after 1, 2, 4 … 16 steps. Above every level in
+goals alone lag too and keep no less of their cost than the set's step that started
+them did, or fail to improve on a point — an ill-conditioned goal, whose damped steps
+crawl where the posture's motion carries the arm away from the singularity —, the whole
+set computes the steps again, and the goals alone are tried again after 1, 2, 4 … 16
+steps. Damped steps that lag but still outpace the set are kept: a Panda hand whose
+approach from home crosses a near-singular stretch (``σ_min/σ_max`` ≈ 3e-4 … 1e-3), where
+the set's steps kept half the hand's cost and the hand's alone a 64th, took 140 steps
+with the goals given up at their first lag, 55 now (12 stock arms × 15 random targets,
+from home and from random starts: the same targets reached, the Panda's mean steps from
+home 22.5 → 11). Above every level in
 that order stand the limits' violations (:meth:`~cbopt.cb.limits.Limit.violation`): a
 step may not increase them, and one that lowers them is taken whatever it does to the
 goals — the collision dampers are only the distances' linearisation, which a step of one
@@ -277,10 +283,9 @@ def inverse_kinematics(
     # the levels below every goal (a posture) left out of a retried or lagging step
     goal_levels = prefixes[last_goal] if last_goal + 1 < len(composite.levels) else None
     retry = _AS_SET
-    lagging = _Lagging()
     # what the linear model leaves of the goals' squared residual after a step
     goal_gains = [c.gain for c, goal in zip(composite.controllers, is_goal, strict=True) if goal]
-    expected = max((1.0 - k * dt) ** 2 for k in goal_gains)
+    lagging = _Lagging(_lag_bar(max((1.0 - k * dt) ** 2 for k in goal_gains)))
 
     def solve(point: _Point, levels: Composite | None = None) -> FloatArray | None:
         nonlocal iterations
@@ -355,7 +360,7 @@ def inverse_kinematics(
                 continue
             status = IKStatus.STALLED
             break
-        retry = lagging.after(_lags(trial, here, expected), retry, goal_levels is not None)
+        retry = lagging.after(_goal_ratio(trial, here), retry, goal_levels is not None)
         here = trial
         history.append(here.costs)
         if not here.done and (
@@ -400,13 +405,16 @@ def _next_retry(retry: int, below_goals: bool, faded: bool) -> int:
 
 class _Lagging:
     """The steps computed for the goals' levels alone because the whole set lagged
-    (:func:`_lags`; module docstring): whether they are now (``active``), and after they
-    lagged too — or failed to improve on a point — the steps to wait before they are
-    tried again (1, 2, 4 … 16, doubling each time)."""
+    (:func:`_goal_ratio`; module docstring): whether they are now (``active``), and after
+    they lagged more than the set's step that started them — or failed to improve on a
+    point — the steps to wait before they are tried again (1, 2, 4 … 16, doubling each
+    time)."""
 
-    def __init__(self) -> None:
+    def __init__(self, bar: float) -> None:
         self.active = False
+        self._bar = bar
         self._wait = self._backoff = 0
+        self._set_ratio = 1.0  # what the set's lagging step left of the goals' cost
 
     def give_up(self) -> None:
         """Back to the whole set, and wait before trying the goals alone again."""
@@ -414,34 +422,50 @@ class _Lagging:
         self._backoff = min(2 * self._backoff or 1, 16)
         self._wait = self._backoff
 
-    def after(self, lags: bool, retry: int, below_goals: bool) -> int:
-        """How the next step is computed, after a step taken with ``retry`` that lagged
-        (``lags``) or not; ``below_goals``: levels below the goals exist."""
+    def after(self, ratio: float | None, retry: int, below_goals: bool) -> int:
+        """How the next step is computed, after a step taken with ``retry`` that left
+        ``ratio`` of the goals' cost (:func:`_goal_ratio`); ``below_goals``: levels below
+        the goals exist. A step lags when ``ratio`` exceeds the bar; the goals alone are
+        given up when they lag *and* keep no less than the set's step that started them
+        (a damped, ill-conditioned goal crawling where the posture's motion carries the
+        arm away from its singularity) — not when, damped, they still outpace the set."""
+        if ratio is None or ratio <= self._bar:  # no lag
+            if self._wait and not self.active:
+                self._wait -= 1
+            return retry
         if self.active:
-            if lags:  # the goals alone lag too (an ill-conditioned goal): the set again
+            if ratio >= self._set_ratio:
                 self.give_up()
                 return _AS_SET
             return retry
         if self._wait:
             self._wait -= 1
-        elif lags and retry == _AS_SET and below_goals:
-            self.active = True
+        elif retry == _AS_SET and below_goals:
+            self.active, self._set_ratio = True, ratio
             return _GOALS_ONLY
         return retry
 
 
-def _lags(new: _Point, old: _Point, expected: float) -> bool:
-    """Whether a step taken near the goals (``‖e‖ <`` :data:`_DAMPING_SCALE` before it) left
-    more of their summed squared residual than the linear model leaves, ``expected`` (the
-    fraction ``max_i (1 − k_i dt)²`` over the goals' gains ``k_i``: 0 for Gauss–Newton's
-    ``k dt = 1``), by a margin: more than ``c + (1 − c)·expected``, ``c`` = :data:`_LAG`
-    (a step of ``k dt ≥ 2`` never lags). Where a Gauss–Newton step
-    on the goals alone would square their residual, the levels below them (a posture)
-    moving the configuration along the goals' null space spoil the goals at second order,
-    and the goals then close only as fast as that motion dies away (module docstring)."""
+def _lag_bar(expected: float) -> float:
+    """The fraction of the goals' cost above which a step lags: ``c + (1 − c)·expected``,
+    ``c`` = :data:`_LAG`, ``expected`` what the linear model leaves
+    (:func:`_goal_ratio`)."""
+    return _LAG + (1.0 - _LAG) * min(expected, 1.0)
+
+
+def _goal_ratio(new: _Point, old: _Point) -> float | None:
+    """What a step taken near the goals (``‖e‖ <`` :data:`_DAMPING_SCALE` before it) left
+    of their summed squared residual, ``None`` farther out. A step lags
+    (:class:`_Lagging`) when this exceeds :func:`_lag_bar` of the fraction ``max_i (1 −
+    k_i dt)²`` the linear model leaves at the goals' gains ``k_i`` (0 for Gauss–Newton's
+    ``k dt = 1``; a step of ``k dt ≥ 2`` never lags). Where a Gauss–Newton step on the
+    goals alone would square their residual, the levels below them (a posture) moving
+    the configuration along the goals' null space spoil the goals at second order, and
+    the goals then close only as fast as that motion dies away (module docstring)."""
     before = sum(old.costs[1:])
-    bar = _LAG + (1.0 - _LAG) * min(expected, 1.0)
-    return before < _DAMPING_SCALE**2 and sum(new.costs[1:]) > bar * before
+    if not 0.0 < before < _DAMPING_SCALE**2:
+        return None
+    return sum(new.costs[1:]) / before
 
 
 def _error(point: _Point) -> float:

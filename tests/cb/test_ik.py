@@ -85,7 +85,7 @@ def test_a_step_spoilt_by_the_posture_is_retried_for_the_goals_alone(monkeypatch
     result = solve()
     assert result.success, result
     monkeypatch.setattr(cb.ik, "_next_retry", lambda *args: cb.ik._AS_SET)  # the premise
-    monkeypatch.setattr(cb.ik, "_lags", lambda *args: False)
+    monkeypatch.setattr(cb.ik, "_goal_ratio", lambda *args: None)
     unretried = solve()
     assert unretried.status is cb.IKStatus.STALLED and unretried.residuals[0] > 1e-6
 
@@ -140,8 +140,40 @@ def test_a_posture_still_moving_does_not_hold_the_goal_back(panda, configuration
     assert result.status is cb.IKStatus.REACHED and result.iterations <= 12, result
     reached = panda.frame_placement(result.q, "panda_hand")
     assert np.linalg.norm(pin.log6(target.actInv(reached)).vector) <= 1e-6
-    monkeypatch.setattr(cb.ik, "_lags", lambda *args: False)  # the premise
+    monkeypatch.setattr(cb.ik, "_goal_ratio", lambda *args: None)  # the premise
     assert solve().iterations >= 30  # 41, 45, 47 and 47 measured
+
+
+#: A Panda configuration whose hand pose, from the home posture, is approached through a
+#: near-singular stretch (σ_min/σ_max ≈ 3e-4 … 1e-3) where the posture's steps along the
+#: hand's null space, ~1 rad each, spoil the hand: 121 steps when the damped steps of the
+#: hand alone were given up as soon as they lagged, though they kept a 64th of the hand's
+#: cost where the set's step had kept half.
+NEAR_SINGULAR_APPROACH = (2.6451, 0.3125, 0.9115, -0.4941, -0.3502, 2.9014, -0.5885, 0.0326, 0.0274)
+
+
+def test_damped_steps_of_the_goals_alone_are_kept_while_they_outpace_the_set(panda, monkeypatch):
+    """The goals' levels alone go on computing the steps while, damped near a singular
+    configuration, they lag the Gauss–Newton rate but still keep less of the goals' cost
+    than the whole set's step that started them."""
+    target = panda.frame_placement(np.array(NEAR_SINGULAR_APPROACH), "panda_hand")
+
+    def solve():
+        pose = cb.FramePose(panda, "panda_hand", target, tolerance=1e-6)
+        return cb.inverse_kinematics(panda, panda.q0, [pose, cb.Posture(panda)])
+
+    result = solve()
+    assert result.status is cb.IKStatus.REACHED and result.iterations <= 75, result
+    reached = panda.frame_placement(result.q, "panda_hand")
+    assert np.linalg.norm(pin.log6(target.actInv(reached)).vector) <= 1e-6
+    after = cb.ik._Lagging.after
+
+    def give_up_at_any_lag(self, ratio, retry, below_goals):
+        self._set_ratio = 0.0  # the premise: every lagging step of the goals alone ends them
+        return after(self, ratio, retry, below_goals)
+
+    monkeypatch.setattr(cb.ik._Lagging, "after", give_up_at_any_lag)
+    assert solve().iterations >= 100  # 121 measured
 
 
 def test_an_unreachable_pose_ends_stalled_with_its_residual(panda):
