@@ -83,22 +83,13 @@ class Composite:
     def of(cls, item: Item) -> Composite:
         """A composite from a controller, a tuple of same-priority controllers, or a
         composite (returned as is)."""
-        if isinstance(item, Composite):
-            return item
-        if isinstance(item, Controller | Weighted):
-            return cls([(item,)])
-        if isinstance(item, Sequence) and not isinstance(item, str):
-            return cls([tuple(item)])
-        raise InputError(
-            f"cannot build a composite from {type(item).__name__}: give controllers, "
-            "tuples of same-priority controllers, or composites"
-        )
+        return item if isinstance(item, Composite) else cls(_levels_of(item))
 
     def then(self, *items: Item) -> Composite:
         """This stack with ``items`` appended below it (lower priority, in order)."""
         levels = self._weighted()
         for item in items:
-            levels.extend(Composite.of(item)._weighted())
+            levels.extend(_levels_of(item))
         return Composite(levels)
 
     def upto(self, count: int) -> Composite:
@@ -106,11 +97,15 @@ class Composite:
         weights kept."""
         if not 1 <= count <= len(self.levels):
             raise InputError(f"a composite of {len(self.levels)} levels has no first {count}")
-        return Composite(self._weighted()[:count])
+        head = object.__new__(Composite)  # a prefix of a checked stack needs no new checks
+        head.levels, head.weights = self.levels[:count], self.weights[:count]
+        head._controllers = tuple(c for level in head.levels for c in level)
+        return head
 
-    def _weighted(self) -> list[tuple[Weighted, ...]]:
-        return [tuple(map(Weighted, level, ws)) for level, ws in zip(self.levels, self.weights,
-                                                                      strict=True)]  # fmt: skip
+    def _weighted(self) -> list[tuple[Controller | Weighted, ...]]:
+        """The levels as :meth:`__init__` takes them: a controller of weight 1 bare."""
+        return [tuple(c if w == 1.0 else Weighted(c, w) for c, w in zip(level, ws, strict=True))
+                for level, ws in zip(self.levels, self.weights, strict=True)]  # fmt: skip
 
     def subject_to(self, other: Item) -> Composite:
         """``self ◁ other``: the whole stack acts in the null space of ``other``."""
@@ -153,4 +148,21 @@ def stack(*items: Item) -> Composite:
     """
     if not items:
         raise InputError("stack() needs at least one controller")
-    return Composite.of(items[0]).then(*items[1:])
+    if len(items) == 1:
+        return Composite.of(items[0])
+    return Composite([level for item in items for level in _levels_of(item)])
+
+
+def _levels_of(item: Item) -> list[tuple[Controller | Weighted, ...]]:
+    """The levels ``item`` stands for (a composite's, with their weights; one level for a
+    controller or a tuple of controllers), as :class:`Composite` takes them."""
+    if isinstance(item, Composite):
+        return item._weighted()
+    if isinstance(item, Controller | Weighted):
+        return [(item,)]
+    if isinstance(item, Sequence) and not isinstance(item, str):
+        return [tuple(item)]
+    raise InputError(
+        f"cannot build a composite from {type(item).__name__}: give controllers, "
+        "tuples of same-priority controllers, or composites"
+    )
