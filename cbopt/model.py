@@ -552,7 +552,9 @@ class RobotModel:
         their joints' names."""
         q_idx, _ = self.bounded_coordinates()
         if joints is not None:
-            q_idx = q_idx[np.isin(q_idx, self._indices(joints, "q"))]
+            own = np.zeros(self.nq, dtype=bool)  # membership by mask: np.isin costs ~35 µs
+            own[self._indices(joints, "q")] = True
+            q_idx = q_idx[own[q_idx]]
         return q_idx, [self.coordinate_joints[i] for i in q_idx]
 
     def check_limits(

@@ -203,6 +203,11 @@ class HQPStep:
         return tuple(tuple(c.name for c in level) for level in self.composite.levels)
 
 
+_Columns = tuple[tuple[int, ...], slice | np.ndarray | None, np.ndarray]
+"""``(joints, columns, undriven)`` of a set of controllers (:meth:`HierarchicalQP._columns_of`)."""
+_COLUMNS_KEPT = 8  # sets of controllers whose columns an HQP keeps
+
+
 class HierarchicalQP:
     """Solve composites of controllers of one robot, tick after tick (see the module
     docstring). Keeps the back-end's warm-start workspaces and the running controllers'
@@ -277,6 +282,7 @@ class HierarchicalQP:
         self._joints: tuple[int, ...] = ()
         self._columns: slice | np.ndarray | None = None
         self._undriven = np.zeros(0, dtype=int)
+        self._columns_cache: dict[tuple[Controller, ...], _Columns] = {}
 
     # ------------------------------------------------------------------ limits
     @property
@@ -545,13 +551,24 @@ class HierarchicalQP:
 
     def _columns_of(self, composite: Composite) -> tuple[int, ...]:
         """The joints the composite's controllers drive (the union of their τ, sorted);
-        sets :attr:`_columns` to them (``None`` when that is every joint)."""
+        sets :attr:`_columns` to them (``None`` when that is every joint). Kept per set
+        of controllers (a few): an IK solve alternates between its stack and the stack's
+        first levels."""
         controllers = composite.controllers
         if controllers is not self._columns_key:
-            joints = tuple(sorted({i for c in controllers for i in c.tau.v_indices}))
-            self._columns_key, self._joints = controllers, joints
-            self._columns = None if len(joints) == self.robot.nv else selector(joints)
-            self._undriven = np.setdiff1d(np.arange(self.robot.nv), joints)
+            known = self._columns_cache.get(controllers)
+            if known is None:
+                joints = tuple(sorted({i for c in controllers for i in c.tau.v_indices}))
+                nv = self.robot.nv
+                driven = np.zeros(nv, dtype=bool)
+                driven[list(joints)] = True
+                columns = None if len(joints) == nv else selector(joints)
+                known = (joints, columns, np.flatnonzero(~driven))
+                if len(self._columns_cache) >= _COLUMNS_KEPT:
+                    self._columns_cache.clear()
+                self._columns_cache[controllers] = known
+            self._columns_key = controllers
+            self._joints, self._columns, self._undriven = known
         return self._joints
 
     def _drop_left(self, composite: Composite) -> None:

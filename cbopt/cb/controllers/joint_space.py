@@ -182,7 +182,7 @@ class JointLimits(Controller):
         if margin >= 0.5:
             raise InputError(f"margin is a fraction of each joint's range < 0.5, got {margin}")
         q_idx, v_idx = robot.bounded_coordinates()
-        own = np.isin(v_idx, self.tau.v_indices)
+        own = self.tau.mask[v_idx] > 0.0
         self._q_idx, self._v_idx = q_idx[own], v_idx[own]
         lower, upper = robot.lower[self._q_idx], robot.upper[self._q_idx]
         width = margin * (upper - lower)

@@ -41,6 +41,8 @@ is never passed.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -61,6 +63,10 @@ def _frozen(values: FloatArray) -> FloatArray:
 
 def _per_dof(value: ArrayLike, name: str, nv: int) -> FloatArray:
     """A finite, positive scalar or ``(nv,)`` vector as ``(nv,)``."""
+    if type(value) is float or type(value) is int:  # the usual scalar, without NumPy's checks
+        if not (math.isfinite(value) and value > 0):
+            raise InputError(f"{name} must be finite and > 0, got {value!s}")
+        return np.full(nv, float(value))
     arr = np.broadcast_to(np.asarray(value, dtype=np.float64), (nv,)) if np.ndim(value) == 0 \
         else as_array(value, name, (nv,))  # fmt: skip
     if not (np.isfinite(arr).all() and (arr > 0).all()):
@@ -227,7 +233,7 @@ def default_limits(
     limits: list[Limit] = [
         acceleration,
         VelocityLimit(robot, velocity_limit),
-        PositionLimit(robot, position_gain, braking=acceleration.limit),
+        PositionLimit(robot, position_gain, braking=acceleration_limit),  # checked above
     ]
     if effort:
         limits.append(EffortLimit(robot))
