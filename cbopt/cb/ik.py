@@ -60,7 +60,14 @@ approach from home crosses a near-singular stretch (``σ_min/σ_max`` ≈ 3e-4 �
 the set's steps kept half the hand's cost and the hand's alone a 64th, took 140 steps
 with the goals given up at their first lag, 55 now (12 stock arms × 15 random targets,
 from home and from random starts: the same targets reached, the Panda's mean steps from
-home 22.5 → 11). Above every level in
+home 22.5 → 11). A level above the last goals (the feet under the hands) that keeps more
+than half its cost five steps in a row — knocked off by the goals below it at each of
+their steps, it closes only as fast as they spoil it — is restored by steps for the
+levels up to it alone, in whatever way the steps are computed then, until it is held;
+the whole set computes them again from there. Talos's feet and centre of mass under two
+hands sent out of reach crept at 0.9–1.0 of their cost a step and ended the 200 steps
+2.6e-5 and 5.3e-5 off (tolerances 1e-6); they are now held when the solve stalls (the
+reachable probes above: the same targets, the same steps). Above every level in
 that order stand the limits' violations (:meth:`~cbopt.cb.limits.Limit.violation`): a
 step may not increase them, and one that lowers them is taken whatever it does to the
 goals — the collision dampers are only the distances' linearisation, which a step of one
@@ -283,16 +290,21 @@ def inverse_kinematics(
     # the levels below every goal (a posture) left out of a retried or lagging step
     goal_levels = prefixes[last_goal] if last_goal + 1 < len(composite.levels) else None
     retry = _AS_SET
-    # what the linear model leaves of the goals' squared residual after a step
-    goal_gains = [c.gain for c, goal in zip(composite.controllers, is_goal, strict=True) if goal]
-    lagging = _Lagging(_lag_bar(max((1.0 - k * dt) ** 2 for k in goal_gains)))
+    # what the linear model leaves of the goals' squared residual after a step, per level
+    expected = _expected(composite, is_goal, level_of, dt)
+    lagging = _Lagging(_LAG + (1.0 - _LAG) * max(expected), last_goal + 1,
+                       goal_levels is not None)  # fmt: skip
+    bars = [_SUSTAINED_LAG + (1.0 - _SUSTAINED_LAG) * rho for rho in expected]
 
     def solve(point: _Point, levels: Composite | None = None) -> FloatArray | None:
         nonlocal iterations
         settings = hqp.settings
         hqp.settings = settings if retry == _OWN_DAMPING else _faded(settings, _error(point))
-        tasks = goal_levels if retry == _GOALS_ONLY and goal_levels is not None else composite
-        tasks = tasks if levels is None else levels
+        if levels is None and lagging.level is not None:  # the levels up to the lagging one
+            levels = prefixes[lagging.level - 1]
+        elif levels is None and retry == _GOALS_ONLY:
+            levels = goal_levels
+        tasks = composite if levels is None else levels
         try:
             v = hqp.solve(point.state, tasks, dt)
         finally:
@@ -349,7 +361,7 @@ def inverse_kinematics(
                 step = 0.5 * step
                 trial = at(robot.integrate(here.state.q, step))
                 taken = _not_worse(trial.costs, here.costs, floors)
-        if halvings == _HALVINGS and lagging.active:  # the goals alone fail here: the set
+        if halvings == _HALVINGS and lagging.level is not None:  # they fail here: the set
             lagging.give_up()
             retry = _AS_SET
             continue
@@ -360,11 +372,17 @@ def inverse_kinematics(
                 continue
             status = IKStatus.STALLED
             break
-        retry = lagging.after(_goal_ratio(trial, here), retry, goal_levels is not None)
+        lagged = lagging.level  # this step was the levels up to that one alone
+        held_now = lagged is not None and trial.costs[lagged] <= floors[lagged]
+        lag = _lag(trial.costs, here.costs, floors, bars, last_goal + 1)
+        lagging.after(_goal_ratio(trial, here), lag, retry == _AS_SET, held_now)
+        if held_now and lagged != last_goal + 1:  # restored: the whole set from here
+            retry = _AS_SET
         here = trial
         history.append(here.costs)
         if not here.done and (
-            float(np.linalg.norm(step)) <= step_tolerance or _no_progress(history, floors)
+            (lagged in (None, last_goal + 1) and float(np.linalg.norm(step)) <= step_tolerance)
+            or _no_progress(history, floors)
         ):
             status = IKStatus.STALLED
             break
@@ -384,6 +402,8 @@ _ERROR_ROUNDOFF = 1e-14  # m, rad: an error's round-off; a cost b moves by ~√b
 _LOOKAHEAD = 4  # steps the watchdog takes from a refused trial before backtracking
 _CONTRACTION = 0.25  # cost ratio per watchdog step of a level being restored
 _LAG = 0.01  # a step near the goals leaving more of their cost than this lags (a tenth of ‖e‖)
+_SUSTAINED_LAG = 0.5  # … for a level above the last goals, in :data:`_SUSTAINED` steps in a row
+_SUSTAINED = 5
 _HELD = 0.1  # a level whose goals are within this fraction of their tolerances is held
 _STALL_WINDOW = 10  # steps over which the goals must progress …
 _STALL_PROGRESS = 1e-6  # … by this fraction of some level's goal cost, or the solve stalled
@@ -404,68 +424,110 @@ def _next_retry(retry: int, below_goals: bool, faded: bool) -> int:
 
 
 class _Lagging:
-    """The steps computed for the goals' levels alone because the whole set lagged
-    (:func:`_goal_ratio`; module docstring): whether they are now (``active``), and after
-    they lagged more than the set's step that started them — or failed to improve on a
-    point — the steps to wait before they are tried again (1, 2, 4 … 16, doubling each
-    time)."""
+    """The steps computed for the levels up to a lagging one alone (module docstring):
+    that level's index in the costs (``level``; ``None`` while the whole set computes
+    the steps) — the last level of goals once the goals' summed cost lags
+    (:func:`_goal_ratio` above ``bar``), a level above it (feet under a hand) once it
+    lagged :data:`_SUSTAINED` steps in a row (:func:`_lag`) —, and after those steps
+    lagged more than the set's step that started them, or failed to improve on a point,
+    the steps to wait before they are tried again (1, 2, 4 … 16, doubling each time).
+    ``last``: the last level of goals; ``below``: levels below it exist."""
 
-    def __init__(self, bar: float) -> None:
-        self.active = False
-        self._bar = bar
+    def __init__(self, bar: float, last: int, below: bool) -> None:
+        self.level: int | None = None
+        self._bar, self._last, self._below = bar, last, below
         self._wait = self._backoff = 0
-        self._set_ratio = 1.0  # what the set's lagging step left of the goals' cost
+        self._set_ratio = 1.0  # what the set's lagging step left of the lagging cost
+        self._run = (0, 0)  # (level above the last goals, steps in a row it lagged)
 
     def give_up(self) -> None:
-        """Back to the whole set, and wait before trying the goals alone again."""
-        self.active = False
+        """Back to the whole set, and wait before trying the levels alone again."""
+        self.level = None
         self._backoff = min(2 * self._backoff or 1, 16)
         self._wait = self._backoff
 
-    def after(self, ratio: float | None, retry: int, below_goals: bool) -> int:
-        """How the next step is computed, after a step taken with ``retry`` that left
-        ``ratio`` of the goals' cost (:func:`_goal_ratio`); ``below_goals``: levels below
-        the goals exist. A step lags when ``ratio`` exceeds the bar; the goals alone are
-        given up when they lag *and* keep no less than the set's step that started them
-        (a damped, ill-conditioned goal crawling where the posture's motion carries the
-        arm away from its singularity) — not when, damped, they still outpace the set."""
-        if ratio is None or ratio <= self._bar:  # no lag
-            if self._wait and not self.active:
-                self._wait -= 1
-            return retry
-        if self.active:
-            if ratio >= self._set_ratio:
+    def after(
+        self,
+        ratio: float | None,
+        lag: tuple[int, float, bool] | None,
+        as_set: bool,
+        held: bool,
+    ) -> None:
+        """After a step (computed for the whole set when ``as_set``) that left ``ratio``
+        of the goals' summed cost (:func:`_goal_ratio`) and ``lag`` of a level above the
+        last goals (:func:`_lag`); ``held``: the level the step was computed up to is
+        held after it. The goals alone are given up when they lag *and* keep no less
+        than the set's step that started them (a damped, ill-conditioned goal crawling
+        where the levels below carry the arm away from its singularity), not when,
+        damped, they still outpace the set; the levels up to a higher one once it is held
+        (or no longer the highest one off), or when they lag as much as the set did."""
+        lags = ratio is not None and ratio > self._bar
+        k, k_ratio, k_lags = lag if lag is not None else (0, 1.0, False)
+        if self.level is not None and self.level != self._last:  # a level above the goals
+            if held or k != self.level:
+                self.level = None
+            elif k_lags and k_ratio >= self._set_ratio:
                 self.give_up()
-                return _AS_SET
-            return retry
-        if self._wait:
+            return
+        run = self._run[1] + 1 if k_lags and self._run[0] == k else int(k_lags)
+        self._run = (k, run)
+        if run >= _SUSTAINED:  # in any mode: the goals alone, or a retry, spoil it too
+            self.level, self._set_ratio, self._run = k, k_ratio, (0, 0)
+        elif self.level is not None:  # the goals alone
+            if ratio is not None and lags and ratio >= self._set_ratio:
+                self.give_up()
+        elif self._wait:
             self._wait -= 1
-        elif retry == _AS_SET and below_goals:
-            self.active, self._set_ratio = True, ratio
-            return _GOALS_ONLY
-        return retry
+        elif as_set and ratio is not None and lags and self._below:
+            self.level, self._set_ratio = self._last, ratio
 
 
-def _lag_bar(expected: float) -> float:
-    """The fraction of the goals' cost above which a step lags: ``c + (1 − c)·expected``,
-    ``c`` = :data:`_LAG`, ``expected`` what the linear model leaves
-    (:func:`_goal_ratio`)."""
-    return _LAG + (1.0 - _LAG) * min(expected, 1.0)
+def _expected(
+    composite: Composite, is_goal: tuple[bool, ...], level_of: list[int], dt: float
+) -> list[float]:
+    """Per level of the costs (0: the limits), what the linear model leaves of its goals'
+    squared residual after a step: ``ρ = max_i min((1 − k_i dt)², 1)`` over its goals'
+    gains ``k_i`` (0 for Gauss–Newton's ``k dt = 1``)."""
+    expected = [0.0] * (level_of[-1] + 2)
+    for c, goal, k in zip(composite.controllers, is_goal, level_of, strict=True):
+        if goal:
+            expected[k + 1] = max(expected[k + 1], min((1.0 - c.gain * dt) ** 2, 1.0))
+    return expected
 
 
 def _goal_ratio(new: _Point, old: _Point) -> float | None:
     """What a step taken near the goals (``‖e‖ <`` :data:`_DAMPING_SCALE` before it) left
     of their summed squared residual, ``None`` farther out. A step lags
-    (:class:`_Lagging`) when this exceeds :func:`_lag_bar` of the fraction ``max_i (1 −
-    k_i dt)²`` the linear model leaves at the goals' gains ``k_i`` (0 for Gauss–Newton's
-    ``k dt = 1``; a step of ``k dt ≥ 2`` never lags). Where a Gauss–Newton step on the
-    goals alone would square their residual, the levels below them (a posture) moving
-    the configuration along the goals' null space spoil the goals at second order, and
-    the goals then close only as fast as that motion dies away (module docstring)."""
+    (:class:`_Lagging`) when this exceeds ``c + (1 − c)·ρ``, ``c`` = :data:`_LAG`, with ``ρ``
+    the largest fraction the linear model leaves at the goals' gains (:func:`_expected`;
+    a step of ``k dt ≥ 2`` never lags). Where a Gauss–Newton step on the goals alone
+    would square their residual, the levels below them (a posture) moving the
+    configuration along the goals' null space spoil the goals at second order, and the
+    goals then close only as fast as that motion dies away (module docstring)."""
     before = sum(old.costs[1:])
     if not 0.0 < before < _DAMPING_SCALE**2:
         return None
     return sum(new.costs[1:]) / before
+
+
+def _lag(
+    new: list[float], old: list[float], floors: list[float], bars: list[float], last: int
+) -> tuple[int, float, bool] | None:
+    """``(k, ratio, lags)`` of a step from the costs ``old`` to ``new``: ``k`` the highest
+    level of goals not held (within its floor) before it, when it is above the last level
+    of goals ``last`` and near its goals (``‖e_k‖ <`` :data:`_DAMPING_SCALE`); ``ratio``
+    what the step left of its cost; ``lags`` whether that is more than ``bars[k]``
+    (``c + (1 − c)·ρ_k``, ``c`` = :data:`_SUSTAINED_LAG`). ``None`` otherwise. The feet of
+    a humanoid knocked off by a hand's step close only as fast as the hand's motion
+    spoils them: 0.9–1.0 of their cost a step, for 200 steps (module docstring)."""
+    for k in range(1, last):
+        if old[k] <= floors[k]:
+            continue
+        if old[k] >= _DAMPING_SCALE**2:
+            return None
+        ratio = new[k] / old[k]
+        return k, ratio, ratio > bars[k]
+    return None
 
 
 def _error(point: _Point) -> float:

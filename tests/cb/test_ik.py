@@ -168,9 +168,9 @@ def test_damped_steps_of_the_goals_alone_are_kept_while_they_outpace_the_set(pan
     assert np.linalg.norm(pin.log6(target.actInv(reached)).vector) <= 1e-6
     after = cb.ik._Lagging.after
 
-    def give_up_at_any_lag(self, ratio, retry, below_goals):
+    def give_up_at_any_lag(self, *args):
         self._set_ratio = 0.0  # the premise: every lagging step of the goals alone ends them
-        return after(self, ratio, retry, below_goals)
+        return after(self, *args)
 
     monkeypatch.setattr(cb.ik._Lagging, "after", give_up_at_any_lag)
     assert solve().iterations >= 100  # 121 measured
@@ -356,6 +356,39 @@ def test_goals_held_below_their_tolerances_are_no_progress(talos, monkeypatch):
     counted = cb.ik._no_progress  # every level counted, held or not:
     monkeypatch.setattr(cb.ik, "_no_progress", lambda h, floors: counted(h, [-1.0] * len(floors)))
     assert solve().status is cb.IKStatus.MAX_ITERATIONS  # the premise
+
+
+def test_feet_and_com_spoilt_by_the_hands_for_steps_on_end_are_restored_alone(talos, monkeypatch):
+    """Talos's feet and centre of mass held, both hands sent where the arms cannot take
+    them: each step the hands take knocks the feet and the CoM off a little, and they
+    then closed at 0.9–1.0 of their cost a step — 200 steps, ending 2.6e-5 and 5.3e-5 off
+    their tolerances of 1e-6. Once a level above the last goals lags five steps in a row,
+    the steps are computed for the levels up to it alone until it is held: the solve
+    stalls with the feet and the CoM held."""
+    q0 = talos.q0
+    q = q0.copy()
+    q[talos.q_indices("left_arm")] = (-0.5382, 1.9487, -2.1463, -1.0471, -1.1568, 1.0602, -0.6085)
+    q[talos.q_indices("right_arm")] = (0.8989, -0.3741, -1.3326, -0.2463, 1.8839, -1.3446, 0.2897)
+    soles = {s: talos.frame_placement(q0, s) for s in ("left_sole_link", "right_sole_link")}
+    hands = ("gripper_left_base_link", "gripper_right_base_link")
+
+    def solve():
+        feet = tuple(cb.FramePose(talos, s, T, tolerance=1e-6) for s, T in soles.items())
+        com = cb.CenterOfMass(talos, talos.com(q0) + np.array([-0.02, 0.0001, -0.0025]),
+                              tolerance=1e-6)  # fmt: skip
+        reach = tuple(cb.FramePose(talos, f, talos.frame_placement(q, f), tolerance=1e-6)
+                      for f in hands)  # fmt: skip
+        return cb.inverse_kinematics(talos, q0, [feet, com, reach, cb.Posture(talos)])
+
+    result = solve()
+    assert result.status is cb.IKStatus.STALLED and result.iterations < 200, result
+    for sole, T in soles.items():
+        drift = pin.log6(T.actInv(talos.frame_placement(result.q, sole))).vector
+        assert np.linalg.norm(drift) <= 1e-6
+    assert max(result.residuals[:3]) <= 1e-6 and min(result.residuals[3:5]) > 1e-3
+    monkeypatch.setattr(cb.ik, "_SUSTAINED", 10**9)  # the premise: no level above lags
+    crept = solve()
+    assert crept.status is cb.IKStatus.MAX_ITERATIONS and max(crept.residuals[:3]) > 1e-5
 
 
 def test_solve_ik_is_one_step_of_the_hierarchical_qp(panda):
