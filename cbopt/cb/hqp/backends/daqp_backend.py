@@ -22,7 +22,6 @@ lexicographic optimum on random bounded problems, so it is not used.)
 
 from __future__ import annotations
 
-from ctypes import c_int
 from dataclasses import dataclass
 
 import daqp
@@ -83,7 +82,7 @@ class DaqpBackend(Backend):
         upper = np.minimum(np.maximum(qp.upper, -_INF), _INF)  # np.clip, without its wrapper
         lower = np.minimum(np.maximum(qp.lower, -_INF), _INF)
         A = np.zeros((0, qp.n)) if qp.G is None else np.ascontiguousarray(qp.G)
-        sense = np.zeros(upper.size, dtype=c_int)
+        sense = np.zeros(upper.size, dtype=np.intc)  # C int; dtype=c_int costs ~5 µs a call
         iterations, text = 0, "not run"
         for options in self._options:
             z, _, flag, info = daqp.solve(qp.H, qp.g, A, upper, lower, sense, **options)
