@@ -73,6 +73,20 @@ def is_ready(value: object, shape: tuple[int, ...]) -> TypeGuard[FloatArray]:
     )
 
 
+def rotation_defects(R: FloatArray) -> tuple[float, float, float]:
+    """``(diagonal, off, det)`` of a 3 × 3 matrix ``R``: the largest ``|(RᵀR)_ii − 1|``, the
+    largest ``|(RᵀR)_ij|`` (``i ≠ j``) and ``det R``, on Python floats (a NaN entry makes
+    them NaN, an inf one inf or NaN, so that no bound holds) — a rotation check without
+    NumPy's overhead (``numpy.allclose`` and ``numpy.linalg.det`` cost ~50 µs on a 3 × 3
+    matrix, a target set every control tick)."""
+    (a, b, c), (d, e, f), (g, h, i) = R.tolist()
+    diagonal = max(abs(a * a + d * d + g * g - 1.0), abs(b * b + e * e + h * h - 1.0),
+                   abs(c * c + f * f + i * i - 1.0))  # fmt: skip
+    off = max(abs(a * b + d * e + g * h), abs(a * c + d * f + g * i), abs(b * c + e * f + h * i))
+    determinant = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+    return diagonal, off, determinant
+
+
 def as_vector(value: ArrayLike, name: str, size: int, *, finite: bool = True) -> FloatArray:
     """Return ``value`` as a finite float64 vector of length ``size`` (see :func:`as_array`)."""
     if finite and is_ready(value, (size,)):

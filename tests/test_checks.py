@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cbopt.checks import as_array, as_vector, positive, strictly_increasing
+from cbopt.checks import as_array, as_vector, positive, rotation_defects, strictly_increasing
 from cbopt.errors import CBOptError, InputError, NonFiniteError, ShapeError
 from cbopt.trajectory import Event, Trajectory
 
@@ -38,6 +38,25 @@ def test_positive_and_increasing():
     assert positive(0, "eps", allow_zero=True) == 0.0
     with pytest.raises(InputError, match=r"t\[2\] = 1.0 follows t\[1\] = 1.0"):
         strictly_increasing([0.0, 1.0, 1.0])
+
+
+def test_rotation_defects_match_numpy():
+    """The Gram-matrix defects and the determinant on floats agree with NumPy's, and a
+    non-finite entry satisfies no bound."""
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        R = rng.standard_normal((3, 3))
+        diagonal, off, det = rotation_defects(R)
+        gram = R.T @ R - np.eye(3)
+        assert diagonal == pytest.approx(np.abs(np.diag(gram)).max(), rel=1e-12)
+        assert off == pytest.approx(np.abs(gram[~np.eye(3, dtype=bool)]).max(), rel=1e-12)
+        assert det == pytest.approx(np.linalg.det(R), rel=1e-9)
+    assert rotation_defects(np.eye(3)) == (0.0, 0.0, 1.0)
+    for bad in (np.nan, np.inf):
+        R = np.eye(3)
+        R[1, 2] = bad
+        diagonal, off, det = rotation_defects(R)
+        assert not (max(diagonal, off) <= 1.0 and det > 0)
 
 
 def test_trajectory_from_positions_differentiates_exactly_for_quadratics():

@@ -308,8 +308,11 @@ def test_bad_input_is_named(ubot):
         cb.CenterOfMass(ubot, [0, np.nan, 0])
     with pytest.raises(InputError, match="axes"):
         cb.FramePosition(ubot, "left_hand", [0, 0, 0], axes="xw")
-    with pytest.raises(InputError, match="rotation"):
-        cb.FrameOrientation(ubot, "head", np.ones((3, 3)))
+    for not_a_rotation in (np.ones((3, 3)), np.diag([1.0, 1.0, -1.0]), 1.001 * np.eye(3)):
+        with pytest.raises(InputError, match="rotation"):
+            cb.FrameOrientation(ubot, "head", not_a_rotation)
+    nearly = cb.FrameOrientation(ubot, "head", np.eye(3) + np.diag([4e-6, 0.0, 0.0]))
+    assert np.array_equal(nearly.target, np.eye(3) + np.diag([4e-6, 0.0, 0.0]))  # RᵀR 8e-6 off
     with pytest.raises(InputError, match="gain"):
         cb.Posture(ubot, gain=0.0)
     with pytest.raises(InputError, match="two different"):

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
@@ -12,7 +11,7 @@ from cbopt.cb.controllers.base import TargetController, axes_indices
 from cbopt.cb.convergence import ConvergenceSettings
 from cbopt.cb.resources import Sigma
 from cbopt.cb.state import ControlState
-from cbopt.checks import FloatArray, as_array, as_vector
+from cbopt.checks import FloatArray, as_array, as_vector, rotation_defects
 from cbopt.errors import InputError
 from cbopt.model import RobotModel
 
@@ -155,7 +154,8 @@ class FrameOrientation(_FrameController):
     def _check_target(self, value: object) -> FloatArray:
         R = value.rotation if isinstance(value, pin.SE3) else value
         R = as_array(R, f"{self.name} target", (3, 3))  # type: ignore[arg-type]  # as_array checks it
-        if not (np.allclose(R.T @ R, np.eye(3), atol=1e-6) and np.linalg.det(R) > 0):
+        diagonal, off, determinant = rotation_defects(R)  # np.allclose's bounds, on floats:
+        if not (diagonal <= 1.1e-5 and off <= 1e-6 and determinant > 0):  # 1e-6 + 1e-5 |I_ij|
             raise InputError(f"{self.name} target must be a rotation matrix (RᵀR = I)")
         return R
 

@@ -31,7 +31,7 @@ from cbopt.cb.controllers.base import TargetController
 from cbopt.cb.convergence import ConvergenceSettings
 from cbopt.cb.resources import Sigma
 from cbopt.cb.state import ControlState
-from cbopt.checks import FloatArray, as_array, number
+from cbopt.checks import FloatArray, as_array, number, rotation_defects
 from cbopt.errors import InputError
 from cbopt.model import RobotModel
 from cbopt.world import as_pose
@@ -61,16 +61,10 @@ def _checked_pose(value: object, name: str) -> pin.SE3:
     to 1e-9 per entry, ``det R > 0`` — on Python floats, without ``numpy.allclose``'s
     overhead."""
     if isinstance(value, pin.SE3):
-        (a, b, c), (d, e, f), (g, h, i) = value.rotation.tolist()
+        diagonal, off, determinant = rotation_defects(value.rotation)
         x, y, z = value.translation.tolist()
-        gram_error = max(
-            abs(a * a + d * d + g * g - 1.0), abs(b * b + e * e + h * h - 1.0),
-            abs(c * c + f * f + i * i - 1.0), abs(a * b + d * e + g * h),
-            abs(a * c + d * f + g * i), abs(b * c + e * f + h * i),
-        )  # fmt: skip
-        determinant = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
-        # a NaN entry makes the determinant NaN, an inf one the Gram error inf: both fail
-        if gram_error <= 1e-9 and determinant > 0 and math.isfinite(x + y + z):
+        # a NaN entry makes the defects NaN, an inf one inf or NaN: both fail
+        if max(diagonal, off) <= 1e-9 and determinant > 0 and math.isfinite(x + y + z):
             return pin.SE3(value)
     return as_pose(value, name)
 
