@@ -545,6 +545,20 @@ class RobotModel:
             return v
         return as_array(v, name, self._v_shape)
 
+    def _one_dof_of(self, joints: str | Sequence[str] | None) -> np.ndarray:
+        """Indices into ``q`` of the one-DOF joints' coordinates (of ``joints``, default
+        all): the ones that may have limits, kept per ``joints`` (the tree never changes)."""
+        key = ("one-DOF", None if joints is None else _resource_key(joints))
+        cached = self._index_cache.get(key)
+        if cached is None:
+            cached = self._one_dof_coordinates[0]
+            if joints is not None:
+                own = np.zeros(self.nq, dtype=bool)
+                own[self._indices(joints, "q")] = True
+                cached = cached[own[cached]]
+            self._index_cache[key] = cached
+        return cached
+
     def _limit_coordinates(
         self, joints: str | Sequence[str] | None
     ) -> tuple[np.ndarray, list[str]]:
@@ -571,6 +585,15 @@ class RobotModel:
         saying so when the values look like degrees (outside the limits as radians, inside
         them once converted)."""
         q = self.check_q(q, name)
+        # first the one-DOF coordinates of joints against the limits as they are now (a
+        # coordinate without limits, ±1e308, passes any finite value): the usual case
+        idx = self._one_dof_of(joints)
+        values = q[idx]
+        if not (
+            (values < self.model.lowerPositionLimit[idx] - tolerance)
+            | (values > self.model.upperPositionLimit[idx] + tolerance)
+        ).any():
+            return q
         idx, owners = self._limit_coordinates(joints)
         lo, hi = self.model.lowerPositionLimit[idx], self.model.upperPositionLimit[idx]
         values = q[idx]

@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+import robots
 from cbopt import cb
 from cbopt.dmp import DMP, MotionLimits, Subgoal, SubgoalEnforcer
 from cbopt.errors import InputError, LimitError
@@ -32,6 +33,19 @@ def test_a_posture_target_out_of_range(panda):
     with pytest.raises(LimitError, match="panda_joint4"):
         posture.target = q  # a new target is checked as well
     assert isinstance(LimitError("x"), InputError)
+
+
+def test_limits_changed_on_the_model_are_the_ones_checked():
+    """The checks read the model's limits as they are at the time, not as they were."""
+    panda = robots.load("panda")
+    posture = cb.Posture(panda, tau="arm")
+    q = panda.q0.copy()
+    posture.target = q
+    panda.model.upperPositionLimit[0] = q[0] - 0.1
+    with pytest.raises(LimitError, match="panda_joint1"):
+        posture.target = q
+    panda.model.upperPositionLimit[0] = panda.model.lowerPositionLimit[0] = 1e20  # none
+    posture.target = q
 
 
 def test_the_simulators_initial_state(arm):
