@@ -23,6 +23,7 @@ homogeneous matrix or an ``SE3`` is accepted.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any, Protocol
@@ -32,7 +33,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
-from cbopt.checks import as_array, positive
+from cbopt.checks import as_array, positive, rotation_defects
 from cbopt.errors import InputError, UnknownNameError
 
 RGBA = tuple[float, float, float, float]
@@ -71,13 +72,15 @@ def as_pose(value: pin.SE3 | ArrayLike, name: str = "pose") -> pin.SE3:
                 f"{name} must be a pinocchio.SE3, a position (3,) or a 4×4 matrix, "
                 f"got {type(value).__name__} {getattr(arr, 'shape', '')}"
             )
-    rotation = pose.rotation
+    # RᵀR = I as numpy.allclose(atol=1e-9) judged it (|·| ≤ 1e-9 + 1e-5 |I_ij|), on floats
+    diagonal, off, determinant = rotation_defects(pose.rotation)
     if not (
-        np.isfinite(pose.homogeneous).all()
-        and np.allclose(rotation.T @ rotation, np.eye(3), atol=1e-9)
+        diagonal <= 1e-9 + 1e-5
+        and off <= 1e-9
+        and all(map(math.isfinite, pose.translation.tolist()))
     ):
         raise InputError(f"{name} must have a finite, orthonormal rotation")
-    if np.linalg.det(rotation) < 0:
+    if determinant < 0:
         raise InputError(f"{name} rotation must be proper (det = +1), got a reflection")
     return pose
 

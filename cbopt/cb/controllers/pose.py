@@ -31,7 +31,7 @@ from cbopt.cb.controllers.base import TargetController
 from cbopt.cb.convergence import ConvergenceSettings
 from cbopt.cb.resources import Sigma
 from cbopt.cb.state import ControlState
-from cbopt.checks import FloatArray, as_array, number, rotation_defects
+from cbopt.checks import FloatArray, as_array, number
 from cbopt.errors import InputError
 from cbopt.model import RobotModel
 from cbopt.world import as_pose
@@ -53,20 +53,6 @@ def _blockdiag(R: FloatArray, M: FloatArray) -> FloatArray:
     np.matmul(R, M[:3], out=out[:3])
     np.matmul(R, M[3:], out=out[3:])
     return out
-
-
-def _checked_pose(value: object, name: str) -> pin.SE3:
-    """``value`` as an SE3 (:func:`~cbopt.world.as_pose`), with a fast path for an
-    ``SE3`` (the per-tick case of a moving target): the same checks — finite, ``RᵀR = I``
-    to 1e-9 per entry, ``det R > 0`` — on Python floats, without ``numpy.allclose``'s
-    overhead."""
-    if isinstance(value, pin.SE3):
-        diagonal, off, determinant = rotation_defects(value.rotation)
-        x, y, z = value.translation.tolist()
-        # a NaN entry makes the defects NaN, an inf one inf or NaN: both fail
-        if max(diagonal, off) <= 1e-9 and determinant > 0 and math.isfinite(x + y + z):
-            return pin.SE3(value)
-    return as_pose(value, name)
 
 
 class _PoseController(TargetController):
@@ -121,7 +107,7 @@ class _PoseController(TargetController):
         return Sigma(frames=self.frames)
 
     def _check_target(self, value: object) -> FloatArray:
-        pose = _checked_pose(value, f"{self.name} target")
+        pose = as_pose(value, f"{self.name} target")
         self._target_inverse = pose.inverse()
         return pose.homogeneous  # a new array
 
