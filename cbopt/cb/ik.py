@@ -10,7 +10,8 @@ gain ``k = 1/s``) until
   are the controllers of every level but the last when there are several levels (the
   last, a posture typically, regularises and is rarely reachable), else all of them;
   ``goals=`` names them instead;
-- the step ``‖v‖ dt`` falls below ``step_tolerance`` with some goal not reached, no
+- the step ``‖v‖ dt`` falls below ``step_tolerance`` with some goal not reached (a step
+  that restores a level above the last goals alone, below, does not count), no
   fraction of it improves the goals, or the last 10 steps together lowered no level's
   summed squared goal residual by more than a relative 1e-6, a level whose goals stay
   within a tenth of their tolerances counting for none (an unreachable target: the goals
