@@ -551,24 +551,24 @@ class RobotModel:
         key = ("one-DOF", None if joints is None else _resource_key(joints))
         cached = self._index_cache.get(key)
         if cached is None:
-            cached = self._one_dof_coordinates[0]
-            if joints is not None:
-                own = np.zeros(self.nq, dtype=bool)
-                own[self._indices(joints, "q")] = True
-                cached = cached[own[cached]]
-            self._index_cache[key] = cached
+            cached = self._index_cache[key] = self._of_joints(self._one_dof_coordinates[0], joints)
         return cached
+
+    def _of_joints(self, q_idx: np.ndarray, joints: str | Sequence[str] | None) -> np.ndarray:
+        """The entries of ``q_idx`` (indices into ``q``) that belong to ``joints`` (all of
+        them for ``None``), by a mask (``np.isin`` costs ~35 µs)."""
+        if joints is None:
+            return q_idx
+        own = np.zeros(self.nq, dtype=bool)
+        own[self._indices(joints, "q")] = True
+        return q_idx[own[q_idx]]
 
     def _limit_coordinates(
         self, joints: str | Sequence[str] | None
     ) -> tuple[np.ndarray, list[str]]:
         """Indices into ``q`` of the bounded coordinates (of ``joints``, default all) and
         their joints' names."""
-        q_idx, _ = self.bounded_coordinates()
-        if joints is not None:
-            own = np.zeros(self.nq, dtype=bool)  # membership by mask: np.isin costs ~35 µs
-            own[self._indices(joints, "q")] = True
-            q_idx = q_idx[own[q_idx]]
+        q_idx = self._of_joints(self.bounded_coordinates()[0], joints)
         return q_idx, [self.coordinate_joints[i] for i in q_idx]
 
     def check_limits(
